@@ -1,0 +1,108 @@
+"""FMI 2.0 co-simulation slave of the stringed-beam deflection model (thin wrapper).
+
+Algebraic: each doStep maps the shell temperatures held over the step to the
+vertical deflection with :class:`turbineshell.core.DeflectionModel` (a constant
+matrix, no solve). Fed with the 20 zone thermocouples it is the controller's
+deflection estimator; fed with the plant's true node temperatures (and
+``estimate_end_nodes = false``) it is the evaluation model. See
+``fmus/deflection/README.md``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from turbineshell.core import BeamGeometry, DeflectionModel, ShellParameters
+from turbineshell.fmu.glue import GuardedSlave
+
+N_PER_HALF = 10
+NODES = range(N_PER_HALF + 2)
+STATIONS = range(1, N_PER_HALF + 1)
+N_ELEMENTS = BeamGeometry().n_elements
+#: Accepted shell temperatures [K]: below 200 K or above 1500 K is a sensor or wiring fault.
+T_RANGE_K = (200.0, 1500.0)
+
+
+class ShellDeflectionEstimator(GuardedSlave):
+    """Vertical shell deflection from top-to-bottom temperature differentials."""
+
+    description = (
+        "Stringed-beam vertical deflection of a steam-turbine shell (Geveci, Roark thermal bow), "
+        "5 elements, closed form; positive = upward (hogging) = upper half hotter"
+    )
+    author = "turbineshell"
+    version = "0.1.0"
+    default_stop_time = 3600.0
+    default_step_size = 60.0
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        p = ShellParameters()
+        lo, hi = T_RANGE_K
+        self.vr_upper = self.add_vector(
+            self.add_input_real, [f"T_upper_{j}" for j in NODES],
+            [f"Upper shell node {j} temperature (1-10 = zones 1-10; 0, 11 = end cells) [K]"
+             for j in NODES], 600.0, lo, hi,
+        )
+        self.vr_lower = self.add_vector(
+            self.add_input_real, [f"T_lower_{j}" for j in NODES],
+            [f"Lower shell node {j} temperature (1-10 = zones 11-20; 0, 11 = end cells) [K]"
+             for j in NODES], 600.0, lo, hi,
+        )
+        self.vr_y_station = self.add_vector(
+            self.add_output_real, [f"y_station_{j}" for j in STATIONS],
+            [f"Vertical deflection at zone station {j} (x = {j}/11 L), positive upward [m]"
+             for j in STATIONS],
+        )
+        self.vr_y_mid = self.add_output_real(
+            "y_mid", "Vertical deflection at mid-span, positive upward [m]"
+        )
+        self.vr_dt_element = self.add_vector(
+            self.add_output_real, [f"dT_element_{e}" for e in range(1, N_ELEMENTS + 1)],
+            [f"Top-minus-bottom temperature differential of beam element {e} [K, difference]"
+             for e in range(1, N_ELEMENTS + 1)],
+        )
+        self.vr_estimate_ends = self.add_parameter_boolean(
+            "estimate_end_nodes",
+            "Ignore inputs T_*_0 and T_*_11 and estimate the end cells from zones 1, 10, 11, 20",
+            True,
+        )
+        self.vr_span = self.add_parameter_real(
+            "span_m", "Bearing-to-bearing beam span L [m]", p.span_m, 0.1, 100.0
+        )
+        self.vr_depth = self.add_parameter_real(
+            "beam_depth_m", "Effective beam depth t_b (pi D / 4) [m]", p.beam_depth_m, 0.01, 20.0
+        )
+        self.vr_gamma = self.add_parameter_real(
+            "thermal_expansion_per_K", "Linear thermal expansion coefficient gamma [1/K]",
+            p.thermal_expansion_per_K, 0.0, 1e-4,
+        )
+
+    def initialize(self):
+        v = self.values
+        params = ShellParameters(
+            span_m=float(v[self.vr_span]),
+            beam_depth_m=float(v[self.vr_depth]),
+            thermal_expansion_per_K=float(v[self.vr_gamma]),
+        )
+        self.model = DeflectionModel(params)
+        self.estimate_ends = bool(v[self.vr_estimate_ends])
+        self._evaluate()
+
+    def step(self, current_time, step_size):
+        self._evaluate()
+        return True
+
+    def _evaluate(self):
+        v = self.values
+        upper, lower = v[self.vr_upper], v[self.vr_lower]
+        if self.estimate_ends:
+            zones = np.concatenate([upper[1:-1], lower[1:-1]])
+            upper, lower = DeflectionModel.nodes_from_zones(zones, N_PER_HALF)
+        dt = upper - lower
+        y = self.model.node_map @ dt
+        v[self.vr_y_station] = y[:-1]
+        v[self.vr_y_mid] = y[-1]
+        v[self.vr_dt_element] = self.model.weights @ dt
+
+

@@ -1,0 +1,219 @@
+"""FMI 2.0 co-simulation slave of the shell thermal plant (thin wrapper of the core).
+
+Inputs are the 20 heater commands; the slave applies the fault parameters
+(failed / stuck-on heaters), advances :class:`turbineshell.core.ThermalModel`
+by one exact zero-order-hold step and copies the outputs out. See
+``fmus/plant/README.md`` for the interface table and conventions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from turbineshell.core import HotShutdownProfile, PlantConditions, ShellParameters, ThermalModel
+from turbineshell.fmu.dataclass_params import read_scalar_fields, register_scalar_fields
+from turbineshell.fmu.glue import GuardedSlave
+
+N_PER_HALF = 10
+N_ZONES = 2 * N_PER_HALF
+ZONES = range(1, N_ZONES + 1)
+NODES = range(N_PER_HALF + 2)
+
+
+def _zone_label(z: int) -> str:
+    half, station = ("upper", z) if z <= N_PER_HALF else ("lower", z - N_PER_HALF)
+    return f"zone {z} ({half} half, station {station} from the turbine end)"
+
+
+class TurbineShellPlant(GuardedSlave):
+    """Two-half steam-turbine shell with 20 heating blankets and a lumped rotor."""
+
+    description = (
+        "Steam-turbine HP-IP shell thermal plant (Geveci): two finite-difference shell halves "
+        "with Neumann ends, 20 blankets with binary heaters and contact resistance, lumped rotor"
+    )
+    author = "turbineshell"
+    version = "0.1.0"
+    default_stop_time = 300 * 3600.0
+    default_step_size = 60.0
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        add = self
+        self.vr_cmd = add.add_vector(
+            add.add_input_boolean, [f"heater_cmd_{z}" for z in ZONES],
+            [f"Heater relay command of {_zone_label(z)}, true = on [-]" for z in ZONES], False,
+        )
+        # Outputs copied straight from the state vector come first and contiguous,
+        # so one gather per step fills them all (the order of STATE_OUTPUTS).
+        self.vr_t_zone = add.add_vector(
+            add.add_output_real, [f"T_zone_{z}" for z in ZONES],
+            [f"Thermocouple (shell element) temperature of {_zone_label(z)} [K]" for z in ZONES],
+        )
+        self.vr_t_blanket = add.add_vector(
+            add.add_output_real, [f"T_blanket_{z}" for z in ZONES],
+            [f"Blanket temperature of {_zone_label(z)} [K]" for z in ZONES],
+        )
+        self.vr_t_upper = add.add_vector(
+            add.add_output_real, [f"T_upper_{j}" for j in NODES],
+            [f"Upper shell node {j} temperature (0 and 11: unheated end half-cells) [K]"
+             for j in NODES],
+        )
+        self.vr_t_lower = add.add_vector(
+            add.add_output_real, [f"T_lower_{j}" for j in NODES],
+            [f"Lower shell node {j} temperature (0 and 11: unheated end half-cells) [K]"
+             for j in NODES],
+        )
+        self.vr_t_rotor = add.add_output_real("T_rotor", "Lumped rotor temperature [K]")
+        self.vr_energy = add.add_vector(
+            add.add_output_real, ["E_heater", "E_loss"],
+            ["Heater energy delivered since t = 0 [J]", "Heat lost to ambient since t = 0 [J]"],
+        )
+        self.vr_state_outputs = slice(self.vr_t_zone.start, self.vr_energy.stop)
+        self.vr_power = add.add_vector(
+            add.add_output_real, [f"P_heater_{z}" for z in ZONES],
+            [f"Heater power feedback of {_zone_label(z)} over the last step [W]" for z in ZONES],
+        )
+        self.vr_stored = add.add_output_real(
+            "E_stored", "Sensible heat of shell, blankets and rotor relative to 0 K [J]"
+        )
+        self.vr_t_blanket_max = add.add_output_real(
+            "T_blanket_max", "Highest blanket temperature reached since t = 0 [K]"
+        )
+
+        # Fault and variability parameters: tunable, so a master can apply them mid-run.
+        self.vr_failed = add.add_vector(
+            lambda n, d: add.add_parameter_boolean(n, d, False, tunable=True),
+            [f"heater_failed_{z}" for z in ZONES],
+            [f"Heater of {_zone_label(z)} failed open: no power whatever the command [-]"
+             for z in ZONES],
+        )
+        self.vr_stuck = add.add_vector(
+            lambda n, d: add.add_parameter_boolean(n, d, False, tunable=True),
+            [f"heater_stuck_on_{z}" for z in ZONES],
+            [f"Relay of {_zone_label(z)} stuck closed: full power whatever the command [-]"
+             for z in ZONES],
+        )
+        lo, hi = PlantConditions.CONTACT_RANGE
+        self.vr_contact = add.add_vector(
+            lambda n, d: add.add_parameter_real(n, d, 1.0, lo, hi, tunable=True),
+            [f"contact_resistance_factor_{z}" for z in ZONES],
+            [f"Contact-resistance multiplier of {_zone_label(z)}, 20 = out-of-spec air gap [-]"
+             for z in ZONES],
+        )
+        lo, hi = PlantConditions.FACTOR_RANGE
+        self.vr_amb_loss = add.add_vector(
+            lambda n, d: add.add_parameter_real(n, d, 1.0, lo, hi, tunable=True),
+            [f"ambient_loss_factor_{z}" for z in ZONES],
+            [f"Multiplier of the blanket loss conductance of {_zone_label(z)} [-]"
+             for z in ZONES],
+        )
+        self.vr_scalar_factors = add.add_vector(
+            lambda n, d: add.add_parameter_real(n, d, 1.0, lo, hi, tunable=True),
+            list(PlantConditions.scalar_factor_names()),
+            ["Multiplier of all heat losses of the lower half (paper: x6, x7) [-]",
+             "Multiplier of all heat losses of the upper half [-]",
+             "Multiplier of the shell-to-rotor conductances [-]",
+             "Multiplier of the upper-to-lower conductances [-]",
+             "Multiplier of the axial conduction of both halves [-]"],
+        )
+        self.vr_conditions = slice(self.vr_failed.start, self.vr_scalar_factors.stop)
+
+        # Nominal physics and initial state: fixed, validated by the core dataclasses.
+        self.vr_shell = register_scalar_fields(self, ShellParameters())
+        self.vr_lower_profile = add.add_vector(
+            lambda n, d, v: add.add_parameter_real(n, d, v, 0.0, 1e3),
+            [f"lower_loss_profile_{j}" for j in range(1, N_PER_HALF + 1)],
+            [f"Lower-half loss conductance at station {j} as a multiple of the upper one [-]"
+             for j in range(1, N_PER_HALF + 1)],
+            0.0,
+        )
+        # add_vector gives every entry one start value; the XML start values are
+        # read from self.values when the model description is written.
+        self.values[self.vr_lower_profile] = ShellParameters().lower_loss_profile
+        self.vr_initial = register_scalar_fields(
+            self, HotShutdownProfile(), prefix="initial_", differences={"lower_excess_K"}
+        )
+        self.model: ThermalModel | None = None
+        self._conditions_dirty = True
+        self.x: np.ndarray | None = None
+
+    def _conditions(self) -> PlantConditions:
+        v = self.values
+        scalars = dict(zip(PlantConditions.scalar_factor_names(),
+                           v[self.vr_scalar_factors].tolist(), strict=True))
+        return PlantConditions(
+            n_zones=N_ZONES,
+            heater_failed=tuple(v[self.vr_failed] != 0),
+            heater_stuck_on=tuple(v[self.vr_stuck] != 0),
+            contact_resistance_factor=tuple(v[self.vr_contact].tolist()),
+            ambient_loss_factor=tuple(v[self.vr_amb_loss].tolist()),
+            **scalars,
+        )
+
+    def initialize(self):
+        params = ShellParameters(
+            n_zones_per_half=N_PER_HALF,
+            lower_loss_profile=tuple(self.values[self.vr_lower_profile].tolist()),
+            **read_scalar_fields(self, self.vr_shell),
+        )
+        profile = HotShutdownProfile(**{
+            name[len("initial_"):] if name.startswith("initial_") else name: value
+            for name, value in read_scalar_fields(self, self.vr_initial).items()
+        })
+        self.params = params
+        self._rebuild()
+        self.x = self.model.initial_state(profile)[:, 0]  # one run: 1-D state
+        self._power = np.zeros(N_ZONES)
+        self._blanket_slice = self.model.layout.blankets
+        self._t_blanket_max = float(self.x[self._blanket_slice].max())
+        self._write_outputs()
+
+    def _rebuild(self):
+        self._conditions_dirty = False
+        self._conditions_seen = self.values[self.vr_conditions].copy()
+        self.model = ThermalModel(self.params, self._conditions())
+        lay = self.model.layout
+        self._working = (~self.model.failed[:, 0]).astype(float)  # 0.0 where failed open
+        self._stuck = self.model.stuck_on[:, 0]
+        self._state_index = np.concatenate([
+            lay.zone_nodes, np.arange(lay.blankets.start, lay.blankets.stop),
+            np.arange(lay.upper.start, lay.lower.stop),
+            [lay.rotor, lay.heater_energy, lay.loss_energy],
+        ])
+
+    def set_real(self, vrs, values):
+        super().set_real(vrs, values)
+        self._conditions_dirty = True  # cheap flag; step() compares the values
+
+    def set_boolean(self, vrs, values):
+        super().set_boolean(vrs, values)
+        if vrs and max(vrs) >= self.vr_conditions.start:  # heater commands come first
+            self._conditions_dirty = True
+
+    def step(self, current_time, step_size):
+        if self._conditions_dirty:
+            self._conditions_dirty = False
+            if not np.array_equal(self.values[self.vr_conditions], self._conditions_seen):
+                try:
+                    self._rebuild()
+                except ValueError as err:
+                    self._conditions_dirty = True  # keep refusing until corrected
+                    self.log_error(f"doStep(t={current_time:g}) refused: {err}")
+                    return False
+        # Same rule as ThermalModel.effective_heaters, on one run's 1-D masks.
+        on = np.where(self._stuck, 1.0, self.values[self.vr_cmd] * self._working)
+        self.x = self.model.step(self.x, on, step_size)
+        self._power = on * self.params.heater_power_W
+        hottest = self.x[self._blanket_slice].max()
+        if hottest > self._t_blanket_max:
+            self._t_blanket_max = float(hottest)
+        self._write_outputs()
+        return True
+
+    def _write_outputs(self):
+        v = self.values
+        v[self.vr_state_outputs] = self.x[self._state_index]
+        v[self.vr_power] = self._power
+        v[self.vr_stored] = self.model.stored_energy(self.x)
+        v[self.vr_t_blanket_max] = self._t_blanket_max

@@ -1,0 +1,103 @@
+"""Where the FMU sources live, where they are built, and building them when stale.
+
+The FMUs are built from the slave scripts under ``fmus/<name>/`` into
+``build/fmus/`` at the repository root (override with the environment
+variable ``TURBINESHELL_FMU_DIR``). A stamp file next to each FMU records a
+hash of its script and of the bundled ``turbineshell`` package, so a changed
+source triggers a rebuild and an unchanged one does not.
+
+Command line::
+
+    python -m orchestration.fmus [--force] [--quiet] [NAME ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from turbineshell.fmu.build import BuildError, build_fmu, is_stale
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+PACKAGE_DIR = REPO_ROOT / "src" / "turbineshell"
+
+#: FMU name -> (slave script, model name = FMU file stem).
+FMU_SOURCES: dict[str, tuple[Path, str]] = {
+    "plant": (REPO_ROOT / "fmus" / "plant" / "turbine_shell_plant.py", "TurbineShellPlant"),
+    "deflection": (
+        REPO_ROOT / "fmus" / "deflection" / "shell_deflection_estimator.py",
+        "ShellDeflectionEstimator",
+    ),
+}
+
+
+def fmu_dir() -> Path:
+    """Folder that receives the built FMUs."""
+    return Path(os.environ.get("TURBINESHELL_FMU_DIR", REPO_ROOT / "build" / "fmus")).resolve()
+
+
+def fmu_path(name: str) -> Path:
+    """Path of the built FMU called ``name`` (see :data:`FMU_SOURCES`)."""
+    return fmu_dir() / f"{_source(name)[1]}.fmu"
+
+
+def _source(name: str) -> tuple[Path, str]:
+    try:
+        return FMU_SOURCES[name]
+    except KeyError:
+        raise BuildError(
+            f"unknown FMU {name!r}: valid names are {', '.join(FMU_SOURCES)}"
+        ) from None
+
+
+def is_current(name: str) -> bool:
+    """True if the FMU exists and was built from the current sources."""
+    script, _ = _source(name)
+    return not is_stale(fmu_path(name), [script, PACKAGE_DIR])
+
+
+def ensure_built(names=None, force: bool = False, log=None) -> dict[str, Path]:
+    """Build the named FMUs (all by default) if missing or stale; return their paths."""
+    names = list(FMU_SOURCES) if names is None else list(names)
+    out = {}
+    for name in names:
+        script, _ = _source(name)
+        if not script.is_file():
+            raise BuildError(
+                f"FMU source {script} is missing: build the FMUs from a source checkout"
+            )
+        if force or not is_current(name):
+            if log:
+                log(f"building {name} FMU from {script.relative_to(REPO_ROOT)} ...")
+            build_fmu(script, fmu_dir(), [PACKAGE_DIR])
+        out[name] = fmu_path(name)
+    return out
+
+
+def main(argv=None) -> int:
+    """Build the FMUs; exit status 0 on success, 1 on a build or validation failure."""
+    parser = argparse.ArgumentParser(
+        prog="python -m orchestration.fmus",
+        description=f"Build and validate the project's FMUs into {fmu_dir()}.",
+    )
+    parser.add_argument("names", nargs="*", metavar="NAME",
+                        help=f"FMUs to build (default all: {', '.join(FMU_SOURCES)})")
+    parser.add_argument("--force", action="store_true", help="rebuild even if current")
+    parser.add_argument("--quiet", action="store_true", help="print only errors")
+    args = parser.parse_args(argv)
+    log = None if args.quiet else (lambda msg: print(msg, flush=True))
+    try:
+        paths = ensure_built(args.names or None, force=args.force, log=log)
+    except BuildError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    if log:
+        for name, path in paths.items():
+            log(f"{name}: {path} (validated: fmpy validate_fmu, fmutool -check)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Fault-tolerant thermal control of steam-turbine shell deflections."""

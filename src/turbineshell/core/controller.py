@@ -1,0 +1,239 @@
+r"""Cascaded shell-deflection controller (the paper's Section IV).
+
+Inner loop
+    One relay per zone, executed every ``sample_period_s``: the heater is
+    switched on when the zone thermocouple reads below ``ref - band/2``, off
+    above ``ref + band/2``, and keeps its state inside the band.
+
+References
+    The *hold profile* follows the natural axial profile of the shell scaled
+    towards ambient so that its coldest station sits at the desired minimum
+    hold temperature::
+
+        hold_j = T_amb + (T_hold - T_amb) (nat_j - T_amb) / (min_j nat_j - T_amb)
+
+    During the cooldown the shell is hotter than the hold profile, so the base
+    reference of station ``j`` tracks the cooler of its two zones,
+    ``base_j = max(hold_j, min(T_u,j, T_l,j))``: without deflection feedback no
+    heater runs while the shell cools naturally towards the hold profile, and
+    the outer-loop correction (below) decides which half of a station is
+    heated. Tracking the cooler half, not the station mean, matters: a
+    reference that rises with the heated zone would ratchet the shell upward.
+
+Outer loop
+    The deflection estimate at the zone stations (from the deflection model
+    fed with the measured zone temperatures) is compared with the desired
+    profile, ``e = y_des - y_est`` [m], and multiplied by the square gain matrix
+    ``K`` [K/m]; the correction ``c = K e`` [K] is a demanded differential.
+    It is split between the two zones of each station::
+
+        ref_upper,j = base_j + c_j / 2,     ref_lower,j = base_j - c_j / 2
+
+    Sign: a hogging shell (``y > 0``, upper hotter) gives ``e < 0``, so the upper
+    references drop and the lower references rise. With failed lower heaters
+    the lower zones cannot follow, and the outer loop lowers the references of
+    the upper zones above them (the paper's Figure 6). Deflection station ``j``
+    (``x_j = j h``) maps onto zones ``j`` (upper) and ``n + j`` (lower).
+
+Modes
+    ``MODE_OFF`` (heaters never on: the uncontrolled baseline),
+    ``MODE_INNER`` (relays on the base references plus a fixed differential
+    offset, ``ref_upper = base + offset/2``, ``ref_lower = base - offset/2``;
+    no deflection feedback), ``MODE_FULL`` (both loops).
+
+Limits
+    References are clipped to ``[reference_min_K, reference_max_K]``; the
+    default maximum keeps a blanket whose heater stays on below its maximum
+    temperature (blanket rise over the shell ~ P / (A_s h_c) = 55 K).
+
+Arrays carry a trailing runs axis, e.g. zone temperatures ``(2 n, n_runs)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .parameters import HotShutdownProfile, ShellParameters
+from .validation import check_int_range, check_range, check_vector
+
+MODE_OFF, MODE_INNER, MODE_FULL = 0, 1, 2
+MODE_NAMES = {"off": MODE_OFF, "inner": MODE_INNER, "full": MODE_FULL}
+
+
+def default_natural_profile(
+    params: ShellParameters | None = None, profile: HotShutdownProfile | None = None
+) -> tuple[float, ...]:
+    """Natural axial profile at the zone stations: the hot-shutdown shape [K]."""
+    params = params or ShellParameters()
+    profile = profile or HotShutdownProfile()
+    xi = params.node_positions_m[1:-1] / params.span_m
+    return tuple(float(v) for v in profile.upper(xi))
+
+
+@dataclass(frozen=True)
+class ControllerParameters:
+    """Tunable parameters of the cascaded controller.
+
+    Parameters
+    ----------
+    n_zones_per_half : int
+        Stations per half [-]; K is ``n x n``.
+    mode : int
+        ``MODE_OFF`` = 0, ``MODE_INNER`` = 1, ``MODE_FULL`` = 2.
+    sample_period_s : float
+        Relay execution period [s]. 60 s: a heated element warms by about
+        0.4 K per minute with its heater on (11 kW into 1.76 MJ/K), well
+        inside the 2 K band, so the limit cycle is set by the band and not by
+        sampling; the blanket's own time constant is about 90 s.
+    hysteresis_K : float
+        Full width of the relay band [K].
+    hold_min_K : float
+        Desired minimum hold temperature [K] (300 degC).
+    ambient_K : float
+        Ambient temperature used by the hold-profile scaling [K].
+    natural_profile_K : tuple of float
+        Natural axial profile at the ``n`` stations [K].
+    gain_K_per_m : tuple of float
+        Row-major ``n x n`` outer-loop gain K [K/m]; the paper's 50 K/mm is
+        ``5e4`` K/m on the diagonal.
+    desired_deflection_m : tuple of float
+        Desired deflection at the ``n`` stations [m] (default zero).
+    inner_offset_K : float
+        Fixed differential offset of the inner-loop-only mode [K].
+    reference_min_K, reference_max_K : float
+        Reference limits [K].
+    """
+
+    n_zones_per_half: int = 10
+    mode: int = MODE_FULL
+    sample_period_s: float = 60.0
+    hysteresis_K: float = 2.0
+    hold_min_K: float = 300.0 + 273.15
+    ambient_K: float = 298.15
+    natural_profile_K: tuple[float, ...] = None
+    gain_K_per_m: tuple[float, ...] = None
+    desired_deflection_m: tuple[float, ...] = None
+    inner_offset_K: float = 0.0
+    reference_min_K: float = 273.15
+    reference_max_K: float = 600.0 + 273.15 - 55.0
+
+    DEFAULT_GAIN_K_PER_M = 50.0e3
+
+    def __post_init__(self):
+        n = check_int_range("n_zones_per_half", self.n_zones_per_half, 1, 1000)
+        check_int_range("mode", self.mode, MODE_OFF, MODE_FULL)
+        check_range("sample_period_s", self.sample_period_s, 1e-3, 1e5)
+        check_range("hysteresis_K", self.hysteresis_K, 0.0, 100.0)
+        check_range("ambient_K", self.ambient_K, 200.0, 400.0)
+        check_range("hold_min_K", self.hold_min_K, self.ambient_K + 1.0, 1200.0)
+        if self.natural_profile_K is None:
+            object.__setattr__(self, "natural_profile_K", default_natural_profile())
+        nat = check_vector("natural_profile_K", self.natural_profile_K, n, 200.0, 1500.0)
+        object.__setattr__(self, "natural_profile_K", nat)
+        if min(nat) <= self.ambient_K:
+            raise ValueError(
+                f"natural_profile_K minimum = {min(nat)!r} must exceed ambient_K = "
+                f"{self.ambient_K!r}"
+            )
+        if self.gain_K_per_m is None:
+            gain = self.DEFAULT_GAIN_K_PER_M * np.eye(n)
+            object.__setattr__(self, "gain_K_per_m", tuple(gain.ravel().tolist()))
+        object.__setattr__(
+            self,
+            "gain_K_per_m",
+            check_vector("gain_K_per_m", self.gain_K_per_m, n * n, -1e9, 1e9),
+        )
+        if self.desired_deflection_m is None:
+            object.__setattr__(self, "desired_deflection_m", (0.0,) * n)
+        object.__setattr__(
+            self,
+            "desired_deflection_m",
+            check_vector("desired_deflection_m", self.desired_deflection_m, n, -0.1, 0.1),
+        )
+        check_range("inner_offset_K", self.inner_offset_K, -500.0, 500.0)
+        check_range("reference_min_K", self.reference_min_K, 0.0, 2000.0)
+        check_range("reference_max_K", self.reference_max_K, self.reference_min_K, 2000.0)
+
+    @property
+    def gain_matrix(self) -> np.ndarray:
+        """Outer-loop gain K as an ``n x n`` array [K/m]."""
+        n = self.n_zones_per_half
+        return np.asarray(self.gain_K_per_m).reshape(n, n)
+
+    @property
+    def hold_profile_K(self) -> np.ndarray:
+        """Hold reference of each station [K] (see the module docstring)."""
+        nat = np.asarray(self.natural_profile_K)
+        amb = self.ambient_K
+        return amb + (self.hold_min_K - amb) * (nat - amb) / (nat.min() - amb)
+
+
+def zone_references(
+    cp: ControllerParameters, t_zone: np.ndarray, y_est_m: np.ndarray
+) -> np.ndarray:
+    """Zone temperature references [K], shape ``(2 n, n_runs)``.
+
+    Parameters
+    ----------
+    cp : ControllerParameters
+    t_zone : ndarray, shape (2 n, n_runs)
+        Measured zone temperatures [K].
+    y_est_m : ndarray, shape (n, n_runs)
+        Estimated deflection at the zone stations [m].
+    """
+    n = cp.n_zones_per_half
+    t_zone = np.asarray(t_zone, dtype=float)
+    cooler_half = np.minimum(t_zone[:n], t_zone[n:])
+    base = np.maximum(cp.hold_profile_K[:, None], cooler_half)
+    if cp.mode == MODE_FULL:
+        error = np.asarray(cp.desired_deflection_m)[:, None] - np.asarray(y_est_m)
+        half = cp.gain_matrix @ error
+    else:
+        half = np.full_like(base, 0.5 * cp.inner_offset_K)
+    refs = np.concatenate([base + half, base - half])
+    return np.clip(refs, cp.reference_min_K, cp.reference_max_K)
+
+
+def relay_update(
+    heater_on: np.ndarray, t_zone: np.ndarray, refs: np.ndarray, hysteresis_K: float
+) -> np.ndarray:
+    """One relay execution per zone: new on/off commands (bool array).
+
+    On below ``ref - band/2``, off above ``ref + band/2``, unchanged between.
+    """
+    half = 0.5 * hysteresis_K
+    on = np.where(t_zone < refs - half, True, heater_on)
+    return np.where(t_zone > refs + half, False, on)
+
+
+class CascadedController:
+    """Sampled cascaded controller for one or many runs.
+
+    The controller executes at integer multiples of ``sample_period_s``; call
+    :meth:`execute` with the measurements at such an instant and hold the
+    returned commands until the next one.
+
+    Parameters
+    ----------
+    cp : ControllerParameters
+    n_runs : int
+    """
+
+    def __init__(self, cp: ControllerParameters, n_runs: int = 1):
+        self.cp = cp
+        self.n_runs = n_runs
+        self.heater_on = np.zeros((2 * cp.n_zones_per_half, n_runs), dtype=bool)
+        self.references = np.zeros((2 * cp.n_zones_per_half, n_runs))
+
+    def execute(self, t_zone: np.ndarray, y_est_m: np.ndarray) -> np.ndarray:
+        """Run one controller sample; return the heater commands (bool)."""
+        if self.cp.mode == MODE_OFF:
+            self.heater_on[:] = False
+            self.references[:] = self.cp.reference_min_K
+            return self.heater_on
+        self.references = zone_references(self.cp, t_zone, y_est_m)
+        self.heater_on = relay_update(self.heater_on, t_zone, self.references,
+                                      self.cp.hysteresis_K)
+        return self.heater_on

@@ -1,0 +1,369 @@
+"""Thermal model of the two-half shell, its heating blankets and the rotor.
+
+The model (the paper's Section III-A) is a linear thermal network:
+
+* each shell half is a 1-D finite-difference chain of ``n + 2`` nodes along
+  the axis, with unheated half-cells at both ends (Neumann boundaries) and
+  ``n`` heated elements, one heating zone each;
+* each heated element carries one blanket: a lumped heat capacity with a
+  binary heater, a contact conductance ``A_s h_c`` to its element and a loss
+  conductance to ambient through the insulation;
+* upper and lower nodes at the same station exchange heat; every shell node
+  exchanges heat with a single lumped rotor node; the end half-cells lose
+  heat to ambient directly.
+
+Writing ``C dT/dt = -L T + g_amb T_amb + P u`` (``L`` the weighted graph
+Laplacian of the network plus the ambient conductances on its diagonal) the
+state-space form is ``dx/dt = A x + B [u; 1]``. Two accumulator states carry
+the heat lost to ambient and the heater energy, so that the energy balance can
+be checked exactly.
+
+Between heater switchings the system is linear and time invariant, so each
+communication step is integrated exactly with a zero-order hold on the heater
+commands: ``x+ = Phi x + Gamma [u; 1]`` with ``Phi, Gamma`` from one matrix
+exponential of the augmented matrix ``[[A, B], [0, 0]] * dt``, cached per
+parameter set and step size.
+
+State layout (``n`` zones per half, ``nn = n + 2`` nodes per half)::
+
+    [0, nn)                upper shell nodes, turbine end first
+    [nn, 2 nn)             lower shell nodes, turbine end first
+    [2 nn, 2 nn + 2 n)     blankets, in zone order (upper 1..n, lower n+1..2n)
+    2 nn + 2 n             rotor
+    2 nn + 2 n + 1         heat lost to ambient since t = 0 [J]
+    2 nn + 2 n + 2         heater energy delivered since t = 0 [J]
+
+Arrays carry a trailing runs axis: a state is ``(n_states, n_runs)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from scipy.linalg import expm
+
+from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
+from .validation import check_range
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Index ranges of the state vector for ``n`` zones per half."""
+
+    n_zones_per_half: int
+
+    @cached_property
+    def nodes_per_half(self) -> int:
+        return self.n_zones_per_half + 2
+
+    @cached_property
+    def n_zones(self) -> int:
+        return 2 * self.n_zones_per_half
+
+    @cached_property
+    def upper(self) -> slice:
+        return slice(0, self.nodes_per_half)
+
+    @cached_property
+    def lower(self) -> slice:
+        return slice(self.nodes_per_half, 2 * self.nodes_per_half)
+
+    @cached_property
+    def shell(self) -> slice:
+        return slice(0, 2 * self.nodes_per_half)
+
+    @cached_property
+    def blankets(self) -> slice:
+        start = 2 * self.nodes_per_half
+        return slice(start, start + self.n_zones)
+
+    @cached_property
+    def rotor(self) -> int:
+        return 2 * self.nodes_per_half + self.n_zones
+
+    @cached_property
+    def loss_energy(self) -> int:
+        return self.rotor + 1
+
+    @cached_property
+    def heater_energy(self) -> int:
+        return self.rotor + 2
+
+    @cached_property
+    def n_temperatures(self) -> int:
+        return self.rotor + 1
+
+    @cached_property
+    def n_states(self) -> int:
+        return self.rotor + 3
+
+    @cached_property
+    def n_inputs(self) -> int:
+        """Heater inputs (one per zone) plus the constant ambient input."""
+        return self.n_zones + 1
+
+    @cached_property
+    def zone_nodes(self) -> np.ndarray:
+        """State index of the shell element under each zone, in zone order."""
+        n, nn = self.n_zones_per_half, self.nodes_per_half
+        return np.concatenate([np.arange(1, n + 1), nn + np.arange(1, n + 1)])
+
+
+def heat_capacities(p: ShellParameters) -> np.ndarray:
+    """Heat capacity of every temperature node, in state order [J/K]."""
+    lay = StateLayout(p.n_zones_per_half)
+    cell = _cell_lengths(p)
+    c = np.empty(lay.n_temperatures)
+    c[lay.upper] = p.mass_per_length_upper_kg_per_m * p.specific_heat_J_per_kg_K * cell
+    c[lay.lower] = p.mass_per_length_lower_kg_per_m * p.specific_heat_J_per_kg_K * cell
+    c[lay.blankets] = p.blanket_heat_capacity_J_per_K
+    c[lay.rotor] = p.rotor_heat_capacity_J_per_K
+    return c
+
+
+def _cell_lengths(p: ShellParameters) -> np.ndarray:
+    """Axial length of each node's control volume: half-cells at the ends [m]."""
+    cell = np.full(p.n_zones_per_half + 2, p.element_length_m)
+    cell[[0, -1]] *= 0.5
+    return cell
+
+
+def conductances(
+    p: ShellParameters, c: PlantConditions
+) -> tuple[np.ndarray, np.ndarray]:
+    """Conductance network of the plant.
+
+    Returns
+    -------
+    G : ndarray, shape (n_T, n_T)
+        Symmetric matrix of node-to-node conductances [W/K], zero diagonal.
+    g_amb : ndarray, shape (n_T,)
+        Conductance of each node to ambient [W/K].
+    """
+    if c.n_zones != p.n_zones:
+        raise ValueError(
+            f"PlantConditions.n_zones = {c.n_zones} does not match the parameters' "
+            f"{p.n_zones} zones"
+        )
+    lay = StateLayout(p.n_zones_per_half)
+    n, nn = p.n_zones_per_half, lay.nodes_per_half
+    cell = _cell_lengths(p)
+    G = np.zeros((lay.n_temperatures, lay.n_temperatures))
+    g_amb = np.zeros(lay.n_temperatures)
+
+    def link(i, j, g):
+        G[i, j] += g
+        G[j, i] += g
+
+    g_axial = p.axial_conduction_W_m_per_K * c.axial_conduction_factor / p.element_length_m
+    for offset in (0, nn):
+        for j in range(nn - 1):
+            link(offset + j, offset + j + 1, g_axial)
+    for j in range(nn):
+        link(j, nn + j, p.interhalf_conductance_W_per_m_K * c.interhalf_htc_factor * cell[j])
+        g_rotor = p.rotor_conductance_W_per_m_K * c.rotor_htc_factor * cell[j]
+        link(j, lay.rotor, g_rotor)
+        link(nn + j, lay.rotor, g_rotor)
+
+    lower_profile = np.asarray(p.lower_loss_profile)
+    half_loss = np.concatenate(
+        [np.full(n, c.loss_upper_factor), lower_profile * c.loss_lower_factor]
+    )
+    blanket_nodes = np.arange(lay.blankets.start, lay.blankets.stop)
+    for z in range(lay.n_zones):
+        link(blanket_nodes[z], lay.zone_nodes[z],
+             p.blanket_contact_conductance_W_per_K / c.contact_resistance_factor[z])
+        g_amb[blanket_nodes[z]] = (
+            p.blanket_loss_upper_W_per_K * half_loss[z] * c.ambient_loss_factor[z]
+        )
+    g_amb[[0, nn - 1]] = p.end_loss_W_per_K * c.loss_upper_factor
+    g_amb[[nn, 2 * nn - 1]] = (
+        p.end_loss_W_per_K * lower_profile[[0, -1]] * c.loss_lower_factor
+    )
+    return G, g_amb
+
+
+def continuous_system(
+    p: ShellParameters, c: PlantConditions
+) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous-time matrices of ``dx/dt = A x + B [u; 1]``.
+
+    ``u`` is the effective on/off state (0 or 1) of each heater in zone order;
+    the last input is the constant 1 that carries the ambient temperature.
+
+    Returns
+    -------
+    A : ndarray, shape (n_states, n_states)  [1/s]
+    B : ndarray, shape (n_states, n_zones + 1)  [K/s] and [W] for the accumulators
+    """
+    lay = StateLayout(p.n_zones_per_half)
+    G, g_amb = conductances(p, c)
+    cap = heat_capacities(p)
+    nT = lay.n_temperatures
+    A = np.zeros((lay.n_states, lay.n_states))
+    B = np.zeros((lay.n_states, lay.n_inputs))
+    laplacian = G - np.diag(G.sum(axis=1) + g_amb)
+    A[:nT, :nT] = laplacian / cap[:, None]
+    B[:nT, -1] = g_amb * p.ambient_temperature_K / cap
+    blanket_rows = np.arange(lay.blankets.start, lay.blankets.stop)
+    B[blanket_rows, np.arange(lay.n_zones)] = p.heater_power_W / cap[blanket_rows]
+    # Accumulators: dE_loss/dt = sum g_amb (T - T_amb); dE_heat/dt = P sum u.
+    A[lay.loss_energy, :nT] = g_amb
+    B[lay.loss_energy, -1] = -g_amb.sum() * p.ambient_temperature_K
+    B[lay.heater_energy, : lay.n_zones] = p.heater_power_W
+    return A, B
+
+
+def discretise(A: np.ndarray, B: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation of ``dx/dt = A x + B v``.
+
+    Works on stacked systems (leading batch axes). Returns ``Phi = e^{A dt}``
+    and ``Gamma = int_0^dt e^{A s} ds B``.
+    """
+    n, m = A.shape[-1], B.shape[-1]
+    aug = np.zeros(A.shape[:-2] + (n + m, n + m))
+    aug[..., :n, :n] = A * dt_s
+    aug[..., :n, n:] = B * dt_s
+    e = expm(aug)
+    return e[..., :n, :n], e[..., :n, n:]
+
+
+class ThermalModel:
+    """Exact-step thermal model for one or many runs.
+
+    Parameters
+    ----------
+    params : ShellParameters
+    conditions : PlantConditions or sequence of PlantConditions, optional
+        One set shared by all runs, or one per run. Runs that share the
+        matrix-relevant conditions (everything but heater faults) share one
+        discretised system, so a batch of heater-fault scenarios costs one
+        dense matrix product per step.
+    n_runs : int, optional
+        Number of runs when a single ``conditions`` is shared (default 1).
+    """
+
+    def __init__(
+        self,
+        params: ShellParameters,
+        conditions: PlantConditions | Sequence[PlantConditions] | None = None,
+        n_runs: int | None = None,
+    ):
+        self.params = params
+        self.layout = StateLayout(params.n_zones_per_half)
+        if conditions is None:
+            conditions = PlantConditions(n_zones=params.n_zones)
+        if isinstance(conditions, PlantConditions):
+            conditions = [conditions] * (1 if n_runs is None else n_runs)
+        elif n_runs is not None and n_runs != len(conditions):
+            raise ValueError(
+                f"n_runs = {n_runs} does not match the {len(conditions)} conditions given"
+            )
+        if len(conditions) == 0:
+            raise ValueError("conditions is empty: at least one run is required")
+        self.conditions = tuple(conditions)
+        self.n_runs = len(self.conditions)
+        keys: dict[tuple, int] = {}
+        self.group_of_run = np.array(
+            [keys.setdefault(cond.matrix_key(), len(keys)) for cond in self.conditions]
+        )
+        first_of_group = [self.group_of_run.tolist().index(g) for g in range(len(keys))]
+        systems = [continuous_system(params, self.conditions[i]) for i in first_of_group]
+        self.A = np.stack([s[0] for s in systems])
+        self.B = np.stack([s[1] for s in systems])
+        self.failed = np.array([cond.heater_failed for cond in self.conditions]).T
+        self.stuck_on = np.array([cond.heater_stuck_on for cond in self.conditions]).T
+        self.heat_capacity = heat_capacities(params)
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    @property
+    def n_groups(self) -> int:
+        """Number of distinct discretised systems in the batch."""
+        return self.A.shape[0]
+
+    def initial_state(self, profile: HotShutdownProfile | None = None) -> np.ndarray:
+        """State after a hot shutdown, shape ``(n_states, n_runs)``.
+
+        Blankets start at the temperature of their shell element; both
+        accumulators start at zero.
+        """
+        profile = profile or HotShutdownProfile()
+        lay, p = self.layout, self.params
+        xi = p.node_positions_m / p.span_m
+        x = np.zeros((lay.n_states, self.n_runs))
+        x[lay.upper] = profile.upper(xi)[:, None]
+        x[lay.lower] = profile.lower(xi)[:, None]
+        x[lay.blankets] = x[lay.zone_nodes]
+        x[lay.rotor] = profile.rotor_K
+        return x
+
+    def effective_heaters(self, command: np.ndarray) -> np.ndarray:
+        """Heater on/off state after faults, shape ``(n_zones, n_runs)`` of 0.0/1.0.
+
+        ``command`` is ``(n_zones, n_runs)`` or ``(n_zones,)`` (shared by all runs).
+
+        A stuck-on heater is on whatever its command; a failed heater is off.
+        """
+        cmd = np.asarray(command, dtype=bool)
+        if cmd.ndim == 1:  # one command per zone, shared by every run
+            cmd = cmd[:, None]
+        if cmd.shape[0] != self.failed.shape[0]:
+            raise ValueError(
+                f"heater command has {cmd.shape[0]} zones: exactly {self.failed.shape[0]} required"
+            )
+        cmd = np.broadcast_to(cmd, self.failed.shape)
+        return np.where(self.stuck_on, True, cmd & ~self.failed).astype(float)
+
+    def step_matrices(self, dt_s: float):
+        """Cached ``(Phi, Gamma_heaters, gamma_ambient)`` for step ``dt_s`` [s]."""
+        hit = self._cache.get(dt_s)
+        if hit is None:
+            dt_s = check_range("dt_s", dt_s, 1e-6, 1e7)
+            phi, gamma = discretise(self.A, self.B, dt_s)
+            hit = (phi, gamma[..., :-1], gamma[..., -1])
+            if len(self._cache) > 16:
+                self._cache.clear()
+            self._cache[dt_s] = hit
+        return hit
+
+    def step(self, x: np.ndarray, heater_on: np.ndarray, dt_s: float) -> np.ndarray:
+        """Advance the state by one step with heater states held constant.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n_states, n_runs), or (n_states,) for a single run
+            State at the start of the step.
+        heater_on : ndarray, shape (n_zones, n_runs), or (n_zones,) with a 1-D state
+            *Effective* heater states (after faults, see
+            :meth:`effective_heaters`) held over the step, 0 or 1.
+        dt_s : float
+            Step size [s].
+
+        Returns
+        -------
+        ndarray, shape (n_states, n_runs)
+        """
+        phi, gam, gam0 = self.step_matrices(dt_s)
+        if x.ndim == 1:  # one run without the runs axis: the FMU slave's fast path
+            if self.n_runs != 1:
+                raise ValueError(f"a 1-D state needs n_runs = 1, this model has {self.n_runs}")
+            return phi[0] @ x + (gam[0] @ heater_on + gam0[0])
+        if self.n_groups == 1:
+            return phi[0] @ x + gam[0] @ heater_on + gam0[0][:, None]
+        g = self.group_of_run
+        out = np.einsum("rij,jr->ir", phi[g], x)
+        out += np.einsum("rij,jr->ir", gam[g], heater_on)
+        out += gam0[g].T
+        return out
+
+    # ----- outputs -----------------------------------------------------------
+    def zone_temperatures(self, x: np.ndarray) -> np.ndarray:
+        """Shell element temperature under each zone (thermocouple) [K]."""
+        return x[self.layout.zone_nodes]
+
+    def stored_energy(self, x: np.ndarray) -> np.ndarray:
+        """Sensible heat of all nodes relative to 0 K, per run [J]."""
+        return self.heat_capacity @ x[: self.layout.n_temperatures]

@@ -1,0 +1,78 @@
+"""Argument checks shared by the parameter dataclasses.
+
+Every check raises ``ValueError`` with a message that names the field, the
+offending value and the allowed range, so that a user (or an FMU log) can act
+on it without reading the source.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+
+def check_range(name: str, value: float, lo: float, hi: float) -> float:
+    """Return ``float(value)`` if it is finite and within ``[lo, hi]``.
+
+    Raises
+    ------
+    ValueError
+        If the value is NaN, infinite or outside the closed interval.
+    """
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(
+            f"{name} = {value!r} is a boolean, not a number: allowed range [{lo:g}, {hi:g}]"
+        )
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{name} = {value!r} is not a number: allowed range [{lo:g}, {hi:g}]"
+        ) from None
+    if not math.isfinite(v) or v < lo or v > hi:
+        raise ValueError(f"{name} = {value!r} is outside the allowed range [{lo:g}, {hi:g}]")
+    return v
+
+
+def check_int_range(name: str, value: int, lo: int, hi: int) -> int:
+    """Return ``int(value)`` if it is an integer within ``[lo, hi]``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} = {value!r} is not an integer: allowed range [{lo}, {hi}]")
+    if value < lo or value > hi:
+        raise ValueError(f"{name} = {value!r} is outside the allowed range [{lo}, {hi}]")
+    return int(value)
+
+
+def check_vector(
+    name: str, values: Sequence[float], length: int, lo: float, hi: float
+) -> tuple[float, ...]:
+    """Return ``values`` as a tuple of floats after checking length and range.
+
+    The message names the first bad element by its 1-based zone/station index,
+    matching the zone numbering used in the CLI and FMU variable names.
+    """
+    seq = tuple(values)
+    if len(seq) != length:
+        raise ValueError(f"{name} has {len(seq)} entries: exactly {length} are required")
+    out = []
+    for i, v in enumerate(seq, start=1):
+        out.append(check_range(f"{name}[{i}]", v, lo, hi))
+    return tuple(out)
+
+
+def check_bool_vector(name: str, values: Sequence[bool], length: int) -> tuple[bool, ...]:
+    """Return ``values`` as a tuple of bools after checking length and type."""
+    seq = tuple(values)
+    if len(seq) != length:
+        raise ValueError(f"{name} has {len(seq)} entries: exactly {length} are required")
+    out = []
+    for i, v in enumerate(seq, start=1):
+        if isinstance(v, (bool, np.bool_)) or (isinstance(v, (int, np.integer)) and v in (0, 1)):
+            out.append(bool(v))
+        else:
+            raise ValueError(
+                f"{name}[{i}] = {v!r} is not a boolean: allowed values true/false or 0/1"
+            )
+    return tuple(out)

@@ -1,0 +1,408 @@
+"""Guarded base class for pythonfmu 0.7.0 (FMI 2.0 co-simulation) slaves.
+
+How pythonfmu 0.7.0 maps Python behaviour to FMI statuses
+---------------------------------------------------------
+Read from the C++ wrapper (NTNU-IHB/PythonFMU ``pythonfmu-export/src/pythonfmu/
+PySlaveInstance.cpp`` + ``fmi2.cpp``) and confirmed under fmpy 0.3.32 ``FMU2Slave``:
+
+* ``do_step`` returning a falsy value (False, None) -> **fmi2Discard**; True -> fmi2OK.
+  This is the *only* non-OK, non-Fatal status Python can produce.
+* Return values of ``setup_experiment``, ``enter_initialization_mode``,
+  ``exit_initialization_mode``, ``terminate`` and all ``set_*`` are ignored -> fmi2OK.
+* Any exception escaping *any* Python method (do_step, setup/enter/exit init, set_real,
+  set_integer, set_boolean, a property setter; get_* per the source) -> **fmi2Fatal**:
+  ``"Fatal py exception encountered: [doStep] ...\\nRuntimeError('...')"``.  The wrapper then
+  drops its references to the Python instance; later calls are use-after-free: after a
+  raising ``do_step`` the next ``fmi2Terminate`` segfaulted the host (observed).
+  If a log message was queued before the exception, the exception text is lost
+  ("unknown error").  There is no safe path to fmi2Error (only C++ exceptions map to it).
+* ``log(msg, status)`` only queues a message; the queue is flushed to the host's
+  ``fmi2CallbackLogger`` after each successful call, with the given status and category
+  (default ``logStatus<Status>`` / ``logAll``).  The logged status never changes the
+  returned status.  Messages reach the host only if ``loggingOn=True`` (instantiate or
+  ``fmi2SetDebugLogging``); the Fatal message itself is subject to the same switch.
+* ``setup_experiment`` is called as ``setup_experiment(start, stop, tolerance)`` (an
+  undefined tolerance arrives as None).  ``fmi2Reset`` re-runs the class constructor.
+  Value references are passed as C ``int``: a vr >= 2**31 arrives negative.
+
+Where this class reports bad values
+-----------------------------------
+Every value the host sets is checked (finite, inside ``[lo, hi]``, right type, settable)
+inside ``set_real/set_integer/set_boolean``; nothing ever raises out of this class.
+
+* The set call returns fmi2OK (nothing else is possible) but logs, at fmi2Error status,
+  e.g. ``parameter 'contact_resistance_factor_7' = nan is invalid: allowed range [0.01, 100]``.
+* An invalid value of a settable variable is stored and marked; **every** following
+  ``doStep`` returns **fmi2Discard** (logging the reason) until a valid value is set.
+* Setting an output, a fixed parameter after initialization, an unknown value reference or a
+  variable of another type is rejected (value not stored) and makes the *next* ``doStep``
+  return fmi2Discard.  So does a ``get_*`` of an unknown/other-type vr (it returns NaN/0).
+* Invalid parameters/inputs at ``exitInitializationMode`` (or an exception in
+  :meth:`GuardedSlave.initialize`) make the instance refuse every ``doStep`` (fmi2Discard)
+  until ``fmi2Reset`` / re-instantiation.
+* An exception in :meth:`GuardedSlave.step` is logged with its traceback -> fmi2Discard for
+  that step; non-finite outputs after a step -> fmi2Discard.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import traceback
+from abc import abstractmethod
+from collections.abc import Sequence
+
+import numpy as np
+from pythonfmu import (
+    Boolean,
+    DefaultExperiment,
+    Fmi2Causality,
+    Fmi2Slave,
+    Fmi2Variability,
+    Integer,
+    Real,
+)
+from pythonfmu.enums import Fmi2Status
+
+__all__ = ["GuardedSlave", "parse_unit", "REAL", "INTEGER", "BOOLEAN"]
+
+REAL, INTEGER, BOOLEAN = 0, 1, 2
+_KIND_NAMES = ("Real", "Integer", "Boolean")
+_VAR_CLASSES = (Real, Integer, Boolean)
+_FMAX = float(np.finfo(float).max)
+_UNIT_RE = re.compile(r"\[([^\[\]]+)\]\s*$")
+_NO_UNIT = {"-", "1", ""}
+
+
+def parse_unit(description: str | None) -> str | None:
+    """Return the unit in a description's trailing ``[unit]``, or None.
+
+    ``"Zone 7 thermocouple temperature [K]"`` -> ``"K"``; ``[-]`` and ``[1]`` mean
+    dimensionless and give None.
+    """
+    m = _UNIT_RE.search(description or "")
+    unit = m.group(1).strip() if m else ""
+    return None if unit in _NO_UNIT else unit
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.10g}"
+
+
+class GuardedSlave(Fmi2Slave):
+    """pythonfmu slave base class that validates inputs and never lets an exception escape.
+
+    Subclasses register variables in ``__init__`` with the ``add_*`` helpers (each returns the
+    value reference), implement :meth:`step` and optionally :meth:`initialize` /
+    :meth:`finalize`.  All variable values live in one float array, :attr:`values`, indexed by
+    value reference (integers and booleans are stored as floats), so a slave reads and writes
+    whole groups at once, e.g. ``self.values[self.vr_out] = model(self.values[self.vr_in])``.
+
+    Attributes
+    ----------
+    values : numpy.ndarray
+        Current value of every variable, indexed by value reference.
+    start_time, stop_time, tolerance : float or None
+        As passed to ``fmi2SetupExperiment``.
+    default_stop_time, default_step_size : float or None
+        Class attributes written to ``<DefaultExperiment>`` (start time 0).
+    check_outputs_finite : bool
+        Class attribute; if True a step that leaves a non-finite Real output is discarded.
+    """
+
+    default_stop_time: float | None = None
+    default_step_size: float | None = None
+    check_outputs_finite: bool = True
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.values = np.zeros(0)
+        self._meta: list[tuple] = []  # per vr: (name, kind, causality, variability, lo, hi)
+        # per kind: accepted [lo, hi] per vr as plain lists (fast); NaN = not settable as this kind
+        self._set_lo: tuple[list, list, list] = ([], [], [])
+        self._set_hi: tuple[list, list, list] = ([], [], [])
+        self._get_cache: tuple[dict, dict, dict] = ({}, {}, {})
+        self._out_real = np.zeros(0, dtype=np.intp)
+        self._invalid: dict[int, str] = {}  # sticky: vr -> message
+        self._pending: list[str] = []  # one-shot errors for the next doStep
+        self._init_error: str | None = None
+        self._initialized = False
+        self.start_time, self.stop_time, self.tolerance = 0.0, None, None
+        if self.default_stop_time is not None or self.default_step_size is not None:
+            self.default_experiment = DefaultExperiment(
+                start_time=0.0, stop_time=self.default_stop_time, step_size=self.default_step_size
+            )
+
+    # ------------------------------------------------------------------ registration
+    def _add(self, kind, name, description, causality, variability, start, lo, hi) -> int:
+        lo = -math.inf if lo is None else float(lo)
+        hi = math.inf if hi is None else float(hi)
+        start = float(start)
+        if not (max(lo, -_FMAX) <= start <= min(hi, _FMAX)):
+            raise ValueError(
+                f"{name}: start value {_fmt(start)} outside allowed range [{_fmt(lo)}, {_fmt(hi)}]"
+            )
+        vr = len(self.vars)
+        self.values = np.append(self.values, start)
+        for k in range(3):
+            settable = k == kind and causality != Fmi2Causality.output
+            self._set_lo[k].append(max(lo, -_FMAX) if settable else math.nan)
+            self._set_hi[k].append(min(hi, _FMAX) if settable else math.nan)
+        if causality == Fmi2Causality.output and kind == REAL:
+            self._out_real = np.append(self._out_real, vr)
+        self._meta.append((name, kind, causality.name, variability.name, lo, hi))
+        cast = (float, int, bool)[kind]
+        var = _VAR_CLASSES[kind](
+            name,
+            causality=causality,
+            variability=variability,
+            description=description,
+            getter=lambda: cast(self.values[vr]),
+            setter=lambda v: self.values.__setitem__(vr, float(v)),
+        )
+        self.register_variable(var)
+        assert var.value_reference == vr
+        return vr
+
+    def add_input_real(self, name, description, start=0.0, lo=None, hi=None) -> int:
+        """Register a continuous Real input; ``description`` ends with ``[unit]``."""
+        return self._add(
+            REAL, name, description, Fmi2Causality.input, Fmi2Variability.continuous, start, lo, hi
+        )
+
+    def add_output_real(self, name, description, start=0.0) -> int:
+        """Register a continuous Real output (``start`` is its value before the first step)."""
+        return self._add(
+            REAL, name, description, Fmi2Causality.output, Fmi2Variability.continuous,
+            start, None, None,
+        )
+
+    def add_parameter_real(self, name, description, default, lo=None, hi=None, tunable=False):
+        """Register a Real parameter (fixed unless ``tunable``), range-checked on set."""
+        var = Fmi2Variability.tunable if tunable else Fmi2Variability.fixed
+        return self._add(REAL, name, description, Fmi2Causality.parameter, var, default, lo, hi)
+
+    def add_input_integer(self, name, description, start=0, lo=None, hi=None) -> int:
+        """Register a discrete Integer input."""
+        return self._add(
+            INTEGER, name, description, Fmi2Causality.input, Fmi2Variability.discrete,
+            start, lo, hi,
+        )
+
+    def add_output_integer(self, name, description, start=0) -> int:
+        """Register a discrete Integer output."""
+        return self._add(
+            INTEGER, name, description, Fmi2Causality.output, Fmi2Variability.discrete,
+            start, None, None,
+        )
+
+    def add_parameter_integer(self, name, description, default, lo=None, hi=None, tunable=False):
+        """Register an Integer parameter (fixed unless ``tunable``)."""
+        var = Fmi2Variability.tunable if tunable else Fmi2Variability.fixed
+        return self._add(INTEGER, name, description, Fmi2Causality.parameter, var, default, lo, hi)
+
+    def add_input_boolean(self, name, description, start=False) -> int:
+        """Register a discrete Boolean input."""
+        return self._add(
+            BOOLEAN, name, description, Fmi2Causality.input, Fmi2Variability.discrete,
+            start, 0, 1,
+        )
+
+    def add_output_boolean(self, name, description, start=False) -> int:
+        """Register a discrete Boolean output."""
+        return self._add(
+            BOOLEAN, name, description, Fmi2Causality.output, Fmi2Variability.discrete,
+            start, None, None,
+        )
+
+    def add_parameter_boolean(self, name, description, default, tunable=False) -> int:
+        """Register a Boolean parameter (fixed unless ``tunable``)."""
+        var = Fmi2Variability.tunable if tunable else Fmi2Variability.fixed
+        return self._add(BOOLEAN, name, description, Fmi2Causality.parameter, var, default, 0, 1)
+
+    def add_vector(self, add, names, descriptions, *args, **kwargs) -> slice:
+        """Register several variables with ``add`` (e.g. ``self.add_input_real``) at consecutive
+        value references and return them as a slice, so ``self.values[sl]`` is a cheap view.
+
+        ``descriptions`` is a list or one string used for all; other arguments go to ``add``.
+        """
+        if isinstance(descriptions, str):
+            descriptions = [descriptions] * len(names)
+        vrs = [add(n, d, *args, **kwargs) for n, d in zip(names, descriptions, strict=True)]
+        return slice(vrs[0], vrs[-1] + 1) if vrs else slice(0, 0)
+
+    # ------------------------------------------------------------------ hooks for subclasses
+    def initialize(self) -> None:
+        """Called at exitInitializationMode once all parameters/inputs are valid."""
+
+    @abstractmethod
+    def step(self, current_time: float, step_size: float) -> bool | None:
+        """Advance the model by ``step_size``; return False to discard the step."""
+
+    def finalize(self) -> None:
+        """Called at fmi2Terminate."""
+
+    # ------------------------------------------------------------------ logging helpers
+    def log_error(self, msg: str) -> None:
+        """Queue an fmi2Error-status message for the host's logger (always UTF-8 safe)."""
+        self.log(msg.encode("utf-8", "replace").decode("utf-8"), Fmi2Status.error)
+
+    def _log_exception(self, where: str) -> str:
+        text = f"{where} raised:\n{traceback.format_exc()}"
+        self.log_error(text)
+        return text
+
+    # ------------------------------------------------------------------ FMI: lifecycle
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.start_time, self.stop_time, self.tolerance = start_time, stop_time, tolerance
+
+    def enter_initialization_mode(self):
+        pass
+
+    def exit_initialization_mode(self):
+        try:
+            self._initialized = True
+            for vr, (_, kind, _, variability, _, _) in enumerate(self._meta):
+                if variability == "fixed":
+                    self._set_lo[kind][vr] = self._set_hi[kind][vr] = math.nan
+            if self._invalid:
+                self._init_error = "initialization refused: " + "; ".join(self._invalid.values())
+                self.log_error(self._init_error)
+                return
+            self.initialize()
+        except BaseException:
+            self._init_error = self._log_exception("initialize()")
+
+    def do_step(self, current_time, step_size):
+        try:
+            if self._init_error or self._invalid or self._pending:
+                reasons = [self._init_error] if self._init_error else []
+                reasons += list(self._invalid.values()) + self._pending
+                self._pending = []
+                self.log_error(
+                    f"doStep(t={_fmt(current_time)}) refused (fmi2Discard): " + "; ".join(reasons)
+                )
+                return False
+            if self.step(current_time, step_size) is False:
+                return False
+            # inputs/parameters are known finite here, so one sum screens all outputs
+            if self.check_outputs_finite and not math.isfinite(self.values.sum()):
+                out = self.values[self._out_real]
+                if not np.isfinite(out).all():
+                    bad = self._out_real[~np.isfinite(out)]
+                    names = ", ".join(f"'{self._meta[v][0]}'" for v in bad[:10])
+                    self.log_error(
+                        f"doStep(t={_fmt(current_time)}) produced non-finite outputs: {names}"
+                    )
+                    return False
+            return True
+        except BaseException:
+            self._log_exception(f"doStep(t={current_time!r}, h={step_size!r})")
+            return False
+
+    def terminate(self):
+        try:
+            self.finalize()
+        except BaseException:
+            self._log_exception("finalize()")
+
+    # ------------------------------------------------------------------ FMI: get
+    def _get(self, kind: int, vrs: Sequence[int]) -> list:
+        try:
+            key = tuple(vrs)
+            idx = self._get_cache[kind].get(key)
+            if idx is None:
+                idx = self._check_get(kind, key)
+            vals = self.values[idx]
+            if kind == REAL:
+                return vals.tolist()
+            return (vals.astype(np.int64) if kind == INTEGER else vals != 0).tolist()
+        except BaseException:
+            self._pending.append(self._log_exception(f"get{_KIND_NAMES[kind]}({list(vrs)})"))
+            return [(math.nan, 0, False)[kind]] * len(vrs)
+
+    def _check_get(self, kind: int, key: tuple) -> np.ndarray:
+        for vr in key:
+            if not 0 <= vr < len(self._meta) or self._meta[vr][1] != kind:
+                raise KeyError(f"valueReference {vr} is not a {_KIND_NAMES[kind]} variable")
+        idx = np.array(key, dtype=np.intp)
+        cache = self._get_cache[kind]
+        if len(cache) > 1000:
+            cache.clear()
+        cache[key] = idx
+        return idx
+
+    def get_real(self, vrs):
+        return self._get(REAL, vrs)
+
+    def get_integer(self, vrs):
+        return self._get(INTEGER, vrs)
+
+    def get_boolean(self, vrs):
+        return self._get(BOOLEAN, vrs)
+
+    # ------------------------------------------------------------------ FMI: set
+    def _set(self, kind: int, vrs: Sequence[int], values: Sequence) -> None:
+        try:
+            lo, hi, store = self._set_lo[kind], self._set_hi[kind], self.values
+            # plain-Python loop: faster than numpy fancy indexing for ~20 values
+            # (vr < 0 happens: the wrapper passes vr >= 2**31 as a negative C int)
+            for vr, v in zip(vrs, values, strict=True):
+                if vr >= 0 and lo[vr] <= v <= hi[vr]:
+                    store[vr] = v
+                else:
+                    raise ValueError  # NaN, out of range or not settable: per-element path below
+            if self._invalid:
+                for vr in vrs:
+                    self._invalid.pop(vr, None)
+        except BaseException:
+            try:
+                for vr, v in zip(vrs, values, strict=True):
+                    self._set_one(kind, vr, v)
+            except BaseException:
+                self._pending.append(self._log_exception(f"set{_KIND_NAMES[kind]}"))
+
+    def _set_one(self, kind: int, vr: int, v) -> None:
+        if not 0 <= vr < len(self._meta):
+            self._reject(f"valueReference {vr} does not exist")
+            return
+        name, vkind, causality, variability, lo, hi = self._meta[vr]
+        if vkind != kind:
+            self._reject(f"valueReference {vr} ('{name}') is {_KIND_NAMES[vkind]}, "
+                         f"not {_KIND_NAMES[kind]}")
+        elif causality == "output":
+            self._reject(f"output '{name}' cannot be set")
+        elif self._initialized and variability == "fixed":
+            self._reject(f"fixed parameter '{name}' cannot be set after initialization")
+        else:
+            x = float(v)
+            self.values[vr] = x
+            if self._set_lo[kind][vr] <= x <= self._set_hi[kind][vr]:
+                self._invalid.pop(vr, None)
+                return
+            rng = ("must be finite" if math.isinf(lo) and math.isinf(hi)
+                   else f"allowed range [{_fmt(lo)}, {_fmt(hi)}]")
+            msg = f"{causality} '{name}' = {_fmt(x)} is invalid: {rng}"
+            self._invalid[vr] = msg
+            self.log_error(msg)
+
+    def _reject(self, msg: str) -> None:
+        self._pending.append(msg)
+        self.log_error(msg)
+
+    def set_real(self, vrs, values):
+        self._set(REAL, vrs, values)
+
+    def set_integer(self, vrs, values):
+        self._set(INTEGER, vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._set(BOOLEAN, vrs, values)
+
+    def get_string(self, vrs):
+        self._pending.append(f"getString({list(vrs)}): no String variables")
+        self.log_error(self._pending[-1])
+        return [""] * len(vrs)
+
+    def set_string(self, vrs, values):
+        self._reject(f"setString({list(vrs)}): no String variables")
