@@ -1,24 +1,30 @@
 """Regenerate the committed figures under ``docs/``.
 
     python -m orchestration.figures fig2     # uncontrolled cooldown (paper's Figure 2)
+    python -m orchestration.figures fig5     # nominal controlled cooldown (Figure 5)
+    python -m orchestration.figures fig6     # inner loop only vs full, 2 failed heaters (Figure 6)
 
-Each figure is computed from the physics core in process (the FMUs run the
-same core; ``tests/test_fmus.py`` checks that they reproduce it).
+Figure 2 is computed from the physics core in process (the FMUs run the same
+core, which ``tests/test_fmus.py`` checks); Figures 5 and 6 are co-simulated
+through the three FMUs by the master, as ``run.py`` does.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from orchestration.fmus import REPO_ROOT
-from orchestration.plots import plot_profiles
+from orchestration.faults import parse_faults
+from orchestration.fmus import REPO_ROOT, ensure_built
+from orchestration.plots import plot_mid_span_comparison, plot_profiles
+from orchestration.study import RunConfig, _as_trajectory, baseline, cosimulate, summarise
 from turbineshell.core import DeflectionModel, preset
 from turbineshell.core.closed_loop import simulate
-from turbineshell.core.controller import MODE_OFF, ControllerParameters
+from turbineshell.core.controller import MODE_INNER, MODE_OFF, ControllerParameters
 
 DOCS = REPO_ROOT / "docs"
 
@@ -43,7 +49,76 @@ def fig2(out_dir: Path = DOCS) -> Path:
     )
 
 
-FIGURES = {"fig2": fig2}
+def fig5(out_dir: Path = DOCS) -> Path:
+    """The nominal controlled cooldown through the FMUs (markers at 0, 37, 117 h)."""
+    config = RunConfig()
+    fmus = ensure_built()
+    base = baseline(fmus, config.dt_s, config.duration_s)
+    result = cosimulate(fmus, config)
+    params, _ = preset()
+    peak = float(base["peak_m"])
+    ppk = 100.0 * result.peak_to_peak_m() / peak
+    return plot_profiles(
+        _as_trajectory(result), params.node_positions_m / params.span_m,
+        station_positions(params), peak, (0, 37, 117),
+        Path(out_dir) / "fig5_controlled_cooldown.png",
+        f"Controlled cooldown (K = 50 I K/mm, hold 300 °C): mid-span peak-to-peak {ppk:.1f} %",
+    )
+
+
+def matching_inner_offset(hold_from_h: float = 150.0) -> float:
+    """Inner-loop offset [K] that makes the nominal inner-only hold equal the full loop's.
+
+    The paper compares the two controllers "with a fixed temperature differential
+    offset added to make the nominal responses equivalent": the offset is found
+    by bisection so that the mean mid-span deflection after ``hold_from_h`` of
+    the nominal inner-only run equals that of the nominal full run (in process;
+    the FMUs run the same core).
+    """
+    params, profile = preset()
+    record = 60
+
+    def hold_mean(cp):
+        _, traj = simulate(params, profile, cp, record_every=record)
+        return traj.deflection_m[int(hold_from_h * 60 / record):, -1, 0].mean()
+
+    target = hold_mean(ControllerParameters())
+    lo, hi = -8.0, 2.0
+    for _ in range(10):
+        mid = 0.5 * (lo + hi)
+        if hold_mean(ControllerParameters(mode=MODE_INNER, inner_offset_K=mid)) > target:
+            hi = mid
+        else:
+            lo = mid
+    return round(0.5 * (lo + hi), 2)
+
+
+def fig6(out_dir: Path = DOCS) -> Path:
+    """Two failed middle lower heaters (zones 15, 16): inner loop only vs full cascade."""
+    fmus = ensure_built()
+    offset = matching_inner_offset()
+    faults = parse_faults(["failed:15,16"])
+    cases = {
+        f"inner loop only (offset {offset:g} K), zones 15, 16 failed":
+            RunConfig(faults=faults, mode="inner", inner_offset_K=offset),
+        "full cascade (K = 50 I K/mm), zones 15, 16 failed": RunConfig(faults=faults),
+        "full cascade, no faults": RunConfig(),
+    }
+    base = baseline(fmus, 60.0, 300 * 3600.0)
+    peak = float(base["peak_m"])
+    series, numbers = {}, {"inner_offset_K": offset}
+    for label, config in cases.items():
+        result = cosimulate(fmus, config)
+        mid = result.deflection_m[:, -1]
+        series[label] = (result.time_s, mid)
+        numbers[label] = summarise(result, config, peak, float(base["ppk_m"]))
+    series["uncontrolled, no faults"] = (base["time_s"], base["mid_m"])
+    (Path(out_dir) / "fig6_numbers.json").write_text(json.dumps(numbers, indent=2) + "\n")
+    return plot_mid_span_comparison(series, peak, Path(out_dir) / "fig6_two_failed_heaters.png",
+                                    "Failed heaters 15 and 16 (lower half, mid-span)")
+
+
+FIGURES = {"fig2": fig2, "fig5": fig5, "fig6": fig6}
 
 
 def main(argv=None) -> int:

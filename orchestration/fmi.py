@@ -38,14 +38,39 @@ STATUS_NAMES = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: 
 _CTYPES = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}
 
 
+#: Live instances' message lists by instance name. fmpy's native logger proxy
+#: (needed to format the FMU's variadic messages) keeps a single process-wide
+#: target, so one callback serves every instance and routes by instance name.
+_SINKS: dict[str, list[str]] = {}
+_CALLBACKS = None
+
+
+def _route_message(env, instance, status, category, message):
+    name = instance.decode("utf-8", "replace") if instance else ""
+    text = message.decode("utf-8", "replace") if message else ""
+    _SINKS.get(name, []).append(f"[{STATUS_NAMES.get(status, status)}] {text}")
+
+
+def _shared_callbacks():
+    global _CALLBACKS
+    if _CALLBACKS is None:
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(_route_message)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(cb))
+        _CALLBACKS = cb
+    return _CALLBACKS
+
+
 class FmuCallError(RuntimeError):
     """An FMI call returned discard, error or fatal (or could not be made)."""
 
     def __init__(self, instance: str, call: str, status: int | None, messages: Sequence[str]):
         self.instance, self.call, self.status = instance, call, status
         self.messages = list(messages)
-        what = STATUS_NAMES.get(status, str(status)) if status is not None else "failed"
-        text = f"FMU instance '{instance}': {call} returned {what}"
+        what = f" returned {STATUS_NAMES.get(status, status)}" if status is not None else ""
+        text = f"FMU instance '{instance}': {call}{what}"
         if self.messages:
             text += "; the FMU logged:\n  " + "\n  ".join(self.messages[-10:])
         super().__init__(text)
@@ -66,9 +91,8 @@ class Port:
         self._buf = (_CTYPES[kind] * n)()
         self._n = n
         self.values = np.ctypeslib.as_array(self._buf)
-        fmu = inst.fmu
-        self._get = getattr(fmu, f"fmi2Get{kind}")
-        self._set = getattr(fmu, f"fmi2Set{kind}")
+        self._get = inst.raw(f"fmi2Get{kind}")
+        self._set = inst.raw(f"fmi2Set{kind}")
 
     def pull(self) -> np.ndarray:
         """Read the variables from the FMU into :attr:`values` and return it."""
@@ -122,21 +146,25 @@ class FmuInstance:
             self.close()
             raise FmuCallError(self.name, "fmi2Instantiate", None, self.messages) from exc
         self._instantiated = True
+        self._do_step = self.raw("fmi2DoStep")
 
     def _make_callbacks(self):
-        def logger(env, instance, status, category, message):
-            text = message.decode("utf-8", "replace") if message else ""
-            self.messages.append(f"[{STATUS_NAMES.get(status, status)}] {text}")
-
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(cb))
-        self._logger_ref = logger  # keep the Python callable alive with the ctypes one
-        return cb
+        if self.name in _SINKS:
+            raise ValueError(f"an FMU instance named {self.name!r} is already open: "
+                             "instance names must be unique (they route the FMU log)")
+        _SINKS[self.name] = self.messages
+        return _shared_callbacks()
 
     # ---------------------------------------------------------------- calls
+    def raw(self, function: str):
+        """fmpy's ctypes function ``function`` of this FMU's library.
+
+        fmpy configures argument and result types on ``FMU2Slave.dll`` when it
+        loads the library; calling them directly skips fmpy's per-call logging
+        wrapper (about 9 us a call). :meth:`call` checks every status.
+        """
+        return getattr(self.fmu.dll, function)
+
     def call(self, what: str, fn, *args):
         """Call ``fn(*args)`` and raise :class:`FmuCallError` on a status above warning."""
         try:
@@ -191,12 +219,19 @@ class FmuInstance:
                   fmu.component)
         if parameters:
             self.set_values(parameters)
+        logged_before = len(self.messages)
         self.call("fmi2ExitInitializationMode", fmu.fmi2ExitInitializationMode, fmu.component)
         self._initialised = True
+        # pythonfmu cannot return an error status from initialisation; the project's
+        # FMUs log the refusal at error level instead, which is treated as a failure.
+        errors = [m for m in self.messages[logged_before:] if m.startswith("[Error]")]
+        if errors:
+            raise FmuCallError(self.name, "fmi2ExitInitializationMode (status OK, but the "
+                               "FMU logged errors)", None, errors)
 
     def do_step(self, t: float, h: float) -> None:
         """One communication step from ``t`` to ``t + h`` [s]."""
-        self.call("fmi2DoStep", self.fmu.fmi2DoStep, self.fmu.component, t, h, fmi2True)
+        self.call("fmi2DoStep", self._do_step, self.fmu.component, t, h, fmi2True)
 
     def close(self) -> None:
         """Terminate (if initialised) and free the instance; safe to call twice."""
@@ -210,6 +245,8 @@ class FmuInstance:
                 self.fmu.fmi2FreeInstance(self.fmu.component)
         finally:
             self._instantiated = self._initialised = False
+            if _SINKS.get(self.name) is self.messages:
+                del _SINKS[self.name]
             if self._own_dir:
                 shutil.rmtree(self.unzip_dir, ignore_errors=True)
                 self._own_dir = False

@@ -30,6 +30,10 @@ FMU_SOURCES: dict[str, tuple[Path, str]] = {
         REPO_ROOT / "fmus" / "deflection" / "shell_deflection_estimator.py",
         "ShellDeflectionEstimator",
     ),
+    "controller": (
+        REPO_ROOT / "fmus" / "controller" / "cascaded_shell_controller.py",
+        "CascadedShellController",
+    ),
 }
 
 

@@ -22,10 +22,10 @@ DISCARD = 2
 
 @pytest.fixture(scope="module")
 def fmus():
-    return ensure_built(["plant", "deflection"])
+    return ensure_built()
 
 
-@pytest.mark.parametrize("name", ["plant", "deflection"])
+@pytest.mark.parametrize("name", ["plant", "deflection", "controller"])
 def test_fmu_passes_fmpy_and_fmutool_validation(fmus, name):
     """fmpy.validation.validate_fmu and fmutool -check report no problem."""
     assert validate(fmus[name]) == []
@@ -156,26 +156,34 @@ def test_deflection_fmu_rejects_bad_temperature_with_discard(fmus, value, fragme
         defl.do_step(60.0, 60.0)
 
 
-def test_plant_fmu_rejects_bad_parameters_without_crashing(fmus):
-    """Out-of-range or non-physical parameters: logged error naming field and range, Discard."""
+@pytest.mark.parametrize("parameters, message", [
+    ({"contact_resistance_factor_7": 0.0},
+     "contact_resistance_factor_7' = 0 is invalid: allowed range [0.001, 10000]"),
+    ({"heater_power_W": -5.0}, "heater_power_W' = -5 is invalid: allowed range [0, 10000000]"),
+    ({"initial_peak_K": float("nan")},
+     "initial_peak_K' = nan is invalid: allowed range [200, 1200]"),
+])
+def test_plant_fmu_rejects_bad_parameters_without_crashing(fmus, parameters, message):
+    """A bad parameter is logged at initialisation (naming field, value, range) and every
+    step is then discarded; the instance can still be terminated and freed."""
     with FmuInstance(fmus["plant"], "plant") as plant:
-        plant.initialize(parameters={"contact_resistance_factor_7": 0.0})
+        with pytest.raises(FmuCallError) as err:
+            plant.initialize(parameters=parameters)
+        assert message in str(err.value)
         with pytest.raises(FmuCallError) as err:
             plant.do_step(0.0, 60.0)
         assert err.value.status == DISCARD
-        assert "contact_resistance_factor_7' = 0 is invalid: allowed range [0.001, 10000]" in str(
-            err.value)
-    with FmuInstance(fmus["plant"], "plant") as plant:
-        plant.initialize(parameters={"heater_power_W": -5.0})
-        with pytest.raises(FmuCallError) as err:
-            plant.do_step(0.0, 60.0)
-        assert "heater_power_W = -5.0 is outside the allowed range [0, 1e+07]" in str(err.value)
+
+
+def test_plant_fmu_rejects_bad_tunable_parameter_mid_run(fmus):
+    """An infinite loss factor set during the run: fmi2Discard naming the value."""
     with FmuInstance(fmus["plant"], "plant") as plant:
         plant.initialize()
         plant.do_step(0.0, 60.0)
         plant.set_values({"loss_lower_factor": float("inf")})
         with pytest.raises(FmuCallError) as err:
             plant.do_step(60.0, 60.0)
+        assert err.value.status == DISCARD
         assert "loss_lower_factor' = inf is invalid" in str(err.value)
 
 

@@ -14,13 +14,9 @@ import numpy as np
 
 from turbineshell.core import BeamGeometry, DeflectionModel, ShellParameters
 from turbineshell.fmu.glue import GuardedSlave
+from turbineshell.fmu.interface import N_PER_HALF, NODES, STATIONS, T_RANGE_K
 
-N_PER_HALF = 10
-NODES = range(N_PER_HALF + 2)
-STATIONS = range(1, N_PER_HALF + 1)
 N_ELEMENTS = BeamGeometry().n_elements
-#: Accepted shell temperatures [K]: below 200 K or above 1500 K is a sensor or wiring fault.
-T_RANGE_K = (200.0, 1500.0)
 
 
 class ShellDeflectionEstimator(GuardedSlave):
@@ -85,8 +81,20 @@ class ShellDeflectionEstimator(GuardedSlave):
             beam_depth_m=float(v[self.vr_depth]),
             thermal_expansion_per_K=float(v[self.vr_gamma]),
         )
-        self.model = DeflectionModel(params)
-        self.estimate_ends = bool(v[self.vr_estimate_ends])
+        model = DeflectionModel(params)
+        # One linear map from the 24 inputs (upper nodes, then lower) to all outputs:
+        # differential dT = U - L, ends optionally replaced by their neighbours
+        # (the core's nodes_from_zones applied to the identity).
+        select = np.eye(2 * (N_PER_HALF + 2))
+        if v[self.vr_estimate_ends]:
+            zones = np.concatenate([select[1:N_PER_HALF + 1], select[N_PER_HALF + 3:-1]])
+            up, lo = DeflectionModel.nodes_from_zones(zones, N_PER_HALF)
+        else:
+            up, lo = select[:N_PER_HALF + 2], select[N_PER_HALF + 2:]
+        difference = up - lo
+        self._map = np.vstack([model.node_map @ difference, model.weights @ difference])
+        self._inputs = slice(self.vr_upper.start, self.vr_lower.stop)
+        self._outputs = slice(self.vr_y_station.start, self.vr_dt_element.stop)
         self._evaluate()
 
     def step(self, current_time, step_size):
@@ -95,14 +103,6 @@ class ShellDeflectionEstimator(GuardedSlave):
 
     def _evaluate(self):
         v = self.values
-        upper, lower = v[self.vr_upper], v[self.vr_lower]
-        if self.estimate_ends:
-            zones = np.concatenate([upper[1:-1], lower[1:-1]])
-            upper, lower = DeflectionModel.nodes_from_zones(zones, N_PER_HALF)
-        dt = upper - lower
-        y = self.model.node_map @ dt
-        v[self.vr_y_station] = y[:-1]
-        v[self.vr_y_mid] = y[-1]
-        v[self.vr_dt_element] = self.model.weights @ dt
+        v[self._outputs] = self._map @ v[self._inputs]
 
 

@@ -13,16 +13,7 @@ import numpy as np
 from turbineshell.core import HotShutdownProfile, PlantConditions, ShellParameters, ThermalModel
 from turbineshell.fmu.dataclass_params import read_scalar_fields, register_scalar_fields
 from turbineshell.fmu.glue import GuardedSlave
-
-N_PER_HALF = 10
-N_ZONES = 2 * N_PER_HALF
-ZONES = range(1, N_ZONES + 1)
-NODES = range(N_PER_HALF + 2)
-
-
-def _zone_label(z: int) -> str:
-    half, station = ("upper", z) if z <= N_PER_HALF else ("lower", z - N_PER_HALF)
-    return f"zone {z} ({half} half, station {station} from the turbine end)"
+from turbineshell.fmu.interface import N_PER_HALF, N_ZONES, NODES, ZONES, zone_label
 
 
 class TurbineShellPlant(GuardedSlave):
@@ -42,17 +33,17 @@ class TurbineShellPlant(GuardedSlave):
         add = self
         self.vr_cmd = add.add_vector(
             add.add_input_boolean, [f"heater_cmd_{z}" for z in ZONES],
-            [f"Heater relay command of {_zone_label(z)}, true = on [-]" for z in ZONES], False,
+            [f"Heater relay command of {zone_label(z)}, true = on [-]" for z in ZONES], False,
         )
         # Outputs copied straight from the state vector come first and contiguous,
         # so one gather per step fills them all (the order of STATE_OUTPUTS).
         self.vr_t_zone = add.add_vector(
             add.add_output_real, [f"T_zone_{z}" for z in ZONES],
-            [f"Thermocouple (shell element) temperature of {_zone_label(z)} [K]" for z in ZONES],
+            [f"Thermocouple (shell element) temperature of {zone_label(z)} [K]" for z in ZONES],
         )
         self.vr_t_blanket = add.add_vector(
             add.add_output_real, [f"T_blanket_{z}" for z in ZONES],
-            [f"Blanket temperature of {_zone_label(z)} [K]" for z in ZONES],
+            [f"Blanket temperature of {zone_label(z)} [K]" for z in ZONES],
         )
         self.vr_t_upper = add.add_vector(
             add.add_output_real, [f"T_upper_{j}" for j in NODES],
@@ -72,7 +63,7 @@ class TurbineShellPlant(GuardedSlave):
         self.vr_state_outputs = slice(self.vr_t_zone.start, self.vr_energy.stop)
         self.vr_power = add.add_vector(
             add.add_output_real, [f"P_heater_{z}" for z in ZONES],
-            [f"Heater power feedback of {_zone_label(z)} over the last step [W]" for z in ZONES],
+            [f"Heater power feedback of {zone_label(z)} over the last step [W]" for z in ZONES],
         )
         self.vr_stored = add.add_output_real(
             "E_stored", "Sensible heat of shell, blankets and rotor relative to 0 K [J]"
@@ -85,27 +76,27 @@ class TurbineShellPlant(GuardedSlave):
         self.vr_failed = add.add_vector(
             lambda n, d: add.add_parameter_boolean(n, d, False, tunable=True),
             [f"heater_failed_{z}" for z in ZONES],
-            [f"Heater of {_zone_label(z)} failed open: no power whatever the command [-]"
+            [f"Heater of {zone_label(z)} failed open: no power whatever the command [-]"
              for z in ZONES],
         )
         self.vr_stuck = add.add_vector(
             lambda n, d: add.add_parameter_boolean(n, d, False, tunable=True),
             [f"heater_stuck_on_{z}" for z in ZONES],
-            [f"Relay of {_zone_label(z)} stuck closed: full power whatever the command [-]"
+            [f"Relay of {zone_label(z)} stuck closed: full power whatever the command [-]"
              for z in ZONES],
         )
         lo, hi = PlantConditions.CONTACT_RANGE
         self.vr_contact = add.add_vector(
             lambda n, d: add.add_parameter_real(n, d, 1.0, lo, hi, tunable=True),
             [f"contact_resistance_factor_{z}" for z in ZONES],
-            [f"Contact-resistance multiplier of {_zone_label(z)}, 20 = out-of-spec air gap [-]"
+            [f"Contact-resistance multiplier of {zone_label(z)}, 20 = out-of-spec air gap [-]"
              for z in ZONES],
         )
         lo, hi = PlantConditions.FACTOR_RANGE
         self.vr_amb_loss = add.add_vector(
             lambda n, d: add.add_parameter_real(n, d, 1.0, lo, hi, tunable=True),
             [f"ambient_loss_factor_{z}" for z in ZONES],
-            [f"Multiplier of the blanket loss conductance of {_zone_label(z)} [-]"
+            [f"Multiplier of the blanket loss conductance of {zone_label(z)} [-]"
              for z in ZONES],
         )
         self.vr_scalar_factors = add.add_vector(

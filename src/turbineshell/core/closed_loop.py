@@ -97,7 +97,7 @@ class LoopSummary:
     switch_ons: np.ndarray = field(repr=False)  # (2 n, n_runs) relay closings commanded
     blanket_max_K: np.ndarray = None
     heater_energy_J: np.ndarray = None
-    hold_time_s: np.ndarray = None  # first time every station reached its hold reference
+    hold_time_s: np.ndarray = None  # first time a station's cooler zone reached its hold
 
     def peak_to_peak(self, normaliser_m: float) -> np.ndarray:
         """Mid-span peak-to-peak deflection as a fraction of ``normaliser_m``."""
@@ -113,8 +113,8 @@ def simulate(
     n_runs: int | None = None,
     duration_s: float = 300 * 3600.0,
     dt_s: float = 60.0,
-    forced_on: np.ndarray | None = None,
-    forced_on_step: np.ndarray | None = None,
+    input_override: np.ndarray | None = None,
+    input_override_step: np.ndarray | None = None,
     changes: tuple[ConditionsChange, ...] = (),
     record_every: int = 0,
 ) -> tuple[LoopSummary, Trajectory | None]:
@@ -133,9 +133,10 @@ def simulate(
         Simulated time and communication step [s]; the duration must be a
         whole number of steps, and the controller sample period a whole
         number of steps too.
-    forced_on : ndarray of bool, shape (2 n, n_runs), optional
-        Input override: relays stuck closed (the controller is not told).
-    forced_on_step : ndarray of int, shape (2 n, n_runs), optional
+    input_override : ndarray of int, shape (2 n, n_runs), optional
+        Plant-input overrides, the controller is not told: 1 = relay stuck
+        closed (heater forced on), 0 = stuck open (forced off), -1 = none.
+    input_override_step : ndarray of int, shape (2 n, n_runs), optional
         First step of each override (default 0).
     changes : tuple of ConditionsChange
         Plant-parameter faults with an onset after ``t = 0``.
@@ -155,8 +156,11 @@ def simulate(
     defl = DeflectionModel(params)
     ctrl = CascadedController(controller, runs)
     x = model.initial_state(profile)
-    forced = np.zeros((2 * n, runs), bool) if forced_on is None else np.asarray(forced_on, bool)
-    onset = np.zeros((2 * n, runs), int) if forced_on_step is None else np.asarray(forced_on_step)
+    override = (np.full((2 * n, runs), -1) if input_override is None
+                else np.broadcast_to(np.asarray(input_override), (2 * n, runs)))
+    onset = (np.zeros((2 * n, runs), int) if input_override_step is None
+             else np.broadcast_to(np.asarray(input_override_step), (2 * n, runs)))
+    overridden = override >= 0
     pending = sorted(changes, key=lambda c: c.step)
     hold = controller.hold_profile_K[:, None]
 
@@ -172,7 +176,7 @@ def simulate(
         zone = x[lay.zone_nodes]
         y_true = defl.deflection(x[lay.upper], x[lay.lower])
         summary = _accumulate(summary, y_true, x, lay, cmd, runs)
-        reached = np.all(np.minimum(zone[:n], zone[n:]) <= hold + 0.5 * controller.hysteresis_K,
+        reached = np.any(np.minimum(zone[:n], zone[n:]) <= hold + 0.5 * controller.hysteresis_K,
                          axis=0)
         hold_time = np.where(np.isnan(hold_time) & reached, k * dt_s, hold_time)
         if k == n_steps:
@@ -183,18 +187,24 @@ def simulate(
             previous = ctrl.heater_on.copy()
             cmd = ctrl.execute(zone, y_est)
             summary.switch_ons += cmd & ~previous
-        on = model.effective_heaters(cmd | (forced & (k >= onset)))
+        on = model.effective_heaters(_plant_input(cmd, override, overridden, onset, k))
         if record_every and k % record_every == 0:
             _record(rec, k // record_every, k * dt_s, x, lay, y_true, y_est, cmd, on,
                     ctrl.references)
         x = model.step(x, on, dt_s)
     if record_every and n_steps % record_every == 0:
-        _record(rec, n_rec - 1, n_steps * dt_s, x, lay, y_true, y_est, cmd,
-                model.effective_heaters(cmd | (forced & (n_steps >= onset))), ctrl.references)
+        on = model.effective_heaters(_plant_input(cmd, override, overridden, onset, n_steps))
+        _record(rec, n_rec - 1, n_steps * dt_s, x, lay, y_true, y_est, cmd, on, ctrl.references)
     summary.heater_energy_J = x[lay.heater_energy].copy()
     summary.hold_time_s = hold_time
     trajectory = Trajectory(**rec) if record_every else None
     return summary, trajectory
+
+
+def _plant_input(cmd, override, overridden, onset, k):
+    """Controller commands with the active input overrides applied."""
+    active = overridden & (k >= onset)
+    return np.where(active, override == 1, cmd)
 
 
 def _whole_steps(name: str, value: float, dt_s: float) -> int:

@@ -13,22 +13,26 @@ References
         hold_j = T_amb + (T_hold - T_amb) (nat_j - T_amb) / (min_j nat_j - T_amb)
 
     During the cooldown the shell is hotter than the hold profile, so the base
-    reference of station ``j`` tracks the cooler of its two zones,
-    ``base_j = max(hold_j, min(T_u,j, T_l,j))``: without deflection feedback no
-    heater runs while the shell cools naturally towards the hold profile, and
-    the outer-loop correction (below) decides which half of a station is
-    heated. Tracking the cooler half, not the station mean, matters: a
-    reference that rises with the heated zone would ratchet the shell upward.
+    reference of station ``j`` follows the natural cooldown of its cooler zone:
+    ``base_j = max(hold_j, m_j)`` with ``m_j`` the lowest reading of
+    ``min(T_u,j, T_l,j)`` so far. Without deflection feedback no heater runs
+    while the shell cools naturally towards the hold profile, and the
+    outer-loop correction (below) decides which half of a station is heated.
+    The running minimum matters: a base that rose with a heated zone (the
+    station mean, or the current cooler zone) would ratchet the whole shell
+    upward whenever the outer loop asks for heat, e.g. against a stuck heater.
 
 Outer loop
     The deflection estimate at the zone stations (from the deflection model
     fed with the measured zone temperatures) is compared with the desired
     profile, ``e = y_des - y_est`` [m], and multiplied by the square gain matrix
-    ``K`` [K/m]; the correction ``c = K e`` [K] is a demanded differential.
-    It is split between the two zones of each station::
+    ``K`` [K/m], giving the correction ``c = K e`` [K].
+    It is summed into the references of the two zones of each station, with
+    the sign of the half::
 
-        ref_upper,j = base_j + c_j / 2,     ref_lower,j = base_j - c_j / 2
+        ref_upper,j = base_j + c_j,     ref_lower,j = base_j - c_j
 
+    The demanded top-to-bottom differential of station ``j`` is thus ``2 c_j``.
     Sign: a hogging shell (``y > 0``, upper hotter) gives ``e < 0``, so the upper
     references drop and the lower references rise. With failed lower heaters
     the lower zones cannot follow, and the outer loop lowers the references of
@@ -52,11 +56,12 @@ Arrays carry a trailing runs axis, e.g. zone temperatures ``(2 n, n_runs)``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from .parameters import HotShutdownProfile, ShellParameters
-from .validation import check_int_range, check_range, check_vector
+from .validation import check_fields, check_int_range, check_range, check_vector
 
 MODE_OFF, MODE_INNER, MODE_FULL = 0, 1, 2
 MODE_NAMES = {"off": MODE_OFF, "inner": MODE_INNER, "full": MODE_FULL}
@@ -120,13 +125,22 @@ class ControllerParameters:
     reference_max_K: float = 600.0 + 273.15 - 55.0
 
     DEFAULT_GAIN_K_PER_M = 50.0e3
+    #: Allowed closed range of every scalar field (also the FMU parameter ranges);
+    #: hold_min_K must also exceed ambient_K and reference_max_K reference_min_K.
+    RANGES = {
+        "sample_period_s": (1e-3, 1e5),
+        "hysteresis_K": (0.0, 100.0),
+        "hold_min_K": (201.0, 1200.0),
+        "ambient_K": (200.0, 400.0),
+        "inner_offset_K": (-500.0, 500.0),
+        "reference_min_K": (0.0, 2000.0),
+        "reference_max_K": (0.0, 2000.0),
+    }
 
     def __post_init__(self):
         n = check_int_range("n_zones_per_half", self.n_zones_per_half, 1, 1000)
         check_int_range("mode", self.mode, MODE_OFF, MODE_FULL)
-        check_range("sample_period_s", self.sample_period_s, 1e-3, 1e5)
-        check_range("hysteresis_K", self.hysteresis_K, 0.0, 100.0)
-        check_range("ambient_K", self.ambient_K, 200.0, 400.0)
+        check_fields(self, self.RANGES)
         check_range("hold_min_K", self.hold_min_K, self.ambient_K + 1.0, 1200.0)
         if self.natural_profile_K is None:
             object.__setattr__(self, "natural_profile_K", default_natural_profile())
@@ -152,48 +166,54 @@ class ControllerParameters:
             "desired_deflection_m",
             check_vector("desired_deflection_m", self.desired_deflection_m, n, -0.1, 0.1),
         )
-        check_range("inner_offset_K", self.inner_offset_K, -500.0, 500.0)
-        check_range("reference_min_K", self.reference_min_K, 0.0, 2000.0)
         check_range("reference_max_K", self.reference_max_K, self.reference_min_K, 2000.0)
 
-    @property
+    @cached_property
     def gain_matrix(self) -> np.ndarray:
         """Outer-loop gain K as an ``n x n`` array [K/m]."""
         n = self.n_zones_per_half
         return np.asarray(self.gain_K_per_m).reshape(n, n)
 
-    @property
+    @cached_property
     def hold_profile_K(self) -> np.ndarray:
         """Hold reference of each station [K] (see the module docstring)."""
         nat = np.asarray(self.natural_profile_K)
         amb = self.ambient_K
         return amb + (self.hold_min_K - amb) * (nat - amb) / (nat.min() - amb)
 
+    @cached_property
+    def hold_column(self) -> np.ndarray:
+        """:attr:`hold_profile_K` as a column ``(n, 1)`` [K]."""
+        return self.hold_profile_K[:, None]
+
+    @cached_property
+    def desired_deflection(self) -> np.ndarray:
+        """Desired deflection as a column ``(n, 1)`` [m]."""
+        return np.asarray(self.desired_deflection_m)[:, None]
+
 
 def zone_references(
-    cp: ControllerParameters, t_zone: np.ndarray, y_est_m: np.ndarray
+    cp: ControllerParameters, cooled_to_K: np.ndarray, y_est_m: np.ndarray
 ) -> np.ndarray:
     """Zone temperature references [K], shape ``(2 n, n_runs)``.
 
     Parameters
     ----------
     cp : ControllerParameters
-    t_zone : ndarray, shape (2 n, n_runs)
-        Measured zone temperatures [K].
+    cooled_to_K : ndarray, shape (n, n_runs)
+        Lowest temperature the cooler zone of each station has read so far [K]
+        (see :class:`CascadedController`).
     y_est_m : ndarray, shape (n, n_runs)
         Estimated deflection at the zone stations [m].
     """
-    n = cp.n_zones_per_half
-    t_zone = np.asarray(t_zone, dtype=float)
-    cooler_half = np.minimum(t_zone[:n], t_zone[n:])
-    base = np.maximum(cp.hold_profile_K[:, None], cooler_half)
+    base = np.maximum(cp.hold_column, cooled_to_K)
     if cp.mode == MODE_FULL:
-        error = np.asarray(cp.desired_deflection_m)[:, None] - np.asarray(y_est_m)
-        half = cp.gain_matrix @ error
+        correction = cp.gain_matrix @ (cp.desired_deflection - y_est_m)
     else:
-        half = np.full_like(base, 0.5 * cp.inner_offset_K)
-    refs = np.concatenate([base + half, base - half])
-    return np.clip(refs, cp.reference_min_K, cp.reference_max_K)
+        correction = 0.5 * cp.inner_offset_K
+    refs = np.concatenate([base + correction, base - correction])
+    # np.minimum/np.maximum: same as np.clip, several times cheaper on small arrays
+    return np.minimum(np.maximum(refs, cp.reference_min_K), cp.reference_max_K)
 
 
 def relay_update(
@@ -203,9 +223,9 @@ def relay_update(
 
     On below ``ref - band/2``, off above ``ref + band/2``, unchanged between.
     """
+    error = t_zone - refs
     half = 0.5 * hysteresis_K
-    on = np.where(t_zone < refs - half, True, heater_on)
-    return np.where(t_zone > refs + half, False, on)
+    return (error < -half) | (heater_on & (error <= half))
 
 
 class CascadedController:
@@ -224,16 +244,34 @@ class CascadedController:
     def __init__(self, cp: ControllerParameters, n_runs: int = 1):
         self.cp = cp
         self.n_runs = n_runs
-        self.heater_on = np.zeros((2 * cp.n_zones_per_half, n_runs), dtype=bool)
-        self.references = np.zeros((2 * cp.n_zones_per_half, n_runs))
+        n = cp.n_zones_per_half
+        self.heater_on = np.zeros((2 * n, n_runs), dtype=bool)
+        self.references = np.zeros((2 * n, n_runs))
+        self.cooled_to = np.full((n, n_runs), np.inf)
 
     def execute(self, t_zone: np.ndarray, y_est_m: np.ndarray) -> np.ndarray:
         """Run one controller sample; return the heater commands (bool)."""
+        n = self.cp.n_zones_per_half
+        # running minimum of each station's cooler zone: the cooldown base reference
+        np.minimum(self.cooled_to, np.minimum(t_zone[:n], t_zone[n:]), out=self.cooled_to)
         if self.cp.mode == MODE_OFF:
             self.heater_on[:] = False
             self.references[:] = self.cp.reference_min_K
             return self.heater_on
-        self.references = zone_references(self.cp, t_zone, y_est_m)
+        self.references = zone_references(self.cp, self.cooled_to, y_est_m)
         self.heater_on = relay_update(self.heater_on, t_zone, self.references,
                                       self.cp.hysteresis_K)
         return self.heater_on
+
+
+def heater_feedback_faults(
+    command_held: np.ndarray, power_W: np.ndarray, heater_power_W: float
+) -> np.ndarray:
+    """Heaters whose power feedback disagrees with the command held over the last step.
+
+    A heater commanded on that draws less than half its rated power has
+    failed open (or its relay will not close); one commanded off that draws
+    more has a relay stuck closed. Diagnostic only: the controller does not
+    act on it (as in the paper).
+    """
+    return command_held != (power_W > 0.5 * heater_power_W)

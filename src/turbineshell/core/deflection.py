@@ -52,6 +52,7 @@ control volumes the element overlaps (end half-cells included).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -104,6 +105,12 @@ def overlap_weights(node_edges_m: np.ndarray, element_edges_m: np.ndarray) -> np
     hi = np.minimum(element_edges_m[1:, None], node_edges_m[None, 1:])
     overlap = np.clip(hi - lo, 0.0, None)
     return overlap / overlap.sum(axis=1, keepdims=True)
+
+
+@lru_cache(maxsize=8)
+def _end_padding_index(n: int) -> np.ndarray:
+    """Zone index of each node of a half: node j takes zone j, the ends repeat 1 and n."""
+    return np.r_[0, np.arange(n), n - 1]
 
 
 @dataclass(frozen=True)
@@ -185,8 +192,6 @@ class DeflectionModel:
         t_zone : ndarray, shape (2 n, ...)
             Zone temperatures in zone order [K].
         """
+        upper = _end_padding_index(n_zones_per_half)
         t_zone = np.asarray(t_zone)
-        n = n_zones_per_half
-        up, lo = t_zone[:n], t_zone[n:]
-        pad = [(1, 1)] + [(0, 0)] * (t_zone.ndim - 1)
-        return np.pad(up, pad, mode="edge"), np.pad(lo, pad, mode="edge")
+        return t_zone[upper], t_zone[upper + n_zones_per_half]

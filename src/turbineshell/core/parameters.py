@@ -29,7 +29,13 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from .validation import check_bool_vector, check_int_range, check_range, check_vector
+from .validation import (
+    check_bool_vector,
+    check_fields,
+    check_int_range,
+    check_range,
+    check_vector,
+)
 
 #: Element length of the default preset [m]: a 6 m span split into 11 cell widths.
 _H_DEFAULT = 6.0 / 11.0
@@ -140,34 +146,34 @@ class ShellParameters:
     heater_power_W: float = 11.0e3
     ambient_temperature_K: float = 298.15
 
+    #: Allowed closed range of every scalar field (also the FMU parameter ranges).
+    RANGES = {
+        "span_m": (0.1, 100.0),
+        "beam_depth_m": (0.01, 20.0),
+        "thermal_expansion_per_K": (0.0, 1e-4),
+        "specific_heat_J_per_kg_K": (1.0, 1e4),
+        "mass_per_length_upper_kg_per_m": (1.0, 1e7),
+        "mass_per_length_lower_kg_per_m": (1.0, 1e7),
+        "axial_conduction_W_m_per_K": (0.0, 1e6),
+        "interhalf_conductance_W_per_m_K": (0.0, 1e6),
+        "rotor_heat_capacity_J_per_K": (1.0, 1e12),
+        "rotor_conductance_W_per_m_K": (0.0, 1e6),
+        "blanket_contact_conductance_W_per_K": (0.0, 1e6),
+        "blanket_heat_capacity_J_per_K": (1.0, 1e10),
+        "blanket_loss_upper_W_per_K": (0.0, 1e5),
+        "end_loss_W_per_K": (0.0, 1e5),
+        "heater_power_W": (0.0, 1e7),
+        "ambient_temperature_K": (200.0, 400.0),
+    }
+
     def __post_init__(self):
         n = check_int_range("n_zones_per_half", self.n_zones_per_half, 1, 1000)
-        check_range("span_m", self.span_m, 0.1, 100.0)
-        check_range("beam_depth_m", self.beam_depth_m, 0.01, 20.0)
-        check_range("thermal_expansion_per_K", self.thermal_expansion_per_K, 0.0, 1e-4)
-        check_range("specific_heat_J_per_kg_K", self.specific_heat_J_per_kg_K, 1.0, 1e4)
-        for name in ("mass_per_length_upper_kg_per_m", "mass_per_length_lower_kg_per_m"):
-            check_range(name, getattr(self, name), 1.0, 1e7)
-        check_range("axial_conduction_W_m_per_K", self.axial_conduction_W_m_per_K, 0.0, 1e6)
-        check_range(
-            "interhalf_conductance_W_per_m_K", self.interhalf_conductance_W_per_m_K, 0.0, 1e6
-        )
-        check_range("rotor_heat_capacity_J_per_K", self.rotor_heat_capacity_J_per_K, 1.0, 1e12)
-        check_range("rotor_conductance_W_per_m_K", self.rotor_conductance_W_per_m_K, 0.0, 1e6)
-        check_range(
-            "blanket_contact_conductance_W_per_K", self.blanket_contact_conductance_W_per_K,
-            0.0, 1e6,
-        )
-        check_range("blanket_heat_capacity_J_per_K", self.blanket_heat_capacity_J_per_K, 1.0, 1e10)
-        check_range("blanket_loss_upper_W_per_K", self.blanket_loss_upper_W_per_K, 0.0, 1e5)
+        check_fields(self, self.RANGES)
         object.__setattr__(
             self,
             "lower_loss_profile",
             check_vector("lower_loss_profile", self.lower_loss_profile, n, 0.0, 1e3),
         )
-        check_range("end_loss_W_per_K", self.end_loss_W_per_K, 0.0, 1e5)
-        check_range("heater_power_W", self.heater_power_W, 0.0, 1e7)
-        check_range("ambient_temperature_K", self.ambient_temperature_K, 200.0, 400.0)
 
     @property
     def n_zones(self) -> int:
@@ -334,12 +340,19 @@ class HotShutdownProfile:
     lower_excess_width: float = 0.2
     rotor_K: float = 470.0 + 273.15
 
+    #: Allowed closed range of every field (also the FMU parameter ranges).
+    RANGES = {
+        "turbine_end_K": (200.0, 1200.0),
+        "peak_K": (200.0, 1200.0),
+        "generator_end_K": (200.0, 1200.0),
+        "peak_position": (0.05, 0.95),
+        "lower_excess_K": (-200.0, 200.0),
+        "lower_excess_width": (1e-3, 10.0),
+        "rotor_K": (200.0, 1200.0),
+    }
+
     def __post_init__(self):
-        for f in ("turbine_end_K", "peak_K", "generator_end_K", "rotor_K"):
-            check_range(f, getattr(self, f), 200.0, 1200.0)
-        check_range("peak_position", self.peak_position, 0.05, 0.95)
-        check_range("lower_excess_K", self.lower_excess_K, -200.0, 200.0)
-        check_range("lower_excess_width", self.lower_excess_width, 1e-3, 10.0)
+        check_fields(self, self.RANGES)
 
     def upper(self, xi: np.ndarray) -> np.ndarray:
         """Upper-half temperature at normalised positions ``xi`` [K]."""

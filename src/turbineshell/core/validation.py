@@ -76,3 +76,9 @@ def check_bool_vector(name: str, values: Sequence[bool], length: int) -> tuple[b
                 f"{name}[{i}] = {v!r} is not a boolean: allowed values true/false or 0/1"
             )
     return tuple(out)
+
+
+def check_fields(instance, ranges: dict) -> None:
+    """Check every field named in ``ranges`` (``{name: (lo, hi)}``) of a dataclass."""
+    for name, (lo, hi) in ranges.items():
+        check_range(name, getattr(instance, name), lo, hi)

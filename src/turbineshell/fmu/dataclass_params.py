@@ -54,15 +54,17 @@ def register_scalar_fields(
     Fields named in ``differences`` are temperature differences: their unit is
     written ``[K, difference]`` so that importers do not apply the degC offset.
 
-    Returns ``{field name: value reference}``. Range checks are left to the
-    dataclass' ``__post_init__`` (run in the slave's ``initialize``), whose
-    message names the field, the value and the allowed range.
+    Returns ``{field name: value reference}``. Each parameter gets the range
+    of the dataclass' ``RANGES`` (checked by the FMU glue when set); checks that
+    involve several fields stay in the dataclass' ``__post_init__``, run in the
+    slave's ``initialize``.
     """
     vrs = {}
     for name, value in scalar_fields(instance):
         unit = unit_of(name) + (", difference" if name in differences else "")
+        lo, hi = getattr(instance, "RANGES", {}).get(name, (None, None))
         vrs[name] = slave.add_parameter_real(
-            prefix + name, f"{_doc_line(type(instance), name)} [{unit}]", value,
+            prefix + name, f"{_doc_line(type(instance), name)} [{unit}]", value, lo, hi,
             tunable=tunable,
         )
     return vrs

@@ -122,6 +122,7 @@ class GuardedSlave(Fmi2Slave):
         self._set_lo: tuple[list, list, list] = ([], [], [])
         self._set_hi: tuple[list, list, list] = ([], [], [])
         self._get_cache: tuple[dict, dict, dict] = ({}, {}, {})
+        self._set_cache: tuple[dict, dict, dict] = ({}, {}, {})  # valid [lo, hi] per vr tuple
         self._out_real = np.zeros(0, dtype=np.intp)
         self._invalid: dict[int, str] = {}  # sticky: vr -> message
         self._pending: list[str] = []  # one-shot errors for the next doStep
@@ -265,6 +266,8 @@ class GuardedSlave(Fmi2Slave):
             for vr, (_, kind, _, variability, _, _) in enumerate(self._meta):
                 if variability == "fixed":
                     self._set_lo[kind][vr] = self._set_hi[kind][vr] = math.nan
+            for cache in self._set_cache:  # the bounds of fixed parameters just changed
+                cache.clear()
             if self._invalid:
                 self._init_error = "initialization refused: " + "; ".join(self._invalid.values())
                 self.log_error(self._init_error)
@@ -343,6 +346,8 @@ class GuardedSlave(Fmi2Slave):
 
     # ------------------------------------------------------------------ FMI: set
     def _set(self, kind: int, vrs: Sequence[int], values: Sequence) -> None:
+        if len(vrs) > 16 and self._set_vector(kind, vrs, values):
+            return
         try:
             lo, hi, store = self._set_lo[kind], self._set_hi[kind], self.values
             # plain-Python loop: faster than numpy fancy indexing for ~20 values
@@ -361,6 +366,39 @@ class GuardedSlave(Fmi2Slave):
                     self._set_one(kind, vr, v)
             except BaseException:
                 self._pending.append(self._log_exception(f"set{_KIND_NAMES[kind]}"))
+
+    def _set_vector(self, kind: int, vrs: Sequence[int], values: Sequence) -> bool:
+        """Fast path for long vectors: True if all values were valid and stored.
+
+        Anything unusual (a bad value, an unknown vr) returns False so the
+        element-wise path reports it.
+        """
+        try:
+            key = tuple(vrs)
+            hit = self._set_cache[kind].get(key)
+            if hit is None:
+                idx = np.array(key, dtype=np.intp)
+                if idx.min() < 0 or idx.max() >= len(self._meta):
+                    return False
+                lo = np.array(self._set_lo[kind])[idx]
+                hi = np.array(self._set_hi[kind])[idx]
+                # Booleans arrive as True/False: only settability needs checking,
+                # and that is known here once and for all.
+                skip_range = kind == BOOLEAN and not np.isnan(lo).any()
+                if len(self._set_cache[kind]) > 1000:
+                    self._set_cache[kind].clear()
+                hit = self._set_cache[kind][key] = (idx, lo, hi, skip_range)
+            idx, lo, hi, skip_range = hit
+            x = np.fromiter(values, dtype=float, count=len(idx))
+            if not (skip_range or ((lo <= x).all() and (x <= hi).all())):
+                return False
+            self.values[idx] = x
+            if self._invalid:
+                for vr in key:
+                    self._invalid.pop(vr, None)
+            return True
+        except BaseException:
+            return False
 
     def _set_one(self, kind: int, vr: int, v) -> None:
         if not 0 <= vr < len(self._meta):

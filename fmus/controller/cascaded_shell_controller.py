@@ -1,0 +1,180 @@
+"""FMI 2.0 co-simulation slave of the cascaded shell-deflection controller (thin wrapper).
+
+Inputs: the 20 zone thermocouples, the estimated deflection at the 10 zone
+stations (from the deflection FMU fed with the same thermocouples) and the 20
+heater power feedbacks. Outputs: the 20 relay commands, held between samples.
+The control law is :mod:`turbineshell.core.controller`; see
+``fmus/controller/README.md``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from turbineshell.core.controller import (
+    MODE_FULL,
+    CascadedController,
+    ControllerParameters,
+    heater_feedback_faults,
+)
+from turbineshell.fmu.dataclass_params import read_scalar_fields, register_scalar_fields
+from turbineshell.fmu.glue import GuardedSlave
+from turbineshell.fmu.interface import (
+    N_PER_HALF,
+    N_ZONES,
+    STATIONS,
+    T_RANGE_K,
+    ZONES,
+    zone_label,
+)
+
+#: Parameters that are temperature differences (no degC offset in importers).
+DIFFERENCES = {"hysteresis_K", "inner_offset_K"}
+
+
+
+
+class CascadedShellController(GuardedSlave):
+    """Relay per zone (inner loop) with deflection feedback through a gain matrix K."""
+
+    description = (
+        "Cascaded shell-deflection controller (Geveci): relay per heating zone on references "
+        "from the natural axial profile and a hold temperature, plus deflection feedback K e"
+    )
+    author = "turbineshell"
+    version = "0.1.0"
+    default_stop_time = 300 * 3600.0
+    default_step_size = 60.0
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        nominal = ControllerParameters()
+        lo, hi = T_RANGE_K
+        self.vr_t_zone = self.add_vector(
+            self.add_input_real, [f"T_zone_{z}" for z in ZONES],
+            [f"Measured temperature of {zone_label(z)} [K]" for z in ZONES], 600.0, lo, hi,
+        )
+        self.vr_y_est = self.add_vector(
+            self.add_input_real, [f"y_est_{j}" for j in STATIONS],
+            [f"Estimated deflection at zone station {j}, positive upward [m]" for j in STATIONS],
+            0.0, -0.1, 0.1,
+        )
+        self.vr_power = self.add_vector(
+            self.add_input_real, [f"P_heater_{z}" for z in ZONES],
+            [f"Heater power feedback of {zone_label(z)} [W]" for z in ZONES], 0.0, 0.0, 1e7,
+        )
+        self.vr_cmd = self.add_vector(
+            self.add_output_boolean, [f"heater_cmd_{z}" for z in ZONES],
+            [f"Relay command of {zone_label(z)}, true = on [-]" for z in ZONES],
+        )
+        self.vr_ref = self.add_vector(
+            self.add_output_real, [f"T_ref_{z}" for z in ZONES],
+            [f"Temperature reference of {zone_label(z)} [K]" for z in ZONES],
+        )
+        self.vr_fault = self.add_vector(
+            self.add_output_boolean, [f"heater_fault_{z}" for z in ZONES],
+            [f"Power feedback of {zone_label(z)} contradicts its command [-]" for z in ZONES],
+        )
+        self.vr_ops = self.add_vector(
+            self.add_output_integer, [f"relay_operations_{z}" for z in ZONES],
+            [f"Relay closings commanded for {zone_label(z)} since t = 0 [-]" for z in ZONES],
+        )
+        self.vr_mode = self.add_parameter_integer(
+            "mode", "Controller mode: 0 off (heaters never on), 1 inner loop only, 2 full [-]",
+            MODE_FULL, 0, 2, tunable=True,
+        )
+        self.vr_scalars = register_scalar_fields(self, nominal, tunable=True,
+                                                 differences=DIFFERENCES)
+        self.vr_natural = self.add_vector(
+            lambda n, d, v: self.add_parameter_real(n, d, v, 200.0, 1500.0, tunable=True),
+            [f"natural_profile_K_{j}" for j in STATIONS],
+            [f"Natural axial shell temperature profile at station {j} [K]" for j in STATIONS],
+            600.0,
+        )
+        self.values[self.vr_natural] = nominal.natural_profile_K
+        self.vr_desired = self.add_vector(
+            lambda n, d, v: self.add_parameter_real(n, d, v, -0.1, 0.1, tunable=True),
+            [f"y_desired_{j}" for j in STATIONS],
+            [f"Desired deflection at zone station {j} [m]" for j in STATIONS], 0.0,
+        )
+        self.vr_gain = self.add_vector(
+            lambda n, d, v: self.add_parameter_real(n, d, v, -1e9, 1e9, tunable=True),
+            [f"K_{i}_{j}" for i in STATIONS for j in STATIONS],
+            [f"Outer-loop gain from the deflection error at station {j} to the references "
+             f"of station {i} (paper: 50 K/mm = 5e4 K/m on the diagonal) [K/m]"
+             for i in STATIONS for j in STATIONS], 0.0,
+        )
+        self.values[self.vr_gain] = nominal.gain_K_per_m
+        self.vr_heater_power = self.add_parameter_real(
+            "heater_power_W", "Rated heater power, for the feedback diagnostic [W]",
+            11e3, 1.0, 1e7,
+        )
+        self.vr_tunables = slice(self.vr_mode, self.vr_gain.stop)
+        self.ctrl: CascadedController | None = None
+        self._tunables_dirty = False
+
+    def _parameters(self) -> ControllerParameters:
+        v = self.values
+        return ControllerParameters(
+            n_zones_per_half=N_PER_HALF,
+            mode=int(v[self.vr_mode]),
+            natural_profile_K=tuple(v[self.vr_natural].tolist()),
+            gain_K_per_m=tuple(v[self.vr_gain].tolist()),
+            desired_deflection_m=tuple(v[self.vr_desired].tolist()),
+            **read_scalar_fields(self, self.vr_scalars),
+        )
+
+    def initialize(self):
+        cp = self._parameters()
+        self.ctrl = CascadedController(cp)
+        self._seen = self.values[self.vr_tunables].copy()
+        self._tunables_dirty = False
+        self._period = cp.sample_period_s
+        self._next_sample = 0
+        self._held = np.zeros(N_ZONES, bool)
+        self._ops = np.zeros(N_ZONES)
+
+    def set_real(self, vrs, values):
+        super().set_real(vrs, values)
+        self._mark_if_tunable(vrs)
+
+    def set_integer(self, vrs, values):
+        super().set_integer(vrs, values)
+        self._mark_if_tunable(vrs)
+
+    def _mark_if_tunable(self, vrs):
+        # inputs have the lowest value references, parameters follow
+        if vrs and max(vrs) >= self.vr_tunables.start:
+            self._tunables_dirty = True
+
+    def step(self, current_time, step_size):
+        v = self.values
+        if self._tunables_dirty and not np.array_equal(v[self.vr_tunables], self._seen):
+            self._tunables_dirty = False
+            self._seen = v[self.vr_tunables].copy()
+            try:  # a tunable parameter changed: re-validate, keep the relay states
+                self.ctrl.cp = self._parameters()
+            except ValueError as err:
+                self._seen[:] = np.nan  # keep refusing until corrected
+                self._tunables_dirty = True
+                self.log_error(f"doStep(t={current_time:g}) refused: {err}")
+                return False
+            if self.ctrl.cp.sample_period_s != self._period:
+                self.log_error("sample_period_s cannot change during a run")
+                return False
+        # Sample at the first communication point at or after each sample instant;
+        # integer sample counting, so no drift over long runs.
+        index = math.floor(current_time / self._period + 1e-9)
+        if index >= self._next_sample:
+            self._next_sample = index + 1
+            v[self.vr_fault] = heater_feedback_faults(
+                self._held, v[self.vr_power], v[self.vr_heater_power])
+            cmd = self.ctrl.execute(v[self.vr_t_zone][:, None], v[self.vr_y_est][:, None])[:, 0]
+            self._ops += cmd > self._held  # off -> on: one relay closing
+            self._held = cmd
+            v[self.vr_cmd] = cmd
+            v[self.vr_ref] = self.ctrl.references[:, 0]
+            v[self.vr_ops] = self._ops
+        return True

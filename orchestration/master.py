@@ -1,0 +1,241 @@
+"""Fixed-step co-simulation master over the plant, deflection-estimator and controller FMUs.
+
+Exchange order within communication step ``k`` (``t_k = k * dt``, counted in
+integers, so 18 000 steps end exactly at 300 h), the same as the in-process
+loop :func:`turbineshell.core.closed_loop.simulate`:
+
+1. plant-parameter faults whose onset is ``t_k`` are set on the plant;
+2. the plant's zone temperatures at ``t_k`` go to the estimator (its
+   ``T_upper_1..10`` / ``T_lower_1..10``); the estimator steps and returns the
+   deflection estimate at the 10 zone stations;
+3. the zone temperatures, that estimate and the heater power feedback go to
+   the controller, which steps; at its sample instants it updates the relay
+   commands, otherwise it holds them;
+4. the commands, with the active input overrides applied (a stuck relay), go
+   to the plant, which steps from ``t_k`` to ``t_k+1``.
+
+Evaluation does not use what the controller sees: the true deflection is
+computed from the plant's node temperatures (all 24, ends included) with the
+core's deflection model.
+
+Every FMI call is status-checked; a failure raises :class:`SimulationError`
+naming the FMU instance, the call, the time and what the FMU logged, and all
+instances are terminated and freed on every path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from orchestration.faults import Fault, InputOverride, ParameterOverride
+from orchestration.fmi import FmuCallError, FmuInstance
+from turbineshell.core import DeflectionModel, ShellParameters
+
+N = 10
+ZONES = range(1, 2 * N + 1)
+NODES = range(N + 2)
+
+
+class SimulationError(RuntimeError):
+    """A co-simulation that could not complete; the message says where and why."""
+
+
+@dataclass
+class CoSimResult:
+    """Time series of one co-simulation, one row per communication point.
+
+    ``heater_command`` and ``plant_input`` at row ``k`` are what was held
+    over the step from ``t_k`` (the last row repeats the one before it);
+    ``power_W`` at row ``k`` is the feedback over the step ending at ``t_k``.
+    ``references_K`` has one row every ``record_every`` steps
+    (``reference_time_s``).
+    """
+
+    time_s: np.ndarray
+    zone_K: np.ndarray
+    shell_K: np.ndarray
+    blanket_K: np.ndarray
+    rotor_K: np.ndarray
+    power_W: np.ndarray
+    heater_energy_J: np.ndarray
+    loss_energy_J: np.ndarray
+    stored_energy_J: np.ndarray
+    deflection_estimate_m: np.ndarray
+    heater_command: np.ndarray
+    plant_input: np.ndarray
+    references_K: np.ndarray
+    relay_operations: np.ndarray
+    reference_time_s: np.ndarray = field(default=None)
+    deflection_m: np.ndarray = field(default=None)
+
+    def peak_to_peak_m(self) -> float:
+        """Mid-span peak-to-peak true deflection [m]."""
+        mid = self.deflection_m[:, -1]
+        return float(mid.max() - mid.min())
+
+
+def _apply_input_overrides(cmd, overrides, k):
+    out = cmd.copy()
+    for zone_index, value, onset_step in overrides:
+        if k >= onset_step:
+            out[zone_index] = value
+    return out
+
+
+def onset_step(onset_s: float, dt_s: float) -> int:
+    """First communication step at or after ``onset_s`` [s]."""
+    return int(np.ceil(onset_s / dt_s - 1e-9))
+
+
+def run_cosimulation(
+    fmus: dict[str, Path],
+    *,
+    duration_s: float,
+    dt_s: float,
+    controller_parameters: dict | None = None,
+    plant_parameters: dict | None = None,
+    faults: list[Fault] = (),
+    progress=None,
+    record_every: int = 10,
+) -> CoSimResult:
+    """Run the closed loop through the three FMUs.
+
+    Parameters
+    ----------
+    fmus : dict
+        Paths of the ``plant``, ``deflection`` and ``controller`` FMUs.
+    duration_s, dt_s : float
+        Simulated time and communication step [s]; ``duration_s`` must be a
+        whole number of steps.
+    controller_parameters, plant_parameters : dict, optional
+        FMU parameter values by variable name (e.g. ``{"mode": 1}``).
+    faults : list of Fault
+        Parsed faults (:mod:`orchestration.faults`).
+    progress : callable, optional
+        Called with the number of steps done since the last call.
+    record_every : int
+        Keep the controller references every this many steps (everything
+        else is kept at every step).
+    """
+    n_steps = int(round(duration_s / dt_s))
+    if n_steps < 1 or abs(n_steps * dt_s - duration_s) > 1e-9 * duration_s:
+        raise SimulationError(
+            f"duration {duration_s} s is not a whole number of {dt_s} s steps")
+    param_faults: dict[int, dict] = {}
+    input_faults = []
+    for fault in faults:
+        for ov in fault.overrides():
+            step = onset_step(ov.onset_s, dt_s)
+            if isinstance(ov, ParameterOverride):
+                param_faults.setdefault(step, {})[ov.name] = ov.value
+            elif isinstance(ov, InputOverride):
+                zone = int(ov.name.rsplit("_", 1)[1])
+                input_faults.append((zone - 1, ov.value, step))
+    initial_plant = dict(plant_parameters or {}) | param_faults.pop(0, {})
+
+    instances: list[FmuInstance] = []
+    try:
+        plant = _open(instances, fmus["plant"], "plant")
+        estimator = _open(instances, fmus["deflection"], "estimator")
+        controller = _open(instances, fmus["controller"], "controller")
+        plant.initialize(0.0, duration_s, initial_plant)
+        estimator.initialize(0.0, duration_s)
+        controller.initialize(0.0, duration_s, controller_parameters or {})
+        return _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_faults,
+                     progress, record_every)
+    except FmuCallError as err:
+        raise SimulationError(str(err)) from None
+    finally:
+        for inst in reversed(instances):
+            inst.close()
+
+
+def _open(instances, path, name) -> FmuInstance:
+    inst = FmuInstance(path, name)
+    instances.append(inst)
+    return inst
+
+
+def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_faults, progress,
+          record_every):
+    names = ([f"T_zone_{z}" for z in ZONES] + [f"T_upper_{j}" for j in NODES]
+             + [f"T_lower_{j}" for j in NODES] + [f"T_blanket_{z}" for z in ZONES]
+             + ["T_rotor"] + [f"P_heater_{z}" for z in ZONES]
+             + ["E_heater", "E_loss", "E_stored"])
+    plant_out = plant.port(names)
+    plant_cmd = plant.port([f"heater_cmd_{z}" for z in ZONES], "Boolean")
+    est_in = estimator.port([f"T_upper_{j}" for j in range(1, N + 1)]
+                            + [f"T_lower_{j}" for j in range(1, N + 1)])
+    est_out = estimator.port([f"y_station_{j}" for j in range(1, N + 1)])
+    ctrl_in = controller.port([f"T_zone_{z}" for z in ZONES]
+                              + [f"y_est_{j}" for j in range(1, N + 1)]
+                              + [f"P_heater_{z}" for z in ZONES])
+    ctrl_cmd = controller.port([f"heater_cmd_{z}" for z in ZONES], "Boolean")
+    ctrl_ref = controller.port([f"T_ref_{z}" for z in ZONES])
+    ctrl_ops = controller.port([f"relay_operations_{z}" for z in ZONES], "Integer")
+
+    rows = np.zeros((n_steps + 1, len(names)))
+    y_est = np.zeros((n_steps + 1, N))
+    commands = np.zeros((n_steps + 1, 2 * N), bool)
+    inputs = np.zeros((n_steps + 1, 2 * N), bool)
+    refs = np.zeros((n_steps // record_every + 1, 2 * N))
+    out, cin = plant_out.values, ctrl_in.values
+    zone, power = slice(0, 20), slice(65, 85)
+    rows[0] = plant_out.pull()
+    k, t = 0, 0.0
+    try:
+        for k in range(n_steps):
+            t = k * dt_s
+            if k in param_faults:
+                plant.set_values(param_faults[k])
+            est_in.values[:] = out[zone]
+            est_in.push()
+            estimator.do_step(t, dt_s)
+            est_out.pull()
+            cin[:20] = out[zone]
+            cin[20:30] = est_out.values
+            cin[30:] = out[power]
+            ctrl_in.push()
+            controller.do_step(t, dt_s)
+            cmd = ctrl_cmd.pull() != 0
+            plant_input = _apply_input_overrides(cmd, input_faults, k) if input_faults else cmd
+            plant_cmd.push(plant_input)
+            plant.do_step(t, dt_s)
+            rows[k + 1] = plant_out.pull()
+            y_est[k] = est_out.values
+            commands[k], inputs[k] = cmd, plant_input
+            if k % record_every == 0:  # references only at recorded rows: one FMI call less
+                refs[k // record_every] = ctrl_ref.pull()
+            if progress is not None and (k + 1) % 600 == 0:
+                progress(600)
+    except FmuCallError as err:
+        raise SimulationError(f"at t = {t / 3600:.3f} h (step {k}): {err}") from None
+    if progress is not None:
+        progress(n_steps % 600)
+    y_est[-1], commands[-1], inputs[-1] = y_est[-2], commands[-2], inputs[-2]
+    if n_steps % record_every == 0:
+        refs[-1] = refs[-2]
+    nn = N + 2
+    result = CoSimResult(
+        time_s=np.arange(n_steps + 1) * dt_s,
+        zone_K=rows[:, zone],
+        shell_K=rows[:, 20:20 + 2 * nn],
+        blanket_K=rows[:, 44:64],
+        rotor_K=rows[:, 64],
+        power_W=rows[:, power],
+        heater_energy_J=rows[:, 85],
+        loss_energy_J=rows[:, 86],
+        stored_energy_J=rows[:, 87],
+        deflection_estimate_m=y_est,
+        heater_command=commands,
+        plant_input=inputs,
+        references_K=refs,
+        relay_operations=ctrl_ops.pull().astype(int),
+        reference_time_s=np.arange(refs.shape[0]) * record_every * dt_s,
+    )
+    model = DeflectionModel(ShellParameters())
+    result.deflection_m = (model.node_map @ (result.shell_K[:, :nn] - result.shell_K[:, nn:]).T).T
+    return result

@@ -1,0 +1,159 @@
+"""Closed-loop cooldown of the steam-turbine shell through the three FMUs, with faults.
+
+    python orchestration/run.py --fault stuck_on:7
+    python orchestration/run.py --fault failed:15,16 --mode inner --duration 200h
+
+The command parses and delegates: :mod:`orchestration.faults` parses the
+faults, :mod:`orchestration.fmus` builds the FMUs if missing or stale,
+:mod:`orchestration.master` runs the co-simulation and
+:mod:`orchestration.study` turns it into files and a summary.
+
+Exit status: 0 done; 2 bad arguments or fault specification; 3 the FMUs could
+not be built or validated; 4 the co-simulation failed (an FMU reported an
+error); 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+
+if __package__ in (None, ""):  # run as a script: make the repository importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+EXIT_OK, EXIT_USAGE, EXIT_BUILD, EXIT_SIMULATION, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
+_TEMPERATURE = re.compile(r"^\s*([-+]?[0-9]*\.?[0-9]+)\s*(C|K|degC)\s*$")
+
+
+def _duration(text: str) -> float:
+    from orchestration.faults import FaultSpecError, parse_time
+
+    try:
+        value = parse_time(text)
+    except FaultSpecError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a time with unit s, min, h or d (e.g. 300h, 60s)") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be positive")
+    return value
+
+
+def _temperature(text: str) -> float:
+    m = _TEMPERATURE.match(text)
+    if not m:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a temperature with unit C or K (e.g. 300C, 573.15K)")
+    value = float(m.group(1))
+    return value + 273.15 if m.group(2) in ("C", "degC") else value
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not np.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
+#: Options whose value may start with '-' (argparse would read "-5h" as an option).
+_SIGNED_VALUE_OPTIONS = ("--duration", "--step", "--gain", "--inner-offset", "--hold")
+
+
+def _join_signed_values(argv: list[str]) -> list[str]:
+    """``["--duration", "-5h"]`` -> ``["--duration=-5h"]`` so the value is parsed and named."""
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] in _SIGNED_VALUE_OPTIONS and i + 1 < len(argv) and re.match(
+                r"^-[0-9.]", argv[i + 1]):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
+def _positive_int(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 1")
+    return int(text)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from orchestration.faults import grammar_help
+
+    parser = argparse.ArgumentParser(
+        prog="run.py",
+        description="Closed-loop cooldown of a steam-turbine shell after a hot shutdown, "
+                    "co-simulated through the plant, deflection-estimator and controller FMUs, "
+                    "with faults injected as FMU parameter and input overrides.",
+        epilog=grammar_help() + "\n\nexit status: 0 done, 2 bad arguments, 3 FMU build "
+               "failed, 4 co-simulation failed, 130 interrupted",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                        help="fault to inject (repeatable), e.g. stuck_on:7 or failed:15@50h")
+    parser.add_argument("--duration", type=_duration, default=300 * 3600.0, metavar="TIME",
+                        help="simulated time after shutdown (default 300h)")
+    parser.add_argument("--step", type=_duration, default=60.0, metavar="TIME",
+                        help="communication step (default 60s)")
+    parser.add_argument("--mode", choices=("full", "inner", "off"), default="full",
+                        help="controller: full cascade (default), inner relay loop only, "
+                             "or off (heaters never on)")
+    parser.add_argument("--gain", type=_finite, default=None, metavar="K_PER_MM",
+                        help="diagonal outer-loop gain [K/mm] (default 50, the paper's)")
+    parser.add_argument("--gain-matrix", type=Path, default=None, metavar="CSV",
+                        help="full 10x10 outer-loop gain matrix [K/mm], comma separated")
+    parser.add_argument("--inner-offset", type=_finite, default=None, metavar="K",
+                        help="fixed upper-minus-lower reference offset of --mode inner [K]")
+    parser.add_argument("--hold", type=_temperature, default=None, metavar="TEMP",
+                        help="minimum hold temperature, e.g. 300C (default 300C)")
+    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
+                        help="output folder (default results/<mode>_<faults>)")
+    parser.add_argument("--record-every", type=_positive_int, default=10, metavar="N",
+                        help="write every N-th step to the CSV (default 10)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--rebuild", action="store_true", help="rebuild the FMUs first")
+    return parser
+
+
+def main(argv=None) -> int:
+    """Parse, delegate, report; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(_join_signed_values(sys.argv[1:] if argv is None else list(argv)))
+    from orchestration import study
+    from orchestration.faults import FaultSpecError, parse_faults
+    from turbineshell.fmu.build import BuildError
+
+    try:
+        faults = parse_faults(args.fault)
+        config = study.RunConfig.from_cli(args, faults)
+    except (FaultSpecError, ValueError) as err:
+        parser.print_usage(sys.stderr)
+        print(f"run.py: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        report = study.run_case(config, progress=not args.no_progress, plots=not args.no_plots,
+                                rebuild=args.rebuild, log=print)
+    except BuildError as err:
+        print(f"run.py: FMU build failed: {err}", file=sys.stderr)
+        return EXIT_BUILD
+    except study.SimulationError as err:
+        print(f"run.py: co-simulation failed: {err}", file=sys.stderr)
+        return EXIT_SIMULATION
+    except KeyboardInterrupt:
+        print("run.py: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(report)
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

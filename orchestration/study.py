@@ -1,0 +1,345 @@
+"""One closed-loop case end to end: configuration, baseline, co-simulation, files, summary.
+
+Used by ``run.py``, the figure scripts and the Table 1 script, so they all
+produce their numbers the same way.
+
+Normalisation: every deflection in a summary is a percentage of the peak
+|deflection| (all stations, all times) of the *nominal uncontrolled*
+cooldown, run through the same FMUs at the same step for at least 300 h and
+cached under ``build/cache/`` (keyed by the FMU sources, step and duration).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from orchestration.faults import Fault
+from orchestration.fmus import REPO_ROOT, ensure_built, fmu_dir
+from orchestration.master import CoSimResult, SimulationError, run_cosimulation
+from turbineshell.core.controller import MODE_NAMES, ControllerParameters
+
+__all__ = ["RunConfig", "SimulationError", "baseline", "run_case", "summarise"]
+
+BASELINE_HOURS = 300.0
+CACHE_DIR = REPO_ROOT / "build" / "cache"
+GAIN_SCALE = 1e3  # K/mm -> K/m
+
+
+@dataclass
+class RunConfig:
+    """Everything that defines one case."""
+
+    faults: list[Fault] = field(default_factory=list)
+    mode: str = "full"
+    duration_s: float = 300 * 3600.0
+    dt_s: float = 60.0
+    gain_K_per_m: tuple[float, ...] | None = None
+    inner_offset_K: float | None = None
+    hold_min_K: float | None = None
+    out_dir: Path | None = None
+    record_every: int = 10
+
+    @classmethod
+    def from_cli(cls, args, faults) -> RunConfig:
+        gain = None
+        if args.gain is not None and args.gain_matrix is not None:
+            raise ValueError("give either --gain or --gain-matrix, not both")
+        if args.gain is not None:
+            gain = tuple((args.gain * GAIN_SCALE * np.eye(10)).ravel())
+        if args.gain_matrix is not None:
+            gain = tuple((read_gain_matrix(args.gain_matrix) * GAIN_SCALE).ravel())
+        config = cls(faults=faults, mode=args.mode, duration_s=args.duration, dt_s=args.step,
+                     gain_K_per_m=gain, inner_offset_K=args.inner_offset,
+                     hold_min_K=args.hold, out_dir=args.out, record_every=args.record_every)
+        try:
+            period = config.controller().sample_period_s  # validates every setting now
+        except ValueError as err:
+            option = next((opt for name, opt in _OPTION_OF.items() if str(err).startswith(name)),
+                          "controller setting")
+            raise ValueError(f"{option}: {err}") from None
+        if not _is_whole(config.duration_s / config.dt_s):
+            raise ValueError(f"--duration {config.duration_s:g} s is not a whole number of "
+                             f"--step {config.dt_s:g} s")
+        if not _is_whole(period / config.dt_s):
+            raise ValueError(f"--step {config.dt_s:g} s must divide the controller sample "
+                             f"period {period:g} s")
+        for fault in faults:
+            if fault.onset_s >= config.duration_s:
+                raise ValueError(f"fault {fault.spec!r} starts at {fault.onset_s / 3600:g} h, "
+                                 f"not before the end of the run ({config.duration_s / 3600:g} h)")
+        if config.out_dir is not None and config.out_dir.exists() and not config.out_dir.is_dir():
+            raise ValueError(f"--out {config.out_dir} exists and is not a folder")
+        return config
+
+    def controller(self) -> ControllerParameters:
+        """The core controller parameters of this case (validated)."""
+        kwargs = {"mode": MODE_NAMES[self.mode]}
+        if self.gain_K_per_m is not None:
+            kwargs["gain_K_per_m"] = self.gain_K_per_m
+        if self.inner_offset_K is not None:
+            kwargs["inner_offset_K"] = self.inner_offset_K
+        if self.hold_min_K is not None:
+            kwargs["hold_min_K"] = self.hold_min_K
+        return ControllerParameters(**kwargs)
+
+    def controller_fmu_parameters(self) -> dict:
+        """The same settings as controller-FMU parameter values."""
+        cp = self.controller()
+        params = {"mode": cp.mode, "inner_offset_K": cp.inner_offset_K,
+                  "hold_min_K": cp.hold_min_K}
+        params.update({f"K_{i + 1}_{j + 1}": float(cp.gain_matrix[i, j])
+                       for i in range(10) for j in range(10)})
+        return params
+
+    def slug(self) -> str:
+        faults = "+".join(f.spec.replace(":", "-").replace(",", "_").replace("@", "at")
+                          for f in self.faults) or "nominal"
+        return f"{self.mode}_{faults}"
+
+    def describe(self) -> dict:
+        cp = self.controller()
+        return {
+            "faults": [f.spec for f in self.faults],
+            "mode": self.mode,
+            "duration_h": self.duration_s / 3600.0,
+            "step_s": self.dt_s,
+            "hold_min_degC": cp.hold_min_K - 273.15,
+            "gain_diagonal_K_per_mm": list(np.diag(cp.gain_matrix) / GAIN_SCALE),
+            "gain_is_diagonal": bool(np.count_nonzero(cp.gain_matrix - np.diag(
+                np.diag(cp.gain_matrix))) == 0),
+            "inner_offset_K": cp.inner_offset_K,
+            "hysteresis_K": cp.hysteresis_K,
+            "sample_period_s": cp.sample_period_s,
+        }
+
+
+_OPTION_OF = {"hold_min_K": "--hold", "inner_offset_K": "--inner-offset",
+              "gain_K_per_m": "--gain/--gain-matrix"}
+
+
+def _is_whole(ratio: float) -> bool:
+    return round(ratio) >= 1 and abs(ratio - round(ratio)) <= 1e-9 * ratio
+
+
+def read_gain_matrix(path: Path) -> np.ndarray:
+    """A 10 x 10 gain matrix [K/mm] from a comma-separated file."""
+    try:
+        matrix = np.loadtxt(path, delimiter=",", ndmin=2)
+    except (OSError, ValueError) as err:
+        raise ValueError(f"--gain-matrix {path}: {err}") from None
+    if matrix.shape != (10, 10) or not np.isfinite(matrix).all():
+        raise ValueError(f"--gain-matrix {path}: need 10 x 10 finite numbers [K/mm], "
+                         f"got shape {matrix.shape}")
+    return matrix
+
+
+def _fmu_digest(fmus: dict[str, Path]) -> str:
+    h = hashlib.sha256()
+    for name in sorted(fmus):
+        stamp = Path(str(fmus[name]) + ".sources.json")
+        h.update(json.loads(stamp.read_text())["sha256"].encode())
+    return h.hexdigest()[:16]
+
+
+def baseline(fmus: dict[str, Path], dt_s: float, duration_s: float, log=None) -> dict:
+    """The nominal uncontrolled cooldown through the FMUs, cached on disk."""
+    hours = max(BASELINE_HOURS, duration_s / 3600.0)
+    key = f"{_fmu_digest(fmus)}-{dt_s:g}s-{hours:g}h"
+    path = CACHE_DIR / f"baseline-{key}.npz"
+    if path.is_file():
+        data = np.load(path)
+        return {k: data[k] for k in data.files} | {"path": path}
+    if log:
+        log(f"running the uncontrolled baseline ({hours:g} h, cached in {path.parent}) ...")
+    config = RunConfig(mode="off", duration_s=hours * 3600.0, dt_s=dt_s)
+    result = run_cosimulation(fmus, duration_s=config.duration_s, dt_s=dt_s,
+                              controller_parameters=config.controller_fmu_parameters())
+    mid = result.deflection_m[:, -1]
+    data = {"time_s": result.time_s, "mid_m": mid,
+            "peak_m": np.abs(result.deflection_m).max(),
+            "ppk_m": mid.max() - mid.min()}
+    CACHE_DIR.mkdir(parents=True, exist_ok=True)
+    np.savez(path, **data)
+    return data | {"path": path}
+
+
+def summarise(result: CoSimResult, config: RunConfig, peak_m: float, ppk_uncontrolled_m: float,
+              heater_power_W: float = 11e3) -> dict:
+    """Metrics of one run (deflections in % of the uncontrolled peak)."""
+    mid = result.deflection_m[:, -1]
+    ppk = float(mid.max() - mid.min())
+    cp = config.controller()
+    n = 10
+    cooler = np.minimum(result.zone_K[:, :n], result.zone_K[:, n:])
+    reached = np.any(cooler <= cp.hold_profile_K + 0.5 * cp.hysteresis_K, axis=1)
+    hold_h = float(result.time_s[np.argmax(reached)] / 3600.0) if reached.any() else None
+    days = result.time_s[-1] / 86400.0
+    return {
+        "normaliser_uncontrolled_peak_mm": peak_m * 1e3,
+        "peak_to_peak_pct": 100.0 * ppk / peak_m,
+        "peak_to_peak_mm": ppk * 1e3,
+        "uncontrolled_peak_to_peak_pct": 100.0 * ppk_uncontrolled_m / peak_m,
+        "reduction_vs_uncontrolled_pct": 100.0 * (1.0 - ppk / ppk_uncontrolled_m),
+        "mid_span_max_pct": 100.0 * float(mid.max()) / peak_m,
+        "mid_span_min_pct": 100.0 * float(mid.min()) / peak_m,
+        "max_abs_deflection_pct": 100.0 * float(np.abs(result.deflection_m).max()) / peak_m,
+        "time_to_hold_h": hold_h,
+        "relay_operations_total": int(result.relay_operations.sum()),
+        "relay_operations_max_zone": int(result.relay_operations.max()),
+        "relay_operations_per_zone_per_day_max": float(result.relay_operations.max() / days),
+        "relay_operations_by_zone": result.relay_operations.tolist(),
+        "heater_energy_kWh": float(result.heater_energy_J[-1] / 3.6e6),
+        "mean_heater_power_kW": float(result.heater_energy_J[-1] / result.time_s[-1] / 1e3),
+        "max_blanket_temperature_degC": float(result.blanket_K.max() - 273.15),
+        "final_mean_shell_temperature_degC": float(result.shell_K[-1].mean() - 273.15),
+    }
+
+
+def write_timeseries(path: Path, result: CoSimResult, every: int) -> None:
+    """CSV, time first, every ``every``-th communication point."""
+    rows = np.arange(0, result.time_s.size, every)
+    if rows[-1] != result.time_s.size - 1:  # always end with the final time
+        rows = np.append(rows, result.time_s.size - 1)
+    # references exist every `every` steps; the final row repeats the last one
+    ref_rows = np.minimum(rows // every, result.references_K.shape[0] - 1)
+    columns = {"time_s": result.time_s[rows], "time_h": result.time_s[rows] / 3600.0}
+    for z in range(20):
+        columns[f"T_zone_{z + 1}_K"] = result.zone_K[rows, z]
+    for z in range(20):
+        columns[f"T_ref_{z + 1}_K"] = result.references_K[ref_rows, z]
+    for z in range(20):
+        columns[f"heater_cmd_{z + 1}"] = result.heater_command[rows, z].astype(int)
+    for z in range(20):
+        columns[f"heater_input_{z + 1}"] = result.plant_input[rows, z].astype(int)
+    for z in range(20):
+        columns[f"P_heater_{z + 1}_W"] = result.power_W[rows, z]
+    for j in range(10):
+        columns[f"y_station_{j + 1}_m"] = result.deflection_m[rows, j]
+    columns["y_mid_m"] = result.deflection_m[rows, -1]
+    for j in range(10):
+        columns[f"y_est_{j + 1}_m"] = result.deflection_estimate_m[rows, j]
+    columns["T_rotor_K"] = result.rotor_K[rows]
+    columns["T_blanket_max_K"] = result.blanket_K[rows].max(axis=1)
+    columns["E_heater_J"] = result.heater_energy_J[rows]
+    columns["E_loss_J"] = result.loss_energy_J[rows]
+    with open(path, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(columns)
+        writer.writerows(zip(*(np.asarray(c).tolist() for c in columns.values()),
+                             strict=True))
+
+
+def format_summary(metrics: dict, config: RunConfig, out_dir: Path) -> str:
+    faults = ", ".join(f.spec for f in config.faults) or "none"
+    hold = metrics["time_to_hold_h"]
+    lines = [
+        f"case: mode {config.mode}, faults {faults}, {config.duration_s / 3600:g} h "
+        f"at {config.dt_s:g} s",
+        f"  mid-span peak-to-peak : {metrics['peak_to_peak_pct']:6.1f} % of the uncontrolled "
+        f"peak ({metrics['peak_to_peak_mm']:.3f} mm); uncontrolled "
+        f"{metrics['uncontrolled_peak_to_peak_pct']:.1f} %",
+        f"  reduction             : {metrics['reduction_vs_uncontrolled_pct']:6.1f} % against "
+        "the uncontrolled cooldown",
+        f"  mid-span max / min    : {metrics['mid_span_max_pct']:6.1f} % / "
+        f"{metrics['mid_span_min_pct']:.1f} %",
+        "  time to hold          : " + (f"{hold:6.1f} h" if hold is not None else "not reached"),
+        f"  relay operations      : {metrics['relay_operations_total']} in total, at most "
+        f"{metrics['relay_operations_max_zone']} for one zone "
+        f"({metrics['relay_operations_per_zone_per_day_max']:.0f} per day)",
+        f"  heater energy         : {metrics['heater_energy_kWh']:.0f} kWh "
+        f"(mean {metrics['mean_heater_power_kW']:.1f} kW); hottest blanket "
+        f"{metrics['max_blanket_temperature_degC']:.0f} degC",
+        f"  results               : {out_dir}",
+    ]
+    return "\n".join(lines)
+
+
+def run_case(config: RunConfig, *, progress: bool = True, plots: bool = True,
+             rebuild: bool = False, log=None) -> str:
+    """Build if needed, run baseline and case, write CSV/JSON/PNG; return the summary text."""
+    fmus = ensure_built(force=rebuild, log=log)
+    base = baseline(fmus, config.dt_s, config.duration_s, log=log)
+    result = cosimulate(fmus, config, progress=progress)
+    peak, ppk_unc = float(base["peak_m"]), float(base["ppk_m"])
+    metrics = summarise(result, config, peak, ppk_unc)
+    out_dir = Path(config.out_dir or REPO_ROOT / "results" / config.slug())
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_timeseries(out_dir / "timeseries.csv", result, config.record_every)
+    summary = {"config": config.describe(), "metrics": metrics,
+               "fmus": {k: str(v) for k, v in fmus.items()}, "fmu_dir": str(fmu_dir()),
+               "baseline_cache": str(base["path"])}
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=_json) + "\n")
+    if plots:
+        draw_case(result, config, base, out_dir)
+    return format_summary(metrics, config, out_dir)
+
+
+def cosimulate(fmus, config: RunConfig, progress: bool = False) -> CoSimResult:
+    """The co-simulation of one case, with an optional progress bar."""
+    n_steps = int(round(config.duration_s / config.dt_s))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_steps, unit="step", desc=config.slug(), leave=False)
+    try:
+        return run_cosimulation(
+            fmus, duration_s=config.duration_s, dt_s=config.dt_s,
+            controller_parameters=config.controller_fmu_parameters(), faults=config.faults,
+            progress=bar.update if bar else None, record_every=config.record_every)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def draw_case(result: CoSimResult, config: RunConfig, base: dict, out_dir: Path) -> None:
+    """The paper's Figure 5 style profiles and the mid-span history against the baseline."""
+    from orchestration.plots import plot_mid_span_comparison, plot_profiles
+    from turbineshell.core import DeflectionModel, ShellParameters
+
+    params = ShellParameters()
+    traj = _as_trajectory(result)
+    peak = float(base["peak_m"])
+    faults = ", ".join(f.spec for f in config.faults) or "no faults"
+    marks = [h for h in (0, 37, 117) if h * 3600.0 <= result.time_s[-1]]
+    plot_profiles(traj, params.node_positions_m / params.span_m,
+                  DeflectionModel(params).stations_m / params.span_m, peak, marks,
+                  out_dir / "profiles.png",
+                  f"Controlled cooldown, mode {config.mode}, {faults}")
+    plot_mid_span_comparison(
+        {f"mode {config.mode}, {faults}": (result.time_s, result.deflection_m[:, -1]),
+         "uncontrolled, no faults": (base["time_s"], base["mid_m"])},
+        peak, out_dir / "midspan.png", "Mid-span deflection")
+
+
+def _as_trajectory(result: CoSimResult):
+    """View a co-simulation result as the core's Trajectory (for the plots)."""
+    from turbineshell.core.closed_loop import Trajectory
+
+    def col(a):
+        return a[..., None]  # one run: add the trailing runs axis
+
+    return Trajectory(
+        time_s=result.time_s, shell_K=col(result.shell_K), blanket_K=col(result.blanket_K),
+        rotor_K=col(result.rotor_K), deflection_m=col(result.deflection_m),
+        deflection_estimate_m=col(result.deflection_estimate_m),
+        heater_command=col(result.heater_command), heater_on=col(result.plant_input),
+        references_K=col(result.references_K), heater_energy_J=col(result.heater_energy_J),
+        loss_energy_J=col(result.loss_energy_J),
+    )
+
+
+def _json(obj):
+    if isinstance(obj, Path):
+        return str(obj)
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if hasattr(obj, "__dataclass_fields__"):
+        return asdict(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")

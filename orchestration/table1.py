@@ -1,0 +1,85 @@
+"""The paper's Table 1 as single nominal runs through the FMUs, beside the paper's numbers.
+
+    python -m orchestration.table1        # writes docs/table1.md and docs/table1.csv
+
+Each row of the paper's Table 1 is run once with the nominal parameters (no
+component variability) and the paper's controller (K = 50 I K/mm). The paper
+does not say which zones it failed; the rows use the zones where a fault hurts
+most in this model: lower mid-span zones for failed heaters and air gaps
+(they carry the largest losses), upper mid-span zones for stuck-on heaters.
+The brute-force campaign over all combinations with variability is separate.
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+from pathlib import Path
+
+from orchestration.faults import parse_faults
+from orchestration.fmus import REPO_ROOT, ensure_built
+from orchestration.study import RunConfig, baseline, cosimulate, summarise
+
+#: (paper's case, faults here, the paper's peak-to-peak [%], the paper's mitigation)
+CASES = (
+    ("One to four failed heaters (1)", ["failed:15"], 22, "None required"),
+    ("One to four failed heaters (2)", ["failed:15,16"], 22, "None required"),
+    ("One to four failed heaters (3)", ["failed:14,15,16"], 22, "None required"),
+    ("One to four failed heaters (4)", ["failed:14,15,16,17"], 22, "None required"),
+    ("Five failed heaters", ["failed:13,14,15,16,17"], 29, "None required"),
+    ("One heater stuck On", ["stuck_on:5"], 22, "None required"),
+    ("Two heaters stuck", ["stuck_on:5,6"], 30, "Maintenance procedure"),
+    ("Out-of-spec air gaps (2)", ["airgap:15,16"], 14, "None required"),
+    ("6x heat losses - lower shell", ["loss_lower:6"], 34, "None required"),
+    ("7x heat losses - lower shell", ["loss_lower:7"], 68, "Implement insulation specification"),
+)
+COLUMNS = ("case", "faults", "paper_peak_to_peak_pct", "peak_to_peak_pct", "peak_to_peak_mm",
+           "mid_span_max_pct", "reduction_vs_uncontrolled_pct", "relay_operations_total",
+           "heater_energy_kWh", "max_blanket_temperature_degC")
+
+
+def run_table(log=print) -> list[dict]:
+    fmus = ensure_built()
+    base = baseline(fmus, 60.0, 300 * 3600.0)
+    peak, ppk_unc = float(base["peak_m"]), float(base["ppk_m"])
+    rows = []
+    nominal = RunConfig()
+    for case, specs, paper, _ in (("Nominal (no faults)", [], None, ""), *CASES):
+        config = RunConfig(faults=parse_faults(specs)) if specs else nominal
+        metrics = summarise(cosimulate(fmus, config), config, peak, ppk_unc)
+        row = {"case": case, "faults": " ".join(specs) or "none",
+               "paper_peak_to_peak_pct": paper} | {k: metrics[k] for k in COLUMNS[3:]}
+        rows.append(row)
+        if log:
+            log(f"{case:34s} {row['faults']:24s} paper {paper!s:>4} %   here "
+                f"{row['peak_to_peak_pct']:6.1f} %")
+    return rows
+
+
+def write(rows: list[dict], out_dir: Path) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / "table1.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    lines = [
+        "| case (paper's Table 1) | faults here | paper: peak-to-peak % | here: peak-to-peak % "
+        "(mm) | here: max hog % | relay operations | heater energy kWh |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        paper = "—" if r["paper_peak_to_peak_pct"] is None else f"{r['paper_peak_to_peak_pct']}"
+        lines.append(
+            f"| {r['case']} | `{r['faults']}` | {paper} | {r['peak_to_peak_pct']:.1f} "
+            f"({r['peak_to_peak_mm']:.3f}) | {r['mid_span_max_pct']:.1f} | "
+            f"{r['relay_operations_total']} | {r['heater_energy_kWh']:.0f} |")
+    (out_dir / "table1.md").write_text("\n".join(lines) + "\n")
+
+
+def main() -> int:
+    write(run_table(), REPO_ROOT / "docs")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

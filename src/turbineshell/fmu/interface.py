@@ -1,0 +1,19 @@
+"""Interface constants shared by the three FMU slaves (zone counts, ranges, labels)."""
+
+from __future__ import annotations
+
+from turbineshell.core.parameters import station_of
+
+N_PER_HALF = 10
+N_ZONES = 2 * N_PER_HALF
+ZONES = range(1, N_ZONES + 1)
+STATIONS = range(1, N_PER_HALF + 1)
+NODES = range(N_PER_HALF + 2)
+#: Accepted shell temperatures at FMU inputs [K]: outside is a sensor or wiring fault.
+T_RANGE_K = (200.0, 1500.0)
+
+
+def zone_label(z: int) -> str:
+    """``'zone 17 (lower half, station 7 from the turbine end)'``."""
+    half, station = station_of(z, N_PER_HALF)
+    return f"zone {z} ({half} half, station {station} from the turbine end)"

@@ -1,0 +1,141 @@
+"""The cascaded controller and the in-process closed loop (core)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from turbineshell.core import PlantConditions, preset
+from turbineshell.core.closed_loop import simulate
+from turbineshell.core.controller import (
+    MODE_FULL,
+    MODE_INNER,
+    MODE_OFF,
+    CascadedController,
+    ControllerParameters,
+    heater_feedback_faults,
+    relay_update,
+    zone_references,
+)
+
+
+def test_relay_has_hysteresis_band():
+    """On below ref - band/2, off above ref + band/2, unchanged inside the band."""
+    refs = np.full(5, 500.0)
+    temps = np.array([498.9, 499.5, 500.0, 500.5, 501.1])
+    assert relay_update(np.zeros(5, bool), temps, refs, 2.0).tolist() == [
+        True, False, False, False, False]
+    assert relay_update(np.ones(5, bool), temps, refs, 2.0).tolist() == [
+        True, True, True, True, False]
+
+
+def test_hold_profile_follows_natural_profile_with_minimum_at_hold_temperature():
+    """hold_j - T_amb is proportional to nat_j - T_amb and its minimum is T_hold."""
+    cp = ControllerParameters()
+    hold, nat = cp.hold_profile_K, np.asarray(cp.natural_profile_K)
+    assert hold.min() == pytest.approx(cp.hold_min_K)
+    ratio = (hold - cp.ambient_K) / (nat - cp.ambient_K)
+    np.testing.assert_allclose(ratio, ratio[0], rtol=1e-12)
+    assert np.argmax(hold) == np.argmax(nat)
+
+
+def test_outer_loop_signs_hogging_lowers_upper_and_raises_lower_references():
+    """y > 0 (upper hotter): upper references drop by K y, lower rise by K y."""
+    cp = ControllerParameters()
+    cooled = np.full((10, 1), 790.0)  # above the hold profile: base = 900 K everywhere
+    y = np.zeros((10, 1))
+    y[4] = 1e-4  # 0.1 mm upward at station 5
+    refs = zone_references(cp, cooled, y)[:, 0]
+    assert refs[4] == pytest.approx(790.0 - 50.0 * 0.1)   # K = 50 K/mm
+    assert refs[14] == pytest.approx(790.0 + 50.0 * 0.1)
+    others = np.delete(refs, [4, 14])
+    np.testing.assert_allclose(others, 790.0)
+
+
+def test_fully_populated_gain_matrix_spreads_the_correction():
+    """Off-diagonal K entries move references at other stations."""
+    gain = np.eye(10) * 5e4
+    gain[0, 4] = 2e4
+    cp = ControllerParameters(gain_K_per_m=tuple(gain.ravel()))
+    y = np.zeros((10, 1))
+    y[4] = 1e-4
+    refs = zone_references(cp, np.full((10, 1), 790.0), y)[:, 0]
+    assert refs[0] == pytest.approx(790.0 - 2.0) and refs[10] == pytest.approx(792.0)
+
+
+def test_inner_mode_uses_fixed_offset_and_ignores_deflection():
+    cp = ControllerParameters(mode=MODE_INNER, inner_offset_K=-4.0)
+    refs = zone_references(cp, np.full((10, 1), 790.0), np.full((10, 1), 1e-3))[:, 0]
+    np.testing.assert_allclose(refs[:10], 788.0)
+    np.testing.assert_allclose(refs[10:], 792.0)
+
+
+def test_references_are_clipped_to_limits():
+    cp = ControllerParameters()
+    refs = zone_references(cp, np.full((10, 1), 800.0), np.full((10, 1), -1e-2))
+    assert refs.max() == cp.reference_max_K
+
+
+def test_base_reference_is_a_running_minimum_so_heating_cannot_ratchet_it():
+    """Once a zone has cooled to T, reheating it does not raise its own base reference."""
+    ctrl = CascadedController(ControllerParameters(mode=MODE_INNER), 1)
+    temps = np.full((20, 1), 790.0)
+    ctrl.execute(temps, np.zeros((10, 1)))
+    hot = temps + 30.0
+    ctrl.execute(hot, np.zeros((10, 1)))
+    assert (ctrl.references <= 790.0 + 1e-9).all()
+    assert not ctrl.heater_on.any()
+
+
+def test_off_mode_never_heats():
+    ctrl = CascadedController(ControllerParameters(mode=MODE_OFF), 3)
+    cmd = ctrl.execute(np.full((20, 3), 300.0), np.zeros((10, 3)))
+    assert not cmd.any()
+
+
+def test_feedback_diagnostic_flags_failed_and_stuck_heaters():
+    held = np.array([True, True, False, False])
+    power = np.array([11e3, 0.0, 11e3, 0.0])
+    assert heater_feedback_faults(held, power, 11e3).tolist() == [False, True, True, False]
+
+
+def test_controller_parameters_reject_bad_values_naming_them():
+    with pytest.raises(ValueError, match=r"hold_min_K = 250.0 is outside the allowed range"):
+        ControllerParameters(hold_min_K=250.0)
+    with pytest.raises(ValueError, match=r"gain_K_per_m has 4 entries: exactly 100"):
+        ControllerParameters(gain_K_per_m=(1.0, 2.0, 3.0, 4.0))
+    with pytest.raises(ValueError, match=r"mode = 3 is outside the allowed range \[0, 2\]"):
+        ControllerParameters(mode=3)
+
+
+def test_closed_loop_batch_equals_runs_one_by_one():
+    """A batch of differently faulted runs equals each run simulated alone."""
+    p, profile = preset()
+    conds = [PlantConditions(),
+             PlantConditions().with_zone("heater_failed", 15, True),
+             PlantConditions(loss_lower_factor=3.0),
+             PlantConditions().with_zone("contact_resistance_factor", 4, 20.0)]
+    override = np.full((20, 4), -1)
+    override[6, 1] = 1
+    kwargs = dict(duration_s=20 * 3600.0, dt_s=60.0)
+    cp = ControllerParameters(mode=MODE_FULL)
+    batch, _ = simulate(p, profile, cp, conds, input_override=override, **kwargs)
+    for r, cond in enumerate(conds):
+        alone, _ = simulate(p, profile, cp, cond, input_override=override[:, [r]], **kwargs)
+        np.testing.assert_array_equal(batch.switch_ons[:, r], alone.switch_ons[:, 0])
+        for name in ("mid_max_m", "mid_min_m", "abs_max_m", "blanket_max_K"):
+            np.testing.assert_allclose(getattr(batch, name)[r], getattr(alone, name)[0],
+                                       rtol=1e-12)
+        assert batch.heater_energy_J[r] == pytest.approx(alone.heater_energy_J[0], rel=1e-12)
+
+
+def test_controlled_cooldown_reduces_deflection_and_holds():
+    """Nominal full control: hog far below the uncontrolled peak; the shell is held warm."""
+    p, profile = preset()
+    off, _ = simulate(p, profile, ControllerParameters(mode=MODE_OFF))
+    on, traj = simulate(p, profile, ControllerParameters(), record_every=600)
+    peak = off.abs_max_m[0]
+    assert on.mid_max_m[0] < 0.2 * peak          # the reverse-U is suppressed
+    assert on.peak_to_peak(peak)[0] < 0.5 * off.peak_to_peak(peak)[0]
+    final = traj.shell_K[-1, :, 0]
+    assert final.min() > ControllerParameters().hold_min_K - 5.0

@@ -1,0 +1,219 @@
+"""Fault specifications: grammar, registry, error messages, and the onset step of the master."""
+
+from __future__ import annotations
+
+import pytest
+
+from orchestration.faults import (
+    AIRGAP_DEFAULT,
+    FAULT_KINDS,
+    Fault,
+    FaultSpecError,
+    InputOverride,
+    ParameterOverride,
+    grammar_help,
+    parse_fault,
+    parse_faults,
+)
+from orchestration.master import onset_step
+
+PO, IO = ParameterOverride, InputOverride
+
+# spec -> (kind, zones, factor, overrides)
+VALID = {
+    "failed:7": ("failed", (7,), None, [PO("heater_failed_7", True, 0.0)]),
+    "stuck_on:7": ("stuck_on", (7,), None, [IO("heater_cmd_7", True, 0.0)]),
+    "stuck_off:3": ("stuck_off", (3,), None, [IO("heater_cmd_3", False, 0.0)]),
+    "airgap:3": ("airgap", (3,), 20.0, [PO("contact_resistance_factor_3", 20.0, 0.0)]),
+    "airgap:3:5.5": ("airgap", (3,), 5.5, [PO("contact_resistance_factor_3", 5.5, 0.0)]),
+    "loss_lower:6": ("loss_lower", (), 6.0, [PO("loss_lower_factor", 6.0, 0.0)]),
+    "loss_upper:2": ("loss_upper", (), 2.0, [PO("loss_upper_factor", 2.0, 0.0)]),
+    "failed:15,16": ("failed", (15, 16), None,
+                     [PO("heater_failed_15", True, 0.0), PO("heater_failed_16", True, 0.0)]),
+    "stuck_on:1,20": ("stuck_on", (1, 20), None,
+                      [IO("heater_cmd_1", True, 0.0), IO("heater_cmd_20", True, 0.0)]),
+    "airgap:4,5:2": ("airgap", (4, 5), 2.0, [PO("contact_resistance_factor_4", 2.0, 0.0),
+                                             PO("contact_resistance_factor_5", 2.0, 0.0)]),
+    "stuck_on:7@50h": ("stuck_on", (7,), None, [IO("heater_cmd_7", True, 180000.0)]),
+    "failed:15,16@2h": ("failed", (15, 16), None, [PO("heater_failed_15", True, 7200.0),
+                                                   PO("heater_failed_16", True, 7200.0)]),
+    "airgap:3:20@24h": ("airgap", (3,), 20.0,
+                        [PO("contact_resistance_factor_3", 20.0, 86400.0)]),
+    "loss_lower:6@30min": ("loss_lower", (), 6.0, [PO("loss_lower_factor", 6.0, 1800.0)]),
+}
+
+
+@pytest.mark.parametrize("spec", list(VALID))
+def test_valid_form_parses_to_fault_and_overrides(spec):
+    kind, zones, factor, overrides = VALID[spec]
+    fault = parse_fault(spec)
+    assert isinstance(fault, Fault)
+    assert (fault.spec, fault.kind, fault.zones, fault.factor) == (spec, kind, zones, factor)
+    assert fault.onset_s == overrides[0].onset_s
+    got = fault.overrides()
+    assert got == overrides
+    assert [type(o) for o in got] == [type(o) for o in overrides]
+
+
+def test_airgap_default_factor_is_20():
+    assert AIRGAP_DEFAULT == 20.0
+    assert parse_fault("airgap:3").factor == 20.0
+
+
+def test_every_registered_kind_has_a_valid_example_here():
+    """A new kind in FAULT_KINDS must get a row in VALID (and so a tested effect)."""
+    assert {kind for kind, *_ in VALID.values()} == set(FAULT_KINDS)
+
+
+@pytest.mark.parametrize("onset, seconds", [
+    ("50h", 180000.0), ("30min", 1800.0), ("90s", 90.0), ("2d", 172800.0),
+    ("1.5h", 5400.0), ("0s", 0.0), (".5h", 1800.0), ("1e2s", 100.0),
+])
+def test_onset_units(onset, seconds):
+    fault = parse_fault(f"stuck_on:7@{onset}")
+    assert fault.onset_s == pytest.approx(seconds, rel=1e-12, abs=0.0)
+    assert fault.overrides() == [IO("heater_cmd_7", True, fault.onset_s)]
+
+
+def test_no_onset_means_from_t0():
+    assert parse_fault("failed:7").onset_s == 0.0
+
+
+@pytest.mark.parametrize("spec, kind, zones, factor, onset", [
+    ("  stuck_on:7  ", "stuck_on", (7,), None, 0.0),
+    (" stuck_on : 7 @ 50h ", "stuck_on", (7,), None, 180000.0),
+    ("failed: 15, 16", "failed", (15, 16), None, 0.0),
+    ("airgap:3: 5.5 @1h", "airgap", (3,), 5.5, 3600.0),
+    ("loss_lower: 6", "loss_lower", (), 6.0, 0.0),
+])
+def test_whitespace_is_tolerated(spec, kind, zones, factor, onset):
+    fault = parse_fault(spec)
+    assert (fault.kind, fault.zones, fault.factor, fault.onset_s) == (kind, zones, factor, onset)
+
+
+# spec -> substrings the message must contain (the bad part, and the allowed range or form)
+INVALID = {
+    "bogus:1": ["'bogus'", *FAULT_KINDS],
+    "Failed:7": ["'Failed'"],
+    "": ["unknown kind"],
+    ":7": ["unknown kind"],
+    "failed:0": ["zone 0", "1..20"],
+    "failed:21": ["zone 21", "1..20"],
+    "stuck_on:21": ["zone 21", "1..20"],
+    "failed:-1": ["'-1'", "1..20"],
+    "failed:x": ["'x'", "1..20"],
+    "failed:7.5": ["'7.5'", "1..20"],
+    "failed:7,": ["zone ''"],
+    "failed:7,7": ["zone 7", "twice"],
+    "stuck_off:3,4,3": ["zone 3", "twice"],
+    "failed": ["failed", "needs arguments", "failed:Z"],
+    "failed:": ["needs arguments", "failed:Z"],
+    "loss_lower:": ["needs arguments", "loss_lower:FACTOR"],
+    "airgap:3:nan": ["nan", "allowed range"],
+    "airgap:3:inf": ["inf", "allowed range"],
+    "airgap:3:-2": ["-2", "allowed range"],
+    "airgap:3:0": ["factor 0", "allowed range"],
+    "airgap:3:1e5": ["1e5", "allowed range"],
+    "airgap:3:abc": ["'abc'", "not a number"],
+    "airgap:3:": ["factor ''", "not a number"],
+    "loss_lower:-1": ["-1", "allowed range [0, 1000]"],
+    "loss_lower:2000": ["2000", "allowed range [0, 1000]"],
+    "loss_lower:NaN": ["NaN", "allowed range"],
+    "loss_upper:-inf": ["-inf", "allowed range"],
+    "loss_upper:big": ["'big'", "not a number"],
+    "failed:3:2": ["failed takes no factor", "failed:Z"],
+    "stuck_on:3:2": ["stuck_on takes no factor", "stuck_on:Z"],
+    "stuck_off:3:2": ["stuck_off takes no factor"],
+    "airgap:3:5:6": ["too many", "airgap:Z[:FACTOR]"],
+    "loss_lower:6:7": ["too many", "loss_lower:FACTOR"],
+    "failed:7@50": ["'50'", "unit s, min, h or d"],
+    "failed:7@50y": ["'50y'", "unit s, min, h or d"],
+    "failed:7@-5h": ["'-5h'", "unit s, min, h or d"],
+    "failed:7@h": ["'h'", "unit s, min, h or d"],
+    "failed:7@1h@2h": ["'1h@2h'"],
+    "failed:7@1e400h": ["1e400h", "not finite"],
+    # An '@' with nothing after it is a typo, not "from t = 0" (currently accepted: bug).
+    "failed:7@": ["onset", "unit s, min, h or d"],
+}
+
+
+@pytest.mark.parametrize("spec", list(INVALID))
+def test_invalid_form_names_bad_part_and_lists_grammar(spec):
+    with pytest.raises(FaultSpecError) as info:
+        parse_fault(spec)
+    message = str(info.value)
+    assert repr(spec) in message  # the whole specification, as given
+    for part in INVALID[spec]:
+        assert part in message, f"{part!r} not in {message!r}"
+    assert grammar_help() in message
+    assert "stuck_on:Z" in message and "valid forms" in message
+
+
+def test_fault_spec_error_is_a_value_error():
+    assert issubclass(FaultSpecError, ValueError)
+
+
+@pytest.mark.parametrize("specs, variable", [
+    (["failed:7", "failed:7@10h"], "heater_failed_7"),
+    (["airgap:3", "airgap:3:5"], "contact_resistance_factor_3"),
+    (["stuck_on:7", "stuck_off:7@5h"], "heater_cmd_7"),
+    (["stuck_on:7", "stuck_on:7"], "heater_cmd_7"),
+    (["failed:15,16", "failed:16"], "heater_failed_16"),
+    (["loss_lower:6", "loss_lower:7@5h"], "loss_lower_factor"),
+])
+def test_parse_faults_rejects_two_faults_setting_one_variable(specs, variable):
+    with pytest.raises(FaultSpecError) as info:
+        parse_faults(specs)
+    message = str(info.value)
+    assert variable in message
+    assert all(repr(s) in message for s in specs)
+
+
+def test_parse_faults_accepts_independent_faults():
+    specs = ["failed:7", "stuck_on:8@1h", "stuck_off:17", "airgap:7:5", "loss_lower:6",
+             "loss_upper:2@10h", "failed:15,16"]
+    faults = parse_faults(specs)
+    assert [f.spec for f in faults] == specs
+    names = [o.name for f in faults for o in f.overrides()]
+    assert len(names) == len(set(names)) == 8
+
+
+def test_parse_faults_empty_and_propagates_parse_errors():
+    assert parse_faults([]) == []
+    with pytest.raises(FaultSpecError, match="zone 21"):
+        parse_faults(["failed:7", "stuck_on:21"])
+
+
+@pytest.mark.parametrize("name", list(FAULT_KINDS))
+def test_grammar_help_mentions_every_registered_kind(name):
+    text = grammar_help()
+    kind = FAULT_KINDS[name]
+    assert kind.name == name
+    assert kind.usage.split(":")[0] == name
+    assert kind.usage in text
+    assert kind.help in text
+
+
+def test_grammar_help_explains_zones_and_onset():
+    text = grammar_help()
+    assert "1..20" in text
+    assert "s, min, h or d" in text
+
+
+@pytest.mark.parametrize("onset, dt, step", [
+    (0.0, 60.0, 0),
+    (3600.0, 60.0, 60),
+    (3601.0, 60.0, 61),
+    (3599.0, 60.0, 60),
+    (1.0, 60.0, 1),
+    (59.0, 60.0, 1),
+    (60.0, 60.0, 1),
+    (61.0, 60.0, 2),
+    (180000.0, 60.0, 3000),
+    (0.1 + 0.2, 0.1, 3),  # float noise must not push the onset a step later
+    (5400.0, 30.0, 180),
+])
+def test_onset_step_is_first_step_at_or_after_onset(onset, dt, step):
+    result = onset_step(onset, dt)
+    assert isinstance(result, int)
+    assert result == step

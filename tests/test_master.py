@@ -1,0 +1,118 @@
+"""The FMU co-simulation master against the in-process closed loop, and its error paths."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from orchestration.faults import parse_faults, to_core
+from orchestration.fmi import FmuCallError, FmuInstance
+from orchestration.fmus import ensure_built
+from orchestration.master import SimulationError, run_cosimulation
+from turbineshell.core import preset
+from turbineshell.core.closed_loop import simulate
+from turbineshell.core.controller import MODE_FULL, MODE_INNER, ControllerParameters
+from turbineshell.fmu.build import validate
+
+
+@pytest.fixture(scope="module")
+def fmus():
+    return ensure_built()
+
+
+def _compare(fmus, specs, hours, mode=MODE_FULL, offset=0.0):
+    faults = parse_faults(specs)
+    cp = ControllerParameters(mode=mode, inner_offset_K=offset)
+    ctrl = {"mode": mode, "inner_offset_K": offset}
+    result = run_cosimulation(fmus, duration_s=hours * 3600.0, dt_s=60.0,
+                              controller_parameters=ctrl, faults=faults, record_every=1)
+    p, profile = preset()
+    summary, traj = simulate(p, profile, cp, duration_s=hours * 3600.0, dt_s=60.0,
+                             record_every=1, **to_core(faults, 60.0))
+    return result, summary, traj
+
+
+@pytest.mark.parametrize("specs, mode", [
+    (["stuck_on:7@5h", "failed:15", "airgap:3@10h", "loss_lower:1.5@2h"], MODE_FULL),
+    (["failed:15,16", "stuck_off:4@1h"], MODE_INNER),
+])
+def test_cosimulation_equals_in_process_loop(fmus, specs, mode):
+    """Same heater switching sequence, temperatures within 1e-9 K, same deflections."""
+    result, summary, traj = _compare(fmus, specs, 24.0, mode, offset=-1.0)
+    switched = traj.heater_command[:, :, 0]
+    assert switched[:-1].any(), "the case must switch heaters to be a test"
+    np.testing.assert_array_equal(result.heater_command[:-1], switched[:-1])
+    # effective heater states (after overrides and plant faults) as the plant reports them
+    np.testing.assert_array_equal(result.power_W[1:], traj.heater_on[:-1, :, 0] * 11e3)
+    np.testing.assert_allclose(result.shell_K, traj.shell_K[:, :, 0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.blanket_K, traj.blanket_K[:, :, 0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.deflection_m, traj.deflection_m[:, :, 0], rtol=0,
+                               atol=1e-15)
+    np.testing.assert_array_equal(result.relay_operations, summary.switch_ons[:, 0])
+    assert result.time_s[-1] == 24 * 3600.0  # integer step counting: no drift
+
+
+def test_stuck_relay_overrides_plant_input_but_not_the_controller(fmus):
+    """stuck_on:7@2h forces the plant input on from 2 h; the controller's command is its own."""
+    result = run_cosimulation(fmus, duration_s=6 * 3600.0, dt_s=60.0,
+                              faults=parse_faults(["stuck_on:7@2h"]))
+    assert result.plant_input[120:-1, 6].all()
+    assert not result.plant_input[:120, 6].all()
+    assert not result.heater_command[120:-1, 6].all()  # the controller was not told
+    assert (result.power_W[121:, 6] == 11e3).all()
+
+
+def test_controller_fmu_validates(fmus):
+    """fmpy validate_fmu and fmutool -check report no problem for the controller FMU."""
+    assert validate(fmus["controller"]) == []
+
+
+def test_controller_fmu_rejects_nan_and_bad_gain_with_discard(fmus):
+    """NaN thermocouple input or an out-of-range mode: fmi2Discard with the value named."""
+    with FmuInstance(fmus["controller"], "controller") as ctrl:
+        ctrl.initialize()
+        ctrl.set_values({"T_zone_4": float("nan")})
+        with pytest.raises(FmuCallError) as err:
+            ctrl.do_step(0.0, 60.0)
+        assert err.value.status == 2 and "T_zone_4' = nan is invalid" in str(err.value)
+        ctrl.set_values({"T_zone_4": 700.0})
+        ctrl.do_step(0.0, 60.0)
+        ctrl.set_values({"mode": 7})
+        with pytest.raises(FmuCallError) as err:
+            ctrl.do_step(60.0, 60.0)
+        assert "'mode' = 7 is invalid: allowed range [0, 2]" in str(err.value)
+
+
+def test_master_reports_which_fmu_and_call_failed(fmus):
+    """An FMU error surfaces as SimulationError naming instance, call, time and the log."""
+    with pytest.raises(SimulationError) as err:
+        run_cosimulation(fmus, duration_s=3600.0, dt_s=60.0,
+                         plant_parameters={"heater_power_W": -5.0})
+    text = str(err.value)
+    assert "'plant'" in text and "fmi2ExitInitializationMode" in text
+    assert "heater_power_W' = -5 is invalid: allowed range [0, 10000000]" in text
+
+
+def test_master_reports_failure_time_of_a_mid_run_error(fmus, monkeypatch):
+    """A discard during the run names the instance, the call and the time step."""
+    import orchestration.master as master
+
+    original = master._apply_input_overrides
+
+    def poison(cmd, overrides, k):  # a NaN fault parameter set mid-run through the master
+        return original(cmd, overrides, k)
+
+    monkeypatch.setattr(master, "_apply_input_overrides", poison)
+    faults = parse_faults(["loss_lower:6@1h"])
+    object.__setattr__(faults[0], "factor", float("nan"))  # bypass the parser's check
+    with pytest.raises(SimulationError) as err:
+        run_cosimulation(fmus, duration_s=2 * 3600.0, dt_s=60.0, faults=faults)
+    text = str(err.value)
+    assert "t = 1.000 h (step 60)" in text and "'plant'" in text and "Discard" in text
+    assert "loss_lower_factor' = nan is invalid" in text
+
+
+def test_master_rejects_duration_not_a_whole_number_of_steps(fmus):
+    """A duration that is not a whole number of steps is refused before any FMU is loaded."""
+    with pytest.raises(SimulationError, match="not a whole number"):
+        run_cosimulation(fmus, duration_s=100.0, dt_s=60.0)
