@@ -188,8 +188,8 @@ def test_plant_fmu_rejects_bad_tunable_parameter_mid_run(fmus):
 
 
 def test_all_fmus_work_together_in_a_fresh_process(fmus, tmp_path):
-    """Plant and two deflection instances in one new interpreter that never imported the
-    project: every FMU runs on its bundled copy of the core, and they share it."""
+    """All three FMUs (two deflection instances) in one new interpreter that never imported
+    the project: every FMU runs on its bundled copy of the core, and they share it."""
     script = textwrap.dedent(f"""
         import json, sys
         from fmpy import extract, read_model_description
@@ -211,8 +211,10 @@ def test_all_fmus_work_together_in_a_fresh_process(fmus, tmp_path):
         plant, pv = load({str(fmus['plant'])!r}, 'plant')
         est, ev = load({str(fmus['deflection'])!r}, 'estimator')
         truth, tv = load({str(fmus['deflection'])!r}, 'truth', estimate_end_nodes=False)
+        ctrl, cv = load({str(fmus['controller'])!r}, 'controller')
         names = [f'T_upper_{{j}}' for j in range(12)] + [f'T_lower_{{j}}' for j in range(12)]
         zones = [f'T_zone_{{z}}' for z in range(1, 21)]
+        closed = 0
         for k in range(30):
             plant.doStep(60.0 * k, 60.0)
             nodes = plant.getReal([pv[n] for n in names])
@@ -221,10 +223,18 @@ def test_all_fmus_work_together_in_a_fresh_process(fmus, tmp_path):
                         plant.getReal([pv[z] for z in zones]))
             truth.doStep(60.0 * k, 60.0)
             est.doStep(60.0 * k, 60.0)
+            ctrl.setReal([cv[z] for z in zones], plant.getReal([pv[z] for z in zones]))
+            ctrl.setReal([cv[f'y_est_{{j}}'] for j in range(1, 11)],
+                         est.getReal([ev[f'y_station_{{j}}'] for j in range(1, 11)]))
+            ctrl.doStep(60.0 * k, 60.0)
+            cmd = ctrl.getBoolean([cv[f'heater_cmd_{{z}}'] for z in range(1, 21)])
+            plant.setBoolean([pv[f'heater_cmd_{{z}}'] for z in range(1, 21)], cmd)
+            closed += sum(cmd)
         result = {{'nodes': nodes, 'y_truth': truth.getReal([tv['y_mid']])[0],
                   'y_est': est.getReal([ev['y_mid']])[0],
-                  'core': sys.modules['turbineshell'].__file__}}
-        for fmu in (plant, est, truth):
+                  'core': sys.modules['turbineshell'].__file__,
+                  'relays_closed': closed}}
+        for fmu in (plant, est, truth, ctrl):
             fmu.terminate()
             fmu.freeInstance()
         print(json.dumps(result))
@@ -239,6 +249,7 @@ def test_all_fmus_work_together_in_a_fresh_process(fmus, tmp_path):
     expected = DeflectionModel(p).deflection(nodes[:12], nodes[12:])[-1]
     assert result["y_truth"] == pytest.approx(expected, rel=1e-12)
     assert np.isfinite(result["y_est"]) and result["y_est"] != result["y_truth"]
+    assert result["relays_closed"] > 0  # the controller acted on the hot shell's U
 
 
 def test_component_readme_interface_tables_are_current(fmus):

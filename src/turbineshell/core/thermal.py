@@ -246,6 +246,10 @@ class ThermalModel:
         Number of runs when a single ``conditions`` is shared (default 1).
     """
 
+    #: Up to this many distinct systems a batch steps group by group with dense
+    #: matrix products; beyond, run by run with one batched product.
+    GEMM_GROUPS = 64
+
     def __init__(
         self,
         params: ShellParameters,
@@ -270,7 +274,8 @@ class ThermalModel:
         self.group_of_run = np.array(
             [keys.setdefault(cond.matrix_key(), len(keys)) for cond in self.conditions]
         )
-        first_of_group = [self.group_of_run.tolist().index(g) for g in range(len(keys))]
+        self.runs_of_group = [np.flatnonzero(self.group_of_run == g) for g in range(len(keys))]
+        first_of_group = [int(runs[0]) for runs in self.runs_of_group]
         systems = [continuous_system(params, self.conditions[i]) for i in first_of_group]
         self.A = np.stack([s[0] for s in systems])
         self.B = np.stack([s[1] for s in systems])
@@ -353,6 +358,12 @@ class ThermalModel:
             return phi[0] @ x + (gam[0] @ heater_on + gam0[0])
         if self.n_groups == 1:
             return phi[0] @ x + gam[0] @ heater_on + gam0[0][:, None]
+        if self.n_groups <= self.GEMM_GROUPS:  # a few large groups: one dense product each
+            out = np.empty_like(x)
+            for g, runs in enumerate(self.runs_of_group):
+                out[:, runs] = phi[g] @ x[:, runs] + gam[g] @ heater_on[:, runs] \
+                    + gam0[g][:, None]
+            return out
         g = self.group_of_run
         out = np.einsum("rij,jr->ir", phi[g], x)
         out += np.einsum("rij,jr->ir", gam[g], heater_on)

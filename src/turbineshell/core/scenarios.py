@@ -1,0 +1,189 @@
+"""Scenarios of the brute-force fault-tolerance study (the paper's Section V), numpy only.
+
+A *study row* is one line of the paper's Table 1: a fault kind and how many
+zones it hits (``failed`` x k, ``stuck_on`` x k, ``airgap`` x k, or a
+half-wide ``loss_lower`` / ``loss_upper`` factor). Its scenarios are every
+combination of k zones out of 20, each under ``draws`` component-variability
+draws.
+
+Variability (the paper): every heat-transfer coefficient uniform within
++-25 % of nominal (blanket losses per zone, shell-to-rotor, upper-to-lower),
+the blanket contact resistance uniform within +-50 % per zone. Draw ``d`` of
+a study seeded with ``seed`` is ``numpy.random.default_rng([seed, d])``: the
+same draw for every row and combination (common random numbers, so rows and
+combinations are compared under the same plants), and the same numbers
+whatever the chunking, the worker count or a resume.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .closed_loop import simulate
+from .controller import ControllerParameters
+from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
+from .validation import check_int_range, check_range
+
+ZONE_KINDS = ("failed", "stuck_on", "airgap")
+FACTOR_KINDS = ("loss_lower", "loss_upper")
+HTC_SPREAD, CONTACT_SPREAD = 0.25, 0.50
+
+
+@dataclass(frozen=True)
+class StudyRow:
+    """One row of the study.
+
+    Parameters
+    ----------
+    name : str
+        Label, e.g. ``"2 failed"``.
+    kind : str
+        ``failed``, ``stuck_on``, ``airgap`` (k zones) or ``loss_lower``,
+        ``loss_upper`` (one factor for the half).
+    k : int
+        Number of zones hit (zone kinds); 0 for factor kinds.
+    factor : float
+        Contact-resistance factor of an air gap (20) or loss factor (6, 7).
+    draws : int
+        Variability draws per combination (0: nominal parameters only).
+    paper_pct : float or None
+        The paper's Table 1 peak-to-peak for comparison [%].
+    """
+
+    name: str
+    kind: str
+    k: int = 0
+    factor: float = 1.0
+    draws: int = 1
+    paper_pct: float | None = None
+
+    def __post_init__(self):
+        if self.kind not in ZONE_KINDS + FACTOR_KINDS:
+            raise ValueError(f"row {self.name!r}: kind = {self.kind!r} is unknown: valid kinds "
+                             f"are {', '.join(ZONE_KINDS + FACTOR_KINDS)}")
+        if self.kind in ZONE_KINDS:
+            check_int_range(f"row {self.name!r}: k", self.k, 1, 20)
+        check_range(f"row {self.name!r}: factor", self.factor, 1e-3, 1e4)
+        check_int_range(f"row {self.name!r}: draws", self.draws, 0, 100000)
+
+    @property
+    def n_combinations(self) -> int:
+        return math.comb(20, self.k) if self.kind in ZONE_KINDS else 1
+
+    @property
+    def n_scenarios(self) -> int:
+        return self.n_combinations * max(self.draws, 1)
+
+    def combination(self, index: int) -> tuple[int, ...]:
+        """The ``index``-th combination of zones (lexicographic, 1-based zones)."""
+        if self.kind not in ZONE_KINDS:
+            return ()
+        return _unrank_combination(index, 20, self.k)
+
+    def fault_specs(self, combo: tuple[int, ...]) -> list[str]:
+        """The same scenario in run.py's fault grammar (for reports and cross-checks)."""
+        if self.kind in FACTOR_KINDS:
+            return [f"{self.kind}:{self.factor:g}"]
+        zones = ",".join(map(str, combo))
+        if self.kind == "airgap":
+            return [f"airgap:{zones}:{self.factor:g}"]
+        return [f"{self.kind}:{zones}"]
+
+
+def _unrank_combination(index: int, n: int, k: int) -> tuple[int, ...]:
+    """Lexicographic unranking, so a chunk needs no list of all combinations."""
+    combo, start = [], 1
+    for remaining in range(k, 0, -1):
+        for z in range(start, n + 1):
+            count = math.comb(n - z, remaining - 1)
+            if index < count:
+                combo.append(z)
+                start = z + 1
+                break
+            index -= count
+    return tuple(combo)
+
+
+def all_combinations(row: StudyRow) -> list[tuple[int, ...]]:
+    """Every combination of the row (small rows only; chunks use unranking)."""
+    if row.kind not in ZONE_KINDS:
+        return [()]
+    return list(itertools.combinations(range(1, 21), row.k))
+
+
+def variability(seed: int, draw: int, n_zones: int = 20) -> PlantConditions:
+    """Component-variability draw ``draw`` (0 = nominal, no variability)."""
+    if draw == 0:
+        return PlantConditions(n_zones=n_zones)
+    rng = np.random.default_rng([seed, draw])
+    u = lambda size: rng.uniform(1.0 - HTC_SPREAD, 1.0 + HTC_SPREAD, size)  # noqa: E731
+    return PlantConditions(
+        n_zones=n_zones,
+        contact_resistance_factor=tuple(rng.uniform(1 - CONTACT_SPREAD, 1 + CONTACT_SPREAD,
+                                                    n_zones)),
+        ambient_loss_factor=tuple(u(n_zones)),
+        rotor_htc_factor=float(u(1)[0]),
+        interhalf_htc_factor=float(u(1)[0]),
+    )
+
+
+def scenario(row: StudyRow, combo: tuple[int, ...], base: PlantConditions):
+    """Plant conditions and input override (one column) of one scenario."""
+    override = np.full(base.n_zones, -1)
+    cond = base
+    if row.kind == "failed":
+        failed = list(cond.heater_failed)
+        for z in combo:
+            failed[z - 1] = True
+        cond = replace(cond, heater_failed=tuple(failed))
+    elif row.kind == "stuck_on":  # a relay stuck closed: an input override, as in run.py
+        override[[z - 1 for z in combo]] = 1
+    elif row.kind == "airgap":
+        contact = list(cond.contact_resistance_factor)
+        for z in combo:
+            contact[z - 1] *= row.factor
+        cond = replace(cond, contact_resistance_factor=tuple(contact))
+    else:
+        field = f"{row.kind}_factor"
+        cond = replace(cond, **{field: getattr(cond, field) * row.factor})
+    return cond, override
+
+
+def run_batch(
+    params: ShellParameters,
+    profile: HotShutdownProfile,
+    controller: ControllerParameters,
+    row: StudyRow,
+    combo_indices: np.ndarray,
+    draw: int,
+    seed: int,
+    duration_s: float = 300 * 3600.0,
+    dt_s: float = 60.0,
+) -> dict[str, np.ndarray]:
+    """Simulate the given combinations of one row under one draw, as one batch.
+
+    Returns per-scenario metrics: mid-span max/min and max |y| over all
+    stations [m], relay closings (total and worst zone), hottest blanket [K],
+    heater energy [J].
+    """
+    base = variability(seed, draw, params.n_zones)
+    conds, overrides = [], []
+    for i in combo_indices:
+        cond, ov = scenario(row, row.combination(int(i)), base)
+        conds.append(cond)
+        overrides.append(ov)
+    summary, _ = simulate(params, profile, controller, conds, duration_s=duration_s,
+                          dt_s=dt_s, input_override=np.array(overrides).T)
+    return {
+        "mid_max_m": summary.mid_max_m,
+        "mid_min_m": summary.mid_min_m,
+        "abs_max_m": summary.abs_max_m,
+        "relay_ops_total": summary.switch_ons.sum(axis=0),
+        "relay_ops_max_zone": summary.switch_ons.max(axis=0),
+        "blanket_max_K": summary.blanket_max_K,
+        "heater_energy_J": summary.heater_energy_J,
+    }
