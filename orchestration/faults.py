@@ -263,3 +263,15 @@ def _apply_parameter(conditions, ov: ParameterOverride):
     if zone.isdigit():
         return conditions.with_zone(name, int(zone), ov.value)
     return replace(conditions, **{ov.name: ov.value})
+
+
+def plant_fmu_parameters(conditions) -> dict:
+    """A core ``PlantConditions`` as plant-FMU parameter values (the inverse of to_core)."""
+    params = {}
+    for name in ("heater_failed", "heater_stuck_on", "contact_resistance_factor",
+                 "ambient_loss_factor"):
+        for zone, value in enumerate(getattr(conditions, name), start=1):
+            params[f"{name}_{zone}"] = value
+    for name in conditions.scalar_factor_names():
+        params[name] = getattr(conditions, name)
+    return params

@@ -123,9 +123,12 @@ def test_closed_loop_batch_equals_runs_one_by_one():
     for r, cond in enumerate(conds):
         alone, _ = simulate(p, profile, cp, cond, input_override=override[:, [r]], **kwargs)
         np.testing.assert_array_equal(batch.switch_ons[:, r], alone.switch_ons[:, 0])
-        for name in ("mid_max_m", "mid_min_m", "abs_max_m", "blanket_max_K"):
+        # the batch steps group by group, a lone run by one fused product: the sums
+        # run in another order, so agreement is to rounding (1e-15 m, 1e-9 K)
+        for name in ("mid_max_m", "mid_min_m", "abs_max_m"):
             np.testing.assert_allclose(getattr(batch, name)[r], getattr(alone, name)[0],
-                                       rtol=1e-12)
+                                       rtol=0, atol=1e-15)
+        assert batch.blanket_max_K[r] == pytest.approx(alone.blanket_max_K[0], abs=1e-9)
         assert batch.heater_energy_J[r] == pytest.approx(alone.heater_energy_J[0], rel=1e-12)
 
 

@@ -28,7 +28,7 @@ import numpy as np
 from .controller import MODE_OFF, CascadedController, ControllerParameters
 from .deflection import DeflectionModel
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
-from .thermal import ThermalModel
+from .thermal import FusedStepper, ThermalModel
 from .validation import check_int_range, check_range
 
 
@@ -117,6 +117,8 @@ def simulate(
     input_override_step: np.ndarray | None = None,
     changes: tuple[ConditionsChange, ...] = (),
     record_every: int = 0,
+    track_hold: bool = True,
+    gemm_groups: int | None = None,
 ) -> tuple[LoopSummary, Trajectory | None]:
     """Run the closed loop for a batch of runs.
 
@@ -142,6 +144,13 @@ def simulate(
         Plant-parameter faults with an onset after ``t = 0``.
     record_every : int
         Record every this many steps (0: no trajectory, summary only).
+    track_hold : bool
+        Track the time to hold (a few array operations per step).
+    gemm_groups : int, optional
+        Step up to this many distinct systems group by group with dense
+        products (default ``ThermalModel.GEMM_GROUPS``); beyond, run by run.
+        Batch studies pass 1 so that a run's arithmetic never depends on which
+        other runs share its batch.
 
     Returns
     -------
@@ -151,18 +160,18 @@ def simulate(
     n_steps = _whole_steps("duration_s", duration_s, dt_s)
     sample_every = _whole_steps("sample_period_s", controller.sample_period_s, dt_s)
     check_int_range("record_every", record_every, 0, max(n_steps, 1))
-    model = ThermalModel(params, conditions, n_runs=n_runs)
+    model = ThermalModel(params, conditions, n_runs=n_runs, gemm_groups=gemm_groups)
     runs, lay, n = model.n_runs, model.layout, params.n_zones_per_half
     defl = DeflectionModel(params)
+    estimate_map = _estimate_map(defl, n)
     ctrl = CascadedController(controller, runs)
-    x = model.initial_state(profile)
     override = (np.full((2 * n, runs), -1) if input_override is None
                 else np.broadcast_to(np.asarray(input_override), (2 * n, runs)))
     onset = (np.zeros((2 * n, runs), int) if input_override_step is None
              else np.broadcast_to(np.asarray(input_override_step), (2 * n, runs)))
-    overridden = override >= 0
+    onset_steps = {int(s) for s in np.unique(onset[override >= 0])}
     pending = sorted(changes, key=lambda c: c.step)
-    hold = controller.hold_profile_K[:, None]
+    hold = controller.hold_profile_K[:, None] + 0.5 * controller.hysteresis_K
 
     n_rec = n_steps // record_every + 1 if record_every else 0
     rec = _allocate(n_rec, lay, n, runs) if record_every else None
@@ -170,30 +179,38 @@ def simulate(
     cmd = np.zeros((2 * n, runs), bool)
     y_est = np.zeros((n, runs))
     hold_time = np.full(runs, np.nan)
+    stepper = _Stepper(model, model.initial_state(profile), dt_s)
+    forced_on = forced_off = np.zeros((2 * n, runs), bool)
     for k in range(n_steps + 1):
         while pending and pending[0].step == k:
             model = _switch_conditions(model, params, pending.pop(0), runs)
+            stepper = _Stepper(model, stepper.x.copy(), dt_s)
+        if k in onset_steps:  # an input override starts: recompute the masks once
+            active = (override >= 0) & (k >= onset)
+            forced_on, forced_off = active & (override == 1), active & (override == 0)
+        x = stepper.x
         zone = x[lay.zone_nodes]
         y_true = defl.deflection(x[lay.upper], x[lay.lower])
         summary = _accumulate(summary, y_true, x, lay, cmd, runs)
-        reached = np.any(np.minimum(zone[:n], zone[n:]) <= hold + 0.5 * controller.hysteresis_K,
-                         axis=0)
-        hold_time = np.where(np.isnan(hold_time) & reached, k * dt_s, hold_time)
+        if track_hold:
+            reached = (np.minimum(zone[:n], zone[n:]) <= hold).any(axis=0)
+            hold_time[np.isnan(hold_time) & reached] = k * dt_s
         if k == n_steps:
             break
         if k % sample_every == 0:
             if controller.mode != MODE_OFF:
-                y_est = defl.deflection(*defl.nodes_from_zones(zone, n))[:n]
-            previous = ctrl.heater_on.copy()
+                y_est = estimate_map @ zone
+            previous = ctrl.heater_on
             cmd = ctrl.execute(zone, y_est)
-            summary.switch_ons += cmd & ~previous
-        on = model.effective_heaters(_plant_input(cmd, override, overridden, onset, k))
+            summary.switch_ons += cmd > previous
+        # plant input (overrides, the controller not told), then the plant's own faults
+        on = ((cmd | forced_on) & ~forced_off & stepper.working) | stepper.stuck
         if record_every and k % record_every == 0:
             _record(rec, k // record_every, k * dt_s, x, lay, y_true, y_est, cmd, on,
                     ctrl.references)
-        x = model.step(x, on, dt_s)
+        stepper.step(on)
     if record_every and n_steps % record_every == 0:
-        on = model.effective_heaters(_plant_input(cmd, override, overridden, onset, n_steps))
+        on = ((cmd | forced_on) & ~forced_off & stepper.working) | stepper.stuck
         _record(rec, n_rec - 1, n_steps * dt_s, x, lay, y_true, y_est, cmd, on, ctrl.references)
     summary.heater_energy_J = x[lay.heater_energy].copy()
     summary.hold_time_s = hold_time
@@ -201,10 +218,31 @@ def simulate(
     return summary, trajectory
 
 
-def _plant_input(cmd, override, overridden, onset, k):
-    """Controller commands with the active input overrides applied."""
-    active = overridden & (k >= onset)
-    return np.where(active, override == 1, cmd)
+class _Stepper:
+    """One dense product per step when the runs share a system, else ThermalModel.step."""
+
+    def __init__(self, model: ThermalModel, x: np.ndarray, dt_s: float):
+        self.model, self.dt_s = model, dt_s
+        self.working, self.stuck = ~model.failed, model.stuck_on
+        self.fused = FusedStepper(model, x, dt_s) if model.n_groups == 1 else None
+        self._x = x
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.fused.x if self.fused is not None else self._x
+
+    def step(self, on: np.ndarray) -> None:
+        if self.fused is not None:
+            self.fused.step(on)
+        else:
+            self._x = self.model.step(self._x, on.astype(float), self.dt_s)
+
+
+def _estimate_map(defl: DeflectionModel, n: int) -> np.ndarray:
+    """Matrix from the 20 zone thermocouples to the controller's deflection estimate at
+    the zone stations (end cells taken equal to their neighbours)."""
+    upper, lower = defl.nodes_from_zones(np.eye(2 * n), n)
+    return defl.node_map[:n] @ (upper - lower)
 
 
 def _whole_steps(name: str, value: float, dt_s: float) -> int:
@@ -223,7 +261,7 @@ def _switch_conditions(model, params, change: ConditionsChange, runs: int) -> Th
             f"ConditionsChange at step {change.step} has {len(change.conditions)} conditions "
             f"for {runs} runs"
         )
-    return ThermalModel(params, list(change.conditions))
+    return ThermalModel(params, list(change.conditions), gemm_groups=model.gemm_groups)
 
 
 def _accumulate(summary, y_true, x, lay, cmd, runs):

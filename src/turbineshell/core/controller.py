@@ -193,7 +193,8 @@ class ControllerParameters:
 
 
 def zone_references(
-    cp: ControllerParameters, cooled_to_K: np.ndarray, y_est_m: np.ndarray
+    cp: ControllerParameters, cooled_to_K: np.ndarray, y_est_m: np.ndarray,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """Zone temperature references [K], shape ``(2 n, n_runs)``.
 
@@ -205,15 +206,21 @@ def zone_references(
         (see :class:`CascadedController`).
     y_est_m : ndarray, shape (n, n_runs)
         Estimated deflection at the zone stations [m].
+    out : ndarray, shape (2 n, n_runs), optional
+        Buffer for the result (saves allocations in large batches).
     """
+    n = cp.n_zones_per_half
     base = np.maximum(cp.hold_column, cooled_to_K)
     if cp.mode == MODE_FULL:
         correction = cp.gain_matrix @ (cp.desired_deflection - y_est_m)
     else:
         correction = 0.5 * cp.inner_offset_K
-    refs = np.concatenate([base + correction, base - correction])
+    refs = np.empty((2 * n, base.shape[1])) if out is None else out
+    np.add(base, correction, out=refs[:n])
+    np.subtract(base, correction, out=refs[n:])
     # np.minimum/np.maximum: same as np.clip, several times cheaper on small arrays
-    return np.minimum(np.maximum(refs, cp.reference_min_K), cp.reference_max_K)
+    np.maximum(refs, cp.reference_min_K, out=refs)
+    return np.minimum(refs, cp.reference_max_K, out=refs)
 
 
 def relay_update(
@@ -258,7 +265,8 @@ class CascadedController:
             self.heater_on[:] = False
             self.references[:] = self.cp.reference_min_K
             return self.heater_on
-        self.references = zone_references(self.cp, self.cooled_to, y_est_m)
+        self.references = zone_references(self.cp, self.cooled_to, y_est_m,
+                                          out=self.references)
         self.heater_on = relay_update(self.heater_on, t_zone, self.references,
                                       self.cp.hysteresis_K)
         return self.heater_on

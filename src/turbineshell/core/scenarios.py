@@ -31,6 +31,8 @@ from .validation import check_int_range, check_range
 ZONE_KINDS = ("failed", "stuck_on", "airgap")
 FACTOR_KINDS = ("loss_lower", "loss_upper")
 HTC_SPREAD, CONTACT_SPREAD = 0.25, 0.50
+#: Batches are padded to a multiple of this many runs (see run_batch).
+BATCH_PAD = 32
 
 
 @dataclass(frozen=True)
@@ -157,28 +159,38 @@ def run_batch(
     params: ShellParameters,
     profile: HotShutdownProfile,
     controller: ControllerParameters,
-    row: StudyRow,
-    combo_indices: np.ndarray,
-    draw: int,
+    scenarios: list[tuple[StudyRow, int, int]],
     seed: int,
     duration_s: float = 300 * 3600.0,
     dt_s: float = 60.0,
 ) -> dict[str, np.ndarray]:
-    """Simulate the given combinations of one row under one draw, as one batch.
+    """Simulate ``(row, combination index, draw)`` scenarios as one batch.
+
+    Scenarios of one draw whose faults only change heater inputs (failed,
+    stuck-on) share the draw's system matrix, so any mix of them steps with one
+    dense product; other mixes step run by run.
 
     Returns per-scenario metrics: mid-span max/min and max |y| over all
     stations [m], relay closings (total and worst zone), hottest blanket [K],
     heater energy [J].
     """
-    base = variability(seed, draw, params.n_zones)
+    # Pad the batch to a whole number of BLAS tiles with copies of its last
+    # scenario: every column then goes through the same kernel path, so a
+    # scenario's numbers are bit-identical whatever the chunk it is run in.
+    n_real = len(scenarios)
+    scenarios = list(scenarios) + [scenarios[-1]] * (-n_real % BATCH_PAD)
+    bases: dict[int, PlantConditions] = {}
     conds, overrides = [], []
-    for i in combo_indices:
-        cond, ov = scenario(row, row.combination(int(i)), base)
+    for row, index, draw in scenarios:
+        if draw not in bases:
+            bases[draw] = variability(seed, draw, params.n_zones)
+        cond, ov = scenario(row, row.combination(int(index)), bases[draw])
         conds.append(cond)
         overrides.append(ov)
     summary, _ = simulate(params, profile, controller, conds, duration_s=duration_s,
-                          dt_s=dt_s, input_override=np.array(overrides).T)
-    return {
+                          dt_s=dt_s, input_override=np.array(overrides).T, track_hold=False,
+                          gemm_groups=1)
+    out = {
         "mid_max_m": summary.mid_max_m,
         "mid_min_m": summary.mid_min_m,
         "abs_max_m": summary.abs_max_m,
@@ -187,3 +199,4 @@ def run_batch(
         "blanket_max_K": summary.blanket_max_K,
         "heater_energy_J": summary.heater_energy_J,
     }
+    return {k: v[:n_real] for k, v in out.items()}

@@ -244,6 +244,9 @@ class ThermalModel:
         dense matrix product per step.
     n_runs : int, optional
         Number of runs when a single ``conditions`` is shared (default 1).
+    gemm_groups : int, optional
+        Up to this many distinct systems are stepped group by group with dense
+        products, beyond run by run (default :attr:`GEMM_GROUPS`).
     """
 
     #: Up to this many distinct systems a batch steps group by group with dense
@@ -255,8 +258,10 @@ class ThermalModel:
         params: ShellParameters,
         conditions: PlantConditions | Sequence[PlantConditions] | None = None,
         n_runs: int | None = None,
+        gemm_groups: int | None = None,
     ):
         self.params = params
+        self.gemm_groups = self.GEMM_GROUPS if gemm_groups is None else gemm_groups
         self.layout = StateLayout(params.n_zones_per_half)
         if conditions is None:
             conditions = PlantConditions(n_zones=params.n_zones)
@@ -358,7 +363,7 @@ class ThermalModel:
             return phi[0] @ x + (gam[0] @ heater_on + gam0[0])
         if self.n_groups == 1:
             return phi[0] @ x + gam[0] @ heater_on + gam0[0][:, None]
-        if self.n_groups <= self.GEMM_GROUPS:  # a few large groups: one dense product each
+        if self.n_groups <= self.gemm_groups:  # a few large groups: one dense product each
             out = np.empty_like(x)
             for g, runs in enumerate(self.runs_of_group):
                 out[:, runs] = phi[g] @ x[:, runs] + gam[g] @ heater_on[:, runs] \
@@ -378,3 +383,48 @@ class ThermalModel:
     def stored_energy(self, x: np.ndarray) -> np.ndarray:
         """Sensible heat of all nodes relative to 0 K, per run [J]."""
         return self.heat_capacity @ x[: self.layout.n_temperatures]
+
+
+class FusedStepper:
+    """Batch stepping with one dense product per step, ``x+ = [Phi | Gamma | gamma] [x; u; 1]``.
+
+    For a batch whose runs share one system (heater faults only, or one
+    variability draw): the state lives inside a stacked buffer ``[x; u; 1]``,
+    so a step is one matrix product into the other of two buffers, with no
+    temporaries. Same arithmetic as :meth:`ThermalModel.step` up to the order
+    of the sums (rounding, ~1e-13 relative).
+
+    Parameters
+    ----------
+    model : ThermalModel
+        Must have a single system (``model.n_groups == 1``).
+    x : ndarray, shape (n_states, n_runs)
+        Initial state (copied).
+    dt_s : float
+        Step size [s].
+    """
+
+    def __init__(self, model: ThermalModel, x: np.ndarray, dt_s: float):
+        if model.n_groups != 1:
+            raise ValueError(f"FusedStepper needs one system, the model has {model.n_groups}")
+        phi, gam, gam0 = model.step_matrices(dt_s)
+        self.n, self.m = phi.shape[-1], gam.shape[-1]
+        self.matrix = np.concatenate([phi[0], gam[0], gam0[0][:, None]], axis=1)
+        rows, runs = self.n + self.m + 1, x.shape[1]
+        self._buffers = [np.empty((rows, runs)), np.empty((rows, runs))]
+        for buf in self._buffers:
+            buf[-1] = 1.0
+        self._buffers[0][: self.n] = x
+        self._current = 0
+
+    @property
+    def x(self) -> np.ndarray:
+        """The current state, a view ``(n_states, n_runs)``."""
+        return self._buffers[self._current][: self.n]
+
+    def step(self, heater_on: np.ndarray) -> None:
+        """Advance one step with the effective heater states ``(n_zones, n_runs)``."""
+        current = self._buffers[self._current]
+        current[self.n : self.n + self.m] = heater_on
+        np.matmul(self.matrix, current, out=self._buffers[1 - self._current][: self.n])
+        self._current = 1 - self._current

@@ -1,0 +1,78 @@
+"""Throughput and memory of the fault-tolerance campaign (issue target: >= 200 cooldowns/s).
+
+Runs ``campaigns/k1-4.toml`` (all 6,195 combinations of 1-4 failed heaters, one
+variability draw each, 300 h at 60 s) into a fresh folder and reports:
+simulated cooldowns per second, peak memory (max RSS of this process and, with
+Dask, of the workers as seen by the OS), the floating-point rate of the plant
+stepping next to numpy's dense matmul rate measured in the same run, and the
+speed-up over running the same scenarios one by one through the FMUs (from a
+timed FMU co-simulation of one scenario).
+
+    python benchmarks/bench_campaign.py [--scheduler none|local] [--hours 300]
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from orchestration.campaign import execute, load_campaign
+from orchestration.fmus import REPO_ROOT, ensure_built
+from orchestration.study import RunConfig, cosimulate
+
+
+def dense_matmul_rate(n: int = 1000, repeats: int = 5) -> float:
+    a = np.random.default_rng(0).random((n, n))
+    a @ a
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        a @ a
+    return 2.0 * n**3 * repeats / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scheduler", default="none")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--hours", type=float, default=300.0)
+    parser.add_argument("--chunk-size", type=int, default=2000)
+    args = parser.parse_args()
+    campaign = load_campaign(REPO_ROOT / "campaigns" / "k1-4.toml")
+    if args.hours != 300.0:
+        from dataclasses import replace
+
+        campaign = replace(campaign, duration_s=args.hours * 3600.0)
+    out = Path(tempfile.mkdtemp(prefix="bench_campaign_"))
+    matmul = dense_matmul_rate()
+    t0 = time.perf_counter()
+    execute(campaign, out, chunk_size=args.chunk_size, scheduler=args.scheduler,
+            workers=args.workers, progress=False, log=None)
+    elapsed = time.perf_counter() - t0
+    n = campaign.n_scenarios
+    steps = campaign.duration_s / campaign.dt_s
+    # plant stepping: one (47 x 68) @ (68 x runs) product per step and run
+    plant_flops = 2.0 * 47 * 68 * n * steps
+    rss_self = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    rss_children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    fmus = ensure_built()
+    t1 = time.perf_counter()
+    cosimulate(fmus, RunConfig(duration_s=campaign.duration_s))
+    per_fmu_run = time.perf_counter() - t1
+    print(f"{n} cooldowns of {campaign.duration_s / 3600:g} h in {elapsed:.1f} s "
+          f"(scheduler {args.scheduler}): {n / elapsed:.0f} cooldowns/s")
+    print(f"peak memory: this process {rss_self:.0f} MB, largest child {rss_children:.0f} MB")
+    print(f"plant stepping {plant_flops / elapsed / 1e9:.1f} GFLOP/s over the whole run; "
+          f"numpy dense matmul (1000^3) {matmul / 1e9:.1f} GFLOP/s")
+    print(f"one FMU co-simulation: {per_fmu_run:.2f} s -> the same {n} scenarios one by one "
+          f"through the FMUs ~{n * per_fmu_run:.0f} s, speed-up x{n * per_fmu_run / elapsed:.0f}")
+    shutil.rmtree(out, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

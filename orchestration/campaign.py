@@ -1,0 +1,485 @@
+"""The brute-force fault-tolerance campaign (the paper's Section V): run, resume, report.
+
+    python orchestration/campaign.py run campaigns/paper.toml [--out DIR] [--scheduler local]
+    python orchestration/campaign.py report DIR
+
+A campaign is a TOML file (``campaigns/paper.toml`` is the paper's study):
+``[campaign]`` with ``name``, ``seed``, ``draws``, ``duration_h``, ``step_s``,
+and one ``[[row]]`` per line of the paper's Table 1 (``name``, ``kind``, ``k``,
+``factor``, ``draws``, ``paper_pct``; see :class:`turbineshell.core.scenarios.StudyRow`).
+
+The work is cut into chunks, each simulated as one batch by the physics
+core, the same closed loop the FMU co-simulation runs. Scenarios of one
+variability draw whose faults only change heater inputs (failed and stuck-on
+heaters, across rows) share one system matrix and step with one dense matrix
+product per step; rows that change the matrix (air gaps, losses) are batched
+over their draws and step run by run. Results go to an SQLite file,
+``campaign.sqlite``, one transaction per chunk: a campaign killed at any
+moment loses at most the chunks in flight, and ``run`` on the same folder
+resumes with the rest. Every number is a function of (seed, row, draw,
+combination) only, so chunking, worker count and resuming do not change
+results.
+
+Scale-out: ``--scheduler local`` starts a Dask distributed local cluster
+(``--workers``, one thread each), ``--scheduler tcp://HOST:8786`` uses an
+existing cluster, ``--scheduler none`` (default) runs in this process.
+
+Exit status: 0 done, 2 bad arguments or campaign file, 130 interrupted
+(resumable).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sqlite3
+import sys
+import time
+import tomllib
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+if __package__ in (None, ""):  # run as a script: make the repository importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from turbineshell.core.scenarios import StudyRow  # noqa: E402
+
+EXIT_OK, EXIT_USAGE, EXIT_INTERRUPTED = 0, 2, 130
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS draws (draw INTEGER PRIMARY KEY, factors TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS chunks (
+    id TEXT PRIMARY KEY, batch_group TEXT NOT NULL,
+    start INTEGER NOT NULL, stop INTEGER NOT NULL, seconds REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS scenarios (
+    row TEXT NOT NULL, combo INTEGER NOT NULL, draw INTEGER NOT NULL,
+    zones TEXT NOT NULL, faults TEXT NOT NULL,
+    peak_to_peak_pct REAL NOT NULL, mid_max_pct REAL NOT NULL, mid_min_pct REAL NOT NULL,
+    max_abs_deflection_pct REAL NOT NULL, max_deflection_mm REAL NOT NULL,
+    relay_ops_total INTEGER NOT NULL, relay_ops_max_zone INTEGER NOT NULL,
+    blanket_max_degC REAL NOT NULL, heater_energy_kWh REAL NOT NULL,
+    PRIMARY KEY (row, combo, draw));
+"""
+
+
+class CampaignError(ValueError):
+    """A campaign file or option that cannot be used; the message says why."""
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A parsed campaign definition."""
+
+    name: str
+    seed: int
+    draws: int
+    duration_s: float
+    dt_s: float
+    rows: tuple[StudyRow, ...]
+
+    @property
+    def n_scenarios(self) -> int:
+        return sum(r.n_scenarios for r in self.rows)
+
+    def to_json(self) -> str:
+        return json.dumps({"name": self.name, "seed": self.seed, "draws": self.draws,
+                           "duration_s": self.duration_s, "dt_s": self.dt_s,
+                           "rows": [asdict(r) for r in self.rows]}, sort_keys=True)
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """One unit of work: scenarios ``[start, stop)`` of one batch group.
+
+    Group ``inputs|D`` holds every scenario of draw ``D`` whose faults only
+    change heater inputs (failed and stuck-on rows, in file order): they share
+    one system matrix. A row whose faults change the matrix (air gaps, losses)
+    is a group of its own over all its draws and combinations.
+    """
+
+    group: str
+    start: int
+    stop: int
+
+    @property
+    def id(self) -> str:
+        return f"{self.group}|{self.start}-{self.stop}"
+
+    @property
+    def size(self) -> int:
+        return self.stop - self.start
+
+
+INPUT_KINDS = ("failed", "stuck_on")
+
+
+def _draws_of(row: StudyRow) -> range:
+    return range(1, row.draws + 1) if row.draws else range(0, 1)
+
+
+def groups(campaign: Campaign) -> dict[str, list[tuple[StudyRow, tuple[int, ...]]]]:
+    """Each batch group as segments ``(row, draws)``, in a fixed order."""
+    out: dict[str, list] = {}
+    for row in campaign.rows:
+        if row.kind in INPUT_KINDS:
+            for d in _draws_of(row):
+                out.setdefault(f"inputs|{d}", []).append((row, (d,)))
+        else:
+            out[row.name] = [(row, tuple(_draws_of(row)))]
+    return out
+
+
+def resolve(segments, start: int, stop: int) -> list[tuple[StudyRow, int, int]]:
+    """Scenarios ``[start, stop)`` of a group as ``(row, combination, draw)``."""
+    scenarios, offset = [], 0
+    for row, draws in segments:
+        for draw in draws:
+            n = row.n_combinations
+            lo, hi = max(start - offset, 0), min(stop - offset, n)
+            scenarios += [(row, c, draw) for c in range(lo, hi)]
+            offset += n
+    return scenarios
+
+
+_CAMPAIGN_KEYS = {"name", "seed", "draws", "duration_h", "step_s"}
+_ROW_KEYS = {"name", "kind", "k", "factor", "draws", "paper_pct"}
+
+
+def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
+                  rows: list[str] | None = None) -> Campaign:
+    """Parse and validate a campaign file (and command-line overrides)."""
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        raise CampaignError(f"campaign file {path}: {err}") from None
+    head = data.get("campaign")
+    if not isinstance(head, dict):
+        raise CampaignError(f"campaign file {path}: missing [campaign] table")
+    unknown = set(head) - _CAMPAIGN_KEYS
+    if unknown:
+        raise CampaignError(f"campaign file {path}: unknown [campaign] keys {sorted(unknown)}; "
+                            f"valid keys are {sorted(_CAMPAIGN_KEYS)}")
+    where = f"campaign file {path}"
+    n_draws = _integer(head.get("draws", 1) if draws is None else draws, f"{where}: draws", 0)
+    parsed = []
+    for i, raw in enumerate(data.get("row", []), start=1):
+        unknown = set(raw) - _ROW_KEYS
+        if unknown:
+            raise CampaignError(f"campaign file {path}: row {i}: unknown keys "
+                                f"{sorted(unknown)}; valid keys are {sorted(_ROW_KEYS)}")
+        try:
+            row_draws = n_draws if draws is not None else raw.get("draws", n_draws)
+            paper = raw.get("paper_pct")
+            parsed.append(StudyRow(
+                name=str(raw["name"]), kind=str(raw["kind"]),
+                k=_integer(raw.get("k", 0), f"{where}: row {i}: k", 0),
+                factor=_number(raw.get("factor", 1.0), f"{where}: row {i}: factor"),
+                draws=_integer(row_draws, f"{where}: row {i}: draws", 0),
+                paper_pct=None if paper is None else _number(paper, f"{where}: row {i}: "
+                                                                   "paper_pct")))
+        except KeyError as err:
+            raise CampaignError(f"campaign file {path}: row {i} needs {err}") from None
+        except (TypeError, ValueError) as err:
+            raise CampaignError(f"campaign file {path}: row {i}: {err}") from None
+    if rows:
+        known = {r.name for r in parsed}
+        missing = [r for r in rows if r not in known]
+        if missing:
+            raise CampaignError(f"--rows {missing} not in {path}: rows are {sorted(known)}")
+        parsed = [r for r in parsed if r.name in rows]
+    if not parsed:
+        raise CampaignError(f"campaign file {path}: no [[row]] entries")
+    names = [r.name for r in parsed]
+    if len(set(names)) != len(names):
+        raise CampaignError(f"campaign file {path}: row names must be unique, got {names}")
+    hours = _number(head.get("duration_h", 300), f"{where}: duration_h")
+    dt_s = _number(head.get("step_s", 60), f"{where}: step_s")
+    if hours <= 0 or dt_s <= 0:
+        raise CampaignError(f"{where}: duration_h = {hours:g} and step_s = {dt_s:g} must both "
+                            "be positive")
+    duration_s = hours * 3600.0
+    steps = duration_s / dt_s
+    if steps < 1 or abs(steps - round(steps)) > 1e-9 * steps:
+        raise CampaignError(f"{where}: duration_h = {hours:g} h is not a whole number (>= 1) "
+                            f"of step_s = {dt_s:g} s steps")
+    seed_value = _integer(head.get("seed", 0) if seed is None else seed, f"{where}: seed", 0)
+    return Campaign(name=str(head.get("name", Path(path).stem)), seed=seed_value,
+                    draws=n_draws, duration_s=duration_s, dt_s=dt_s, rows=tuple(parsed))
+
+
+def _integer(value, what: str, minimum: int) -> int:
+    """A whole number >= ``minimum`` (TOML ints, or floats with no fraction)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or (
+            isinstance(value, float) and not value.is_integer()) or value < minimum:
+        raise CampaignError(f"{what} = {value!r} is not a whole number >= {minimum}")
+    return int(value)
+
+
+def _number(value, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise CampaignError(f"{what} = {value!r} is not a finite number")
+    return float(value)
+
+
+def plan(campaign: Campaign, chunk_size: int) -> list[Chunk]:
+    """All chunks, in a fixed order."""
+    chunks = []
+    for group, segments in groups(campaign).items():
+        total = sum(row.n_combinations * len(draws) for row, draws in segments)
+        for start in range(0, total, chunk_size):
+            chunks.append(Chunk(group, start, min(start + chunk_size, total)))
+    return chunks
+
+
+def run_chunk(chunk: Chunk, campaign: Campaign, normaliser_m: float) -> list[tuple]:
+    """Simulate one chunk (pure: the same arguments give the same rows anywhere)."""
+    from turbineshell.core import preset
+    from turbineshell.core.controller import ControllerParameters
+    from turbineshell.core.scenarios import run_batch
+
+    params, profile = preset()
+    scenarios = resolve(groups(campaign)[chunk.group], chunk.start, chunk.stop)
+    m = run_batch(params, profile, ControllerParameters(), scenarios, campaign.seed,
+                  campaign.duration_s, campaign.dt_s)
+    pct = 100.0 / normaliser_m
+    out = []
+    for i, (row, index, draw) in enumerate(scenarios):
+        combo = row.combination(index)
+        out.append((
+            row.name, index, draw, ",".join(map(str, combo)), " ".join(row.fault_specs(combo)),
+            float((m["mid_max_m"][i] - m["mid_min_m"][i]) * pct),
+            float(m["mid_max_m"][i] * pct), float(m["mid_min_m"][i] * pct),
+            float(m["abs_max_m"][i] * pct), float(m["abs_max_m"][i] * 1e3),
+            int(m["relay_ops_total"][i]), int(m["relay_ops_max_zone"][i]),
+            float(m["blanket_max_K"][i] - 273.15), float(m["heater_energy_J"][i] / 3.6e6),
+        ))
+    return out
+
+
+def nominal_uncontrolled_peak_m(duration_s: float, dt_s: float) -> float:
+    """The normaliser: peak |deflection| of the nominal uncontrolled cooldown (>= 300 h)."""
+    from turbineshell.core import preset
+    from turbineshell.core.closed_loop import uncontrolled_peak_m
+
+    params, profile = preset()
+    return uncontrolled_peak_m(params, profile, max(duration_s, 300 * 3600.0), dt_s)
+
+
+class Store:
+    """The campaign's SQLite file: one transaction per chunk, so a kill loses nothing done."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.db = sqlite3.connect(self.path, timeout=60)
+        self.db.executescript(SCHEMA)
+
+    def meta(self, key: str) -> str | None:
+        row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return row[0] if row else None
+
+    def bind(self, campaign: Campaign, normaliser_m: float) -> None:
+        """Record the definition, or refuse to mix results of another definition."""
+        definition = campaign.to_json()
+        stored = self.meta("definition")
+        if stored is not None and stored != definition:
+            raise CampaignError(
+                f"{self.path} holds results of a different campaign definition: use another "
+                "--out folder (or delete it) to run this one")
+        with self.db:
+            self.db.execute("INSERT OR IGNORE INTO meta VALUES ('definition', ?)", (definition,))
+            self.db.execute("INSERT OR IGNORE INTO meta VALUES ('normaliser_m', ?)",
+                            (repr(normaliser_m),))
+
+    def done(self) -> set[str]:
+        return {r[0] for r in self.db.execute("SELECT id FROM chunks")}
+
+    def write(self, chunk: Chunk, rows: list[tuple], seconds: float, seed: int) -> None:
+        from turbineshell.core.scenarios import variability
+
+        with self.db:  # one transaction: the chunk and its scenarios, or nothing
+            self.db.executemany(
+                "INSERT OR REPLACE INTO scenarios VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?)", rows)
+            for draw in sorted({r[2] for r in rows}):
+                factors = {k: v for k, v in asdict(variability(seed, draw)).items()
+                           if k not in ("n_zones", "heater_failed", "heater_stuck_on")}
+                self.db.execute("INSERT OR IGNORE INTO draws VALUES (?, ?)",
+                                (draw, json.dumps(factors)))
+            self.db.execute("INSERT INTO chunks VALUES (?,?,?,?,?)",
+                            (chunk.id, chunk.group, chunk.start, chunk.stop, seconds))
+
+    def close(self) -> None:
+        self.db.close()
+
+
+def execute(campaign: Campaign, out_dir: Path, *, chunk_size: int = 2000,
+            scheduler: str = "none", workers: int = 2, progress: bool = True,
+            log=print) -> Path:
+    """Run (or resume) a campaign into ``out_dir``; returns the SQLite path."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    store = Store(out_dir / "campaign.sqlite")
+    try:
+        stored = store.meta("normaliser_m")
+        normaliser = float(stored) if stored else nominal_uncontrolled_peak_m(
+            campaign.duration_s, campaign.dt_s)
+        store.bind(campaign, normaliser)
+        chunks = plan(campaign, chunk_size)
+        done = store.done()
+        todo = [c for c in chunks if c.id not in done]
+        total = sum(c.size for c in chunks)
+        left = sum(c.size for c in todo)
+        if log:
+            log(f"campaign {campaign.name!r}: {total} scenarios in {len(chunks)} chunks, "
+                f"{left} to run ({len(chunks) - len(todo)} chunks already done)")
+        bar = _bar(total, total - left, progress)
+        args = (campaign, normaliser)
+        try:
+            if scheduler == "none":
+                for chunk in todo:
+                    t0 = time.perf_counter()
+                    rows = run_chunk(chunk, *args)
+                    store.write(chunk, rows, time.perf_counter() - t0, campaign.seed)
+                    bar.update(chunk.size)
+            else:
+                _run_dask(todo, args, store, bar, scheduler, workers, campaign.seed)
+        finally:
+            bar.close()
+        return store.path
+    finally:
+        store.close()
+
+
+def _bar(total: int, initial: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit="cooldown", disable=not enabled,
+                smoothing=0.05, desc="campaign")
+
+
+def _run_dask(todo, args, store, bar, scheduler, workers, seed):
+    from dask import config as dask_config
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    one_thread = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    if scheduler == "local":
+        with dask_config.set({"distributed.nanny.pre-spawn-environ": one_thread}):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        started = {}
+        futures = []
+        for chunk in todo:
+            fut = client.submit(_timed_chunk, chunk, *args, pure=False)
+            started[fut.key] = chunk
+            futures.append(fut)
+        for fut in as_completed(futures):
+            rows, seconds = fut.result()
+            chunk = started[fut.key]
+            store.write(chunk, rows, seconds, seed)
+            bar.update(chunk.size)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _timed_chunk(chunk, *args):
+    t0 = time.perf_counter()
+    rows = run_chunk(chunk, *args)
+    return rows, time.perf_counter() - t0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="campaign.py",
+        description="Brute-force fault-tolerance campaign: every combination of faults under "
+                    "component variability, simulated in batches on the physics core.",
+        epilog="exit status: 0 done, 2 bad arguments or campaign file, 130 interrupted "
+               "(run again to resume)",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run or resume a campaign")
+    run.add_argument("definition", type=Path, help="campaign TOML file, e.g. campaigns/paper.toml")
+    run.add_argument("--out", type=Path, default=None,
+                     help="results folder (default results/campaign-<name>); resumes if present")
+    run.add_argument("--chunk-size", type=_positive, default=2000,
+                     help="scenarios per batch (default 2000)")
+    run.add_argument("--scheduler", default="none",
+                     help="none (this process, default), local (Dask local cluster) or a "
+                          "Dask scheduler address tcp://HOST:PORT")
+    run.add_argument("--workers", type=_positive, default=2, help="local cluster workers")
+    run.add_argument("--draws", type=_non_negative, default=None,
+                     help="override the variability draws of every row (0: nominal only)")
+    run.add_argument("--seed", type=_non_negative, default=None,
+                     help="override the campaign seed (a whole number >= 0)")
+    run.add_argument("--rows", default=None, help="comma-separated row names to run")
+    run.add_argument("--no-progress", action="store_true")
+    run.add_argument("--no-report", action="store_true", help="skip the figure and tables")
+    rep = sub.add_parser("report", help="PDF figure and Table 1 from a results folder")
+    rep.add_argument("folder", type=Path)
+    return parser
+
+
+def _positive(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 1")
+    return int(text)
+
+
+def _non_negative(text: str) -> int:
+    if not text.isdigit():
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 0")
+    return int(text)
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from orchestration import campaign_report
+
+    try:
+        if args.command == "report":
+            if not (args.folder / "campaign.sqlite").is_file():
+                raise CampaignError(f"{args.folder} has no campaign.sqlite")
+            store = Store(args.folder / "campaign.sqlite")
+            try:
+                if store.meta("definition") is None:
+                    raise CampaignError(f"{args.folder}/campaign.sqlite holds no campaign yet "
+                                        "(a run stopped before its first chunk)")
+            finally:
+                store.close()
+            for path in campaign_report.report(args.folder):
+                print(path)
+            return EXIT_OK
+        if args.scheduler not in ("none", "local") and not args.scheduler.startswith("tcp://"):
+            raise CampaignError(f"--scheduler {args.scheduler!r}: use none, local or "
+                                "tcp://HOST:PORT")
+        rows = args.rows.split(",") if args.rows else None
+        campaign = load_campaign(args.definition, draws=args.draws, seed=args.seed, rows=rows)
+        out = args.out or Path("results") / f"campaign-{campaign.name}"
+        t0 = time.perf_counter()
+        execute(campaign, out, chunk_size=args.chunk_size, scheduler=args.scheduler,
+                workers=args.workers, progress=not args.no_progress)
+        elapsed = time.perf_counter() - t0
+        print(f"done in {elapsed:.1f} s: {out / 'campaign.sqlite'}")
+        if not args.no_report:
+            for path in campaign_report.report(out):
+                print(path)
+    except CampaignError as err:
+        parser.print_usage(sys.stderr)
+        print(f"campaign.py: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("campaign.py: interrupted; run the same command again to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+

@@ -1,0 +1,117 @@
+"""Figures and tables of a campaign's SQLite results (the paper's Figure 8 and Table 1).
+
+    python orchestration/campaign.py report results/campaign-paper
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sqlite3
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy.stats import gaussian_kde  # noqa: E402
+
+TABLE_COLUMNS = ("row", "scenarios", "paper_pct", "worst_pct", "p99_pct", "p95_pct",
+                 "median_pct", "worst_faults", "worst_draw", "max_blanket_degC",
+                 "max_relay_ops_zone")
+
+
+def load(folder: Path) -> tuple[dict, dict[str, np.ndarray], list[dict]]:
+    """Definition, peak-to-peak values by row, and the worst scenario of every row."""
+    db = sqlite3.connect(Path(folder) / "campaign.sqlite")
+    try:
+        definition = json.loads(db.execute(
+            "SELECT value FROM meta WHERE key = 'definition'").fetchone()[0])
+        values, worst = {}, []
+        for row in definition["rows"]:
+            name = row["name"]
+            data = np.array([r[0] for r in db.execute(
+                "SELECT peak_to_peak_pct FROM scenarios WHERE row = ? ORDER BY combo, draw",
+                (name,))])
+            if data.size == 0:
+                continue
+            values[name] = data
+            w = db.execute(
+                "SELECT faults, draw, peak_to_peak_pct FROM scenarios WHERE row = ? "
+                "ORDER BY peak_to_peak_pct DESC LIMIT 1", (name,)).fetchone()
+            extra = db.execute(
+                "SELECT MAX(blanket_max_degC), MAX(relay_ops_max_zone) FROM scenarios "
+                "WHERE row = ?", (name,)).fetchone()
+            worst.append({"row": name, "paper_pct": row.get("paper_pct"), "faults": w[0],
+                          "draw": w[1], "blanket": extra[0], "ops": extra[1]})
+        return definition, values, worst
+    finally:
+        db.close()
+
+
+def table(values: dict[str, np.ndarray], worst: list[dict]) -> list[dict]:
+    rows = []
+    for w in worst:
+        v = values[w["row"]]
+        rows.append({
+            "row": w["row"], "scenarios": int(v.size), "paper_pct": w["paper_pct"],
+            "worst_pct": float(v.max()), "p99_pct": float(np.percentile(v, 99)),
+            "p95_pct": float(np.percentile(v, 95)), "median_pct": float(np.median(v)),
+            "worst_faults": w["faults"], "worst_draw": w["draw"],
+            "max_blanket_degC": float(w["blanket"]), "max_relay_ops_zone": int(w["ops"]),
+        })
+    return rows
+
+
+def figure8(values: dict[str, np.ndarray], path: Path, title: str) -> Path | None:
+    """PDF estimates of peak-to-peak deflection for 1, 2, 3 and 4 failed heaters."""
+    names = [n for n in ("1 failed", "2 failed", "3 failed", "4 failed") if n in values]
+    if not names:
+        return None
+    fig, axes = plt.subplots(2, 2, figsize=(7.0, 5.6), constrained_layout=True)
+    for ax, name in zip(axes.ravel(), names, strict=False):
+        v = values[name]
+        grid = np.linspace(max(0.0, v.min() - 0.1 * np.ptp(v) - 1.0),
+                           v.max() + 0.1 * np.ptp(v) + 1.0, 400)
+        if v.size > 1 and np.ptp(v) > 0:
+            ax.plot(grid, gaussian_kde(v)(grid), color="0.1")
+        ax.hist(v, bins=min(40, max(5, v.size // 10)), density=True, color="0.8")
+        ax.axvline(v.max(), color="0.4", ls="--", lw=0.8)
+        ax.set_title(f"{name}: {v.size} scenarios, worst {v.max():.0f} %", fontsize=9)
+        ax.set_xlabel("mid-span peak-to-peak deflection [% of uncontrolled peak]", fontsize=8)
+        ax.set_ylabel("probability density [1/%]", fontsize=8)
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[len(names):]:
+        ax.axis("off")
+    fig.suptitle(title, fontsize=10)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def report(folder: Path) -> list[Path]:
+    """Write figure8.png, table1.md and table1.csv into ``folder``; return their paths."""
+    folder = Path(folder)
+    definition, values, worst = load(folder)
+    rows = table(values, worst)
+    out = []
+    fig = figure8(values, folder / "figure8.png",
+                  f"Campaign {definition['name']!r}: failed heaters under component variability")
+    if fig:
+        out.append(fig)
+    with open(folder / "table1.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=TABLE_COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    out.append(folder / "table1.csv")
+    lines = ["| case | scenarios | paper % | worst % | 99th pct % | 95th pct % | median % "
+             "| worst scenario (draw) |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        paper = "—" if r["paper_pct"] is None else f"{r['paper_pct']:g}"
+        lines.append(f"| {r['row']} | {r['scenarios']} | {paper} | {r['worst_pct']:.1f} | "
+                     f"{r['p99_pct']:.1f} | {r['p95_pct']:.1f} | {r['median_pct']:.1f} | "
+                     f"`{r['worst_faults']}` ({r['worst_draw']}) |")
+    (folder / "table1.md").write_text("\n".join(lines) + "\n")
+    out.append(folder / "table1.md")
+    return out

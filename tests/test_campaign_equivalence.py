@@ -1,0 +1,48 @@
+"""The campaign's batch engine against the FMU co-simulation, scenario by scenario."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from orchestration.faults import plant_fmu_parameters
+from orchestration.fmus import ensure_built
+from orchestration.master import run_cosimulation
+from turbineshell.core import preset
+from turbineshell.core.closed_loop import simulate
+from turbineshell.core.controller import ControllerParameters
+from turbineshell.core.scenarios import StudyRow, run_batch, scenario, variability
+
+HOURS = 12.0
+
+
+@pytest.mark.parametrize("row, combos", [
+    (StudyRow("2 failed", "failed", k=2), [0, 57, 120]),
+    (StudyRow("1 stuck on", "stuck_on", k=1), [4, 16]),
+    (StudyRow("2 air gaps", "airgap", k=2, factor=20.0), [30]),
+])
+def test_batch_scenarios_equal_fmu_cosimulation(row, combos):
+    """Identical heater switching and temperatures within 1e-9 K, under a variability draw."""
+    params, profile = preset()
+    cp = ControllerParameters()
+    base = variability(seed=11, draw=3)
+    conds, overrides = zip(*(scenario(row, row.combination(c), base) for c in combos),
+                           strict=True)
+    summary, traj = simulate(params, profile, cp, list(conds), duration_s=HOURS * 3600.0,
+                             input_override=np.array(overrides).T, record_every=1)
+    metrics = run_batch(params, profile, cp, [(row, c, 3) for c in combos], seed=11,
+                        duration_s=HOURS * 3600.0)
+    fmus = ensure_built()
+    from orchestration.faults import parse_faults
+
+    for r, (cond, ov) in enumerate(zip(conds, overrides, strict=True)):
+        stuck = [f"stuck_on:{z + 1}" for z in np.flatnonzero(ov == 1)]
+        result = run_cosimulation(fmus, duration_s=HOURS * 3600.0, dt_s=60.0,
+                                  plant_parameters=plant_fmu_parameters(cond),
+                                  faults=parse_faults(stuck), record_every=1)
+        np.testing.assert_array_equal(result.heater_command[:-1], traj.heater_command[:-1, :, r])
+        np.testing.assert_allclose(result.shell_K, traj.shell_K[:, :, r], rtol=0, atol=1e-9)
+        mid = result.deflection_m[:, -1]
+        assert mid.max() == pytest.approx(metrics["mid_max_m"][r], rel=1e-9, abs=1e-15)
+        assert mid.min() == pytest.approx(metrics["mid_min_m"][r], rel=1e-9, abs=1e-15)
+        assert result.relay_operations.sum() == metrics["relay_ops_total"][r]
