@@ -21,8 +21,10 @@ combination) only, so chunking, worker count and resuming do not change
 results.
 
 Scale-out: ``--scheduler local`` starts a Dask distributed local cluster
-(``--workers``, one thread each), ``--scheduler tcp://HOST:8786`` uses an
-existing cluster, ``--scheduler none`` (default) runs in this process.
+(``--workers`` processes, one thread and one BLAS thread each),
+``--scheduler tcp://HOST:8786`` uses an existing cluster (start its workers
+with ``OPENBLAS_NUM_THREADS=1`` and one thread per core), ``--scheduler none``
+(default) runs in this process.
 
 Exit status: 0 done, 2 bad arguments or campaign file, 130 interrupted
 (resumable).
@@ -32,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sqlite3
 import sys
 import time
@@ -364,9 +367,21 @@ def _run_dask(todo, args, store, bar, scheduler, workers, seed):
     cluster = None
     one_thread = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     if scheduler == "local":
-        with dask_config.set({"distributed.nanny.pre-spawn-environ": one_thread}):
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
+        # One BLAS thread per worker process: the workers inherit this environment
+        # (set before they start); oversubscribed OpenBLAS threads spin and run
+        # several times slower.
+        saved = {k: os.environ.get(k) for k in one_thread}
+        os.environ.update(one_thread)
+        try:
+            with dask_config.set({"distributed.nanny.pre-spawn-environ": one_thread}):
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                       processes=True, dashboard_address=None)
+        finally:
+            for key, value in saved.items():
+                if value is None:
+                    os.environ.pop(key, None)
+                else:
+                    os.environ[key] = value
         client = Client(cluster)
     else:
         client = Client(scheduler)

@@ -79,7 +79,7 @@ def figure8(values: dict[str, np.ndarray], path: Path, title: str) -> Path | Non
         ax.hist(v, bins=min(40, max(5, v.size // 10)), density=True, color="0.8")
         ax.axvline(v.max(), color="0.4", ls="--", lw=0.8)
         ax.set_title(f"{name}: {v.size} scenarios, worst {v.max():.0f} %", fontsize=9)
-        ax.set_xlabel("mid-span peak-to-peak deflection [% of uncontrolled peak]", fontsize=8)
+        ax.set_xlabel("mid-span peak-to-peak [% of uncontrolled peak]", fontsize=8)
         ax.set_ylabel("probability density [1/%]", fontsize=8)
         ax.grid(alpha=0.3)
     for ax in axes.ravel()[len(names):]:

@@ -38,17 +38,40 @@ STATUS_NAMES = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: 
 _CTYPES = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}
 
 
-#: Live instances' message lists by instance name. fmpy's native logger proxy
+#: Log receivers of live instances by instance name. fmpy's native logger proxy
 #: (needed to format the FMU's variadic messages) keeps a single process-wide
-#: target, so one callback serves every instance and routes by instance name.
-_SINKS: dict[str, list[str]] = {}
+#: target: a second ``addLoggerProxy`` re-targets every FMU in the process, and
+#: if that target is freed the next message crashes the host. So one callback,
+#: created once and never freed, serves every instance and routes by name; any
+#: other code in the process should use :func:`shared_callbacks` and
+#: :func:`add_log_sink` too.
+_SINKS: dict[str, object] = {}
 _CALLBACKS = None
 
 
 def _route_message(env, instance, status, category, message):
     name = instance.decode("utf-8", "replace") if instance else ""
     text = message.decode("utf-8", "replace") if message else ""
-    _SINKS.get(name, []).append(f"[{STATUS_NAMES.get(status, status)}] {text}")
+    sink = _SINKS.get(name)
+    if sink is not None:
+        sink(status, text)
+
+
+def add_log_sink(instance_name: str, sink) -> None:
+    """Route the messages of FMU instance ``instance_name`` to ``sink(status, text)``."""
+    if instance_name in _SINKS:
+        raise ValueError(f"an FMU instance named {instance_name!r} is already open: "
+                         "instance names must be unique (they route the FMU log)")
+    _SINKS[instance_name] = sink
+
+
+def remove_log_sink(instance_name: str) -> None:
+    _SINKS.pop(instance_name, None)
+
+
+def shared_callbacks():
+    """The process-wide ``fmi2CallbackFunctions`` (see the note on :data:`_SINKS`)."""
+    return _shared_callbacks()
 
 
 def _shared_callbacks():
@@ -149,10 +172,10 @@ class FmuInstance:
         self._do_step = self.raw("fmi2DoStep")
 
     def _make_callbacks(self):
-        if self.name in _SINKS:
-            raise ValueError(f"an FMU instance named {self.name!r} is already open: "
-                             "instance names must be unique (they route the FMU log)")
-        _SINKS[self.name] = self.messages
+        messages = self.messages
+        add_log_sink(self.name, lambda status, text: messages.append(
+            f"[{STATUS_NAMES.get(status, status)}] {text}"))
+        self._sink_registered = True
         return _shared_callbacks()
 
     # ---------------------------------------------------------------- calls
@@ -245,8 +268,9 @@ class FmuInstance:
                 self.fmu.fmi2FreeInstance(self.fmu.component)
         finally:
             self._instantiated = self._initialised = False
-            if _SINKS.get(self.name) is self.messages:
-                del _SINKS[self.name]
+            if getattr(self, "_sink_registered", False):
+                remove_log_sink(self.name)
+                self._sink_registered = False
             if self._own_dir:
                 shutil.rmtree(self.unzip_dir, ignore_errors=True)
                 self._own_dir = False

@@ -6,7 +6,6 @@ import subprocess
 import sys
 import time
 import zipfile
-from ctypes import byref
 from pathlib import Path
 
 import pytest
@@ -18,18 +17,12 @@ if str(ROOT / "src") not in sys.path:
 fmpy = pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from fmpy import calloc, extract, free, read_model_description  # noqa: E402
+from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402  (fmpy.fmi2 does not export it)
-from fmpy.fmi2 import (  # noqa: E402
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
-from fmpy.logging import addLoggerProxy  # noqa: E402
+from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
+from orchestration import fmi  # noqa: E402
 from turbineshell.fmu import build  # noqa: E402
 
 SCRIPT = ROOT / "tests" / "fmu_toy" / "toy_slave.py"
@@ -60,14 +53,14 @@ class Toy:
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.messages = []
 
-        def logger(env, instance, status, category, message):
-            self.messages.append((status, message.decode("utf-8")))
-
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(cb))
+        # fmpy's logger proxy has one process-wide target: share the project's
+        # never-freed callbacks and route this instance's messages by name.
+        base, k = name, 1
+        while name in fmi._SINKS:
+            k += 1
+            name = f"{base}{k}"
+        fmi.add_log_sink(name, lambda status, text: self.messages.append((status, text)))
+        cb = fmi.shared_callbacks()
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         self.fmu.instantiate(callbacks=cb, loggingOn=logging_on)
