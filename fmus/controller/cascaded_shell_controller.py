@@ -26,8 +26,7 @@ from turbineshell.fmu.interface import (
     N_ZONES,
     STATIONS,
     T_RANGE_K,
-    ZONES,
-    zone_label,
+    zone_vector,
 )
 
 #: Parameters that are temperature differences (no degC offset in importers).
@@ -52,34 +51,46 @@ class CascadedShellController(GuardedSlave):
         super().__init__(**kwargs)
         nominal = ControllerParameters()
         lo, hi = T_RANGE_K
-        self.vr_t_zone = self.add_vector(
-            self.add_input_real, [f"T_zone_{z}" for z in ZONES],
-            [f"Measured temperature of {zone_label(z)} [K]" for z in ZONES], 600.0, lo, hi,
+        self.vr_t_zone = zone_vector(
+            self.add_input_real,
+            "T_zone",
+            "Measured temperature of {zone} [K]",
+            600.0,
+            lo,
+            hi,
         )
         self.vr_y_est = self.add_vector(
             self.add_input_real, [f"y_est_{j}" for j in STATIONS],
             [f"Estimated deflection at zone station {j}, positive upward [m]" for j in STATIONS],
             0.0, -0.1, 0.1,
         )
-        self.vr_power = self.add_vector(
-            self.add_input_real, [f"P_heater_{z}" for z in ZONES],
-            [f"Heater power feedback of {zone_label(z)} [W]" for z in ZONES], 0.0, 0.0, 1e7,
+        self.vr_power = zone_vector(
+            self.add_input_real,
+            "P_heater",
+            "Heater power feedback of {zone} [W]",
+            0.0,
+            0.0,
+            1e7,
         )
-        self.vr_cmd = self.add_vector(
-            self.add_output_boolean, [f"heater_cmd_{z}" for z in ZONES],
-            [f"Relay command of {zone_label(z)}, true = on [-]" for z in ZONES],
+        self.vr_cmd = zone_vector(
+            self.add_output_boolean,
+            "heater_cmd",
+            "Relay command of {zone}, true = on [-]",
         )
-        self.vr_ref = self.add_vector(
-            self.add_output_real, [f"T_ref_{z}" for z in ZONES],
-            [f"Temperature reference of {zone_label(z)} [K]" for z in ZONES],
+        self.vr_ref = zone_vector(
+            self.add_output_real,
+            "T_ref",
+            "Temperature reference of {zone} [K]",
         )
-        self.vr_fault = self.add_vector(
-            self.add_output_boolean, [f"heater_fault_{z}" for z in ZONES],
-            [f"Power feedback of {zone_label(z)} contradicts its command [-]" for z in ZONES],
+        self.vr_fault = zone_vector(
+            self.add_output_boolean,
+            "heater_fault",
+            "Power feedback of {zone} contradicts its command [-]",
         )
-        self.vr_ops = self.add_vector(
-            self.add_output_integer, [f"relay_operations_{z}" for z in ZONES],
-            [f"Relay closings commanded for {zone_label(z)} since t = 0 [-]" for z in ZONES],
+        self.vr_ops = zone_vector(
+            self.add_output_integer,
+            "relay_operations",
+            "Relay closings commanded for {zone} since t = 0 [-]",
         )
         self.vr_mode = self.add_parameter_integer(
             "mode", "Controller mode: 0 off (heaters never on), 1 inner loop only, 2 full [-]",

@@ -13,7 +13,7 @@ import numpy as np
 from turbineshell.core import HotShutdownProfile, PlantConditions, ShellParameters, ThermalModel
 from turbineshell.fmu.dataclass_params import read_scalar_fields, register_scalar_fields
 from turbineshell.fmu.glue import GuardedSlave
-from turbineshell.fmu.interface import N_PER_HALF, N_ZONES, NODES, ZONES, zone_label
+from turbineshell.fmu.interface import N_PER_HALF, N_ZONES, NODES, ZONES, zone_label, zone_vector
 
 
 class TurbineShellPlant(GuardedSlave):
@@ -31,19 +31,23 @@ class TurbineShellPlant(GuardedSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         add = self
-        self.vr_cmd = add.add_vector(
-            add.add_input_boolean, [f"heater_cmd_{z}" for z in ZONES],
-            [f"Heater relay command of {zone_label(z)}, true = on [-]" for z in ZONES], False,
+        self.vr_cmd = zone_vector(
+            add.add_input_boolean,
+            "heater_cmd",
+            "Heater relay command of {zone}, true = on [-]",
+            False,
         )
         # Outputs copied straight from the state vector come first and contiguous,
-        # so one gather per step fills them all (the order of STATE_OUTPUTS).
-        self.vr_t_zone = add.add_vector(
-            add.add_output_real, [f"T_zone_{z}" for z in ZONES],
-            [f"Thermocouple (shell element) temperature of {zone_label(z)} [K]" for z in ZONES],
+        # so one gather per step fills them all (see _rebuild's _state_index).
+        self.vr_t_zone = zone_vector(
+            add.add_output_real,
+            "T_zone",
+            "Thermocouple (shell element) temperature of {zone} [K]",
         )
-        self.vr_t_blanket = add.add_vector(
-            add.add_output_real, [f"T_blanket_{z}" for z in ZONES],
-            [f"Blanket temperature of {zone_label(z)} [K]" for z in ZONES],
+        self.vr_t_blanket = zone_vector(
+            add.add_output_real,
+            "T_blanket",
+            "Blanket temperature of {zone} [K]",
         )
         self.vr_t_upper = add.add_vector(
             add.add_output_real, [f"T_upper_{j}" for j in NODES],
@@ -61,9 +65,10 @@ class TurbineShellPlant(GuardedSlave):
             ["Heater energy delivered since t = 0 [J]", "Heat lost to ambient since t = 0 [J]"],
         )
         self.vr_state_outputs = slice(self.vr_t_zone.start, self.vr_energy.stop)
-        self.vr_power = add.add_vector(
-            add.add_output_real, [f"P_heater_{z}" for z in ZONES],
-            [f"Heater power feedback of {zone_label(z)} over the last step [W]" for z in ZONES],
+        self.vr_power = zone_vector(
+            add.add_output_real,
+            "P_heater",
+            "Heater power feedback of {zone} over the last step [W]",
         )
         self.vr_stored = add.add_output_real(
             "E_stored", "Sensible heat of shell, blankets and rotor relative to 0 K [J]"

@@ -17,3 +17,15 @@ def zone_label(z: int) -> str:
     """``'zone 17 (lower half, station 7 from the turbine end)'``."""
     half, station = station_of(z, N_PER_HALF)
     return f"zone {z} ({half} half, station {station} from the turbine end)"
+
+
+def zone_vector(add, prefix: str, template: str, *args, **kwargs) -> slice:
+    """Register ``prefix_1 .. prefix_20`` with ``add`` (e.g. ``slave.add_output_real``).
+
+    ``template`` is the description with ``{zone}`` for :func:`zone_label`;
+    other arguments go to ``add``. Returns the slice of value references.
+    """
+    slave = add.__self__
+    return slave.add_vector(add, [f"{prefix}_{z}" for z in ZONES],
+                            [template.format(zone=zone_label(z)) for z in ZONES], *args,
+                            **kwargs)
