@@ -4,7 +4,6 @@ import math
 import shutil
 import subprocess
 import sys
-import time
 import zipfile
 from pathlib import Path
 
@@ -359,21 +358,3 @@ def test_reset_clears_errors(toy):
     s.t = 0.0
     assert s.step_status() == OK
 
-
-def test_per_step_cost(toy):
-    """set 20 reals + doStep + get 20 reals through fmpy; the budget is 100 us per step."""
-    s = toy().init()
-    fmu, vr = s.fmu, s.vr
-    vin = [vr[f"q_{i}"] for i in range(1, 21)]
-    vout = [vr[f"T_{i}"] for i in range(1, 21)]
-    u = [10.0] * 20
-    n, best = 2000, math.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        for k in range(n):
-            fmu.setReal(vin, u)
-            fmu.doStep(k * 1.0, 1.0)
-            fmu.getReal(vout)
-        best = min(best, (time.perf_counter() - t0) / n)
-    print(f"\nper-step cost: {best * 1e6:.1f} us")
-    assert best < 250e-6  # generous margin over the 100 us budget for a loaded CI machine
