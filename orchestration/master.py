@@ -39,6 +39,10 @@ ZONES = range(1, 2 * N + 1)
 NODES = range(N + 2)
 
 
+#: Plant parameters that also define the beam of the true-deflection evaluation.
+_BEAM_FIELDS = ("span_m", "beam_depth_m", "thermal_expansion_per_K")
+
+
 class SimulationError(RuntimeError):
     """A co-simulation that could not complete; the message says where and why."""
 
@@ -144,8 +148,10 @@ def run_cosimulation(
         plant.initialize(0.0, duration_s, initial_plant)
         estimator.initialize(0.0, duration_s)
         controller.initialize(0.0, duration_s, controller_parameters or {})
+        # the evaluation beam must be the plant's, whatever the user set on it
+        geometry = {k: v for k, v in initial_plant.items() if k in _BEAM_FIELDS}
         return _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_faults,
-                     progress, record_every)
+                     progress, record_every, geometry)
     except FmuCallError as err:
         raise SimulationError(str(err)) from None
     finally:
@@ -160,7 +166,7 @@ def _open(instances, path, name) -> FmuInstance:
 
 
 def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_faults, progress,
-          record_every):
+          record_every, geometry):
     names = ([f"T_zone_{z}" for z in ZONES] + [f"T_upper_{j}" for j in NODES]
              + [f"T_lower_{j}" for j in NODES] + [f"T_blanket_{z}" for z in ZONES]
              + ["T_rotor"] + [f"P_heater_{z}" for z in ZONES]
@@ -236,6 +242,6 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
         relay_operations=ctrl_ops.pull().astype(int),
         reference_time_s=np.arange(refs.shape[0]) * record_every * dt_s,
     )
-    model = DeflectionModel(ShellParameters())
+    model = DeflectionModel(ShellParameters(**geometry))
     result.deflection_m = (model.node_map @ (result.shell_K[:, :nn] - result.shell_K[:, nn:]).T).T
     return result

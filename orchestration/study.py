@@ -22,7 +22,7 @@ import numpy as np
 from orchestration.faults import Fault
 from orchestration.fmus import REPO_ROOT, ensure_built, fmu_dir
 from orchestration.master import CoSimResult, SimulationError, run_cosimulation
-from turbineshell.core.controller import MODE_NAMES, ControllerParameters
+from turbineshell.core.controller import MODE_NAMES, ControllerParameters, hold_reached
 
 __all__ = ["RunConfig", "SimulationError", "baseline", "run_case", "summarise"]
 
@@ -175,9 +175,7 @@ def summarise(result: CoSimResult, config: RunConfig, peak_m: float, ppk_uncontr
     mid = result.deflection_m[:, -1]
     ppk = float(mid.max() - mid.min())
     cp = config.controller()
-    n = 10
-    cooler = np.minimum(result.zone_K[:, :n], result.zone_K[:, n:])
-    reached = np.any(cooler <= cp.hold_profile_K + 0.5 * cp.hysteresis_K, axis=1)
+    reached = hold_reached(cp, result.zone_K.T)
     hold_h = float(result.time_s[np.argmax(reached)] / 3600.0) if reached.any() else None
     days = result.time_s[-1] / 86400.0
     return {

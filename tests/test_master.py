@@ -116,3 +116,17 @@ def test_master_rejects_duration_not_a_whole_number_of_steps(fmus):
     """A duration that is not a whole number of steps is refused before any FMU is loaded."""
     with pytest.raises(SimulationError, match="not a whole number"):
         run_cosimulation(fmus, duration_s=100.0, dt_s=60.0)
+
+
+def test_true_deflection_uses_the_plants_beam_geometry(fmus):
+    """With span_m set on the plant, the evaluation beam is that span, not the default."""
+    from turbineshell.core import DeflectionModel, ShellParameters
+
+    result = run_cosimulation(fmus, duration_s=3600.0, dt_s=60.0,
+                              plant_parameters={"span_m": 8.0})
+    model = DeflectionModel(ShellParameters(span_m=8.0))
+    nodes = result.shell_K[-1]
+    np.testing.assert_allclose(result.deflection_m[-1], model.deflection(nodes[:12], nodes[12:]),
+                               rtol=1e-12, atol=1e-18)
+    default = DeflectionModel(ShellParameters()).deflection(nodes[:12], nodes[12:])
+    assert not np.allclose(result.deflection_m[-1], default)

@@ -52,12 +52,8 @@ class CascadedShellController(GuardedSlave):
         nominal = ControllerParameters()
         lo, hi = T_RANGE_K
         self.vr_t_zone = zone_vector(
-            self.add_input_real,
-            "T_zone",
-            "Measured temperature of {zone} [K]",
-            600.0,
-            lo,
-            hi,
+            self, self.add_input_real, "T_zone",
+            "Measured temperature of {zone} [K]", 600.0, lo, hi,
         )
         self.vr_y_est = self.add_vector(
             self.add_input_real, [f"y_est_{j}" for j in STATIONS],
@@ -65,31 +61,23 @@ class CascadedShellController(GuardedSlave):
             0.0, -0.1, 0.1,
         )
         self.vr_power = zone_vector(
-            self.add_input_real,
-            "P_heater",
-            "Heater power feedback of {zone} [W]",
-            0.0,
-            0.0,
-            1e7,
+            self, self.add_input_real, "P_heater",
+            "Heater power feedback of {zone} [W]", 0.0, 0.0, 1e7,
         )
         self.vr_cmd = zone_vector(
-            self.add_output_boolean,
-            "heater_cmd",
+            self, self.add_output_boolean, "heater_cmd",
             "Relay command of {zone}, true = on [-]",
         )
         self.vr_ref = zone_vector(
-            self.add_output_real,
-            "T_ref",
+            self, self.add_output_real, "T_ref",
             "Temperature reference of {zone} [K]",
         )
         self.vr_fault = zone_vector(
-            self.add_output_boolean,
-            "heater_fault",
+            self, self.add_output_boolean, "heater_fault",
             "Power feedback of {zone} contradicts its command [-]",
         )
         self.vr_ops = zone_vector(
-            self.add_output_integer,
-            "relay_operations",
+            self, self.add_output_integer, "relay_operations",
             "Relay closings commanded for {zone} since t = 0 [-]",
         )
         self.vr_mode = self.add_parameter_integer(

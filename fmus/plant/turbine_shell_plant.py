@@ -13,7 +13,7 @@ import numpy as np
 from turbineshell.core import HotShutdownProfile, PlantConditions, ShellParameters, ThermalModel
 from turbineshell.fmu.dataclass_params import read_scalar_fields, register_scalar_fields
 from turbineshell.fmu.glue import GuardedSlave
-from turbineshell.fmu.interface import N_PER_HALF, N_ZONES, NODES, ZONES, zone_label, zone_vector
+from turbineshell.fmu.interface import N_PER_HALF, N_ZONES, NODES, zone_vector
 
 
 class TurbineShellPlant(GuardedSlave):
@@ -32,21 +32,17 @@ class TurbineShellPlant(GuardedSlave):
         super().__init__(**kwargs)
         add = self
         self.vr_cmd = zone_vector(
-            add.add_input_boolean,
-            "heater_cmd",
-            "Heater relay command of {zone}, true = on [-]",
-            False,
+            self, add.add_input_boolean, "heater_cmd",
+            "Heater relay command of {zone}, true = on [-]", False,
         )
         # Outputs copied straight from the state vector come first and contiguous,
         # so one gather per step fills them all (see _rebuild's _state_index).
         self.vr_t_zone = zone_vector(
-            add.add_output_real,
-            "T_zone",
+            self, add.add_output_real, "T_zone",
             "Thermocouple (shell element) temperature of {zone} [K]",
         )
         self.vr_t_blanket = zone_vector(
-            add.add_output_real,
-            "T_blanket",
+            self, add.add_output_real, "T_blanket",
             "Blanket temperature of {zone} [K]",
         )
         self.vr_t_upper = add.add_vector(
@@ -66,8 +62,7 @@ class TurbineShellPlant(GuardedSlave):
         )
         self.vr_state_outputs = slice(self.vr_t_zone.start, self.vr_energy.stop)
         self.vr_power = zone_vector(
-            add.add_output_real,
-            "P_heater",
+            self, add.add_output_real, "P_heater",
             "Heater power feedback of {zone} over the last step [W]",
         )
         self.vr_stored = add.add_output_real(
@@ -78,31 +73,28 @@ class TurbineShellPlant(GuardedSlave):
         )
 
         # Fault and variability parameters: tunable, so a master can apply them mid-run.
-        self.vr_failed = add.add_vector(
-            lambda n, d: add.add_parameter_boolean(n, d, False, tunable=True),
-            [f"heater_failed_{z}" for z in ZONES],
-            [f"Heater of {zone_label(z)} failed open: no power whatever the command [-]"
-             for z in ZONES],
+        def flag(n, d):
+            return add.add_parameter_boolean(n, d, False, tunable=True)
+
+        def factor(lo, hi):
+            return lambda n, d: add.add_parameter_real(n, d, 1.0, lo, hi, tunable=True)
+
+        self.vr_failed = zone_vector(
+            self, flag, "heater_failed",
+            "Heater of {zone} failed open: no power whatever the command [-]",
         )
-        self.vr_stuck = add.add_vector(
-            lambda n, d: add.add_parameter_boolean(n, d, False, tunable=True),
-            [f"heater_stuck_on_{z}" for z in ZONES],
-            [f"Relay of {zone_label(z)} stuck closed: full power whatever the command [-]"
-             for z in ZONES],
+        self.vr_stuck = zone_vector(
+            self, flag, "heater_stuck_on",
+            "Relay of {zone} stuck closed: full power whatever the command [-]",
         )
-        lo, hi = PlantConditions.CONTACT_RANGE
-        self.vr_contact = add.add_vector(
-            lambda n, d: add.add_parameter_real(n, d, 1.0, lo, hi, tunable=True),
-            [f"contact_resistance_factor_{z}" for z in ZONES],
-            [f"Contact-resistance multiplier of {zone_label(z)}, 20 = out-of-spec air gap [-]"
-             for z in ZONES],
+        self.vr_contact = zone_vector(
+            self, factor(*PlantConditions.CONTACT_RANGE), "contact_resistance_factor",
+            "Contact-resistance multiplier of {zone}, 20 = out-of-spec air gap [-]",
         )
         lo, hi = PlantConditions.FACTOR_RANGE
-        self.vr_amb_loss = add.add_vector(
-            lambda n, d: add.add_parameter_real(n, d, 1.0, lo, hi, tunable=True),
-            [f"ambient_loss_factor_{z}" for z in ZONES],
-            [f"Multiplier of the blanket loss conductance of {zone_label(z)} [-]"
-             for z in ZONES],
+        self.vr_amb_loss = zone_vector(
+            self, factor(lo, hi), "ambient_loss_factor",
+            "Multiplier of the blanket loss conductance of {zone} [-]",
         )
         self.vr_scalar_factors = add.add_vector(
             lambda n, d: add.add_parameter_real(n, d, 1.0, lo, hi, tunable=True),

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .controller import MODE_OFF, CascadedController, ControllerParameters
+from .controller import MODE_OFF, CascadedController, ControllerParameters, hold_reached
 from .deflection import DeflectionModel
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
 from .thermal import FusedStepper, ThermalModel
@@ -171,7 +171,6 @@ def simulate(
              else np.broadcast_to(np.asarray(input_override_step), (2 * n, runs)))
     onset_steps = {int(s) for s in np.unique(onset[override >= 0])}
     pending = sorted(changes, key=lambda c: c.step)
-    hold = controller.hold_profile_K[:, None] + 0.5 * controller.hysteresis_K
 
     n_rec = n_steps // record_every + 1 if record_every else 0
     rec = _allocate(n_rec, lay, n, runs) if record_every else None
@@ -193,8 +192,7 @@ def simulate(
         y_true = defl.deflection(x[lay.upper], x[lay.lower])
         summary = _accumulate(summary, y_true, x, lay, cmd, runs)
         if track_hold:
-            reached = (np.minimum(zone[:n], zone[n:]) <= hold).any(axis=0)
-            hold_time[np.isnan(hold_time) & reached] = k * dt_s
+            hold_time[np.isnan(hold_time) & hold_reached(controller, zone)] = k * dt_s
         if k == n_steps:
             break
         if k % sample_every == 0:

@@ -283,3 +283,15 @@ def heater_feedback_faults(
     act on it (as in the paper).
     """
     return command_held != (power_W > 0.5 * heater_power_W)
+
+
+def hold_reached(cp: ControllerParameters, t_zone: np.ndarray) -> np.ndarray:
+    """True where some station's cooler zone is at or below its hold reference.
+
+    ``t_zone`` has the zones on its first axis (``(2 n, ...)``); the result
+    drops that axis. The first time this holds is the reported *time to hold*.
+    """
+    n = cp.n_zones_per_half
+    cooler = np.minimum(t_zone[:n], t_zone[n:])
+    limit = (cp.hold_profile_K + 0.5 * cp.hysteresis_K).reshape((n,) + (1,) * (cooler.ndim - 1))
+    return (cooler <= limit).any(axis=0)

@@ -19,13 +19,13 @@ def zone_label(z: int) -> str:
     return f"zone {z} ({half} half, station {station} from the turbine end)"
 
 
-def zone_vector(add, prefix: str, template: str, *args, **kwargs) -> slice:
-    """Register ``prefix_1 .. prefix_20`` with ``add`` (e.g. ``slave.add_output_real``).
+def zone_vector(slave, add, prefix: str, template: str, *args, **kwargs) -> slice:
+    """Register ``prefix_1 .. prefix_20`` on ``slave`` with ``add`` (e.g. its
+    ``add_output_real``, or a lambda around ``add_parameter_*``).
 
     ``template`` is the description with ``{zone}`` for :func:`zone_label`;
     other arguments go to ``add``. Returns the slice of value references.
     """
-    slave = add.__self__
     return slave.add_vector(add, [f"{prefix}_{z}" for z in ZONES],
                             [template.format(zone=zone_label(z)) for z in ZONES], *args,
                             **kwargs)
