@@ -13,11 +13,14 @@ import math
 
 import numpy as np
 
+from turbineshell.core import DeflectionModel, ShellParameters, ThermalModel
 from turbineshell.core.controller import (
     MODE_FULL,
+    MODE_OFF,
     CascadedController,
     ControllerParameters,
     heater_feedback_faults,
+    zone_references,
 )
 from turbineshell.fmu.dataclass_params import read_scalar_fields, register_scalar_fields
 from turbineshell.fmu.glue import GuardedSlave
@@ -31,6 +34,17 @@ from turbineshell.fmu.interface import (
 
 #: Parameters that are temperature differences (no degC offset in importers).
 DIFFERENCES = {"hysteresis_K", "inner_offset_K"}
+
+
+def hot_shutdown_inputs() -> tuple[np.ndarray, np.ndarray]:
+    """Zone temperatures [K] right after the nominal hot shutdown and their deflection
+    estimate [m]: the input start values, so a standalone run starts from a real state."""
+    params = ShellParameters()
+    model = ThermalModel(params)
+    zone = model.zone_temperatures(model.initial_state())[:, 0]
+    deflection = DeflectionModel(params)
+    upper, lower = deflection.nodes_from_zones(zone, N_PER_HALF)
+    return zone, deflection.deflection(upper, lower)[:N_PER_HALF]
 
 
 
@@ -60,6 +74,7 @@ class CascadedShellController(GuardedSlave):
             [f"Estimated deflection at zone station {j}, positive upward [m]" for j in STATIONS],
             0.0, -0.1, 0.1,
         )
+        self.values[self.vr_t_zone], self.values[self.vr_y_est] = hot_shutdown_inputs()
         self.vr_power = zone_vector(
             self, self.add_input_real, "P_heater",
             "Heater power feedback of {zone} [W]", 0.0, 0.0, 1e7,
@@ -134,6 +149,16 @@ class CascadedShellController(GuardedSlave):
         self._next_sample = 0
         self._held = np.zeros(N_ZONES, bool)
         self._ops = np.zeros(N_ZONES)
+        self.values[self.vr_ref] = self._preview_references(cp)
+
+    def _preview_references(self, cp: ControllerParameters) -> np.ndarray:
+        """References the first sample would use with the current inputs [K] (the output
+        before any step; the controller state is not touched)."""
+        if cp.mode == MODE_OFF:
+            return np.full(N_ZONES, cp.reference_min_K)
+        t = self.values[self.vr_t_zone]
+        cooler = np.minimum(t[:N_PER_HALF], t[N_PER_HALF:])[:, None]
+        return zone_references(cp, cooler, self.values[self.vr_y_est][:, None])[:, 0]
 
     def set_real(self, vrs, values):
         super().set_real(vrs, values)
@@ -172,7 +197,7 @@ class CascadedShellController(GuardedSlave):
                 self._held, v[self.vr_power], v[self.vr_heater_power])
             cmd = self.ctrl.execute(v[self.vr_t_zone][:, None], v[self.vr_y_est][:, None])[:, 0]
             self._ops += cmd > self._held  # off -> on: one relay closing
-            self._held = cmd
+            self._held = cmd.copy()  # the controller reuses its buffers
             v[self.vr_cmd] = cmd
             v[self.vr_ref] = self.ctrl.references[:, 0]
             v[self.vr_ops] = self._ops

@@ -2,8 +2,14 @@
 
 Nothing in this package imports pythonfmu, fmpy, argparse or logging: the FMU
 slaves, the orchestration and the batch campaign all call this same code.
+
+Every submodule is imported here on purpose: all FMUs in one host process share
+the copy of this package that the first FMU loaded (pythonfmu runs them on one
+interpreter), so a later FMU must not need a module that the first one did not
+import yet, from a folder its host may already have deleted.
 """
 
+from . import closed_loop, controller, scenarios, validation  # noqa: F401
 from .deflection import BeamGeometry, DeflectionModel
 from .parameters import (
     PRESETS,

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .controller import MODE_OFF, CascadedController, ControllerParameters, hold_reached
+from .controller import MODE_FULL, MODE_OFF, CascadedController, ControllerParameters, hold_reached
 from .deflection import DeflectionModel
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
 from .thermal import FusedStepper, ThermalModel
@@ -164,6 +164,7 @@ def simulate(
     runs, lay, n = model.n_runs, model.layout, params.n_zones_per_half
     defl = DeflectionModel(params)
     estimate_map = _estimate_map(defl, n)
+    outputs = _OutputMap(defl, estimate_map, controller, lay)
     ctrl = CascadedController(controller, runs)
     override = (np.full((2 * n, runs), -1) if input_override is None
                 else np.broadcast_to(np.asarray(input_override), (2 * n, runs)))
@@ -174,66 +175,256 @@ def simulate(
 
     n_rec = n_steps // record_every + 1 if record_every else 0
     rec = _allocate(n_rec, lay, n, runs) if record_every else None
-    summary = None
-    cmd = np.zeros((2 * n, runs), bool)
+    stats = _RunningStats(defl.n_stations, 2 * n, runs)
+    cmd = ctrl.heater_on
     y_est = np.zeros((n, runs))
     hold_time = np.full(runs, np.nan)
-    stepper = _Stepper(model, model.initial_state(profile), dt_s)
-    forced_on = forced_off = np.zeros((2 * n, runs), bool)
+    plant = _Plant(model, model.initial_state(profile), dt_s, track_loss=bool(record_every))
+    no_override = np.zeros((2 * n, runs), bool)
+    inputs = _PlantInputs(plant.model, no_override, no_override)
+    full = controller.mode == MODE_FULL
     for k in range(n_steps + 1):
         while pending and pending[0].step == k:
             model = _switch_conditions(model, params, pending.pop(0), runs)
-            stepper = _Stepper(model, stepper.x.copy(), dt_s)
+            plant = _Plant(model, plant.state(), dt_s, plant.track_loss)
+            inputs = _PlantInputs(model, inputs.forced_on, inputs.forced_off)
         if k in onset_steps:  # an input override starts: recompute the masks once
             active = (override >= 0) & (k >= onset)
-            forced_on, forced_off = active & (override == 1), active & (override == 0)
-        x = stepper.x
-        zone = x[lay.zone_nodes]
-        y_true = defl.deflection(x[lay.upper], x[lay.lower])
-        summary = _accumulate(summary, y_true, x, lay, cmd, runs)
+            inputs = _PlantInputs(plant.model, active & (override == 1), active & (override == 0))
+        sample = k < n_steps and k % sample_every == 0
+        zone = plant.zone
+        y_true, correction = outputs.evaluate(plant, with_correction=sample and full)
+        stats.update(y_true, plant.blankets)
         if track_hold:
             hold_time[np.isnan(hold_time) & hold_reached(controller, zone)] = k * dt_s
         if k == n_steps:
             break
-        if k % sample_every == 0:
-            if controller.mode != MODE_OFF:
-                y_est = estimate_map @ zone
-            previous = ctrl.heater_on
-            cmd = ctrl.execute(zone, y_est)
-            summary.switch_ons += cmd > previous
+        if sample:
+            if record_every and controller.mode != MODE_OFF:
+                y_est = estimate_map @ zone  # only recorded: the loop uses the correction
+            previous = cmd
+            cmd = ctrl.execute(zone, correction_K=correction)
+            stats.count_closings(cmd, previous)
         # plant input (overrides, the controller not told), then the plant's own faults
-        on = ((cmd | forced_on) & ~forced_off & stepper.working) | stepper.stuck
+        inputs.apply(cmd, out=plant.inputs)
         if record_every and k % record_every == 0:
-            _record(rec, k // record_every, k * dt_s, x, lay, y_true, y_est, cmd, on,
-                    ctrl.references)
-        stepper.step(on)
+            _record(rec, k // record_every, k * dt_s, plant.state(), lay, y_true, y_est, cmd,
+                    plant.inputs > 0.5, ctrl.references)
+        plant.advance()
     if record_every and n_steps % record_every == 0:
-        on = ((cmd | forced_on) & ~forced_off & stepper.working) | stepper.stuck
-        _record(rec, n_rec - 1, n_steps * dt_s, x, lay, y_true, y_est, cmd, on, ctrl.references)
-    summary.heater_energy_J = x[lay.heater_energy].copy()
-    summary.hold_time_s = hold_time
+        inputs.apply(cmd, out=plant.inputs)
+        _record(rec, n_rec - 1, n_steps * dt_s, plant.state(), lay, y_true, y_est, cmd,
+                plant.inputs > 0.5, ctrl.references)
+    summary = stats.summary(plant.state()[lay.heater_energy], hold_time)
     trajectory = Trajectory(**rec) if record_every else None
     return summary, trajectory
 
 
-class _Stepper:
-    """One dense product per step when the runs share a system, else ThermalModel.step."""
+class _Plant:
+    """The plant state of a batch, stepped by one dense product when the runs share a
+    system (the zone elements then come first, one contiguous view), else by
+    :meth:`ThermalModel.step`."""
 
-    def __init__(self, model: ThermalModel, x: np.ndarray, dt_s: float):
-        self.model, self.dt_s = model, dt_s
-        self.working, self.stuck = ~model.failed, model.stuck_on
-        self.fused = FusedStepper(model, x, dt_s) if model.n_groups == 1 else None
-        self._x = x
+    def __init__(self, model: ThermalModel, x: np.ndarray, dt_s: float, track_loss: bool):
+        lay = model.layout
+        self.model, self.dt_s, self.layout = model, dt_s, lay
+        self.track_loss = track_loss
+        nn, n = lay.nodes_per_half, lay.n_zones_per_half
+        if model.n_groups == 1:
+            # upper end cells, upper zones, lower zones, lower end cells, then the rest in
+            # model order: the zone elements, and each half's differential partners, are
+            # contiguous rows (views and slices instead of gathers at every step)
+            order = np.concatenate([[0, nn - 1], lay.zone_nodes, [nn, 2 * nn - 1],
+                                    np.arange(lay.shell.stop, lay.n_temperatures)])
+            self.fused = FusedStepper(model, x, dt_s, order=order, track_loss=track_loss)
+            self.shell_order = order[: lay.shell.stop]
+            self._zone_rows = slice(2, 2 + 2 * n)
+            self._inputs = None
+        else:
+            self.fused = None
+            self.shell_order = np.arange(lay.shell.stop)
+            self._x = x
+            self._inputs = np.zeros((lay.n_zones, x.shape[1]))
 
     @property
-    def x(self) -> np.ndarray:
-        return self.fused.x if self.fused is not None else self._x
-
-    def step(self, on: np.ndarray) -> None:
+    def zone(self) -> np.ndarray:
+        """Zone element temperatures ``(2 n, n_runs)`` [K] (a view when fused)."""
         if self.fused is not None:
-            self.fused.step(on)
+            return self.fused.temperatures[self._zone_rows]
+        return self._x[self.layout.zone_nodes]
+
+    @property
+    def shell(self) -> np.ndarray:
+        """Shell node temperatures in :attr:`shell_order` [K]."""
+        if self.fused is not None:
+            return self.fused.temperatures[: self.layout.shell.stop]
+        return self._x[self.layout.shell]
+
+    @property
+    def blankets(self) -> np.ndarray:
+        """Blanket temperatures ``(2 n, n_runs)`` [K] (the layout keeps them in place)."""
+        x = self.fused.temperatures if self.fused is not None else self._x
+        return x[self.layout.blankets]
+
+    @property
+    def inputs(self) -> np.ndarray:
+        """Heater inputs of the next step (write 0.0/1.0 here)."""
+        return self.fused.inputs if self.fused is not None else self._inputs
+
+    def state(self) -> np.ndarray:
+        """The state in the model's layout (a copy when fused)."""
+        return self.fused.state() if self.fused is not None else self._x
+
+    def advance(self) -> None:
+        if self.fused is not None:
+            self.fused.advance()
         else:
-            self._x = self.model.step(self._x, on.astype(float), self.dt_s)
+            self._x = self.model.step(self._x, self._inputs, self.dt_s)
+
+
+class _PlantInputs:
+    """Effective heater inputs ``((cmd | forced_on) & ~forced_off & working) | stuck``.
+
+    Rewritten as ``(cmd & pass_) | on`` with the masks folded once per fault
+    onset, and the terms that are all false or all true dropped, because this
+    runs at every step of every run.
+    """
+
+    def __init__(self, model: ThermalModel, forced_on: np.ndarray, forced_off: np.ndarray):
+        self.forced_on, self.forced_off = forced_on, forced_off
+        pass_ = ~model.failed & ~forced_off
+        on = (forced_on & pass_) | model.stuck_on
+        self._pass = None if pass_.all() else pass_
+        self._on = on if on.any() else None
+
+    def apply(self, cmd: np.ndarray, out: np.ndarray) -> np.ndarray:
+        if self._pass is None:
+            np.copyto(out, cmd)
+        else:
+            np.logical_and(cmd, self._pass, out=out)
+        if self._on is not None:
+            np.logical_or(out, self._on, out=out)
+        return out
+
+
+class _OutputMap:
+    """True deflection at every station and, at controller samples, the outer-loop
+    correction, with one small product on the upper-minus-lower node differences.
+
+    Rows ``[0, n)``: ``-K E`` on the zone differentials (``E`` the estimate map from
+    the zone thermocouples, which sees only ``T_u,j - T_l,j``), so that
+    ``c = K y_des - K E dT_zone``; rows ``[n, n + n_st)``: the true deflection map
+    on all node differentials, ends included.
+    """
+
+    def __init__(self, defl: DeflectionModel, estimate_map: np.ndarray,
+                 cp: ControllerParameters, lay):
+        n, nn = cp.n_zones_per_half, lay.nodes_per_half
+        ends = np.array([0, nn - 1])
+        # differential rows: the n zone stations, then the two unheated end cells
+        self.node_of_row = np.concatenate([np.arange(1, n + 1), ends])
+        # the estimate map acts on the zone temperatures as E_u T_u + E_l T_l, E_l = -E_u
+        if not np.allclose(estimate_map[:, n:], -estimate_map[:, :n], rtol=0, atol=1e-18):
+            raise ValueError("the deflection estimate is not a map of zone differentials")
+        correction = np.zeros((n, n + 2))
+        correction[:, :n] = -cp.gain_matrix @ estimate_map[:, :n]
+        self.n = n
+        self.matrix = np.concatenate([correction, defl.node_map[:, self.node_of_row]])
+        self.true_matrix = np.ascontiguousarray(self.matrix[n:])
+        self.offset = cp.gain_matrix @ cp.desired_deflection
+        self.has_offset = bool(np.any(self.offset != 0.0))
+        self._plant = None
+
+    def _bind(self, plant: _Plant) -> None:
+        """Row indices of the upper and lower nodes of each differential in ``plant.shell``."""
+        position = np.empty(plant.shell_order.size, int)
+        position[plant.shell_order] = np.arange(plant.shell_order.size)
+        nn = plant.layout.nodes_per_half
+        upper, lower = position[self.node_of_row], position[nn + self.node_of_row]
+        n = self.n
+        self._slices = [_as_slice(upper[:n]), _as_slice(lower[:n]),
+                        _as_slice(upper[n:]), _as_slice(lower[n:])]
+        if any(sl is None for sl in self._slices):
+            self._slices = None
+        self._upper, self._lower = upper, lower
+        runs = plant.shell.shape[1]
+        self._diff = np.empty((n + 2, runs))
+        self._out = np.empty((self.matrix.shape[0], runs))
+        self._plant = plant
+
+    def evaluate(self, plant: _Plant, with_correction: bool):
+        """``(y_true (n_st, n_runs) [m], correction (n, n_runs) [K] or None)``."""
+        if plant is not self._plant:
+            self._bind(plant)
+        shell, d, n = plant.shell, self._diff, self.n
+        if self._slices is not None:
+            zu, zl, eu, el = self._slices
+            np.subtract(shell[zu], shell[zl], out=d[:n])
+            np.subtract(shell[eu], shell[el], out=d[n:])
+        else:
+            np.subtract(shell[self._upper], shell[self._lower], out=d)
+        if not with_correction:
+            y = self._out[n:]
+            np.matmul(self.true_matrix, d, out=y)
+            return y, None
+        np.matmul(self.matrix, d, out=self._out)
+        correction = self._out[:n]
+        if self.has_offset:
+            correction += self.offset
+        return self._out[n:], correction
+
+
+def _as_slice(index: np.ndarray) -> slice | None:
+    """``index`` as a slice if it is a contiguous increasing range, else None."""
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return None
+
+
+class _RunningStats:
+    """Per-run extremes and relay closings, updated at every step."""
+
+    #: Closings are counted in bytes (one closing per zone and sample at most) and
+    #: flushed into the wide counters before a byte can overflow.
+    FLUSH_EVERY = 255
+
+    def __init__(self, n_stations: int, n_zones: int, runs: int):
+        self.y_max = np.full((n_stations, runs), -np.inf)
+        self.y_min = np.full((n_stations, runs), np.inf)
+        self.blanket_max = np.full((n_zones, runs), -np.inf)
+        self.closings = np.zeros((n_zones, runs), np.int64)
+        self._recent = np.zeros((n_zones, runs), np.uint8)
+        self._closed = np.empty((n_zones, runs), bool)
+        self._samples = 0
+
+    def update(self, y_true: np.ndarray, blankets: np.ndarray) -> None:
+        np.maximum(self.y_max, y_true, out=self.y_max)
+        np.minimum(self.y_min, y_true, out=self.y_min)
+        np.maximum(self.blanket_max, blankets, out=self.blanket_max)
+
+    def count_closings(self, cmd: np.ndarray, previous: np.ndarray) -> None:
+        np.greater(cmd, previous, out=self._closed)
+        np.add(self._recent, self._closed.view(np.uint8), out=self._recent)
+        self._samples += 1
+        if self._samples == self.FLUSH_EVERY:
+            self._flush()
+
+    def _flush(self) -> None:
+        self.closings += self._recent
+        self._recent[:] = 0
+        self._samples = 0
+
+    def summary(self, heater_energy_J, hold_time_s) -> LoopSummary:
+        self._flush()
+        return LoopSummary(
+            mid_max_m=self.y_max[-1].copy(),
+            mid_min_m=self.y_min[-1].copy(),
+            abs_max_m=np.maximum(self.y_max.max(axis=0), -self.y_min.min(axis=0)),
+            switch_ons=self.closings.copy(),
+            blanket_max_K=self.blanket_max.max(axis=0),
+            heater_energy_J=np.array(heater_energy_J, copy=True),
+            hold_time_s=hold_time_s,
+        )
 
 
 def _estimate_map(defl: DeflectionModel, n: int) -> np.ndarray:
@@ -260,20 +451,6 @@ def _switch_conditions(model, params, change: ConditionsChange, runs: int) -> Th
             f"for {runs} runs"
         )
     return ThermalModel(params, list(change.conditions), gemm_groups=model.gemm_groups)
-
-
-def _accumulate(summary, y_true, x, lay, cmd, runs):
-    mid = y_true[-1]
-    absmax = np.abs(y_true).max(axis=0)
-    blanket = x[lay.blankets].max(axis=0)
-    if summary is None:
-        return LoopSummary(mid_max_m=mid.copy(), mid_min_m=mid.copy(), abs_max_m=absmax,
-                           switch_ons=np.zeros(cmd.shape, int), blanket_max_K=blanket)
-    np.maximum(summary.mid_max_m, mid, out=summary.mid_max_m)
-    np.minimum(summary.mid_min_m, mid, out=summary.mid_min_m)
-    np.maximum(summary.abs_max_m, absmax, out=summary.abs_max_m)
-    np.maximum(summary.blanket_max_K, blanket, out=summary.blanket_max_K)
-    return summary
 
 
 def _allocate(n_rec, lay, n, runs) -> dict:

@@ -192,9 +192,14 @@ class ControllerParameters:
         return np.asarray(self.desired_deflection_m)[:, None]
 
 
+def outer_loop_correction(cp: ControllerParameters, y_est_m: np.ndarray) -> np.ndarray:
+    """Outer-loop correction ``c = K (y_des - y_est)`` [K], shape ``(n, n_runs)``."""
+    return cp.gain_matrix @ (cp.desired_deflection - y_est_m)
+
+
 def zone_references(
-    cp: ControllerParameters, cooled_to_K: np.ndarray, y_est_m: np.ndarray,
-    out: np.ndarray | None = None,
+    cp: ControllerParameters, cooled_to_K: np.ndarray, y_est_m: np.ndarray | None = None,
+    out: np.ndarray | None = None, *, correction_K: np.ndarray | None = None,
 ) -> np.ndarray:
     """Zone temperature references [K], shape ``(2 n, n_runs)``.
 
@@ -204,35 +209,68 @@ def zone_references(
     cooled_to_K : ndarray, shape (n, n_runs)
         Lowest temperature the cooler zone of each station has read so far [K]
         (see :class:`CascadedController`).
-    y_est_m : ndarray, shape (n, n_runs)
-        Estimated deflection at the zone stations [m].
+    y_est_m : ndarray, shape (n, n_runs), optional
+        Estimated deflection at the zone stations [m]; ``MODE_FULL`` needs it
+        unless ``correction_K`` is given.
     out : ndarray, shape (2 n, n_runs), optional
         Buffer for the result (saves allocations in large batches).
+    correction_K : ndarray, shape (n, n_runs), optional
+        The outer-loop correction :func:`outer_loop_correction` already
+        computed by the caller [K] (a batch folds K into its estimate map).
     """
-    n = cp.n_zones_per_half
     base = np.maximum(cp.hold_column, cooled_to_K)
-    if cp.mode == MODE_FULL:
-        correction = cp.gain_matrix @ (cp.desired_deflection - y_est_m)
-    else:
+    if cp.mode != MODE_FULL:
         correction = 0.5 * cp.inner_offset_K
+    elif correction_K is not None:
+        correction = correction_K
+    elif y_est_m is not None:
+        correction = outer_loop_correction(cp, y_est_m)
+    else:
+        raise ValueError("zone_references in MODE_FULL needs y_est_m or correction_K")
+    return _references_from_base(cp, base, correction, out)
+
+
+def _references_from_base(cp, base, correction, out=None):
+    """``clip(base +- correction)`` into ``out`` (upper zones +, lower zones -) [K]."""
+    n = cp.n_zones_per_half
     refs = np.empty((2 * n, base.shape[1])) if out is None else out
     np.add(base, correction, out=refs[:n])
     np.subtract(base, correction, out=refs[n:])
-    # np.minimum/np.maximum: same as np.clip, several times cheaper on small arrays
-    np.maximum(refs, cp.reference_min_K, out=refs)
-    return np.minimum(refs, cp.reference_max_K, out=refs)
+    return np.clip(refs, cp.reference_min_K, cp.reference_max_K, out=refs)
 
 
 def relay_update(
-    heater_on: np.ndarray, t_zone: np.ndarray, refs: np.ndarray, hysteresis_K: float
+    heater_on: np.ndarray, t_zone: np.ndarray, refs: np.ndarray, hysteresis_K: float,
+    out: np.ndarray | None = None, work: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """One relay execution per zone: new on/off commands (bool array).
 
     On below ``ref - band/2``, off above ``ref + band/2``, unchanged between.
+
+    Parameters
+    ----------
+    heater_on : ndarray of bool
+        Commands held until now.
+    t_zone, refs : ndarray
+        Zone temperatures and references [K], the shape of ``heater_on``.
+    hysteresis_K : float
+        Full band width [K].
+    out : ndarray of bool, optional
+        Buffer for the result (must not be ``heater_on``).
+    work : (ndarray of float, ndarray of bool), optional
+        Scratch buffers of the same shape (large batches).
     """
-    error = t_zone - refs
     half = 0.5 * hysteresis_K
-    return (error < -half) | (heater_on & (error <= half))
+    if work is None:
+        error = t_zone - refs
+        keep = error <= half
+    else:
+        error, keep = work
+        np.subtract(t_zone, refs, out=error)
+        np.less_equal(error, half, out=keep)
+    keep &= heater_on
+    new = np.less(error, -half, out=out)
+    return np.logical_or(new, keep, out=new)
 
 
 class CascadedController:
@@ -240,7 +278,9 @@ class CascadedController:
 
     The controller executes at integer multiples of ``sample_period_s``; call
     :meth:`execute` with the measurements at such an instant and hold the
-    returned commands until the next one.
+    returned commands until the next one. The returned array is one of two
+    buffers the controller alternates between: it stays valid until the
+    second-next call (copy it to keep it longer).
 
     Parameters
     ----------
@@ -253,23 +293,49 @@ class CascadedController:
         self.n_runs = n_runs
         n = cp.n_zones_per_half
         self.heater_on = np.zeros((2 * n, n_runs), dtype=bool)
+        self._spare = np.zeros((2 * n, n_runs), dtype=bool)
         self.references = np.zeros((2 * n, n_runs))
-        self.cooled_to = np.full((n, n_runs), np.inf)
+        #: base reference of each station: max(hold, lowest cooler-zone reading so far) [K]
+        self.base = np.full((n, n_runs), np.inf)
+        self._hold = np.repeat(cp.hold_column, n_runs, axis=1)
+        self._work = (np.empty((2 * n, n_runs)), np.empty((2 * n, n_runs), dtype=bool))
 
-    def execute(self, t_zone: np.ndarray, y_est_m: np.ndarray) -> np.ndarray:
-        """Run one controller sample; return the heater commands (bool)."""
-        n = self.cp.n_zones_per_half
-        # running minimum of each station's cooler zone: the cooldown base reference
-        np.minimum(self.cooled_to, np.minimum(t_zone[:n], t_zone[n:]), out=self.cooled_to)
-        if self.cp.mode == MODE_OFF:
+    def execute(self, t_zone: np.ndarray, y_est_m: np.ndarray | None = None, *,
+                correction_K: np.ndarray | None = None) -> np.ndarray:
+        """Run one controller sample; return the heater commands (bool).
+
+        Parameters
+        ----------
+        t_zone : ndarray, shape (2 n, n_runs)
+            Zone temperatures [K].
+        y_est_m : ndarray, shape (n, n_runs), optional
+            Deflection estimate at the zone stations [m] (``MODE_FULL``).
+        correction_K : ndarray, shape (n, n_runs), optional
+            Instead of ``y_est_m``: the outer-loop correction ``K (y_des - y_est)`` [K].
+        """
+        cp, n = self.cp, self.cp.n_zones_per_half
+        # running minimum of each station's cooler zone, floored at the hold profile:
+        # max(h, min(b, t)) is max(h, running min) exactly, and needs no scratch array
+        np.minimum(self.base, t_zone[:n], out=self.base)
+        np.minimum(self.base, t_zone[n:], out=self.base)
+        np.maximum(self.base, self._hold, out=self.base)
+        if cp.mode == MODE_OFF:
             self.heater_on[:] = False
-            self.references[:] = self.cp.reference_min_K
+            self.references[:] = cp.reference_min_K
             return self.heater_on
-        self.references = zone_references(self.cp, self.cooled_to, y_est_m,
-                                          out=self.references)
-        self.heater_on = relay_update(self.heater_on, t_zone, self.references,
-                                      self.cp.hysteresis_K)
-        return self.heater_on
+        if cp.mode == MODE_INNER:
+            correction = 0.5 * cp.inner_offset_K
+        elif correction_K is not None:
+            correction = correction_K
+        elif y_est_m is not None:
+            correction = outer_loop_correction(cp, y_est_m)
+        else:
+            raise ValueError("execute in MODE_FULL needs y_est_m or correction_K")
+        _references_from_base(cp, self.base, correction, out=self.references)
+        new = relay_update(self.heater_on, t_zone, self.references, self.cp.hysteresis_K,
+                           out=self._spare, work=self._work)
+        self._spare, self.heater_on = self.heater_on, new
+        return new
 
 
 def heater_feedback_faults(

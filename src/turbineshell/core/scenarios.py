@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .closed_loop import simulate
+from .closed_loop import LoopSummary, simulate
 from .controller import ControllerParameters
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
 from .validation import check_int_range, check_range
@@ -33,6 +33,10 @@ FACTOR_KINDS = ("loss_lower", "loss_upper")
 HTC_SPREAD, CONTACT_SPREAD = 0.25, 0.50
 #: Batches are padded to a multiple of this many runs (see run_batch).
 BATCH_PAD = 32
+#: Runs stepped together: a few hundred keep a step's arrays in a core's L2 cache
+#: while amortising the per-step overhead (measured best at 512-1024 runs,
+#: ``benchmarks/bench_campaign.py --sub-batch``); a multiple of BATCH_PAD.
+SUB_BATCH = 768
 
 
 @dataclass(frozen=True)
@@ -163,6 +167,7 @@ def run_batch(
     seed: int,
     duration_s: float = 300 * 3600.0,
     dt_s: float = 60.0,
+    sub_batch: int = SUB_BATCH,
 ) -> dict[str, np.ndarray]:
     """Simulate ``(row, combination index, draw)`` scenarios as one batch.
 
@@ -170,10 +175,15 @@ def run_batch(
     stuck-on) share the draw's system matrix, so any mix of them steps with one
     dense product; other mixes step run by run.
 
+    The batch is stepped ``sub_batch`` runs at a time (a multiple of
+    ``BATCH_PAD``, so the results do not depend on it).
+
     Returns per-scenario metrics: mid-span max/min and max |y| over all
     stations [m], relay closings (total and worst zone), hottest blanket [K],
     heater energy [J].
     """
+    if sub_batch < BATCH_PAD or sub_batch % BATCH_PAD:
+        raise ValueError(f"sub_batch = {sub_batch!r} must be a positive multiple of {BATCH_PAD}")
     # Pad the batch to a whole number of BLAS tiles with copies of its last
     # scenario: every column then goes through the same kernel path, so a
     # scenario's numbers are bit-identical whatever the chunk it is run in.
@@ -187,9 +197,19 @@ def run_batch(
         cond, ov = scenario(row, row.combination(int(index)), bases[draw])
         conds.append(cond)
         overrides.append(ov)
-    summary, _ = simulate(params, profile, controller, conds, duration_s=duration_s,
-                          dt_s=dt_s, input_override=np.array(overrides).T, track_hold=False,
-                          gemm_groups=1)
+    overrides = np.array(overrides).T
+    parts = []
+    for start in range(0, len(conds), sub_batch):
+        part = slice(start, start + sub_batch)
+        summary, _ = simulate(params, profile, controller, conds[part], duration_s=duration_s,
+                              dt_s=dt_s, input_override=overrides[:, part], track_hold=False,
+                              gemm_groups=1)
+        parts.append(summary)
+    summary = LoopSummary(**{
+        name: np.concatenate([getattr(p, name) for p in parts], axis=-1)
+        for name in ("mid_max_m", "mid_min_m", "abs_max_m", "switch_ons", "blanket_max_K",
+                     "heater_energy_J")
+    })
     out = {
         "mid_max_m": summary.mid_max_m,
         "mid_min_m": summary.mid_min_m,

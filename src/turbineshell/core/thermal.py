@@ -333,6 +333,14 @@ class ThermalModel:
         if hit is None:
             dt_s = check_range("dt_s", dt_s, 1e-6, 1e7)
             phi, gamma = discretise(self.A, self.B, dt_s)
+            # dE_heat/dt = P sum(u) integrates exactly to P dt sum(u): replace the
+            # matrix exponential's rounding (~1e-11 J per step, which let the
+            # delivered energy drift below zero with every heater off)
+            h, nz = self.layout.heater_energy, self.layout.n_zones
+            phi[..., h, :] = 0.0
+            phi[..., h, h] = 1.0
+            gamma[..., h, :] = 0.0
+            gamma[..., h, :nz] = self.B[:, h, :nz] * dt_s
             hit = (phi, gamma[..., :-1], gamma[..., -1])
             if len(self._cache) > 16:
                 self._cache.clear()
@@ -386,45 +394,112 @@ class ThermalModel:
 
 
 class FusedStepper:
-    """Batch stepping with one dense product per step, ``x+ = [Phi | Gamma | gamma] [x; u; 1]``.
+    """Batch stepping with one dense product per step, ``T+ = [Phi | Gamma | gamma] [T; u; 1]``.
 
     For a batch whose runs share one system (heater faults only, or one
-    variability draw): the state lives inside a stacked buffer ``[x; u; 1]``,
-    so a step is one matrix product into the other of two buffers, with no
-    temporaries. Same arithmetic as :meth:`ThermalModel.step` up to the order
-    of the sums (rounding, ~1e-13 relative).
+    variability draw). The temperatures live inside a stacked buffer
+    ``[T; u; 1]``, so a step is one matrix product into the other of two
+    buffers, with no temporaries. The two energy accumulators do not feed
+    back into the temperatures (their columns of ``Phi`` are unit vectors),
+    so they are kept out of that product and advanced by a second, two-row
+    one: 7 % fewer operations in the product that dominates a batch study.
+    Same arithmetic as :meth:`ThermalModel.step` up to the order of the sums
+    (rounding, ~1e-13 relative).
 
     Parameters
     ----------
     model : ThermalModel
         Must have a single system (``model.n_groups == 1``).
     x : ndarray, shape (n_states, n_runs)
-        Initial state (copied).
+        Initial state, in the model's layout (copied).
     dt_s : float
         Step size [s].
+    order : ndarray of int, optional
+        Keep the temperatures permuted, ``T_buffer = T[order]`` (a permutation
+        of ``range(n_temperatures)``): the closed loop puts the zone elements
+        first so that they are one contiguous view.
+    track_loss : bool
+        Advance the heat-lost accumulator (a product over the whole buffer,
+        as costly as several rows of the main one); without it
+        :meth:`state` reports NaN for it. The heater energy needs only the
+        sum of the inputs and is always available.
     """
 
-    def __init__(self, model: ThermalModel, x: np.ndarray, dt_s: float):
+    def __init__(self, model: ThermalModel, x: np.ndarray, dt_s: float,
+                 order: np.ndarray | None = None, track_loss: bool = True):
         if model.n_groups != 1:
             raise ValueError(f"FusedStepper needs one system, the model has {model.n_groups}")
-        phi, gam, gam0 = model.step_matrices(dt_s)
-        self.n, self.m = phi.shape[-1], gam.shape[-1]
-        self.matrix = np.concatenate([phi[0], gam[0], gam0[0][:, None]], axis=1)
-        rows, runs = self.n + self.m + 1, x.shape[1]
-        self._buffers = [np.empty((rows, runs)), np.empty((rows, runs))]
+        lay = model.layout
+        nt = self.n = lay.n_temperatures
+        self.order = np.arange(nt) if order is None else np.asarray(order)
+        if sorted(self.order.tolist()) != list(range(nt)):
+            raise ValueError(f"order must be a permutation of 0..{nt - 1}")
+        phi, gam, gam0 = (m[0] for m in model.step_matrices(dt_s))
+        acc = [lay.loss_energy, lay.heater_energy]
+        if not (np.array_equal(phi[:nt, acc], np.zeros((nt, 2)))
+                and np.array_equal(phi[np.ix_(acc, acc)], np.eye(2))):
+            raise ValueError("the accumulator states feed back into the temperatures")
+        o, self.m = self.order, gam.shape[-1]
+
+        def rows(r):
+            return np.concatenate([phi[np.ix_(r, o)], gam[r], gam0[r, None]], axis=1)
+
+        self.matrix = rows(o)
+        self.loss_row = rows([lay.loss_energy]) if track_loss else None
+        # dE_heat = P dt sum(u): its row is zero on the temperatures, so the heater
+        # energy follows from the sum of the inputs over the steps taken
+        self.heater_row = rows([lay.heater_energy])[0, nt:]
+        self.layout = lay
+        width, runs = nt + self.m + 1, x.shape[1]
+        self._buffers = [np.empty((width, runs)), np.empty((width, runs))]
         for buf in self._buffers:
             buf[-1] = 1.0
-        self._buffers[0][: self.n] = x
+        self._buffers[0][:nt] = x[:nt][o]
+        self.loss_energy = np.array(x[lay.loss_energy], dtype=float)
+        if not track_loss:
+            self.loss_energy[:] = np.nan
+        self._heater_energy0 = np.array(x[lay.heater_energy], dtype=float)
+        self._input_sum = np.zeros((self.m, runs))
+        self._steps = 0
+        self._increment = np.empty((1, runs))
         self._current = 0
 
     @property
-    def x(self) -> np.ndarray:
-        """The current state, a view ``(n_states, n_runs)``."""
+    def temperatures(self) -> np.ndarray:
+        """The current temperatures in the permuted order, a view ``(n_temperatures, n_runs)``."""
         return self._buffers[self._current][: self.n]
+
+    def state(self) -> np.ndarray:
+        """The current state in the model's layout (a copy)."""
+        lay = self.layout
+        out = np.empty((lay.n_states, self.loss_energy.size))
+        out[self.order] = self.temperatures
+        out[lay.loss_energy] = self.loss_energy
+        out[lay.heater_energy] = self.heater_energy()
+        return out
+
+    def heater_energy(self) -> np.ndarray:
+        """Heater energy delivered since the start [J], per run."""
+        row = self.heater_row
+        return self._heater_energy0 + row[:-1] @ self._input_sum + self._steps * row[-1]
+
+    @property
+    def inputs(self) -> np.ndarray:
+        """Heater inputs of the next step, a writable view ``(n_zones, n_runs)`` (0.0/1.0)."""
+        return self._buffers[self._current][self.n : self.n + self.m]
+
+    def advance(self) -> None:
+        """Advance one step with the heater states written into :attr:`inputs`."""
+        current = self._buffers[self._current]
+        if self.loss_row is not None:
+            np.matmul(self.loss_row, current, out=self._increment)
+            self.loss_energy += self._increment[0]
+        np.add(self._input_sum, current[self.n : self.n + self.m], out=self._input_sum)
+        self._steps += 1
+        np.matmul(self.matrix, current, out=self._buffers[1 - self._current][: self.n])
+        self._current = 1 - self._current
 
     def step(self, heater_on: np.ndarray) -> None:
         """Advance one step with the effective heater states ``(n_zones, n_runs)``."""
-        current = self._buffers[self._current]
-        current[self.n : self.n + self.m] = heater_on
-        np.matmul(self.matrix, current, out=self._buffers[1 - self._current][: self.n])
-        self._current = 1 - self._current
+        self.inputs[:] = heater_on
+        self.advance()

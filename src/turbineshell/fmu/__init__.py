@@ -1,3 +1,10 @@
-"""FMI glue: :mod:`.glue` (``GuardedSlave`` base class for pythonfmu slaves) and :mod:`.build`
-(build, post-process and validate FMUs).  Nothing is imported here so that the FMU runtime
-only loads what a slave script imports."""
+"""FMI glue: :mod:`.glue` (``GuardedSlave`` base class for pythonfmu slaves),
+:mod:`.interface` and :mod:`.dataclass_params` (variable families), and :mod:`.build`
+(build, post-process and validate FMUs; not needed at run time).
+
+The run-time modules are imported here on purpose: all FMUs in one host process
+share the copy of this package that the first FMU loaded, so a later FMU must
+not need a module the first one did not import (see ``turbineshell.core``).
+"""
+
+from . import dataclass_params, glue, interface  # noqa: F401

@@ -1,0 +1,162 @@
+"""FMI compliance of each built FMU (orchestration.compliance) and of its command line."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from orchestration import compliance
+from orchestration.fmus import ensure_built
+
+REPO = Path(__file__).resolve().parents[1]
+NAMES = ["plant", "deflection", "controller"]
+HOUR = 3600.0  # [s]
+
+
+@pytest.fixture(scope="module")
+def fmus():
+    return ensure_built()
+
+
+@pytest.fixture(scope="module")
+def results(fmus):
+    """name -> {check: CheckResult}, every check run once per FMU (workers in subprocesses)."""
+    return {name: {r.check: r for r in compliance.check_fmu(fmus[name])} for name in NAMES}
+
+
+def _assert_ok(result):
+    assert result.ok, f"{result.check}: " + "; ".join(result.problems)
+    assert result.problems == []
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_every_check_runs_in_table_order(results, name):
+    """check_fmu returns one result per column of the table, in order."""
+    assert list(results[name]) == list(compliance.CHECKS)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fmpy_validate_and_fmutool_check_report_nothing(results, name):
+    """fmpy.validation.validate_fmu and fmutool -check find no problem."""
+    _assert_ok(results[name]["fmpy validate"])
+    _assert_ok(results[name]["fmutool -check"])
+
+
+@pytest.mark.parametrize("name, stop_s", [("plant", 300 * HOUR), ("deflection", 1 * HOUR),
+                                          ("controller", 300 * HOUR)])
+def test_default_experiment_is_sensible(results, name, stop_s):
+    """DefaultExperiment from t = 0 at the project's 60 s step: the plant and controller over
+    the paper's 300 h cooldown, the algebraic estimator over 1 h; whole numbers of steps."""
+    result = results[name]["default experiment"]
+    _assert_ok(result)
+    assert (result.data["start_s"], result.data["stop_s"], result.data["step_s"]) == (
+        0.0, stop_s, 60.0)
+    assert result.data["steps"] == round(stop_s / 60.0)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_libcosim_loads_lists_the_model_description_variables_and_steps(results, fmus, name):
+    """libcosim loads the FMU, lists exactly the modelDescription's variables (name, value
+    reference, type, causality, variability) and runs 3 steps of 60 s to t = 180e9 ns."""
+    from fmpy import read_model_description
+
+    result = results[name]["libcosim"]
+    _assert_ok(result)
+    assert result.data["n_variables"] == len(read_model_description(
+        str(fmus[name])).modelVariables)
+    assert result.data["time_ns"] == 3 * 60 * 10**9
+    assert result.data["n_real_outputs"] > 0
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_simulate_fmu_runs_the_default_experiment_to_its_stop_time(results, name):
+    """fmpy.simulate_fmu(path) with no arguments reaches stopTime, every value finite."""
+    result = results[name]["simulate_fmu"]
+    _assert_ok(result)
+    assert result.data["t_end_s"] == results[name]["default experiment"].data["stop_s"]
+    assert result.data["rows"] > 1
+
+
+def test_plant_default_experiment_is_a_cooldown(results):
+    """Heaters off (start values) for 300 h: every zone cools by more than 100 K, stays above
+    ambient (298.15 K), and no heater energy is delivered (exactly zero: the heater-energy
+    accumulator integrates P dt sum(u) in closed form)."""
+    data = results["plant"]["simulate_fmu"].data
+    for z in range(1, 21):
+        first, last = data["first"][f"T_zone_{z}"], data["last"][f"T_zone_{z}"]
+        assert 298.15 < last < first - 100.0, z
+    assert data["last"]["E_loss"] > 1e10
+    assert data["last"]["E_heater"] == 0.0
+
+
+def test_controller_default_experiment_follows_the_core(results, fmus):
+    """With the start values held for 300 h (the zone temperatures right after a hot
+    shutdown, their deflection estimate, 0 W power feedback) the last sample equals
+    turbineshell.core.controller fed the same values: the same references and commands,
+    one relay closing per commanded heater, and every commanded heater flagged as
+    contradicting its 0 W feedback."""
+    import numpy as np
+    from fmpy import read_model_description
+
+    from turbineshell.core.controller import CascadedController, ControllerParameters
+
+    start = {v.name: float(v.start) for v in read_model_description(fmus["controller"])
+             .modelVariables if v.causality == "input"}
+    t_zone = np.array([[start[f"T_zone_{z}"]] for z in range(1, 21)])
+    y_est = np.array([[start[f"y_est_{j}"]] for j in range(1, 11)])
+    assert t_zone.min() > 550.0 and (t_zone[10:] > t_zone[:10]).all()  # lower half hotter
+    data = results["controller"]["simulate_fmu"].data["last"]
+    ctrl = CascadedController(ControllerParameters())
+    for _ in range(2):  # the commands are constant from the first sample on
+        cmd = ctrl.execute(t_zone, y_est)[:, 0].copy()
+    assert cmd.any() and not cmd.all()
+    zones = range(1, 21)
+    np.testing.assert_allclose([data[f"T_ref_{z}"] for z in zones], ctrl.references[:, 0],
+                               rtol=1e-12)
+    assert [data[f"heater_cmd_{z}"] for z in zones] == cmd.astype(float).tolist()
+    assert [data[f"relay_operations_{z}"] for z in zones] == cmd.astype(float).tolist()
+    assert [data[f"heater_fault_{z}"] for z in zones] == cmd.astype(float).tolist()
+    assert 0 < cmd.sum() < 20
+
+
+def _without_default_experiment(src: Path, dst: Path) -> None:
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == "modelDescription.xml":
+                data = re.sub(rb"\s*<DefaultExperiment[^>]*/>", b"", data)
+            zout.writestr(info, data)
+
+
+def test_command_prints_the_table_and_names_each_failure(fmus, tmp_path):
+    """``python -m orchestration.compliance --fmu-dir DIR``: the good FMU passes, a copy
+    without DefaultExperiment and a file that is not a zip fail, each failure named
+    with its check; exit status 1 (0 for the good FMU alone)."""
+    good = tmp_path / fmus["deflection"].name
+    good.write_bytes(fmus["deflection"].read_bytes())
+    _without_default_experiment(good, tmp_path / "NoExperiment.fmu")
+    (tmp_path / "Garbage.fmu").write_bytes(b"not a zip file" * 20)
+    cmd = [sys.executable, "-m", "orchestration.compliance", "--fmu-dir", str(tmp_path)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=600)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    out = proc.stdout
+    header = out.splitlines()[0].split()
+    assert header[0] == "FMU" and "libcosim" in header and "simulate_fmu" in header
+    row = next(line for line in out.splitlines() if line.startswith(good.name))
+    assert row.count("ok") == len(compliance.CHECKS) and "FAIL" not in row
+    assert ("NoExperiment.fmu: default experiment: no <DefaultExperiment> in "
+            "modelDescription.xml") in out
+    for check in compliance.CHECKS:
+        assert f"Garbage.fmu: {check}: " in out
+    assert "3 FMUs checked: 2 fail" in out
+    assert "Traceback" not in proc.stdout + proc.stderr
+
+    proc = subprocess.run(cmd[:-2] + [str(good)], capture_output=True, text=True, cwd=REPO,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "1 FMUs checked: all pass" in proc.stdout
