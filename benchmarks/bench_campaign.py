@@ -8,7 +8,7 @@ stepping next to numpy's dense matmul rate measured in the same run, and the
 speed-up over running the same scenarios one by one through the FMUs (from a
 timed FMU co-simulation of one scenario).
 
-    python benchmarks/bench_campaign.py [--scheduler none|local] [--hours 300]
+    python benchmarks/bench_campaign.py [--scheduler none|local] [--hours 300] [--chunk-size N]
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from orchestration.study import RunConfig, cosimulate
 
 
 def dense_matmul_rate(n: int = 1000, repeats: int = 5) -> float:
+    """numpy's dense matmul rate of this machine, all BLAS threads [flop/s]."""
     a = np.random.default_rng(0).random((n, n))
     a @ a
     t0 = time.perf_counter()
@@ -36,18 +37,41 @@ def dense_matmul_rate(n: int = 1000, repeats: int = 5) -> float:
     return 2.0 * n**3 * repeats / (time.perf_counter() - t0)
 
 
+def flops_per_scenario_step() -> float:
+    """Floating-point operations of the two products a batch scenario-step costs: the
+    fused plant step and the deflection/outer-loop map (the elementwise controller work,
+    ~1 % of the flops, is left out)."""
+    from turbineshell.core import ShellParameters, ThermalModel
+    from turbineshell.core.closed_loop import _estimate_map, _OutputMap
+    from turbineshell.core.controller import ControllerParameters
+    from turbineshell.core.deflection import DeflectionModel
+    from turbineshell.core.thermal import FusedStepper
+
+    p = ShellParameters()
+    model = ThermalModel(p)
+    stepper = FusedStepper(model, model.initial_state(), 60.0, track_loss=False)
+    defl = DeflectionModel(p)
+    out = _OutputMap(defl, _estimate_map(defl, p.n_zones_per_half), ControllerParameters(),
+                     model.layout)
+    return 2.0 * (stepper.matrix.size + out.matrix.size)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scheduler", default="none")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--hours", type=float, default=300.0)
-    parser.add_argument("--chunk-size", type=int, default=2000)
+    parser.add_argument("--chunk-size", type=int, default=None,
+                        help="scenarios per chunk (default: an equal share per worker)")
     args = parser.parse_args()
     campaign = load_campaign(REPO_ROOT / "campaigns" / "k1-4.toml")
     if args.hours != 300.0:
         from dataclasses import replace
 
         campaign = replace(campaign, duration_s=args.hours * 3600.0)
+    if args.chunk_size is None:
+        shares = args.workers if args.scheduler != "none" else 1
+        args.chunk_size = -(-campaign.n_scenarios // shares)
     out = Path(tempfile.mkdtemp(prefix="bench_campaign_"))
     matmul = dense_matmul_rate()
     t0 = time.perf_counter()
@@ -56,8 +80,7 @@ def main() -> None:
     elapsed = time.perf_counter() - t0
     n = campaign.n_scenarios
     steps = campaign.duration_s / campaign.dt_s
-    # plant stepping: one (47 x 68) @ (68 x runs) product per step and run
-    plant_flops = 2.0 * 47 * 68 * n * steps
+    flops = flops_per_scenario_step() * n * steps
     rss_self = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     rss_children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     fmus = ensure_built()
@@ -67,8 +90,10 @@ def main() -> None:
     print(f"{n} cooldowns of {campaign.duration_s / 3600:g} h in {elapsed:.1f} s "
           f"(scheduler {args.scheduler}): {n / elapsed:.0f} cooldowns/s")
     print(f"peak memory: this process {rss_self:.0f} MB, largest child {rss_children:.0f} MB")
-    print(f"plant stepping {plant_flops / elapsed / 1e9:.1f} GFLOP/s over the whole run; "
-          f"numpy dense matmul (1000^3) {matmul / 1e9:.1f} GFLOP/s")
+    print(f"batch products {flops / elapsed / 1e9:.1f} GFLOP/s over the whole run "
+          f"({flops:.3g} flop); numpy dense matmul (1000^3, all threads) "
+          f"{matmul / 1e9:.1f} GFLOP/s, at which those flops alone take "
+          f"{flops / matmul:.1f} s")
     print(f"one FMU co-simulation: {per_fmu_run:.2f} s -> the same {n} scenarios one by one "
           f"through the FMUs ~{n * per_fmu_run:.0f} s, speed-up x{n * per_fmu_run / elapsed:.0f}")
     shutil.rmtree(out, ignore_errors=True)

@@ -5,7 +5,9 @@
 
 Numbered families (``T_zone_1`` .. ``T_zone_20``) are folded into one row.
 The tables sit in each component README between the markers
-``<!-- interface:begin -->`` and ``<!-- interface:end -->``.
+``<!-- interface:begin -->`` and ``<!-- interface:end -->``, and all three in the
+top-level README's section *Using the FMUs in your simulator*, between
+``<!-- interface:NAME:begin -->`` and ``<!-- interface:NAME:end -->``.
 """
 
 from __future__ import annotations
@@ -81,13 +83,28 @@ def readme_path(name: str) -> Path:
     return FMU_SOURCES[name][0].parent / "README.md"
 
 
-def render(text: str, body: str) -> str:
+def markers(name: str | None = None) -> tuple[str, str]:
+    """Begin and end markers, plain (component README) or named (top-level README)."""
+    if name is None:
+        return BEGIN, END
+    return f"<!-- interface:{name}:begin -->", f"<!-- interface:{name}:end -->"
+
+
+def render(text: str, body: str, name: str | None = None) -> str:
     """``text`` with the block between the markers replaced by ``body``."""
-    if BEGIN not in text or END not in text:
-        raise ValueError(f"markers {BEGIN} / {END} not found")
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    return f"{head}{BEGIN}\n{body}\n{END}{tail}"
+    begin, end = markers(name)
+    if begin not in text or end not in text:
+        raise ValueError(f"markers {begin} / {end} not found")
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    return f"{head}{begin}\n{body}\n{end}{tail}"
+
+
+def targets(fmus: dict[str, Path]):
+    """``(README path, marker name or None, FMU path)`` for every table to keep current."""
+    for name, fmu in fmus.items():
+        yield readme_path(name), None, fmu
+        yield REPO_ROOT / "README.md", name, fmu
 
 
 def main(argv=None) -> int:
@@ -96,12 +113,11 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     fmus = ensure_built()
     stale = []
-    for name, fmu in fmus.items():
-        path = readme_path(name)
+    for path, name, fmu in targets(fmus):
         old = path.read_text()
-        new = render(old, table(fmu))
+        new = render(old, table(fmu), name)
         if new != old:
-            stale.append(path.relative_to(REPO_ROOT))
+            stale.append(f"{path.relative_to(REPO_ROOT)}" + (f" ({name})" if name else ""))
             if not args.check:
                 path.write_text(new)
     if args.check and stale:

@@ -252,8 +252,9 @@ def test_all_fmus_work_together_in_a_fresh_process(fmus, tmp_path):
     assert result["relays_closed"] > 0  # the controller acted on the hot shell's U
 
 
-def test_component_readme_interface_tables_are_current(fmus):
-    """The interface tables in fmus/*/README.md match the built model descriptions."""
+def test_readme_interface_tables_are_current(fmus):
+    """The interface tables in fmus/*/README.md and README.md match the built model
+    descriptions (regenerate with python -m orchestration.interface_tables)."""
     from orchestration import interface_tables
 
     assert interface_tables.main(["--check"]) == 0

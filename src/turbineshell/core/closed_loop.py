@@ -223,7 +223,12 @@ def simulate(
 class _Plant:
     """The plant state of a batch, stepped by one dense product when the runs share a
     system (the zone elements then come first, one contiguous view), else by
-    :meth:`ThermalModel.step`."""
+    :meth:`ThermalModel.step`.
+
+    After every step :attr:`zone`, :attr:`shell`, :attr:`blankets` (views when fused,
+    made once per buffer) and :attr:`inputs` (write the next heater inputs, 0.0/1.0,
+    here) refer to the current state; :attr:`parity` says which buffer is current.
+    """
 
     def __init__(self, model: ThermalModel, x: np.ndarray, dt_s: float, track_loss: bool):
         lay = model.layout
@@ -238,38 +243,28 @@ class _Plant:
                                     np.arange(lay.shell.stop, lay.n_temperatures)])
             self.fused = FusedStepper(model, x, dt_s, order=order, track_loss=track_loss)
             self.shell_order = order[: lay.shell.stop]
-            self._zone_rows = slice(2, 2 + 2 * n)
-            self._inputs = None
+            zone_rows = slice(2, 2 + 2 * n)
+            self._views = []
+            for parity in (0, 1):
+                t = self.fused.temperatures_of(parity)
+                self._views.append((t[zone_rows], t[lay.shell], t[lay.blankets],
+                                    self.fused.inputs_of(parity)))
         else:
             self.fused = None
             self.shell_order = np.arange(lay.shell.stop)
             self._x = x
             self._inputs = np.zeros((lay.n_zones, x.shape[1]))
+        self._refresh()
 
-    @property
-    def zone(self) -> np.ndarray:
-        """Zone element temperatures ``(2 n, n_runs)`` [K] (a view when fused)."""
+    def _refresh(self) -> None:
         if self.fused is not None:
-            return self.fused.temperatures[self._zone_rows]
-        return self._x[self.layout.zone_nodes]
-
-    @property
-    def shell(self) -> np.ndarray:
-        """Shell node temperatures in :attr:`shell_order` [K]."""
-        if self.fused is not None:
-            return self.fused.temperatures[: self.layout.shell.stop]
-        return self._x[self.layout.shell]
-
-    @property
-    def blankets(self) -> np.ndarray:
-        """Blanket temperatures ``(2 n, n_runs)`` [K] (the layout keeps them in place)."""
-        x = self.fused.temperatures if self.fused is not None else self._x
-        return x[self.layout.blankets]
-
-    @property
-    def inputs(self) -> np.ndarray:
-        """Heater inputs of the next step (write 0.0/1.0 here)."""
-        return self.fused.inputs if self.fused is not None else self._inputs
+            self.parity = self.fused.parity
+            self.zone, self.shell, self.blankets, self.inputs = self._views[self.parity]
+        else:
+            lay, x = self.layout, self._x
+            self.parity = None
+            self.zone, self.shell, self.blankets = x[lay.zone_nodes], x[lay.shell], x[lay.blankets]
+            self.inputs = self._inputs
 
     def state(self) -> np.ndarray:
         """The state in the model's layout (a copy when fused)."""
@@ -280,6 +275,7 @@ class _Plant:
             self.fused.advance()
         else:
             self._x = self.model.step(self._x, self._inputs, self.dt_s)
+        self._refresh()
 
 
 class _PlantInputs:
@@ -351,17 +347,29 @@ class _OutputMap:
         self._diff = np.empty((n + 2, runs))
         self._out = np.empty((self.matrix.shape[0], runs))
         self._plant = plant
+        self._views = {}
+
+    def _operands(self, plant: _Plant):
+        """The four slices of ``plant.shell`` to subtract, made once per buffer."""
+        views = self._views.get(plant.parity) if plant.parity is not None else None
+        if views is None:
+            shell = plant.shell
+            views = tuple(shell[sl] for sl in self._slices)
+            if plant.parity is not None:
+                self._views[plant.parity] = views
+        return views
 
     def evaluate(self, plant: _Plant, with_correction: bool):
         """``(y_true (n_st, n_runs) [m], correction (n, n_runs) [K] or None)``."""
         if plant is not self._plant:
             self._bind(plant)
-        shell, d, n = plant.shell, self._diff, self.n
+        d, n = self._diff, self.n
         if self._slices is not None:
-            zu, zl, eu, el = self._slices
-            np.subtract(shell[zu], shell[zl], out=d[:n])
-            np.subtract(shell[eu], shell[el], out=d[n:])
+            zu, zl, eu, el = self._operands(plant)
+            np.subtract(zu, zl, out=d[:n])
+            np.subtract(eu, el, out=d[n:])
         else:
+            shell = plant.shell
             np.subtract(shell[self._upper], shell[self._lower], out=d)
         if not with_correction:
             y = self._out[n:]

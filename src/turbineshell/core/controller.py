@@ -236,7 +236,9 @@ def _references_from_base(cp, base, correction, out=None):
     refs = np.empty((2 * n, base.shape[1])) if out is None else out
     np.add(base, correction, out=refs[:n])
     np.subtract(base, correction, out=refs[n:])
-    return np.clip(refs, cp.reference_min_K, cp.reference_max_K, out=refs)
+    # the same as np.clip, without its Python wrapper (~10 us a call, per batch step)
+    np.maximum(refs, cp.reference_min_K, out=refs)
+    return np.minimum(refs, cp.reference_max_K, out=refs)
 
 
 def relay_update(

@@ -469,6 +469,19 @@ class FusedStepper:
         """The current temperatures in the permuted order, a view ``(n_temperatures, n_runs)``."""
         return self._buffers[self._current][: self.n]
 
+    @property
+    def parity(self) -> int:
+        """Which of the two buffers holds the current state (0 or 1)."""
+        return self._current
+
+    def temperatures_of(self, parity: int) -> np.ndarray:
+        """The temperatures view of buffer ``parity`` (for views made once)."""
+        return self._buffers[parity][: self.n]
+
+    def inputs_of(self, parity: int) -> np.ndarray:
+        """The heater-inputs view of buffer ``parity``."""
+        return self._buffers[parity][self.n : self.n + self.m]
+
     def state(self) -> np.ndarray:
         """The current state in the model's layout (a copy)."""
         lay = self.layout
