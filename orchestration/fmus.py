@@ -77,6 +77,10 @@ def ensure_built(names=None, force: bool = False, log=None) -> dict[str, Path]:
                 log(f"building {name} FMU from {script.relative_to(REPO_ROOT)} ...")
             build_fmu(script, fmu_dir(), [PACKAGE_DIR])
         out[name] = fmu_path(name)
+    if set(out) == set(FMU_SOURCES):  # the .ssp packages all three: rebuilt when one is
+        from orchestration.ssp import ensure_ssp
+
+        ensure_ssp(out, log=log)
     return out
 
 

@@ -14,6 +14,29 @@ loop :func:`turbineshell.core.closed_loop.simulate`:
 4. the commands, with the active input overrides applied (a stuck relay), go
    to the plant, which steps from ``t_k`` to ``t_k+1``.
 
+That is the Gauss-Seidel exchange (``scheme="gauss-seidel"``, the default).
+``scheme="jacobi"`` reproduces libcosim's fixed-step algorithm instead (see
+``systems/README.md``): all three FMUs step from ``t_k`` on what the others
+returned at ``t_k``, i.e. after step ``k-1``:
+
+1. as above;
+2. the estimator gets the zone temperatures at ``t_k``;
+3. the controller gets the zone temperatures and the heater power at ``t_k``
+   and the estimate the estimator computed in step ``k-1`` (from the
+   temperatures at ``t_k-1``); in step 0, the estimator's output after
+   initialisation, which is the estimate of the initial state because the
+   estimator's inputs are set to the plant's initial temperatures before it
+   leaves initialisation, as libcosim's initial value propagation does;
+4. the plant gets the commands the controller computed in step ``k-1`` (before
+   the first step, the controller's outputs after initialisation), with the
+   input overrides active at step ``k`` applied;
+5. the three FMUs step from ``t_k`` to ``t_k+1``.
+
+Against the Gauss-Seidel order, the estimate reaching the controller and the
+commands reaching the plant are one step late; the plant's outputs (zone
+temperatures, heater power) reach the estimator and the controller at ``t_k``
+in both schemes.
+
 Evaluation does not use what the controller sees: the true deflection is
 computed from the plant's node temperatures (all 24, ends included) with the
 core's deflection model.
@@ -89,6 +112,10 @@ def _apply_input_overrides(cmd, overrides, k):
     return out
 
 
+#: Exchange orders of :func:`run_cosimulation`.
+SCHEMES = ("gauss-seidel", "jacobi")
+
+
 def onset_step(onset_s: float, dt_s: float) -> int:
     """First communication step at or after ``onset_s`` [s]."""
     return int(np.ceil(onset_s / dt_s - 1e-9))
@@ -104,6 +131,7 @@ def run_cosimulation(
     faults: list[Fault] = (),
     progress=None,
     record_every: int = 10,
+    scheme: str = "gauss-seidel",
 ) -> CoSimResult:
     """Run the closed loop through the three FMUs.
 
@@ -123,7 +151,16 @@ def run_cosimulation(
     record_every : int
         Keep the controller references every this many steps (everything
         else is kept at every step).
+    scheme : {"gauss-seidel", "jacobi"}
+        Exchange order (see the module docstring): ``"gauss-seidel"`` (the
+        default) or ``"jacobi"``, libcosim's fixed-step order. With
+        ``"jacobi"``, ``heater_command[k]`` is what the controller computed in
+        step ``k`` and ``plant_input[k]`` the plant's input over step ``k``,
+        derived from ``heater_command[k-1]``.
     """
+    if scheme not in SCHEMES:
+        raise SimulationError(f"unknown exchange scheme {scheme!r}: valid schemes are "
+                              f"{', '.join(SCHEMES)}")
     n_steps = int(round(duration_s / dt_s))
     if n_steps < 1 or abs(n_steps * dt_s - duration_s) > 1e-9 * duration_s:
         raise SimulationError(
@@ -146,12 +183,21 @@ def run_cosimulation(
         estimator = _open(instances, fmus["deflection"], "estimator")
         controller = _open(instances, fmus["controller"], "controller")
         plant.initialize(0.0, duration_s, initial_plant)
-        estimator.initialize(0.0, duration_s)
+        estimator_inputs = None
+        if scheme == "jacobi":
+            # libcosim passes the plant's initial outputs to the estimator while both
+            # are in initialisation, so the estimate the controller gets in step 0 is
+            # that of the initial state
+            t0 = plant.get_values([f"T_zone_{z}" for z in ZONES])
+            estimator_inputs = {f"T_{half}_{j}": t0[f"T_zone_{j + offset}"]
+                                for half, offset in (("upper", 0), ("lower", N))
+                                for j in range(1, N + 1)}
+        estimator.initialize(0.0, duration_s, estimator_inputs)
         controller.initialize(0.0, duration_s, controller_parameters or {})
         # the evaluation beam must be the plant's, whatever the user set on it
         geometry = {k: v for k, v in initial_plant.items() if k in _BEAM_FIELDS}
         return _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_faults,
-                     progress, record_every, geometry)
+                     progress, record_every, geometry, scheme == "jacobi")
     except FmuCallError as err:
         raise SimulationError(str(err)) from None
     finally:
@@ -166,7 +212,7 @@ def _open(instances, path, name) -> FmuInstance:
 
 
 def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_faults, progress,
-          record_every, geometry):
+          record_every, geometry, jacobi=False):
     names = ([f"T_zone_{z}" for z in ZONES] + [f"T_upper_{j}" for j in NODES]
              + [f"T_lower_{j}" for j in NODES] + [f"T_blanket_{z}" for z in ZONES]
              + ["T_rotor"] + [f"P_heater_{z}" for z in ZONES]
@@ -191,25 +237,46 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
     out, cin = plant_out.values, ctrl_in.values
     zone, power = slice(0, 20), slice(65, 85)
     rows[0] = plant_out.pull()
+    if jacobi:  # what the estimator and the controller hold after initialisation
+        est_out.pull()
+        held_cmd = ctrl_cmd.pull() != 0
     k, t = 0, 0.0
     try:
         for k in range(n_steps):
             t = k * dt_s
             if k in param_faults:
                 plant.set_values(param_faults[k])
-            est_in.values[:] = out[zone]
-            est_in.push()
-            estimator.do_step(t, dt_s)
-            est_out.pull()
-            cin[:20] = out[zone]
-            cin[20:30] = est_out.values
-            cin[30:] = out[power]
-            ctrl_in.push()
-            controller.do_step(t, dt_s)
-            cmd = ctrl_cmd.pull() != 0
-            plant_input = _apply_input_overrides(cmd, input_faults, k) if input_faults else cmd
-            plant_cmd.push(plant_input)
-            plant.do_step(t, dt_s)
+            if jacobi:
+                # every FMU steps from t_k on what the others returned after step k-1
+                est_in.values[:] = out[zone]
+                est_in.push()
+                cin[:20] = out[zone]
+                cin[20:30] = est_out.values  # the estimate of step k-1
+                cin[30:] = out[power]
+                ctrl_in.push()
+                plant_input = (_apply_input_overrides(held_cmd, input_faults, k)
+                               if input_faults else held_cmd)
+                plant_cmd.push(plant_input)
+                estimator.do_step(t, dt_s)
+                controller.do_step(t, dt_s)
+                plant.do_step(t, dt_s)
+                est_out.pull()
+                cmd = held_cmd = ctrl_cmd.pull() != 0
+            else:
+                est_in.values[:] = out[zone]
+                est_in.push()
+                estimator.do_step(t, dt_s)
+                est_out.pull()
+                cin[:20] = out[zone]
+                cin[20:30] = est_out.values
+                cin[30:] = out[power]
+                ctrl_in.push()
+                controller.do_step(t, dt_s)
+                cmd = ctrl_cmd.pull() != 0
+                plant_input = (_apply_input_overrides(cmd, input_faults, k)
+                               if input_faults else cmd)
+                plant_cmd.push(plant_input)
+                plant.do_step(t, dt_s)
             rows[k + 1] = plant_out.pull()
             y_est[k] = est_out.values
             commands[k], inputs[k] = cmd, plant_input

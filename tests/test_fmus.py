@@ -191,7 +191,7 @@ def test_all_fmus_work_together_in_a_fresh_process(fmus, tmp_path):
     """All three FMUs (two deflection instances) in one new interpreter that never imported
     the project: every FMU runs on its bundled copy of the core, and they share it."""
     script = textwrap.dedent(f"""
-        import json, sys
+        import json, os, sys
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
 
@@ -237,7 +237,11 @@ def test_all_fmus_work_together_in_a_fresh_process(fmus, tmp_path):
         for fmu in (plant, est, truth, ctrl):
             fmu.terminate()
             fmu.freeInstance()
-        print(json.dumps(result))
+        print(json.dumps(result), flush=True)
+        # pythonfmu 0.7.0 FMUs in a fresh Python host can corrupt the heap at interpreter
+        # exit, after every result (README, Known limitations): end without the exit
+        # handlers, as hosts/c does; everything above has run and been checked
+        os._exit(0)
     """)
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                          timeout=120, cwd=tmp_path)

@@ -234,7 +234,13 @@ class GuardedSlave(Fmi2Slave):
 
     # ------------------------------------------------------------------ hooks for subclasses
     def initialize(self) -> None:
-        """Called at exitInitializationMode once all parameters/inputs are valid."""
+        """Compute the initial state and outputs from the current values; must be repeatable.
+
+        Called at enterInitializationMode (so that masters reading the initial unknowns
+        in Initialization Mode see the initial state; an exception there is ignored)
+        and at exitInitializationMode once all parameters and inputs are valid (an
+        exception there is logged and every doStep is refused).
+        """
 
     @abstractmethod
     def step(self, current_time: float, step_size: float) -> bool | None:
@@ -258,7 +264,17 @@ class GuardedSlave(Fmi2Slave):
         self.start_time, self.stop_time, self.tolerance = start_time, stop_time, tolerance
 
     def enter_initialization_mode(self):
-        pass
+        # The outputs are initial unknowns: a master may read them in Initialization
+        # Mode (libcosim propagates outputs to inputs there, before it leaves it), and
+        # must then get the initial state, not the start values (0 K). Compute it from
+        # the values set so far; exitInitializationMode recomputes it from the final
+        # values and is where any problem is reported, so nothing is logged here.
+        if self._invalid:
+            return
+        try:
+            self.initialize()
+        except Exception:  # noqa: BLE001 - reported by exitInitializationMode
+            pass
 
     def exit_initialization_mode(self):
         try:

@@ -1,0 +1,392 @@
+<?xml version="1.0" encoding="utf-8"?>
+<!--
+  turbineshell closed loop for libcosim (OSP-IS system structure).
+
+  The three FMUs wired exactly as orchestration/master.py wires them; every
+  connection is output (first Variable) -> input (second Variable). Sources
+  are relative to this file: build them with ./build_fmus.sh first.
+  Base step 60 s (OSP-IS times are in seconds; libcosimpy's API uses ns).
+  libcosim's fixedStep algorithm is Jacobi: every FMU steps from t_k with the
+  outputs of the other FMUs after step k-1; orchestration.master's
+  scheme="jacobi" reproduces it. libcosim initialises the loop only because
+  the plant reports its initial state in Initialization Mode. See
+  systems/README.md; run with orchestration.ssp.run_osp or
+  python -m orchestration.ssp compare osp.
+-->
+<OspSystemStructure xmlns="http://opensimulationplatform.com/MSMI/OSPSystemStructure" version="0.1">
+    <StartTime>0.0</StartTime>
+    <BaseStepSize>60.0</BaseStepSize>
+    <Algorithm>fixedStep</Algorithm>
+    <Simulators>
+        <Simulator name="plant" source="../../build/fmus/TurbineShellPlant.fmu" stepSize="60.0"/>
+        <Simulator name="estimator" source="../../build/fmus/ShellDeflectionEstimator.fmu" stepSize="60.0"/>
+        <Simulator name="controller" source="../../build/fmus/CascadedShellController.fmu" stepSize="60.0"/>
+    </Simulators>
+    <Connections>
+        <!-- plant zone temperatures -> estimator thermocouple inputs (zones 1-10 upper, 11-20 lower) -->
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_1"/>
+            <Variable simulator="estimator" name="T_upper_1"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_2"/>
+            <Variable simulator="estimator" name="T_upper_2"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_3"/>
+            <Variable simulator="estimator" name="T_upper_3"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_4"/>
+            <Variable simulator="estimator" name="T_upper_4"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_5"/>
+            <Variable simulator="estimator" name="T_upper_5"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_6"/>
+            <Variable simulator="estimator" name="T_upper_6"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_7"/>
+            <Variable simulator="estimator" name="T_upper_7"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_8"/>
+            <Variable simulator="estimator" name="T_upper_8"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_9"/>
+            <Variable simulator="estimator" name="T_upper_9"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_10"/>
+            <Variable simulator="estimator" name="T_upper_10"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_11"/>
+            <Variable simulator="estimator" name="T_lower_1"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_12"/>
+            <Variable simulator="estimator" name="T_lower_2"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_13"/>
+            <Variable simulator="estimator" name="T_lower_3"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_14"/>
+            <Variable simulator="estimator" name="T_lower_4"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_15"/>
+            <Variable simulator="estimator" name="T_lower_5"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_16"/>
+            <Variable simulator="estimator" name="T_lower_6"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_17"/>
+            <Variable simulator="estimator" name="T_lower_7"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_18"/>
+            <Variable simulator="estimator" name="T_lower_8"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_19"/>
+            <Variable simulator="estimator" name="T_lower_9"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_20"/>
+            <Variable simulator="estimator" name="T_lower_10"/>
+        </VariableConnection>
+        <!-- estimator deflection estimate at the zone stations -> controller -->
+        <VariableConnection>
+            <Variable simulator="estimator" name="y_station_1"/>
+            <Variable simulator="controller" name="y_est_1"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="estimator" name="y_station_2"/>
+            <Variable simulator="controller" name="y_est_2"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="estimator" name="y_station_3"/>
+            <Variable simulator="controller" name="y_est_3"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="estimator" name="y_station_4"/>
+            <Variable simulator="controller" name="y_est_4"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="estimator" name="y_station_5"/>
+            <Variable simulator="controller" name="y_est_5"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="estimator" name="y_station_6"/>
+            <Variable simulator="controller" name="y_est_6"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="estimator" name="y_station_7"/>
+            <Variable simulator="controller" name="y_est_7"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="estimator" name="y_station_8"/>
+            <Variable simulator="controller" name="y_est_8"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="estimator" name="y_station_9"/>
+            <Variable simulator="controller" name="y_est_9"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="estimator" name="y_station_10"/>
+            <Variable simulator="controller" name="y_est_10"/>
+        </VariableConnection>
+        <!-- plant zone temperatures -> controller -->
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_1"/>
+            <Variable simulator="controller" name="T_zone_1"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_2"/>
+            <Variable simulator="controller" name="T_zone_2"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_3"/>
+            <Variable simulator="controller" name="T_zone_3"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_4"/>
+            <Variable simulator="controller" name="T_zone_4"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_5"/>
+            <Variable simulator="controller" name="T_zone_5"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_6"/>
+            <Variable simulator="controller" name="T_zone_6"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_7"/>
+            <Variable simulator="controller" name="T_zone_7"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_8"/>
+            <Variable simulator="controller" name="T_zone_8"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_9"/>
+            <Variable simulator="controller" name="T_zone_9"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_10"/>
+            <Variable simulator="controller" name="T_zone_10"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_11"/>
+            <Variable simulator="controller" name="T_zone_11"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_12"/>
+            <Variable simulator="controller" name="T_zone_12"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_13"/>
+            <Variable simulator="controller" name="T_zone_13"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_14"/>
+            <Variable simulator="controller" name="T_zone_14"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_15"/>
+            <Variable simulator="controller" name="T_zone_15"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_16"/>
+            <Variable simulator="controller" name="T_zone_16"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_17"/>
+            <Variable simulator="controller" name="T_zone_17"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_18"/>
+            <Variable simulator="controller" name="T_zone_18"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_19"/>
+            <Variable simulator="controller" name="T_zone_19"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_20"/>
+            <Variable simulator="controller" name="T_zone_20"/>
+        </VariableConnection>
+        <!-- plant heater power feedback -> controller -->
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_1"/>
+            <Variable simulator="controller" name="P_heater_1"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_2"/>
+            <Variable simulator="controller" name="P_heater_2"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_3"/>
+            <Variable simulator="controller" name="P_heater_3"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_4"/>
+            <Variable simulator="controller" name="P_heater_4"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_5"/>
+            <Variable simulator="controller" name="P_heater_5"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_6"/>
+            <Variable simulator="controller" name="P_heater_6"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_7"/>
+            <Variable simulator="controller" name="P_heater_7"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_8"/>
+            <Variable simulator="controller" name="P_heater_8"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_9"/>
+            <Variable simulator="controller" name="P_heater_9"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_10"/>
+            <Variable simulator="controller" name="P_heater_10"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_11"/>
+            <Variable simulator="controller" name="P_heater_11"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_12"/>
+            <Variable simulator="controller" name="P_heater_12"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_13"/>
+            <Variable simulator="controller" name="P_heater_13"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_14"/>
+            <Variable simulator="controller" name="P_heater_14"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_15"/>
+            <Variable simulator="controller" name="P_heater_15"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_16"/>
+            <Variable simulator="controller" name="P_heater_16"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_17"/>
+            <Variable simulator="controller" name="P_heater_17"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_18"/>
+            <Variable simulator="controller" name="P_heater_18"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_19"/>
+            <Variable simulator="controller" name="P_heater_19"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="P_heater_20"/>
+            <Variable simulator="controller" name="P_heater_20"/>
+        </VariableConnection>
+        <!-- controller relay commands (Boolean) -> plant heater inputs -->
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_1"/>
+            <Variable simulator="plant" name="heater_cmd_1"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_2"/>
+            <Variable simulator="plant" name="heater_cmd_2"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_3"/>
+            <Variable simulator="plant" name="heater_cmd_3"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_4"/>
+            <Variable simulator="plant" name="heater_cmd_4"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_5"/>
+            <Variable simulator="plant" name="heater_cmd_5"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_6"/>
+            <Variable simulator="plant" name="heater_cmd_6"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_7"/>
+            <Variable simulator="plant" name="heater_cmd_7"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_8"/>
+            <Variable simulator="plant" name="heater_cmd_8"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_9"/>
+            <Variable simulator="plant" name="heater_cmd_9"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_10"/>
+            <Variable simulator="plant" name="heater_cmd_10"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_11"/>
+            <Variable simulator="plant" name="heater_cmd_11"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_12"/>
+            <Variable simulator="plant" name="heater_cmd_12"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_13"/>
+            <Variable simulator="plant" name="heater_cmd_13"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_14"/>
+            <Variable simulator="plant" name="heater_cmd_14"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_15"/>
+            <Variable simulator="plant" name="heater_cmd_15"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_16"/>
+            <Variable simulator="plant" name="heater_cmd_16"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_17"/>
+            <Variable simulator="plant" name="heater_cmd_17"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_18"/>
+            <Variable simulator="plant" name="heater_cmd_18"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_19"/>
+            <Variable simulator="plant" name="heater_cmd_19"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="controller" name="heater_cmd_20"/>
+            <Variable simulator="plant" name="heater_cmd_20"/>
+        </VariableConnection>
+    </Connections>
+</OspSystemStructure>
