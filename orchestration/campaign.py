@@ -262,12 +262,45 @@ def run_chunk(chunk: Chunk, campaign: Campaign, normaliser_m: float) -> list[tup
 
 
 def nominal_uncontrolled_peak_m(duration_s: float, dt_s: float) -> float:
-    """The normaliser: peak |deflection| of the nominal uncontrolled cooldown (>= 300 h)."""
+    """The normaliser: peak |deflection| of the nominal uncontrolled cooldown (>= 300 h).
+
+    Cached under ``build/cache/`` keyed by the physics core's sources, the step and the
+    duration (the value is a pure function of them; computing it is a ~1 s cooldown).
+    """
     from turbineshell.core import preset
     from turbineshell.core.closed_loop import uncontrolled_peak_m
 
+    duration_s = max(duration_s, 300 * 3600.0)
+    path = _cache_dir() / f"normaliser-{_core_digest()}-{dt_s:g}s-{duration_s:g}s.txt"
+    if path.is_file():
+        return float(path.read_text())
     params, profile = preset()
-    return uncontrolled_peak_m(params, profile, max(duration_s, 300 * 3600.0), dt_s)
+    peak = uncontrolled_peak_m(params, profile, duration_s, dt_s)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(repr(peak))
+        tmp.replace(path)  # atomic: concurrent campaigns never read half a file
+    except OSError:
+        pass  # a read-only checkout: just recompute next time
+    return peak
+
+
+def _cache_dir() -> Path:
+    from orchestration.fmus import REPO_ROOT
+
+    return REPO_ROOT / "build" / "cache"
+
+
+def _core_digest() -> str:
+    import hashlib
+
+    import turbineshell.core as core
+
+    h = hashlib.sha256()
+    for source in sorted(Path(core.__file__).parent.glob("*.py")):
+        h.update(source.name.encode() + b"\0" + source.read_bytes())
+    return h.hexdigest()[:16]
 
 
 class Store:
@@ -360,6 +393,16 @@ def _bar(total: int, initial: int, enabled: bool):
                 smoothing=0.05, desc="campaign")
 
 
+#: A chunk is one long numpy loop: the workers' sampling profiler, GIL monitor and
+#: frequent memory polls each take the GIL from it (~2 % of a 30 s chunk, measured).
+_QUIET_WORKERS = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.gil.enabled": False,
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
 def _run_dask(todo, args, store, bar, scheduler, workers, seed):
     from dask import config as dask_config
     from dask.distributed import Client, LocalCluster, as_completed
@@ -373,7 +416,8 @@ def _run_dask(todo, args, store, bar, scheduler, workers, seed):
         saved = {k: os.environ.get(k) for k in one_thread}
         os.environ.update(one_thread)
         try:
-            with dask_config.set({"distributed.nanny.pre-spawn-environ": one_thread}):
+            with dask_config.set({"distributed.nanny.pre-spawn-environ": one_thread,
+                                  **_QUIET_WORKERS}):
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
                                        processes=True, dashboard_address=None)
         finally:

@@ -554,3 +554,20 @@ def test_store_contents(baseline):
     chunks = query(folder, "SELECT id, seconds FROM chunks")
     assert sorted(c[0] for c in chunks) == sorted(c.id for c in plan(campaign, 2000))
     assert all(c[1] > 0 for c in chunks)
+
+
+def test_normaliser_cache_returns_the_computed_value_bit_for_bit(tmp_path, monkeypatch):
+    """The cached normaliser is the uncontrolled cooldown's peak itself, and a changed
+    core (another digest) does not read it."""
+    from turbineshell.core import preset
+    from turbineshell.core.closed_loop import uncontrolled_peak_m
+
+    normaliser = _memo_normaliser.__wrapped__  # the module's own, not the memo
+    monkeypatch.setattr(campaign_mod, "_cache_dir", lambda: tmp_path)
+    first = normaliser(300 * 3600.0, 60.0)
+    (cached,) = tmp_path.glob("normaliser-*.txt")
+    assert first == uncontrolled_peak_m(*preset(), 300 * 3600.0, 60.0)
+    cached.write_text(repr(2 * first))  # proves the second call reads the file
+    assert normaliser(300 * 3600.0, 60.0) == 2 * first
+    monkeypatch.setattr(campaign_mod, "_core_digest", lambda: "another-core")
+    assert normaliser(300 * 3600.0, 60.0) == first

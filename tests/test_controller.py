@@ -142,3 +142,19 @@ def test_controlled_cooldown_reduces_deflection_and_holds():
     assert on.peak_to_peak(peak)[0] < 0.5 * off.peak_to_peak(peak)[0]
     final = traj.shell_K[-1, :, 0]
     assert final.min() > ControllerParameters().hold_min_K - 5.0
+
+
+def test_lowering_the_hold_mid_run_lowers_the_base_to_the_running_minimum():
+    """The hold profile is tunable: after it drops, the base reference is the lowest
+    cooler-zone reading so far again, not the old hold profile."""
+    from dataclasses import replace
+
+    cp = ControllerParameters(mode=MODE_INNER)
+    ctrl = CascadedController(cp, 1)
+    temps = np.full((20, 1), 650.0)
+    ctrl.execute(temps)
+    assert ctrl.references.max() == pytest.approx(cp.hold_profile_K.max())  # hold above 650
+    ctrl.cp = replace(cp, hold_min_K=450.0)
+    assert ctrl.cp.hold_profile_K.max() < 650.0
+    ctrl.execute(temps + 20.0)  # warmer now: the running minimum stays 650 K
+    np.testing.assert_array_equal(ctrl.references, 650.0)

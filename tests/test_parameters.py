@@ -168,3 +168,17 @@ def test_per_zone_fields_are_tuples():
     assert all(type(v) is bool for v in cond.heater_failed)
     assert cond.contact_resistance_factor == (2.0,) * 20
     assert isinstance(ShellParameters(lower_loss_profile=[1] * 10).lower_loss_profile, tuple)
+
+
+@pytest.mark.parametrize("bad, fragment", [
+    (float("nan"), r"contact_resistance_factor\[3\] = nan is outside"),
+    (float("inf"), r"contact_resistance_factor\[3\] = inf is outside"),
+    (True, r"contact_resistance_factor\[3\] = True is a boolean"),
+    (2e4, r"contact_resistance_factor\[3\] = 20000.0 is outside the allowed range"),
+])
+def test_vector_check_names_the_bad_entry_whatever_its_kind(bad, fragment):
+    """The fast path of check_vector hands every bad entry to the slow one, which names it."""
+    values = [1.0] * 20
+    values[2] = bad
+    with pytest.raises(ValueError, match=fragment):
+        PlantConditions(contact_resistance_factor=tuple(values))

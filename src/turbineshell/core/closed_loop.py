@@ -181,6 +181,7 @@ def simulate(
     hold_time = np.full(runs, np.nan)
     plant = _Plant(model, model.initial_state(profile), dt_s, track_loss=bool(record_every))
     no_override = np.zeros((2 * n, runs), bool)
+    effective = np.zeros((2 * n, runs), bool)  # heater inputs after overrides and faults
     inputs = _PlantInputs(plant.model, no_override, no_override)
     full = controller.mode == MODE_FULL
     for k in range(n_steps + 1):
@@ -206,13 +207,13 @@ def simulate(
             cmd = ctrl.execute(zone, correction_K=correction)
             stats.count_closings(cmd, previous)
         # plant input (overrides, the controller not told), then the plant's own faults
-        inputs.apply(cmd, out=plant.inputs)
+        plant.set_inputs(inputs.apply(cmd, out=effective))
         if record_every and k % record_every == 0:
             _record(rec, k // record_every, k * dt_s, plant.state(), lay, y_true, y_est, cmd,
                     plant.inputs > 0.5, ctrl.references)
         plant.advance()
     if record_every and n_steps % record_every == 0:
-        inputs.apply(cmd, out=plant.inputs)
+        plant.set_inputs(inputs.apply(cmd, out=effective))
         _record(rec, n_rec - 1, n_steps * dt_s, plant.state(), lay, y_true, y_est, cmd,
                 plant.inputs > 0.5, ctrl.references)
     summary = stats.summary(plant.state()[lay.heater_energy], hold_time)
@@ -270,6 +271,13 @@ class _Plant:
         """The state in the model's layout (a copy when fused)."""
         return self.fused.state() if self.fused is not None else self._x
 
+    def set_inputs(self, heater_on: np.ndarray) -> None:
+        """Set the next step's heater inputs from booleans."""
+        if self.fused is not None:
+            self.fused.set_inputs(heater_on)
+        else:
+            np.copyto(self._inputs, heater_on)
+
     def advance(self) -> None:
         if self.fused is not None:
             self.fused.advance()
@@ -294,6 +302,7 @@ class _PlantInputs:
         self._on = on if on.any() else None
 
     def apply(self, cmd: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """The effective inputs for the commands ``cmd`` into the boolean ``out``."""
         if self._pass is None:
             np.copyto(out, cmd)
         else:

@@ -297,9 +297,12 @@ class CascadedController:
         self.heater_on = np.zeros((2 * n, n_runs), dtype=bool)
         self._spare = np.zeros((2 * n, n_runs), dtype=bool)
         self.references = np.zeros((2 * n, n_runs))
-        #: base reference of each station: max(hold, lowest cooler-zone reading so far) [K]
-        self.base = np.full((n, n_runs), np.inf)
-        self._hold = np.repeat(cp.hold_column, n_runs, axis=1)
+        #: lowest reading of each station's cooler zone so far [K]
+        self.cooled_to = np.full((n, n_runs), np.inf)
+        #: base reference of each station, max(hold profile, cooled_to) [K]
+        self.base = np.empty((n, n_runs))
+        self._cooler = np.empty((n, n_runs))
+        self._hold, self._hold_of = None, None
         self._work = (np.empty((2 * n, n_runs)), np.empty((2 * n, n_runs), dtype=bool))
 
     def execute(self, t_zone: np.ndarray, y_est_m: np.ndarray | None = None, *,
@@ -316,11 +319,13 @@ class CascadedController:
             Instead of ``y_est_m``: the outer-loop correction ``K (y_des - y_est)`` [K].
         """
         cp, n = self.cp, self.cp.n_zones_per_half
-        # running minimum of each station's cooler zone, floored at the hold profile:
-        # max(h, min(b, t)) is max(h, running min) exactly, and needs no scratch array
-        np.minimum(self.base, t_zone[:n], out=self.base)
-        np.minimum(self.base, t_zone[n:], out=self.base)
-        np.maximum(self.base, self._hold, out=self.base)
+        # running minimum of each station's cooler zone, floored at the hold profile
+        # (kept apart: the hold profile is tunable, the running minimum must survive it)
+        np.minimum(t_zone[:n], t_zone[n:], out=self._cooler)
+        np.minimum(self.cooled_to, self._cooler, out=self.cooled_to)
+        if self._hold_of is not cp:  # full-size: a broadcast maximum is twice as slow
+            self._hold, self._hold_of = np.repeat(cp.hold_column, self.n_runs, axis=1), cp
+        np.maximum(self.cooled_to, self._hold, out=self.base)
         if cp.mode == MODE_OFF:
             self.heater_on[:] = False
             self.references[:] = cp.reference_min_K

@@ -159,6 +159,15 @@ def scenario(row: StudyRow, combo: tuple[int, ...], base: PlantConditions):
     return cond, override
 
 
+def _balanced_parts(n: int, target: int) -> list[slice]:
+    """``n`` runs (a multiple of BATCH_PAD) in near-equal slices of about ``target``, each a
+    multiple of BATCH_PAD: a small remainder would pay the per-step overhead for few runs."""
+    tiles = n // BATCH_PAD
+    count = max(1, round(n / target))
+    bounds = [BATCH_PAD * (tiles * i // count) for i in range(count + 1)]
+    return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
+
+
 def run_batch(
     params: ShellParameters,
     profile: HotShutdownProfile,
@@ -199,8 +208,7 @@ def run_batch(
         overrides.append(ov)
     overrides = np.array(overrides).T
     parts = []
-    for start in range(0, len(conds), sub_batch):
-        part = slice(start, start + sub_batch)
+    for part in _balanced_parts(len(conds), sub_batch):
         summary, _ = simulate(params, profile, controller, conds[part], duration_s=duration_s,
                               dt_s=dt_s, input_override=overrides[:, part], track_hold=False,
                               gemm_groups=1)

@@ -459,7 +459,11 @@ class FusedStepper:
         if not track_loss:
             self.loss_energy[:] = np.nan
         self._heater_energy0 = np.array(x[lay.heater_energy], dtype=float)
-        self._input_sum = np.zeros((self.m, runs))
+        self._input_sum = np.zeros((self.m, runs))  # inputs written as floats
+        self._on_steps = np.zeros((self.m, runs), np.int64)  # inputs set as booleans
+        self._recent = np.zeros((self.m, runs), np.uint8)  # ... since the last flush
+        self._recent_steps = 0
+        self._counted = False
         self._steps = 0
         self._increment = np.empty((1, runs))
         self._current = 0
@@ -494,7 +498,23 @@ class FusedStepper:
     def heater_energy(self) -> np.ndarray:
         """Heater energy delivered since the start [J], per run."""
         row = self.heater_row
-        return self._heater_energy0 + row[:-1] @ self._input_sum + self._steps * row[-1]
+        on_steps = self._input_sum + self._on_steps + self._recent
+        return self._heater_energy0 + row[:-1] @ on_steps + self._steps * row[-1]
+
+    def set_inputs(self, heater_on: np.ndarray) -> None:
+        """Set the next step's heater inputs from booleans ``(n_zones, n_runs)``.
+
+        Cheaper than writing :attr:`inputs` in a batch loop: the heater energy
+        counts on-steps in bytes (flushed into wide counters before they overflow).
+        """
+        np.copyto(self.inputs, heater_on)
+        np.add(self._recent, heater_on.view(np.uint8), out=self._recent)
+        self._recent_steps += 1
+        self._counted = True
+        if self._recent_steps == 255:
+            self._on_steps += self._recent
+            self._recent[:] = 0
+            self._recent_steps = 0
 
     @property
     def inputs(self) -> np.ndarray:
@@ -507,7 +527,9 @@ class FusedStepper:
         if self.loss_row is not None:
             np.matmul(self.loss_row, current, out=self._increment)
             self.loss_energy += self._increment[0]
-        np.add(self._input_sum, current[self.n : self.n + self.m], out=self._input_sum)
+        if not self._counted:  # inputs written as floats into :attr:`inputs`
+            np.add(self._input_sum, current[self.n : self.n + self.m], out=self._input_sum)
+        self._counted = False
         self._steps += 1
         np.matmul(self.matrix, current, out=self._buffers[1 - self._current][: self.n])
         self._current = 1 - self._current

@@ -56,6 +56,12 @@ def check_vector(
     seq = tuple(values)
     if len(seq) != length:
         raise ValueError(f"{name} has {len(seq)} entries: exactly {length} are required")
+    # fast path (a batch study validates thousands of vectors): every entry a float
+    # within finite bounds; NaN and infinities fail the comparison and take the slow
+    # path, which names them
+    if (math.isfinite(lo) and math.isfinite(hi)
+            and all(isinstance(v, float) and lo <= v <= hi for v in seq)):
+        return tuple(map(float, seq))
     out = []
     for i, v in enumerate(seq, start=1):
         out.append(check_range(f"{name}[{i}]", v, lo, hi))
@@ -67,6 +73,8 @@ def check_bool_vector(name: str, values: Sequence[bool], length: int) -> tuple[b
     seq = tuple(values)
     if len(seq) != length:
         raise ValueError(f"{name} has {len(seq)} entries: exactly {length} are required")
+    if all(type(v) is bool for v in seq):  # fast path
+        return seq
     out = []
     for i, v in enumerate(seq, start=1):
         if isinstance(v, (bool, np.bool_)) or (isinstance(v, (int, np.integer)) and v in (0, 1)):
