@@ -219,15 +219,18 @@ def zone_references(
         computed by the caller [K] (a batch folds K into its estimate map).
     """
     base = np.maximum(cp.hold_column, cooled_to_K)
+    return _references_from_base(cp, base, _correction(cp, y_est_m, correction_K), out)
+
+
+def _correction(cp: ControllerParameters, y_est_m, correction_K):
+    """What the references add to (upper) and subtract from (lower) the base [K]."""
     if cp.mode != MODE_FULL:
-        correction = 0.5 * cp.inner_offset_K
-    elif correction_K is not None:
-        correction = correction_K
-    elif y_est_m is not None:
-        correction = outer_loop_correction(cp, y_est_m)
-    else:
-        raise ValueError("zone_references in MODE_FULL needs y_est_m or correction_K")
-    return _references_from_base(cp, base, correction, out)
+        return 0.5 * cp.inner_offset_K
+    if correction_K is not None:
+        return correction_K
+    if y_est_m is not None:
+        return outer_loop_correction(cp, y_est_m)
+    raise ValueError("MODE_FULL needs the deflection estimate y_est_m or correction_K")
 
 
 def _references_from_base(cp, base, correction, out=None):
@@ -330,15 +333,8 @@ class CascadedController:
             self.heater_on[:] = False
             self.references[:] = cp.reference_min_K
             return self.heater_on
-        if cp.mode == MODE_INNER:
-            correction = 0.5 * cp.inner_offset_K
-        elif correction_K is not None:
-            correction = correction_K
-        elif y_est_m is not None:
-            correction = outer_loop_correction(cp, y_est_m)
-        else:
-            raise ValueError("execute in MODE_FULL needs y_est_m or correction_K")
-        _references_from_base(cp, self.base, correction, out=self.references)
+        _references_from_base(cp, self.base, _correction(cp, y_est_m, correction_K),
+                              out=self.references)
         new = relay_update(self.heater_on, t_zone, self.references, self.cp.hysteresis_K,
                            out=self._spare, work=self._work)
         self._spare, self.heater_on = self.heater_on, new
