@@ -287,20 +287,16 @@ def nominal_uncontrolled_peak_m(duration_s: float, dt_s: float) -> float:
 
 
 def _cache_dir() -> Path:
-    from orchestration.fmus import REPO_ROOT
+    from orchestration.fmus import CACHE_DIR
 
-    return REPO_ROOT / "build" / "cache"
+    return CACHE_DIR
 
 
 def _core_digest() -> str:
-    import hashlib
-
     import turbineshell.core as core
+    from turbineshell.fmu.build import sources_hash
 
-    h = hashlib.sha256()
-    for source in sorted(Path(core.__file__).parent.glob("*.py")):
-        h.update(source.name.encode() + b"\0" + source.read_bytes())
-    return h.hexdigest()[:16]
+    return sources_hash([Path(core.__file__).parent])[:16]
 
 
 class Store:

@@ -22,6 +22,8 @@ from turbineshell.fmu.build import BuildError, build_fmu, is_stale
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_DIR = REPO_ROOT / "src" / "turbineshell"
+#: Results computed once per set of sources (uncontrolled baselines, normalisers).
+CACHE_DIR = REPO_ROOT / "build" / "cache"
 
 #: FMU name -> (slave script, model name = FMU file stem).
 FMU_SOURCES: dict[str, tuple[Path, str]] = {

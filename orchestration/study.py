@@ -20,14 +20,13 @@ from pathlib import Path
 import numpy as np
 
 from orchestration.faults import Fault
-from orchestration.fmus import REPO_ROOT, ensure_built, fmu_dir
+from orchestration.fmus import CACHE_DIR, REPO_ROOT, ensure_built, fmu_dir
 from orchestration.master import CoSimResult, SimulationError, run_cosimulation
 from turbineshell.core.controller import MODE_NAMES, ControllerParameters, hold_reached
 
 __all__ = ["RunConfig", "SimulationError", "baseline", "run_case", "summarise"]
 
 BASELINE_HOURS = 300.0
-CACHE_DIR = REPO_ROOT / "build" / "cache"
 GAIN_SCALE = 1e3  # K/mm -> K/m
 
 

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .controller import MODE_FULL, MODE_OFF, CascadedController, ControllerParameters, hold_reached
+from .counting import ByteCounts
 from .deflection import DeflectionModel
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
 from .thermal import FusedStepper, ThermalModel
@@ -401,18 +402,12 @@ def _as_slice(index: np.ndarray) -> slice | None:
 class _RunningStats:
     """Per-run extremes and relay closings, updated at every step."""
 
-    #: Closings are counted in bytes (one closing per zone and sample at most) and
-    #: flushed into the wide counters before a byte can overflow.
-    FLUSH_EVERY = 255
-
     def __init__(self, n_stations: int, n_zones: int, runs: int):
         self.y_max = np.full((n_stations, runs), -np.inf)
         self.y_min = np.full((n_stations, runs), np.inf)
         self.blanket_max = np.full((n_zones, runs), -np.inf)
-        self.closings = np.zeros((n_zones, runs), np.int64)
-        self._recent = np.zeros((n_zones, runs), np.uint8)
+        self.closings = ByteCounts((n_zones, runs))  # at most one per zone and sample
         self._closed = np.empty((n_zones, runs), bool)
-        self._samples = 0
 
     def update(self, y_true: np.ndarray, blankets: np.ndarray) -> None:
         np.maximum(self.y_max, y_true, out=self.y_max)
@@ -420,24 +415,14 @@ class _RunningStats:
         np.maximum(self.blanket_max, blankets, out=self.blanket_max)
 
     def count_closings(self, cmd: np.ndarray, previous: np.ndarray) -> None:
-        np.greater(cmd, previous, out=self._closed)
-        np.add(self._recent, self._closed.view(np.uint8), out=self._recent)
-        self._samples += 1
-        if self._samples == self.FLUSH_EVERY:
-            self._flush()
-
-    def _flush(self) -> None:
-        self.closings += self._recent
-        self._recent[:] = 0
-        self._samples = 0
+        self.closings.add(np.greater(cmd, previous, out=self._closed))
 
     def summary(self, heater_energy_J, hold_time_s) -> LoopSummary:
-        self._flush()
         return LoopSummary(
             mid_max_m=self.y_max[-1].copy(),
             mid_min_m=self.y_min[-1].copy(),
             abs_max_m=np.maximum(self.y_max.max(axis=0), -self.y_min.min(axis=0)),
-            switch_ons=self.closings.copy(),
+            switch_ons=self.closings.current(),
             blanket_max_K=self.blanket_max.max(axis=0),
             heater_energy_J=np.array(heater_energy_J, copy=True),
             hold_time_s=hold_time_s,

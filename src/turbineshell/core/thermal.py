@@ -45,6 +45,7 @@ from functools import cached_property
 import numpy as np
 from scipy.linalg import expm
 
+from .counting import ByteCounts
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
 from .validation import check_range
 
@@ -459,11 +460,7 @@ class FusedStepper:
         if not track_loss:
             self.loss_energy[:] = np.nan
         self._heater_energy0 = np.array(x[lay.heater_energy], dtype=float)
-        self._input_sum = np.zeros((self.m, runs))  # inputs written as floats
-        self._on_steps = np.zeros((self.m, runs), np.int64)  # inputs set as booleans
-        self._recent = np.zeros((self.m, runs), np.uint8)  # ... since the last flush
-        self._recent_steps = 0
-        self._counted = False
+        self._on_steps = ByteCounts((self.m, runs))
         self._steps = 0
         self._increment = np.empty((1, runs))
         self._current = 0
@@ -498,43 +495,31 @@ class FusedStepper:
     def heater_energy(self) -> np.ndarray:
         """Heater energy delivered since the start [J], per run."""
         row = self.heater_row
-        on_steps = self._input_sum + self._on_steps + self._recent
-        return self._heater_energy0 + row[:-1] @ on_steps + self._steps * row[-1]
+        return self._heater_energy0 + row[:-1] @ self._on_steps.current() \
+            + self._steps * row[-1]
 
     def set_inputs(self, heater_on: np.ndarray) -> None:
-        """Set the next step's heater inputs from booleans ``(n_zones, n_runs)``.
-
-        Cheaper than writing :attr:`inputs` in a batch loop: the heater energy
-        counts on-steps in bytes (flushed into wide counters before they overflow).
-        """
+        """Set the next step's effective heater states, booleans ``(n_zones, n_runs)``
+        (the heater energy counts them)."""
         np.copyto(self.inputs, heater_on)
-        np.add(self._recent, heater_on.view(np.uint8), out=self._recent)
-        self._recent_steps += 1
-        self._counted = True
-        if self._recent_steps == 255:
-            self._on_steps += self._recent
-            self._recent[:] = 0
-            self._recent_steps = 0
+        self._on_steps.add(heater_on)
 
     @property
     def inputs(self) -> np.ndarray:
-        """Heater inputs of the next step, a writable view ``(n_zones, n_runs)`` (0.0/1.0)."""
+        """Heater inputs of the next step as set by :meth:`set_inputs`, a view (0.0/1.0)."""
         return self._buffers[self._current][self.n : self.n + self.m]
 
     def advance(self) -> None:
-        """Advance one step with the heater states written into :attr:`inputs`."""
+        """Advance one step with the heater states given to :meth:`set_inputs`."""
         current = self._buffers[self._current]
         if self.loss_row is not None:
             np.matmul(self.loss_row, current, out=self._increment)
             self.loss_energy += self._increment[0]
-        if not self._counted:  # inputs written as floats into :attr:`inputs`
-            np.add(self._input_sum, current[self.n : self.n + self.m], out=self._input_sum)
-        self._counted = False
         self._steps += 1
         np.matmul(self.matrix, current, out=self._buffers[1 - self._current][: self.n])
         self._current = 1 - self._current
 
     def step(self, heater_on: np.ndarray) -> None:
-        """Advance one step with the effective heater states ``(n_zones, n_runs)``."""
-        self.inputs[:] = heater_on
+        """Advance one step with the effective heater states, booleans ``(n_zones, n_runs)``."""
+        self.set_inputs(heater_on)
         self.advance()
