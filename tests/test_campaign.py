@@ -571,3 +571,15 @@ def test_normaliser_cache_returns_the_computed_value_bit_for_bit(tmp_path, monke
     assert normaliser(300 * 3600.0, 60.0) == 2 * first
     monkeypatch.setattr(campaign_mod, "_core_digest", lambda: "another-core")
     assert normaliser(300 * 3600.0, 60.0) == first
+
+
+def test_run_batch_refuses_an_empty_batch_and_a_bad_sub_batch():
+    from turbineshell.core import preset
+    from turbineshell.core.controller import ControllerParameters
+    from turbineshell.core.scenarios import run_batch
+
+    params, profile = preset()
+    with pytest.raises(ValueError, match="scenarios is empty"):
+        run_batch(params, profile, ControllerParameters(), [], 1)
+    with pytest.raises(ValueError, match=r"sub_batch = 50 must be a positive multiple of 32"):
+        run_batch(params, profile, ControllerParameters(), [("row", 0, 1)], 1, sub_batch=50)

@@ -191,6 +191,8 @@ def run_batch(
     stations [m], relay closings (total and worst zone), hottest blanket [K],
     heater energy [J].
     """
+    if not scenarios:
+        raise ValueError("scenarios is empty: run_batch needs at least one scenario")
     if sub_batch < BATCH_PAD or sub_batch % BATCH_PAD:
         raise ValueError(f"sub_batch = {sub_batch!r} must be a positive multiple of {BATCH_PAD}")
     # Pad the batch to a whole number of BLAS tiles with copies of its last
