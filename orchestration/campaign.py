@@ -238,6 +238,7 @@ def plan(campaign: Campaign, chunk_size: int) -> list[Chunk]:
 
 def run_chunk(chunk: Chunk, campaign: Campaign, normaliser_m: float) -> list[tuple]:
     """Simulate one chunk (pure: the same arguments give the same rows anywhere)."""
+    from turbineshell.batch import simulate_batch
     from turbineshell.core import preset
     from turbineshell.core.controller import ControllerParameters
     from turbineshell.core.scenarios import run_batch
@@ -245,7 +246,7 @@ def run_chunk(chunk: Chunk, campaign: Campaign, normaliser_m: float) -> list[tup
     params, profile = preset()
     scenarios = resolve(groups(campaign)[chunk.group], chunk.start, chunk.stop)
     m = run_batch(params, profile, ControllerParameters(), scenarios, campaign.seed,
-                  campaign.duration_s, campaign.dt_s)
+                  campaign.duration_s, campaign.dt_s, engine=simulate_batch)
     pct = 100.0 / normaliser_m
     out = []
     for i, (row, index, draw) in enumerate(scenarios):
@@ -364,6 +365,10 @@ def execute(campaign: Campaign, out_dir: Path, *, chunk_size: int = 2000,
         if log:
             log(f"campaign {campaign.name!r}: {total} scenarios in {len(chunks)} chunks, "
                 f"{left} to run ({len(chunks) - len(todo)} chunks already done)")
+        if todo:  # compile the batch kernel once, here; workers then load numba's cache
+            from turbineshell.batch import warm_up
+
+            warm_up()
         bar = _bar(total, total - left, progress)
         args = (campaign, normaliser)
         try:

@@ -177,15 +177,21 @@ def run_batch(
     duration_s: float = 300 * 3600.0,
     dt_s: float = 60.0,
     sub_batch: int = SUB_BATCH,
+    engine=None,
 ) -> dict[str, np.ndarray]:
     """Simulate ``(row, combination index, draw)`` scenarios as one batch.
 
-    Scenarios of one draw whose faults only change heater inputs (failed,
+    With the default ``engine``, :func:`~turbineshell.core.closed_loop.simulate`:
+    scenarios of one draw whose faults only change heater inputs (failed,
     stuck-on) share the draw's system matrix, so any mix of them steps with one
-    dense product; other mixes step run by run.
+    dense product; other mixes step run by run. The batch is stepped
+    ``sub_batch`` runs at a time (a multiple of ``BATCH_PAD``, so the results do
+    not depend on it).
 
-    The batch is stepped ``sub_batch`` runs at a time (a multiple of
-    ``BATCH_PAD``, so the results do not depend on it).
+    ``engine`` may instead be a function with :func:`simulate`'s signature for
+    faults fixed from ``t = 0`` that steps each run on its own, e.g.
+    :func:`turbineshell.batch.simulate_batch` (compiled; what the campaign uses):
+    then the batch is neither padded nor split.
 
     Returns per-scenario metrics: mid-span max/min and max |y| over all
     stations [m], relay closings (total and worst zone), hottest blanket [K],
@@ -199,7 +205,8 @@ def run_batch(
     # scenario: every column then goes through the same kernel path, so a
     # scenario's numbers are bit-identical whatever the chunk it is run in.
     n_real = len(scenarios)
-    scenarios = list(scenarios) + [scenarios[-1]] * (-n_real % BATCH_PAD)
+    if engine is None:
+        scenarios = list(scenarios) + [scenarios[-1]] * (-n_real % BATCH_PAD)
     bases: dict[int, PlantConditions] = {}
     conds, overrides = [], []
     for row, index, draw in scenarios:
@@ -210,7 +217,11 @@ def run_batch(
         overrides.append(ov)
     overrides = np.array(overrides).T
     parts = []
-    for part in _balanced_parts(len(conds), sub_batch):
+    if engine is not None:
+        summary, _ = engine(params, profile, controller, conds, duration_s=duration_s,
+                            dt_s=dt_s, input_override=overrides)
+        parts.append(summary)
+    for part in _balanced_parts(len(conds), sub_batch) if engine is None else ():
         summary, _ = simulate(params, profile, controller, conds[part], duration_s=duration_s,
                               dt_s=dt_s, input_override=overrides[:, part], track_hold=False,
                               gemm_groups=1)

@@ -1,0 +1,86 @@
+"""The compiled batch engine (turbineshell.batch) against the numpy closed loop."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from turbineshell import _products
+from turbineshell.batch import generated_products, simulate_batch
+from turbineshell.core import preset
+from turbineshell.core.closed_loop import simulate
+from turbineshell.core.controller import MODE_FULL, MODE_INNER, MODE_OFF, ControllerParameters
+from turbineshell.core.scenarios import StudyRow, scenario, variability
+
+HOURS = 12.0
+
+
+def _scenarios():
+    """Failed, stuck-on (override) and air-gap scenarios, each under its own draw."""
+    rows = [(StudyRow("2 failed", "failed", k=2), 57), (StudyRow("1 stuck", "stuck_on", k=1), 6),
+            (StudyRow("2 gaps", "airgap", k=2, factor=20.0), 30),
+            (StudyRow("3 failed", "failed", k=3), 400)]
+    conds, overrides = zip(*(scenario(row, row.combination(c), variability(3, i + 1))
+                             for i, (row, c) in enumerate(rows)), strict=True)
+    return list(conds), np.array(overrides).T
+
+
+@pytest.mark.parametrize("mode, offset", [(MODE_FULL, 0.0), (MODE_INNER, -6.0), (MODE_OFF, 0.0)])
+def test_compiled_loop_equals_the_numpy_loop(mode, offset):
+    """Identical heater switching, temperatures within 1e-9 K, the same metrics."""
+    params, profile = preset()
+    cp = ControllerParameters(mode=mode, inner_offset_K=offset)
+    conds, ov = _scenarios()
+    ref, traj = simulate(params, profile, cp, conds, duration_s=HOURS * 3600.0,
+                         input_override=ov, record_every=1)
+    got, rec = simulate_batch(params, profile, cp, conds, duration_s=HOURS * 3600.0,
+                              input_override=ov, record=True)
+    np.testing.assert_array_equal(rec.heater_command, traj.heater_command[:-1])
+    lay_shell = traj.shell_K.shape[1]
+    np.testing.assert_allclose(rec.temperatures_K[:, :lay_shell], traj.shell_K, rtol=0,
+                               atol=1e-9)
+    np.testing.assert_allclose(rec.temperatures_K[:, lay_shell:lay_shell + 20], traj.blanket_K,
+                               rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(got.switch_ons, ref.switch_ons)
+    for name in ("mid_max_m", "mid_min_m", "abs_max_m"):
+        np.testing.assert_allclose(getattr(got, name), getattr(ref, name), rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(got.blanket_max_K, ref.blanket_max_K, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got.heater_energy_J, ref.heater_energy_J, rtol=1e-12)
+    if mode == MODE_OFF:  # only the relay stuck closed heats: 11 kW for 12 h
+        assert got.switch_ons.sum() == 0
+        np.testing.assert_array_equal(got.heater_energy_J,
+                                      [0.0, params.heater_power_W * HOURS * 3600.0, 0.0, 0.0])
+    else:
+        assert got.switch_ons.sum() > 0  # the comparison covers switching
+
+
+def test_a_run_does_not_depend_on_its_batch():
+    """Run by run: a scenario's numbers are bit-identical alone and inside a batch."""
+    params, profile = preset()
+    cp = ControllerParameters()
+    conds, ov = _scenarios()
+    batch, _ = simulate_batch(params, profile, cp, conds, duration_s=6 * 3600.0,
+                              input_override=ov)
+    alone, _ = simulate_batch(params, profile, cp, conds[2:3], duration_s=6 * 3600.0,
+                              input_override=ov[:, 2:3])
+    for name in ("mid_max_m", "mid_min_m", "abs_max_m", "blanket_max_K", "heater_energy_J"):
+        assert getattr(alone, name)[0] == getattr(batch, name)[2]
+
+
+def test_the_generated_products_module_is_current():
+    """`python -m turbineshell.batch` writes it; the kernel relies on it."""
+    assert Path(_products.__file__).read_text() == generated_products()
+    x = np.random.default_rng(1).random(46)
+    mt = np.random.default_rng(2).random((46, 48))
+    out = np.empty(48)
+    _products.product_48(mt, x, out)  # the plain Python source, uncompiled
+    np.testing.assert_allclose(out, mt.T @ x, rtol=1e-13)
+
+
+def test_bad_arguments_are_named():
+    params, profile = preset()
+    with pytest.raises(ValueError, match="duration_s"):
+        simulate_batch(params, profile, ControllerParameters(), [variability(1, 1)],
+                       duration_s=90.0)
