@@ -38,22 +38,22 @@ def dense_matmul_rate(n: int = 1000, repeats: int = 5) -> float:
 
 
 def flops_per_scenario_step() -> float:
-    """Floating-point operations of the two products a batch scenario-step costs: the
-    fused plant step and the deflection/outer-loop map (the elementwise controller work,
-    ~1 % of the flops, is left out)."""
+    """Floating-point operations of the products a scenario-step costs in the compiled
+    engine: the plant step ``[Phi | gamma] [T; 1]`` and the outer-loop/deflection map on
+    the node differentials (the heater columns, added only for heaters that are on, and
+    the elementwise controller work are left out)."""
     from turbineshell.core import ShellParameters, ThermalModel
     from turbineshell.core.closed_loop import _estimate_map, _OutputMap
     from turbineshell.core.controller import ControllerParameters
     from turbineshell.core.deflection import DeflectionModel
-    from turbineshell.core.thermal import FusedStepper
 
     p = ShellParameters()
     model = ThermalModel(p)
-    stepper = FusedStepper(model, model.initial_state(), 60.0, track_loss=False)
+    nt = model.layout.n_temperatures
     defl = DeflectionModel(p)
     out = _OutputMap(defl, _estimate_map(defl, p.n_zones_per_half), ControllerParameters(),
                      model.layout)
-    return 2.0 * (stepper.matrix.size + out.matrix.size)
+    return 2.0 * (nt * (nt + 1) + out.matrix.size)
 
 
 def main() -> None:
