@@ -35,8 +35,8 @@ import numba
 import numpy as np
 
 from . import _products
-from .core.closed_loop import LoopSummary, _estimate_map, _OutputMap, _whole_steps
-from .core.controller import MODE_FULL, MODE_INNER, MODE_OFF, ControllerParameters
+from .core.closed_loop import LoopSummary, _estimate_map, _OutputMap, _whole_steps, input_masks
+from .core.controller import MODE_FULL, MODE_OFF, ControllerParameters
 from .core.deflection import DeflectionModel
 from .core.parameters import HotShutdownProfile, PlantConditions, ShellParameters
 from .core.thermal import ThermalModel
@@ -70,8 +70,7 @@ def generated_products() -> str:
 
 def _kernel(step_t, gam_rows_all, group, pass_, on, x0, zone, upper, lower, blanket0, out_t,
             offset, hold, mode, half_band, inner_corr, ref_min, ref_max, n_steps,
-            sample_every, y_max, y_min, blanket_max, closings, on_steps, x_final, rec_t,
-            rec_cmd):
+            sample_every, y_max, y_min, blanket_max, closings, on_steps, rec_t, rec_cmd):
     """Closed loop of every run, run by run (compiled by numba; see the module docstring).
 
     System ``g`` is ``step_t[g]``, the columns of ``[Phi | gamma]`` in blocks of
@@ -166,7 +165,6 @@ def _kernel(step_t, gam_rows_all, group, pass_, on, x0, zone, upper, lower, blan
             y_max[r, s] = ymax[s]
             y_min[r, s] = ymin[s]
         blanket_max[r] = bz.max()
-        x_final[r] = x[:nt]
 
 
 # Compiled lazily, at the first call; numba caches the machine code next to these files.
@@ -227,7 +225,7 @@ def simulate_batch(
     input_override : ndarray of int, shape (n_zones, n_runs), optional
         1 = relay stuck closed, 0 = stuck open, -1 = none, from ``t = 0``.
     record : bool
-        Keep every step's temperatures and commands (memory ~ n_steps x n_runs x 360 B).
+        Keep every step's temperatures and commands (memory ~ n_steps x n_runs x 380 B).
 
     Returns
     -------
@@ -252,9 +250,7 @@ def simulate_batch(
     gam_rows[:, :, :nt] = gam[:, :nt].transpose(0, 2, 1)
     override = (np.full((nz, runs), -1) if input_override is None
                 else np.broadcast_to(np.asarray(input_override), (nz, runs)))
-    forced_on, forced_off = override == 1, override == 0
-    pass_ = ~model.failed & ~forced_off
-    on = (forced_on & pass_) | model.stuck_on
+    pass_, on = input_masks(model, override == 1, override == 0)
     defl = DeflectionModel(params)
     outputs = _OutputMap(defl, _estimate_map(defl, n), controller, lay)
     nn = lay.nodes_per_half
@@ -264,11 +260,8 @@ def simulate_batch(
     y_max, y_min = np.empty((runs, n_st)), np.empty((runs, n_st))
     blanket_max = np.empty(runs)
     closings, on_steps = np.zeros((runs, nz), np.int64), np.zeros((runs, nz), np.int64)
-    x_final = np.empty((runs, nt))
     rec_t = np.zeros((runs, n_steps + 1 if record else 0, nt))
     rec_cmd = np.zeros((runs, n_steps if record else 0, nz), np.bool_)
-    if controller.mode not in (MODE_OFF, MODE_INNER, MODE_FULL):
-        raise ValueError(f"controller mode = {controller.mode!r} is not 0, 1 or 2")
     n_out = outputs.matrix.shape[0]
     out_columns = np.zeros((outputs.matrix.shape[1], -(-n_out // OUT_BLOCK) * OUT_BLOCK))
     out_columns[:, :n_out] = outputs.matrix.T
@@ -281,7 +274,7 @@ def simulate_batch(
         np.ascontiguousarray(controller.hold_profile_K), controller.mode,
         0.5 * controller.hysteresis_K, 0.5 * controller.inner_offset_K,
         controller.reference_min_K, controller.reference_max_K, n_steps, sample_every,
-        y_max, y_min, blanket_max, closings, on_steps, x_final, rec_t, rec_cmd)
+        y_max, y_min, blanket_max, closings, on_steps, rec_t, rec_cmd)
     heater_row = gam[:, lay.heater_energy, :]  # (groups, n_zones): P dt per on-step [J]
     energy = np.einsum("rz,rz->r", heater_row[model.group_of_run], on_steps)
     summary = LoopSummary(

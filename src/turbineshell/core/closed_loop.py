@@ -287,6 +287,13 @@ class _Plant:
         self._refresh()
 
 
+def input_masks(model: ThermalModel, forced_on: np.ndarray, forced_off: np.ndarray):
+    """``(pass_, on)`` such that the effective heater inputs are ``(cmd & pass_) | on``,
+    from the plant's own faults and the input overrides (booleans ``(n_zones, n_runs)``)."""
+    pass_ = ~model.failed & ~forced_off
+    return pass_, (forced_on & pass_) | model.stuck_on
+
+
 class _PlantInputs:
     """Effective heater inputs ``((cmd | forced_on) & ~forced_off & working) | stuck``.
 
@@ -297,8 +304,7 @@ class _PlantInputs:
 
     def __init__(self, model: ThermalModel, forced_on: np.ndarray, forced_off: np.ndarray):
         self.forced_on, self.forced_off = forced_on, forced_off
-        pass_ = ~model.failed & ~forced_off
-        on = (forced_on & pass_) | model.stuck_on
+        pass_, on = input_masks(model, forced_on, forced_off)
         self._pass = None if pass_.all() else pass_
         self._on = on if on.any() else None
 
