@@ -72,11 +72,18 @@ def test_a_run_does_not_depend_on_its_batch():
 def test_the_generated_products_module_is_current():
     """`python -m turbineshell.batch` writes it; the kernel relies on it."""
     assert Path(_products.__file__).read_text() == generated_products()
-    x = np.random.default_rng(1).random(46)
-    mt = np.random.default_rng(2).random((46, 48))
-    out = np.empty(48)
-    _products.product_48(mt, x, out)  # the plain Python source, uncompiled
-    np.testing.assert_allclose(out, mt.T @ x, rtol=1e-13)
+    rng = np.random.default_rng(1)
+    x, mt = rng.random(46), rng.random((46, 48))
+    gam, active = rng.random((20, 48)), np.array([3, 7, 19])
+    out = np.empty(48)  # the plain Python sources, uncompiled
+    _products.step_48(mt, gam, active, 2, x, out)
+    np.testing.assert_allclose(out, mt.T @ x + gam[3] + gam[7], rtol=1e-13)
+    inplace = np.concatenate([x, [0.0, 0.0]])
+    _products.step_48(mt, gam, active, 3, inplace, inplace)  # every x read before a store
+    np.testing.assert_allclose(inplace, mt.T @ x + gam[active].sum(axis=0), rtol=1e-13)
+    mo, d = rng.random((12, 24)), rng.random(12)
+    _products.product_24(mo, d, out)
+    np.testing.assert_allclose(out[:24], mo.T @ d, rtol=1e-13)
 
 
 def test_bad_arguments_are_named():

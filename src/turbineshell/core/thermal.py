@@ -144,46 +144,64 @@ def conductances(
     g_amb : ndarray, shape (n_T,)
         Conductance of each node to ambient [W/K].
     """
-    if c.n_zones != p.n_zones:
-        raise ValueError(
-            f"PlantConditions.n_zones = {c.n_zones} does not match the parameters' "
-            f"{p.n_zones} zones"
-        )
+    G, g_amb = conductance_networks(p, [c])
+    return G[0], g_amb[0]
+
+
+def conductance_networks(
+    p: ShellParameters, conditions: Sequence[PlantConditions]
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`conductances` of many condition sets at once (a system per variability
+    draw costs one pass of array operations, not a Python loop over the links).
+
+    Returns
+    -------
+    G : ndarray, shape (n_conditions, n_T, n_T)  [W/K]
+    g_amb : ndarray, shape (n_conditions, n_T)  [W/K]
+    """
+    for c in conditions:
+        if c.n_zones != p.n_zones:
+            raise ValueError(
+                f"PlantConditions.n_zones = {c.n_zones} does not match the parameters' "
+                f"{p.n_zones} zones"
+            )
     lay = StateLayout(p.n_zones_per_half)
-    n, nn = p.n_zones_per_half, lay.nodes_per_half
+    n, nn, nz = p.n_zones_per_half, lay.nodes_per_half, lay.n_zones
     cell = _cell_lengths(p)
-    G = np.zeros((lay.n_temperatures, lay.n_temperatures))
-    g_amb = np.zeros(lay.n_temperatures)
 
-    def link(i, j, g):
-        G[i, j] += g
-        G[j, i] += g
+    def factor(name):  # one value per condition set, (n_conditions, 1)
+        return np.array([getattr(c, name) for c in conditions], dtype=float)[:, None]
 
-    g_axial = p.axial_conduction_W_m_per_K * c.axial_conduction_factor / p.element_length_m
+    G = np.zeros((len(conditions), lay.n_temperatures, lay.n_temperatures))
+    g_amb = np.zeros((len(conditions), lay.n_temperatures))
+
+    def link(i, j, g):  # every pair is linked once, so G holds each g exactly
+        G[:, i, j] = g
+        G[:, j, i] = g
+
+    nodes = np.arange(nn)
+    axial = p.axial_conduction_W_m_per_K * factor("axial_conduction_factor") \
+        / p.element_length_m
     for offset in (0, nn):
-        for j in range(nn - 1):
-            link(offset + j, offset + j + 1, g_axial)
-    for j in range(nn):
-        link(j, nn + j, p.interhalf_conductance_W_per_m_K * c.interhalf_htc_factor * cell[j])
-        g_rotor = p.rotor_conductance_W_per_m_K * c.rotor_htc_factor * cell[j]
-        link(j, lay.rotor, g_rotor)
-        link(nn + j, lay.rotor, g_rotor)
+        link(offset + nodes[:-1], offset + nodes[1:], axial)
+    link(nodes, nn + nodes,
+         p.interhalf_conductance_W_per_m_K * factor("interhalf_htc_factor") * cell)
+    g_rotor = p.rotor_conductance_W_per_m_K * factor("rotor_htc_factor") * cell
+    link(nodes, lay.rotor, g_rotor)
+    link(nn + nodes, lay.rotor, g_rotor)
 
     lower_profile = np.asarray(p.lower_loss_profile)
+    loss_upper, loss_lower = factor("loss_upper_factor"), factor("loss_lower_factor")
     half_loss = np.concatenate(
-        [np.full(n, c.loss_upper_factor), lower_profile * c.loss_lower_factor]
+        [np.broadcast_to(loss_upper, (len(conditions), n)), lower_profile * loss_lower], axis=1
     )
     blanket_nodes = np.arange(lay.blankets.start, lay.blankets.stop)
-    for z in range(lay.n_zones):
-        link(blanket_nodes[z], lay.zone_nodes[z],
-             p.blanket_contact_conductance_W_per_K / c.contact_resistance_factor[z])
-        g_amb[blanket_nodes[z]] = (
-            p.blanket_loss_upper_W_per_K * half_loss[z] * c.ambient_loss_factor[z]
-        )
-    g_amb[[0, nn - 1]] = p.end_loss_W_per_K * c.loss_upper_factor
-    g_amb[[nn, 2 * nn - 1]] = (
-        p.end_loss_W_per_K * lower_profile[[0, -1]] * c.loss_lower_factor
-    )
+    contact = np.array([c.contact_resistance_factor for c in conditions]).reshape(-1, nz)
+    ambient = np.array([c.ambient_loss_factor for c in conditions]).reshape(-1, nz)
+    link(blanket_nodes, lay.zone_nodes, p.blanket_contact_conductance_W_per_K / contact)
+    g_amb[:, blanket_nodes] = p.blanket_loss_upper_W_per_K * half_loss * ambient
+    g_amb[:, [0, nn - 1]] = p.end_loss_W_per_K * loss_upper
+    g_amb[:, [nn, 2 * nn - 1]] = p.end_loss_W_per_K * lower_profile[[0, -1]] * loss_lower
     return G, g_amb
 
 
@@ -200,21 +218,33 @@ def continuous_system(
     A : ndarray, shape (n_states, n_states)  [1/s]
     B : ndarray, shape (n_states, n_zones + 1)  [K/s] and [W] for the accumulators
     """
+    A, B = continuous_systems(p, [c])
+    return A[0], B[0]
+
+
+def continuous_systems(
+    p: ShellParameters, conditions: Sequence[PlantConditions]
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`continuous_system` of many condition sets at once: ``A`` of shape
+    ``(n_conditions, n_states, n_states)`` [1/s], ``B`` of shape
+    ``(n_conditions, n_states, n_zones + 1)``."""
     lay = StateLayout(p.n_zones_per_half)
-    G, g_amb = conductances(p, c)
+    G, g_amb = conductance_networks(p, conditions)
     cap = heat_capacities(p)
-    nT = lay.n_temperatures
-    A = np.zeros((lay.n_states, lay.n_states))
-    B = np.zeros((lay.n_states, lay.n_inputs))
-    laplacian = G - np.diag(G.sum(axis=1) + g_amb)
-    A[:nT, :nT] = laplacian / cap[:, None]
-    B[:nT, -1] = g_amb * p.ambient_temperature_K / cap
+    nT, runs = lay.n_temperatures, len(conditions)
+    A = np.zeros((runs, lay.n_states, lay.n_states))
+    B = np.zeros((runs, lay.n_states, lay.n_inputs))
+    diagonal = np.arange(nT)
+    laplacian = G
+    laplacian[:, diagonal, diagonal] = -(G.sum(axis=2) + g_amb)  # G's diagonal is zero
+    A[:, :nT, :nT] = laplacian / cap[:, None]
+    B[:, :nT, -1] = g_amb * p.ambient_temperature_K / cap
     blanket_rows = np.arange(lay.blankets.start, lay.blankets.stop)
-    B[blanket_rows, np.arange(lay.n_zones)] = p.heater_power_W / cap[blanket_rows]
+    B[:, blanket_rows, np.arange(lay.n_zones)] = p.heater_power_W / cap[blanket_rows]
     # Accumulators: dE_loss/dt = sum g_amb (T - T_amb); dE_heat/dt = P sum u.
-    A[lay.loss_energy, :nT] = g_amb
-    B[lay.loss_energy, -1] = -g_amb.sum() * p.ambient_temperature_K
-    B[lay.heater_energy, : lay.n_zones] = p.heater_power_W
+    A[:, lay.loss_energy, :nT] = g_amb
+    B[:, lay.loss_energy, -1] = -g_amb.sum(axis=1) * p.ambient_temperature_K
+    B[:, lay.heater_energy, : lay.n_zones] = p.heater_power_W
     return A, B
 
 
@@ -282,9 +312,7 @@ class ThermalModel:
         )
         self.runs_of_group = [np.flatnonzero(self.group_of_run == g) for g in range(len(keys))]
         first_of_group = [int(runs[0]) for runs in self.runs_of_group]
-        systems = [continuous_system(params, self.conditions[i]) for i in first_of_group]
-        self.A = np.stack([s[0] for s in systems])
-        self.B = np.stack([s[1] for s in systems])
+        self.A, self.B = continuous_systems(params, [self.conditions[i] for i in first_of_group])
         self.failed = np.array([cond.heater_failed for cond in self.conditions]).T
         self.stuck_on = np.array([cond.heater_stuck_on for cond in self.conditions]).T
         self.heat_capacity = heat_capacities(params)
