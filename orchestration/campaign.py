@@ -9,16 +9,22 @@ and one ``[[row]]`` per line of the paper's Table 1 (``name``, ``kind``, ``k``,
 ``factor``, ``draws``, ``paper_pct``; see :class:`turbineshell.core.scenarios.StudyRow`).
 
 The work is cut into chunks, each simulated as one batch by the physics
-core, the same closed loop the FMU co-simulation runs. Scenarios of one
-variability draw whose faults only change heater inputs (failed and stuck-on
-heaters, across rows) share one system matrix and step with one dense matrix
-product per step; rows that change the matrix (air gaps, losses) are batched
-over their draws and step run by run. Results go to an SQLite file,
-``campaign.sqlite``, one transaction per chunk: a campaign killed at any
-moment loses at most the chunks in flight, and ``run`` on the same folder
-resumes with the rest. Every number is a function of (seed, row, draw,
-combination) only, so chunking, worker count and resuming do not change
-results.
+core, the same closed loop the FMU co-simulation runs. Every scenario
+``(row, combination, draw)`` has its own component-variability draw, seeded
+by the campaign seed, its faults (kind, k, factor, combination; not the row
+name) and the draw number (:func:`turbineshell.core.scenarios.scenario_key`),
+so it has a system of its own, except under draw 0, the nominal plant. The
+chunks keep the grouping by batch groups (heater-input faults of one draw
+number across rows; each other row on its own) for their ids; the compiled
+engine (:mod:`turbineshell.batch`) steps every scenario run by run anyway, at
+the same cost whether it shares its system or not. Results go to an SQLite
+file, ``campaign.sqlite``, one transaction per chunk: a table ``scenarios``
+(faults and metrics) and a table ``variability`` (the scenario's draw, one
+REAL column per factor, before its faults are applied), both keyed by
+``(row, combo, draw)``. A campaign killed at any moment loses at most the
+chunks in flight, and ``run`` on the same folder resumes with the rest. Every
+number is a function of (seed, faults, draw) only, so chunking, worker count
+and resuming do not change results.
 
 Scale-out: ``--scheduler local`` starts a Dask distributed local cluster
 (``--workers`` processes, one thread and one BLAS thread each),
@@ -47,12 +53,22 @@ if __package__ in (None, ""):  # run as a script: make the repository importable
 
 import numpy as np  # noqa: E402
 
-from turbineshell.core.scenarios import StudyRow  # noqa: E402
+from turbineshell.core.parameters import PlantConditions  # noqa: E402
+from turbineshell.core.scenarios import (  # noqa: E402
+    INPUT_KINDS,
+    StudyRow,
+    variability_columns,
+)
 
 EXIT_OK, EXIT_USAGE, EXIT_INTERRUPTED = 0, 2, 130
+#: The variability table's factor columns (every study plant has 20 zones).
+VARIABILITY_COLUMNS = tuple(variability_columns(PlantConditions(n_zones=20)))
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-CREATE TABLE IF NOT EXISTS draws (draw INTEGER PRIMARY KEY, factors TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS variability (
+    row TEXT NOT NULL, combo INTEGER NOT NULL, draw INTEGER NOT NULL,
+    """ + "".join(f"{name} REAL NOT NULL, " for name in VARIABILITY_COLUMNS) + """
+    PRIMARY KEY (row, combo, draw));
 CREATE TABLE IF NOT EXISTS chunks (
     id TEXT PRIMARY KEY, batch_group TEXT NOT NULL,
     start INTEGER NOT NULL, stop INTEGER NOT NULL, seconds REAL NOT NULL);
@@ -96,10 +112,13 @@ class Campaign:
 class Chunk:
     """One unit of work: scenarios ``[start, stop)`` of one batch group.
 
-    Group ``inputs|D`` holds every scenario of draw ``D`` whose faults only
-    change heater inputs (failed and stuck-on rows, in file order): they share
-    one system matrix. A row whose faults change the matrix (air gaps, losses)
-    is a group of its own over all its draws and combinations.
+    Group ``inputs|D`` holds every scenario of draw number ``D`` whose faults
+    only change heater inputs (failed and stuck-on rows, in file order). A row
+    whose faults change the matrix (air gaps, losses) is a group of its own over
+    all its draws and combinations. The grouping fixes the chunk ids (what a
+    resume matches); it no longer means a shared system: every scenario has its
+    own draw, so only the nominal plant (``inputs|0``) is shared, and the
+    compiled engine steps each scenario on its own either way.
     """
 
     group: str
@@ -113,9 +132,6 @@ class Chunk:
     @property
     def size(self) -> int:
         return self.stop - self.start
-
-
-INPUT_KINDS = ("failed", "stuck_on")
 
 
 def _draws_of(row: StudyRow) -> range:
@@ -236,19 +252,31 @@ def plan(campaign: Campaign, chunk_size: int) -> list[Chunk]:
     return chunks
 
 
-def run_chunk(chunk: Chunk, campaign: Campaign, normaliser_m: float) -> list[tuple]:
-    """Simulate one chunk (pure: the same arguments give the same rows anywhere)."""
+def run_chunk(chunk: Chunk, campaign: Campaign,
+              normaliser_m: float) -> tuple[list[tuple], list[tuple]]:
+    """Simulate one chunk (pure: the same arguments give the same rows anywhere).
+
+    Returns
+    -------
+    (scenario rows, variability rows)
+        One ``scenarios`` table row and one ``variability`` table row (``row,
+        combo, draw`` and the factors of :data:`VARIABILITY_COLUMNS` [-], the
+        scenario's draw before its faults) per scenario, in the same order.
+    """
     from turbineshell.batch import simulate_batch
     from turbineshell.core import preset
     from turbineshell.core.controller import ControllerParameters
-    from turbineshell.core.scenarios import run_batch
+    from turbineshell.core.scenarios import run_batch, scenario_key, variability
 
     params, profile = preset()
     scenarios = resolve(groups(campaign)[chunk.group], chunk.start, chunk.stop)
+    # drawn once: the batch runs them and the store records them
+    bases = [variability(campaign.seed, draw, params.n_zones, key=scenario_key(row, index))
+             for row, index, draw in scenarios]
     m = run_batch(params, profile, ControllerParameters(), scenarios, campaign.seed,
-                  campaign.duration_s, campaign.dt_s, engine=simulate_batch)
+                  campaign.duration_s, campaign.dt_s, engine=simulate_batch, bases=bases)
     pct = 100.0 / normaliser_m
-    out = []
+    out, factors = [], []
     for i, (row, index, draw) in enumerate(scenarios):
         combo = row.combination(index)
         out.append((
@@ -259,7 +287,9 @@ def run_chunk(chunk: Chunk, campaign: Campaign, normaliser_m: float) -> list[tup
             int(m["relay_ops_total"][i]), int(m["relay_ops_max_zone"][i]),
             float(m["blanket_max_K"][i] - 273.15), float(m["heater_energy_J"][i] / 3.6e6),
         ))
-    return out
+        columns = variability_columns(bases[i])
+        factors.append((row.name, index, draw, *(columns[c] for c in VARIABILITY_COLUMNS)))
+    return out, factors
 
 
 def nominal_uncontrolled_peak_m(duration_s: float, dt_s: float) -> float:
@@ -328,17 +358,14 @@ class Store:
     def done(self) -> set[str]:
         return {r[0] for r in self.db.execute("SELECT id FROM chunks")}
 
-    def write(self, chunk: Chunk, rows: list[tuple], seconds: float, seed: int) -> None:
-        from turbineshell.core.scenarios import variability
-
-        with self.db:  # one transaction: the chunk and its scenarios, or nothing
+    def write(self, chunk: Chunk, rows: list[tuple], factors: list[tuple],
+              seconds: float) -> None:
+        """Store a chunk's scenario and variability rows (as run_chunk gives them)."""
+        marks = ",".join("?" * (3 + len(VARIABILITY_COLUMNS)))
+        with self.db:  # one transaction: the chunk, its scenarios and their draws, or nothing
             self.db.executemany(
                 "INSERT OR REPLACE INTO scenarios VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?)", rows)
-            for draw in sorted({r[2] for r in rows}):
-                factors = {k: v for k, v in asdict(variability(seed, draw)).items()
-                           if k not in ("n_zones", "heater_failed", "heater_stuck_on")}
-                self.db.execute("INSERT OR IGNORE INTO draws VALUES (?, ?)",
-                                (draw, json.dumps(factors)))
+            self.db.executemany(f"INSERT OR REPLACE INTO variability VALUES ({marks})", factors)
             self.db.execute("INSERT INTO chunks VALUES (?,?,?,?,?)",
                             (chunk.id, chunk.group, chunk.start, chunk.stop, seconds))
 
@@ -375,11 +402,11 @@ def execute(campaign: Campaign, out_dir: Path, *, chunk_size: int = 2000,
             if scheduler == "none":
                 for chunk in todo:
                     t0 = time.perf_counter()
-                    rows = run_chunk(chunk, *args)
-                    store.write(chunk, rows, time.perf_counter() - t0, campaign.seed)
+                    rows, factors = run_chunk(chunk, *args)
+                    store.write(chunk, rows, factors, time.perf_counter() - t0)
                     bar.update(chunk.size)
             else:
-                _run_dask(todo, args, store, bar, scheduler, workers, campaign.seed)
+                _run_dask(todo, args, store, bar, scheduler, workers)
         finally:
             bar.close()
         return store.path
@@ -404,7 +431,7 @@ _QUIET_WORKERS = {
 }
 
 
-def _run_dask(todo, args, store, bar, scheduler, workers, seed):
+def _run_dask(todo, args, store, bar, scheduler, workers):
     from dask import config as dask_config
     from dask.distributed import Client, LocalCluster, as_completed
 
@@ -438,9 +465,9 @@ def _run_dask(todo, args, store, bar, scheduler, workers, seed):
             started[fut.key] = chunk
             futures.append(fut)
         for fut in as_completed(futures):
-            rows, seconds = fut.result()
+            rows, factors, seconds = fut.result()
             chunk = started[fut.key]
-            store.write(chunk, rows, seconds, seed)
+            store.write(chunk, rows, factors, seconds)
             bar.update(chunk.size)
     finally:
         client.close()
@@ -450,8 +477,8 @@ def _run_dask(todo, args, store, bar, scheduler, workers, seed):
 
 def _timed_chunk(chunk, *args):
     t0 = time.perf_counter()
-    rows = run_chunk(chunk, *args)
-    return rows, time.perf_counter() - t0
+    rows, factors = run_chunk(chunk, *args)
+    return rows, factors, time.perf_counter() - t0
 
 
 def build_parser() -> argparse.ArgumentParser:

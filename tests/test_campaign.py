@@ -2,7 +2,8 @@
 
 Reproducibility, chunking, resume after a real SIGKILL, the Dask local cluster, the
 refusal to mix definitions, campaign-file validation, the report and the SQLite store.
-Scenario tables are read whole from SQLite (every column, ordered by row, combo, draw).
+Scenario and variability tables are read whole from SQLite (every column, ordered by row,
+combo, draw). Every scenario has its own variability draw, keyed by its faults.
 
 The normaliser (a >= 300 h uncontrolled cooldown, ~2 s) is a pure function of
 (duration, step): in-process runs share one memoised value; the CLI subprocesses compute
@@ -20,7 +21,7 @@ import sqlite3
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +31,14 @@ from orchestration import campaign as campaign_mod
 from orchestration.campaign import Campaign, CampaignError, Store, execute, load_campaign, plan
 from orchestration.faults import parse_fault
 from turbineshell.core.parameters import PlantConditions
-from turbineshell.core.scenarios import FACTOR_KINDS, ZONE_KINDS, variability
+from turbineshell.core.scenarios import (
+    FACTOR_KINDS,
+    ZONE_KINDS,
+    StudyRow,
+    scenario_key,
+    variability,
+    variability_columns,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "orchestration" / "campaign.py"
@@ -41,6 +49,11 @@ COLUMNS = ("row", "combo", "draw", "zones", "faults", "peak_to_peak_pct", "mid_m
            "relay_ops_max_zone", "blanket_max_degC", "heater_energy_kWh")
 FLOAT_COLUMNS = [i for i, c in enumerate(COLUMNS) if c.endswith(("_pct", "_mm", "_degC", "_kWh"))]
 NOT_FACTORS = ("n_zones", "heater_failed", "heater_stuck_on")
+FACTOR_COLUMNS = (*(f"contact_resistance_factor_{z}" for z in range(1, 21)),
+                  *(f"ambient_loss_factor_{z}" for z in range(1, 21)),
+                  "loss_lower_factor", "loss_upper_factor", "rotor_htc_factor",
+                  "interhalf_htc_factor", "axial_conduction_factor")
+VARIABILITY_QUERY = "SELECT * FROM variability ORDER BY row, combo, draw"
 
 HEAD = {"name": "small", "seed": 7, "draws": 1, "duration_h": 4, "step_s": 60}
 ROWS = [
@@ -100,6 +113,17 @@ def read_table(folder: Path) -> list[tuple]:
         db.close()
 
 
+def read_variability(folder: Path) -> list[tuple]:
+    """The variability table, whole: ``(row, combo, draw, *FACTOR_COLUMNS)`` per scenario."""
+    db = connect_ro(folder)
+    try:
+        header = [d[0] for d in db.execute("SELECT * FROM variability LIMIT 0").description]
+        assert tuple(header) == ("row", "combo", "draw", *FACTOR_COLUMNS)
+        return db.execute(VARIABILITY_QUERY).fetchall()
+    finally:
+        db.close()
+
+
 def query(folder: Path, sql: str, args=()) -> list[tuple]:
     db = connect_ro(folder)
     try:
@@ -146,6 +170,7 @@ class Run:
     campaign: Campaign
     folder: Path
     table: list[tuple]
+    factors: list[tuple]  # the variability table
 
 
 @pytest.fixture(scope="module")
@@ -156,14 +181,15 @@ def baseline(tmp_path_factory) -> Run:
     campaign = load_campaign(toml)
     folder = root / "out"
     assert execute(campaign, folder, progress=False, log=None) == folder / "campaign.sqlite"
-    return Run(toml, campaign, folder, read_table(folder))
+    return Run(toml, campaign, folder, read_table(folder), read_variability(folder))
 
 
 @pytest.fixture(scope="module")
 def chunked3(baseline, tmp_path_factory) -> Run:
     folder = tmp_path_factory.mktemp("chunked3") / "out"
     execute(baseline.campaign, folder, chunk_size=3, progress=False, log=None)
-    return Run(baseline.toml, baseline.campaign, folder, read_table(folder))
+    return Run(baseline.toml, baseline.campaign, folder, read_table(folder),
+               read_variability(folder))
 
 
 # --------------------------------------------------------------------------- 1. reproducible
@@ -174,6 +200,7 @@ def test_same_definition_and_seed_reproduce_the_table(baseline, tmp_path):
     assert [r[:3] for r in baseline.table] == expected_keys(baseline.campaign)
     execute(load_campaign(baseline.toml), tmp_path / "again", progress=False, log=None)
     assert read_table(tmp_path / "again") == baseline.table
+    assert read_variability(tmp_path / "again") == baseline.factors
 
 
 def test_other_seed_changes_varied_rows_only(baseline, tmp_path):
@@ -181,35 +208,161 @@ def test_other_seed_changes_varied_rows_only(baseline, tmp_path):
     assert other.seed == 8 and other.rows == baseline.campaign.rows
     execute(other, tmp_path / "seed8", progress=False, log=None)
     table = read_table(tmp_path / "seed8")
+    factors = read_variability(tmp_path / "seed8")
     assert [r[:5] for r in table] == [r[:5] for r in baseline.table]
     draws = {r.name: r.draws for r in other.rows}
-    for a, b in zip(baseline.table, table, strict=True):
-        if draws[a[0]] >= 1:  # a variability draw: every scenario's numbers move
+    for a, b, fa, fb in zip(baseline.table, table, baseline.factors, factors, strict=True):
+        if draws[a[0]] >= 1:  # a variability draw: every scenario's plant and numbers move
             assert a[5:] != b[5:], a
+            assert fa[:3] == fb[:3], fa[:3]
+            assert np.all(np.array(fa[3:43]) != np.array(fb[3:43])), fa[:3]  # per-zone factors
         else:  # draws = 0: the nominal plant, whatever the seed
-            assert a == b
+            assert a == b and fa == fb
     assert any(draws[r[0]] == 0 for r in table) and any(draws[r[0]] >= 1 for r in table)
 
 
+TWO_FAILED = StudyRow("2 failed", "failed", k=2)
+# scenarios whose faults differ in exactly one of kind, k, factor or combination
+OTHER_FAULTS = [
+    (StudyRow("2 stuck on", "stuck_on", k=2), 5),     # kind
+    (StudyRow("3 failed", "failed", k=3), 5),         # k
+    (TWO_FAILED, 6),                                  # combination
+    (StudyRow("2 air gaps", "airgap", k=2, factor=20.0), 5),
+]
+KEY_CASES = [
+    (StudyRow("a", "failed", k=2), 5, (0, 2, 0x3FF0000000000000, 5)),
+    (StudyRow("b", "stuck_on", k=1), 19, (1, 1, 0x3FF0000000000000, 19)),
+    (StudyRow("c", "airgap", k=2, factor=20.0), 189, (2, 2, 0x4034000000000000, 189)),
+    (StudyRow("d", "loss_lower", factor=6.0), 0, (3, 0, 0x4018000000000000, 0)),
+    (StudyRow("e", "loss_upper", factor=7.0), 0, (4, 0, 0x401C000000000000, 0)),
+]
+
+
+def _factors(cond: PlantConditions) -> np.ndarray:
+    return np.array(list(variability_columns(cond).values()))
+
+
+@pytest.mark.parametrize("row, index, key", KEY_CASES, ids=[c[0].kind for c in KEY_CASES])
+def test_scenario_key_is_kind_k_factor_bits_and_combination(row, index, key):
+    got = scenario_key(row, index)
+    assert got == key and all(type(v) is int and v >= 0 for v in got)
+    assert scenario_key(replace(row, name="renamed", draws=7, paper_pct=1.0), index) == key
+
+
+def test_scenario_key_tells_factors_apart_to_the_last_bit_and_ignores_unused_fields():
+    gap = StudyRow("g", "airgap", k=1, factor=20.0)
+    nudged = replace(gap, factor=float(np.nextafter(20.0, 30.0)))
+    assert scenario_key(gap, 0)[2] + 1 == scenario_key(nudged, 0)[2]
+    # fields a kind ignores do not make other faults: k of a loss, the factor of a heater
+    loss = StudyRow("l", "loss_lower", factor=6.0)
+    assert scenario_key(replace(loss, k=3), 0) == scenario_key(loss, 0)
+    assert scenario_key(replace(TWO_FAILED, factor=20.0), 4) == scenario_key(TWO_FAILED, 4)
+
+
+@pytest.mark.parametrize("index", [-1, 190, 1.0])
+def test_scenario_key_rejects_an_index_outside_the_row(index):
+    with pytest.raises(ValueError, match=r"'2 failed': combination index .* \[0, 189\]"):
+        scenario_key(TWO_FAILED, index)
+
+
 @pytest.mark.parametrize("seed", [0, 7, 20160101])
-def test_draw_zero_is_the_nominal_plant(seed):
-    nominal = variability(seed, 0)
+@pytest.mark.parametrize("key", [(), scenario_key(TWO_FAILED, 5), (4, 0, 2**63, 0)])
+def test_draw_zero_is_the_nominal_plant_whatever_the_key(seed, key):
+    nominal = variability(seed, 0, key=key)
     assert nominal == PlantConditions(n_zones=20)
     factors = {k: v for k, v in asdict(nominal).items() if k not in NOT_FACTORS}
     assert factors and all(np.all(np.asarray(v) == 1.0) for v in factors.values())
     assert not any(nominal.heater_failed) and not any(nominal.heater_stuck_on)
 
 
-def test_variability_draws_are_seeded_by_seed_and_draw():
-    a = variability(7, 2)
-    assert a == variability(7, 2)
-    assert a != variability(8, 2) and a != variability(7, 3)
-    rng = np.random.default_rng([7, 2])
+def test_variability_draw_is_the_stream_of_seed_key_and_draw():
+    key = scenario_key(TWO_FAILED, 5)
+    a = variability(7, 2, key=key)
+    assert a == variability(7, 2, key=key)
+    rng = np.random.default_rng([7, *key, 2])
     np.testing.assert_array_equal(a.contact_resistance_factor, rng.uniform(0.5, 1.5, 20))
     np.testing.assert_array_equal(a.ambient_loss_factor, rng.uniform(0.75, 1.25, 20))
     assert a.rotor_htc_factor == rng.uniform(0.75, 1.25, 1)[0]
     assert a.interhalf_htc_factor == rng.uniform(0.75, 1.25, 1)[0]
-    assert min(a.contact_resistance_factor) >= 0.5 and max(a.contact_resistance_factor) <= 1.5
+    assert (a.loss_lower_factor, a.loss_upper_factor, a.axial_conduction_factor) == (1, 1, 1)
+    # the default key is the bare (seed, draw) stream other callers use
+    rng = np.random.default_rng([7, 2])
+    np.testing.assert_array_equal(variability(7, 2).contact_resistance_factor,
+                                  rng.uniform(0.5, 1.5, 20))
+
+
+@pytest.mark.parametrize("change", ["seed", "draw", *(f"faults-{i}" for i in range(4))])
+def test_variability_draw_changes_with_seed_draw_and_every_part_of_the_key(change):
+    """Independent streams: no factor of another scenario's draw equals this one's."""
+    a = _factors(variability(7, 2, key=scenario_key(TWO_FAILED, 5)))
+    if change == "seed":
+        b = variability(8, 2, key=scenario_key(TWO_FAILED, 5))
+    elif change == "draw":
+        b = variability(7, 3, key=scenario_key(TWO_FAILED, 5))
+    else:
+        row, index = OTHER_FAULTS[int(change[-1])]
+        b = variability(7, 2, key=scenario_key(row, index))
+    varied = slice(0, 40)  # the per-zone factors; the scalar ones are fewer to compare
+    assert np.all(a[varied] != _factors(b)[varied])
+    assert 0.5 <= _factors(b)[:20].min() and _factors(b)[:20].max() <= 1.5
+
+
+def test_every_combination_of_a_row_gets_its_own_plant_with_one_draw():
+    """The bug this replaces: with draws = 1 all combinations ran under one plant."""
+    row = StudyRow("1 failed", "failed", k=1, draws=1)
+    plants = [variability(20160101, 1, key=scenario_key(row, c)) for c in range(20)]
+    contact = np.array([p.contact_resistance_factor for p in plants])
+    assert len({p.contact_resistance_factor for p in plants}) == 20
+    assert len(np.unique(contact)) == contact.size  # no value shared between plants
+
+
+def test_variability_columns_flatten_every_factor_in_field_order():
+    cond = PlantConditions(n_zones=20, heater_failed=(True,) * 20,
+                           contact_resistance_factor=tuple(np.arange(1, 21) / 10),
+                           ambient_loss_factor=tuple(np.arange(21, 41) / 10),
+                           loss_lower_factor=4.1, loss_upper_factor=4.2, rotor_htc_factor=4.3,
+                           interhalf_htc_factor=4.4, axial_conduction_factor=4.5)
+    columns = variability_columns(cond)
+    assert tuple(columns) == FACTOR_COLUMNS == campaign_mod.VARIABILITY_COLUMNS
+    assert list(columns.values()) == [*(np.arange(1, 41) / 10), 4.1, 4.2, 4.3, 4.4, 4.5]
+    assert all(type(v) is float for v in columns.values())
+    assert list(variability_columns(PlantConditions(n_zones=4))) == [
+        *(f"contact_resistance_factor_{z}" for z in range(1, 5)),
+        *(f"ambient_loss_factor_{z}" for z in range(1, 5)), *FACTOR_COLUMNS[40:]]
+
+
+def test_paper_and_k1_4_campaigns_give_their_common_rows_identical_scenarios():
+    study = load_campaign(REPO / "campaigns" / "k1-4.toml")
+    paper = load_campaign(REPO / "campaigns" / "paper.toml")
+    assert study.seed == paper.seed
+    by_faults = {(r.kind, r.k, r.factor): r for r in paper.rows}
+    for row in study.rows:
+        same = by_faults[row.kind, row.k, row.factor]
+        assert same.draws == row.draws
+        for c in (0, row.n_combinations // 2, row.n_combinations - 1):
+            assert scenario_key(same, c) == scenario_key(row, c)
+            assert variability(paper.seed, 1, key=scenario_key(same, c)) == \
+                   variability(study.seed, 1, key=scenario_key(row, c))
+
+
+def test_same_faults_under_other_row_names_give_identical_scenarios(baseline, tmp_path):
+    """Keyed by the faults, not the row name nor the position: renamed rows of another
+    campaign (an extra row ahead shifts them within their batch group) reproduce the
+    baseline's scenarios bit for bit, variability draws included."""
+    renamed = {"welded relay": "1 stuck on", "x6 lower": "lower losses x6"}
+    toml = write_toml(tmp_path / "renamed.toml", {**HEAD, "name": "renamed"}, [
+        {"name": "heater out", "kind": "failed", "k": 1, "draws": 1},
+        {"name": "welded relay", "kind": "stuck_on", "k": 1},
+        {"name": "x6 lower", "kind": "loss_lower", "factor": 6, "draws": 3}])
+    other = load_campaign(toml)
+    assert plan(other, 2000)[0].group == "inputs|1"  # the stuck-on row sits after 20 others
+    execute(other, tmp_path / "out", progress=False, log=None)
+    for new, old in renamed.items():
+        mine = [r[1:] for r in read_table(tmp_path / "out") if r[0] == new]
+        theirs = [r[1:] for r in baseline.table if r[0] == old]
+        assert mine and mine == theirs, new
+        mine = [f[1:] for f in read_variability(tmp_path / "out") if f[0] == new]
+        assert mine == [f[1:] for f in baseline.factors if f[0] == old], new
 
 
 # --------------------------------------------------------------------------- 2. chunking
@@ -242,6 +395,7 @@ def test_chunk_size_does_not_change_results_beyond_rounding(baseline, chunked3):
 
 def test_chunk_size_gives_bit_identical_tables(baseline, chunked3):
     assert differing(chunked3.table, baseline.table) == []
+    assert differing(chunked3.factors, baseline.factors) == []
 
 
 # --------------------------------------------------------------------------- 3. resume
@@ -290,9 +444,11 @@ def test_resume_after_sigkill_matches_uninterrupted_run(tmp_path):
     done = [r[0] for r in query(out, "SELECT id FROM chunks")]
     assert 2 <= len(done) < len(chunks)
     assert set(done) <= set(by_id)
-    # one transaction per chunk: exactly the scenarios of the committed chunks are stored
+    # one transaction per chunk: exactly the scenarios of the committed chunks are stored,
+    # each with its variability draw
     stored = sorted(query(out, "SELECT row, combo, draw FROM scenarios"))
     assert stored == sorted(s for i in done for s in chunk_scenarios(campaign, by_id[i]))
+    assert sorted(query(out, "SELECT row, combo, draw FROM variability")) == stored
 
     resumed = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
@@ -311,8 +467,7 @@ def test_resume_after_sigkill_matches_uninterrupted_run(tmp_path):
     assert query(out, "SELECT value FROM meta WHERE key = 'normaliser_m'") == \
            query(tmp_path / "straight", "SELECT value FROM meta WHERE key = 'normaliser_m'")
     assert read_table(out) == straight
-    assert query(out, "SELECT * FROM draws ORDER BY draw") == \
-           query(tmp_path / "straight", "SELECT * FROM draws ORDER BY draw")
+    assert read_variability(out) == read_variability(tmp_path / "straight")
 
 
 def test_rerun_of_a_finished_campaign_runs_nothing(baseline, tmp_path):
@@ -323,6 +478,7 @@ def test_rerun_of_a_finished_campaign_runs_nothing(baseline, tmp_path):
     assert logged == ["campaign 'small': 63 scenarios in 4 chunks, 0 to run "
                       "(4 chunks already done)"]
     assert read_table(folder) == baseline.table
+    assert read_variability(folder) == baseline.factors
 
 
 # --------------------------------------------------------------------------- 4. Dask
@@ -347,6 +503,7 @@ def test_dask_local_cluster_gives_the_same_table(baseline, tmp_path):
     execute(baseline.campaign, tmp_path / "dask", scheduler="local", workers=2,
             progress=False, log=None)
     assert read_table(tmp_path / "dask") == baseline.table
+    assert read_variability(tmp_path / "dask") == baseline.factors
     ids = [r[0] for r in query(tmp_path / "dask", "SELECT id FROM chunks")]
     assert sorted(ids) == sorted(c.id for c in plan(baseline.campaign, 2000))
     deadline = time.monotonic() + 30  # the cluster's worker processes are gone
@@ -541,19 +698,61 @@ def test_store_contents(baseline):
     assert [r[:5] for r in baseline.table if (r[0], r[1]) == ("1 air gap", 2)] == \
            [("1 air gap", 2, 1, "3", "airgap:3:20")]
 
-    draws = dict(query(folder, "SELECT draw, factors FROM draws"))
-    assert sorted(draws) == sorted({r[2] for r in baseline.table}) == [0, 1, 2, 3]
-    for d, text in draws.items():
-        expected = {k: v for k, v in asdict(variability(campaign.seed, d)).items()
-                    if k not in NOT_FACTORS}
-        assert json.loads(text) == json.loads(json.dumps(expected))
-        assert json.loads(text)["contact_resistance_factor"] == \
-               list(variability(campaign.seed, d).contact_resistance_factor)
-    assert set(json.loads(draws[0])["ambient_loss_factor"]) == {1.0}
+    # one variability row per scenario: its own draw, before its faults are applied
+    assert [f[:3] for f in baseline.factors] == [r[:3] for r in baseline.table]
+    for f in baseline.factors:
+        key = scenario_key(rows[f[0]], f[1])
+        assert dict(zip(FACTOR_COLUMNS, f[3:], strict=True)) == \
+               variability_columns(variability(campaign.seed, f[2], key=key))
+        if f[2] == 0:
+            assert set(f[3:]) == {1.0}
+        else:  # the air gap (x20) and the loss (x6) are faults, not part of the draw
+            assert 0.5 <= min(f[3:23]) and max(f[3:23]) <= 1.5
+            assert f[3 + FACTOR_COLUMNS.index("loss_lower_factor")] == 1.0
+    varied = [f[3:] for f in baseline.factors if f[2] >= 1]
+    assert len(varied) == 20 + 20 + 3 and len(set(varied)) == len(varied)
 
     chunks = query(folder, "SELECT id, seconds FROM chunks")
     assert sorted(c[0] for c in chunks) == sorted(c.id for c in plan(campaign, 2000))
     assert all(c[1] > 0 for c in chunks)
+
+
+def _plant(columns: dict[str, float]) -> PlantConditions:
+    """The plant a variability row describes (the inverse of variability_columns)."""
+    per_zone = {name: tuple(columns[f"{name}_{z}"] for z in range(1, 21))
+                for name in ("contact_resistance_factor", "ambient_loss_factor")}
+    return PlantConditions(n_zones=20, **per_zone,
+                           **{name: columns[name] for name in FACTOR_COLUMNS[40:]})
+
+
+def test_stored_variability_is_the_plant_each_scenario_ran(baseline):
+    """Re-running scenarios from their stored draws (and a wrong seed, which the given
+    draws override) gives their stored numbers exactly."""
+    from turbineshell.batch import simulate_batch
+    from turbineshell.core import preset
+    from turbineshell.core.controller import ControllerParameters
+    from turbineshell.core.scenarios import run_batch
+
+    campaign = baseline.campaign
+    rows = {r.name: r for r in campaign.rows}
+    wanted = {("1 stuck on", 3), ("1 air gap", 11), ("lower losses x6", 0)}
+    picks = [f for f in baseline.factors if (f[0], f[1]) in wanted]
+    assert len(picks) == 1 + 1 + 3
+    bases = [_plant(dict(zip(FACTOR_COLUMNS, f[3:], strict=True))) for f in picks]
+    assert [variability_columns(b) for b in bases] == \
+           [dict(zip(FACTOR_COLUMNS, f[3:], strict=True)) for f in picks]
+    params, profile = preset()
+    m = run_batch(params, profile, ControllerParameters(),
+                  [(rows[f[0]], f[1], f[2]) for f in picks], campaign.seed + 1,
+                  campaign.duration_s, campaign.dt_s, engine=simulate_batch, bases=bases)
+    pct = 100.0 / float(query(baseline.folder, "SELECT value FROM meta "
+                                                "WHERE key = 'normaliser_m'")[0][0])
+    stored = {r[:3]: dict(zip(COLUMNS, r, strict=True)) for r in baseline.table}
+    for i, f in enumerate(picks):
+        s = stored[f[:3]]
+        assert (s["mid_max_pct"], s["mid_min_pct"], s["relay_ops_total"]) == (
+            float(m["mid_max_m"][i] * pct), float(m["mid_min_m"][i] * pct),
+            int(m["relay_ops_total"][i])), f[:3]
 
 
 def test_normaliser_cache_returns_the_computed_value_bit_for_bit(tmp_path, monkeypatch):
@@ -583,3 +782,7 @@ def test_run_batch_refuses_an_empty_batch_and_a_bad_sub_batch():
         run_batch(params, profile, ControllerParameters(), [], 1)
     with pytest.raises(ValueError, match=r"sub_batch = 50 must be a positive multiple of 32"):
         run_batch(params, profile, ControllerParameters(), [("row", 0, 1)], 1, sub_batch=50)
+    row = StudyRow("1 failed", "failed", k=1)
+    with pytest.raises(ValueError, match=r"bases has 2 entries: exactly one per scenario \(1\)"):
+        run_batch(params, profile, ControllerParameters(), [(row, 0, 1)], 1,
+                  bases=[PlantConditions()] * 2)

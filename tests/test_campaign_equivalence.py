@@ -11,7 +11,7 @@ from orchestration.master import run_cosimulation
 from turbineshell.core import preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import ControllerParameters
-from turbineshell.core.scenarios import StudyRow, run_batch, scenario, variability
+from turbineshell.core.scenarios import StudyRow, run_batch, scenario, scenario_key, variability
 
 HOURS = 12.0
 
@@ -22,12 +22,13 @@ HOURS = 12.0
     (StudyRow("2 air gaps", "airgap", k=2, factor=20.0), [30]),
 ])
 def test_batch_scenarios_equal_fmu_cosimulation(row, combos):
-    """Identical heater switching and temperatures within 1e-9 K, under a variability draw."""
+    """Identical heater switching and temperatures within 1e-9 K, each scenario under its
+    own variability draw (the one run_batch draws for it)."""
     params, profile = preset()
     cp = ControllerParameters()
-    base = variability(seed=11, draw=3)
-    conds, overrides = zip(*(scenario(row, row.combination(c), base) for c in combos),
-                           strict=True)
+    bases = [variability(seed=11, draw=3, key=scenario_key(row, c)) for c in combos]
+    conds, overrides = zip(*(scenario(row, row.combination(c), b)
+                             for c, b in zip(combos, bases, strict=True)), strict=True)
     summary, traj = simulate(params, profile, cp, list(conds), duration_s=HOURS * 3600.0,
                              input_override=np.array(overrides).T, record_every=1)
     metrics = run_batch(params, profile, cp, [(row, c, 3) for c in combos], seed=11,

@@ -8,18 +8,23 @@ draws.
 
 Variability (the paper): every heat-transfer coefficient uniform within
 +-25 % of nominal (blanket losses per zone, shell-to-rotor, upper-to-lower),
-the blanket contact resistance uniform within +-50 % per zone. Draw ``d`` of
-a study seeded with ``seed`` is ``numpy.random.default_rng([seed, d])``: the
-same draw for every row and combination (common random numbers, so rows and
-combinations are compared under the same plants), and the same numbers
-whatever the chunking, the worker count or a resume.
+the blanket contact resistance uniform within +-50 % per zone. Every scenario
+``(row, combination, draw)`` has its own plant: draw ``d >= 1`` of the
+scenario is ``numpy.random.default_rng([seed, *key, d])`` with ``key`` the
+:func:`scenario_key` of its faults (fault kind, k, factor, combination index;
+not the row's name, so the same faults give the same numbers in any campaign
+file). Draws of different scenarios are independent streams: there are no
+common random numbers, two combinations or rows are compared over the
+distribution of plants, not under one shared plant. Draw 0 is the nominal
+plant, for every scenario. A scenario's numbers depend on nothing else, so
+they are the same whatever the chunking, the worker count or a resume.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -30,6 +35,8 @@ from .validation import check_int_range, check_range
 
 ZONE_KINDS = ("failed", "stuck_on", "airgap")
 FACTOR_KINDS = ("loss_lower", "loss_upper")
+#: Zone kinds that only change heater inputs (no factor).
+INPUT_KINDS = ("failed", "stuck_on")
 HTC_SPREAD, CONTACT_SPREAD = 0.25, 0.50
 #: Batches are padded to a multiple of this many runs (see run_batch).
 BATCH_PAD = 32
@@ -121,11 +128,70 @@ def all_combinations(row: StudyRow) -> list[tuple[int, ...]]:
     return list(itertools.combinations(range(1, 21), row.k))
 
 
-def variability(seed: int, draw: int, n_zones: int = 20) -> PlantConditions:
-    """Component-variability draw ``draw`` (0 = nominal, no variability)."""
+def scenario_key(row: StudyRow, index: int) -> tuple[int, ...]:
+    """The key that seeds a scenario's variability draws, from its faults alone.
+
+    Parameters
+    ----------
+    row : StudyRow
+        The scenario's row; only its fault definition is used, never its name,
+        so the same faults get the same key (and plants) in any campaign file.
+    index : int
+        Combination index within the row, ``0 <= index < row.n_combinations``.
+
+    Returns
+    -------
+    tuple of int
+        ``(kind, k, factor_bits, index)``, all non-negative: ``kind`` is the
+        position of ``row.kind`` in ``ZONE_KINDS + FACTOR_KINDS``, ``k`` the
+        number of zones hit (0 for the half-wide loss kinds, where it means
+        nothing), ``factor_bits`` the IEEE-754 bits of ``row.factor`` [-] read
+        as an unsigned 64-bit integer (exact: factors that differ in any bit
+        give different keys). Failed and stuck-on heaters have no factor, so
+        theirs is keyed as 1.0, whatever the row says.
+
+    Raises
+    ------
+    ValueError
+        If ``index`` is not a combination index of the row.
+    """
+    check_int_range(f"row {row.name!r}: combination index", index, 0, row.n_combinations - 1)
+    # Fields a kind ignores are keyed at their defaults: the key names the
+    # faults, not how a campaign file happened to spell them.
+    k = row.k if row.kind in ZONE_KINDS else 0
+    factor = row.factor if row.kind not in INPUT_KINDS else 1.0
+    bits = int(np.float64(factor).view(np.uint64))
+    return ((ZONE_KINDS + FACTOR_KINDS).index(row.kind), int(k), bits, int(index))
+
+
+def variability(seed: int, draw: int, n_zones: int = 20, key: tuple[int, ...] = ()
+                ) -> PlantConditions:
+    """Component-variability draw ``draw`` of the scenario ``key`` of a study seeded ``seed``.
+
+    Parameters
+    ----------
+    seed : int
+        The study's seed (>= 0).
+    draw : int
+        Draw number (>= 0); 0 is the nominal plant (no variability), whatever
+        the key.
+    n_zones : int
+        Number of zones of the plant.
+    key : tuple of int
+        The scenario, as :func:`scenario_key` gives it (non-negative ints).
+        Draw ``d >= 1`` is ``numpy.random.default_rng([seed, *key, d])``: every
+        scenario has its own independent stream.
+
+    Returns
+    -------
+    PlantConditions
+        Contact resistance factors uniform in ``1 +- CONTACT_SPREAD``, blanket
+        loss, shell-to-rotor and upper-to-lower heat-transfer factors uniform in
+        ``1 +- HTC_SPREAD`` [-]; no faults.
+    """
     if draw == 0:
         return PlantConditions(n_zones=n_zones)
-    rng = np.random.default_rng([seed, draw])
+    rng = np.random.default_rng([seed, *key, draw])
     u = lambda size: rng.uniform(1.0 - HTC_SPREAD, 1.0 + HTC_SPREAD, size)  # noqa: E731
     return PlantConditions(
         n_zones=n_zones,
@@ -135,6 +201,31 @@ def variability(seed: int, draw: int, n_zones: int = 20) -> PlantConditions:
         rotor_htc_factor=float(u(1)[0]),
         interhalf_htc_factor=float(u(1)[0]),
     )
+
+
+#: PlantConditions fields that are faults or sizes, not variability factors.
+_NOT_FACTORS = ("n_zones", "heater_failed", "heater_stuck_on")
+
+
+def variability_columns(cond: PlantConditions) -> dict[str, float]:
+    """Every multiplier of ``cond`` as a flat ``column name -> value`` mapping [-].
+
+    Per-zone factors become ``<field>_1`` .. ``<field>_<n_zones>`` (zone
+    numbering), scalar factors keep their field name, in the field order of
+    :class:`~turbineshell.core.parameters.PlantConditions`; heater faults and
+    ``n_zones`` are left out. A new factor field of PlantConditions appears
+    here (and in the campaign's store) without a change.
+    """
+    out: dict[str, float] = {}
+    for f in fields(cond):
+        if f.name in _NOT_FACTORS:
+            continue
+        value = getattr(cond, f.name)
+        if isinstance(value, tuple):
+            out.update({f"{f.name}_{z}": float(v) for z, v in enumerate(value, start=1)})
+        else:
+            out[f.name] = float(value)
+    return out
 
 
 def scenario(row: StudyRow, combo: tuple[int, ...], base: PlantConditions):
@@ -178,13 +269,19 @@ def run_batch(
     dt_s: float = 60.0,
     sub_batch: int = SUB_BATCH,
     engine=None,
+    bases: list[PlantConditions] | None = None,
 ) -> dict[str, np.ndarray]:
     """Simulate ``(row, combination index, draw)`` scenarios as one batch.
 
+    Each scenario runs under its own variability draw,
+    ``variability(seed, draw, params.n_zones, key=scenario_key(row, index))``,
+    with its faults applied on top.
+
     With the default ``engine``, :func:`~turbineshell.core.closed_loop.simulate`:
-    scenarios of one draw whose faults only change heater inputs (failed,
-    stuck-on) share the draw's system matrix, so any mix of them steps with one
-    dense product; other mixes step run by run. The batch is stepped
+    scenarios that share a plant and whose faults only change heater inputs
+    (failed, stuck-on under draw 0, the nominal plant) share its system matrix
+    and step with one dense product; every other mix, e.g. any scenarios under
+    variability (each its own plant), steps run by run. The batch is stepped
     ``sub_batch`` runs at a time (a multiple of ``BATCH_PAD``, so the results do
     not depend on it).
 
@@ -192,6 +289,10 @@ def run_batch(
     faults fixed from ``t = 0`` that steps each run on its own, e.g.
     :func:`turbineshell.batch.simulate_batch` (compiled; what the campaign uses):
     then the batch is neither padded nor split.
+
+    ``bases`` may give the scenarios' variability draws, one per scenario, as
+    computed above (a caller that also stores them draws them once); they are
+    drawn here when omitted.
 
     Returns per-scenario metrics: mid-span max/min and max |y| over all
     stations [m], relay closings (total and worst zone), hottest blanket [K],
@@ -201,20 +302,25 @@ def run_batch(
         raise ValueError("scenarios is empty: run_batch needs at least one scenario")
     if sub_batch < BATCH_PAD or sub_batch % BATCH_PAD:
         raise ValueError(f"sub_batch = {sub_batch!r} must be a positive multiple of {BATCH_PAD}")
-    # Pad the batch to a whole number of BLAS tiles with copies of its last
-    # scenario: every column then goes through the same kernel path, so a
-    # scenario's numbers are bit-identical whatever the chunk it is run in.
     n_real = len(scenarios)
-    if engine is None:
-        scenarios = list(scenarios) + [scenarios[-1]] * (-n_real % BATCH_PAD)
-    bases: dict[int, PlantConditions] = {}
+    if bases is None:
+        bases = [variability(seed, draw, params.n_zones, key=scenario_key(row, index))
+                 for row, index, draw in scenarios]
+    elif len(bases) != n_real:
+        raise ValueError(f"bases has {len(bases)} entries: exactly one per scenario "
+                         f"({n_real}) is required")
     conds, overrides = [], []
-    for row, index, draw in scenarios:
-        if draw not in bases:
-            bases[draw] = variability(seed, draw, params.n_zones)
-        cond, ov = scenario(row, row.combination(int(index)), bases[draw])
+    for (row, index, _), base in zip(scenarios, bases, strict=True):
+        cond, ov = scenario(row, row.combination(int(index)), base)
         conds.append(cond)
         overrides.append(ov)
+    if engine is None:
+        # Pad the batch to a whole number of BLAS tiles with copies of its last
+        # scenario: every column then goes through the same kernel path, so a
+        # scenario's numbers are bit-identical whatever the chunk it is run in.
+        pad = -n_real % BATCH_PAD
+        conds += [conds[-1]] * pad
+        overrides += [overrides[-1]] * pad
     overrides = np.array(overrides).T
     parts = []
     if engine is not None:
