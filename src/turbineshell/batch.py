@@ -116,7 +116,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int):
         rows = n_blocks * STEP_BLOCK
         n_out = out_t.shape[0] * OUT_BLOCK
         record = rec_t.shape[1] > 0
-        x = np.zeros(rows)
+        x = np.zeros(max(rows, nt + 1))
         xn = np.zeros(rows)
         d = np.empty(n_diff)
         out = np.zeros(n_out)
@@ -145,6 +145,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int):
             ymin[:] = np.inf
             n_active = 0
             countdown = 0
+            switched = True  # build the list at the first sample
             for k in range(n_steps + 1):
                 # node differentials; from them the outer-loop correction (out[:n]) and the
                 # true deflection (out[n:n + n_st]), whose extremes are the metrics
@@ -167,9 +168,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int):
                     # running minimum of each station's cooler zone, floored at the hold profile
                     for j in range(n):
                         cooled[j] = min(cooled[j], x[zu + j], x[zl + j])
-                    if mode == MODE_OFF:
-                        cmd[:] = False
-                    else:
+                    if mode != MODE_OFF:  # (off: cmd stays all False, as it starts)
                         if mode == MODE_FULL:  # c = K (y_des - E dT), K folded into the map
                             for j in range(n):
                                 corr[j] = out[j] + offset[j]
@@ -185,14 +184,19 @@ def _make_kernel(nz: int, n_diff: int, n_st: int):
                         for z in range(nz):  # relay: on below the band, off above, else held
                             error = tz[z] - refs[z]
                             new = (error < -half_band) | ((error <= half_band) & cmd[z])
-                            ops[z] += new & ~cmd[z]
+                            flip = new ^ cmd[z]
+                            switched |= flip
+                            ops[z] += flip & new
                             cmd[z] = new
-                    # the effective inputs (cmd & pass) | on, as the list of heaters that are on
-                    n_active = 0
-                    for z in range(nz):
-                        if (cmd[z] & pass_[r, z]) | on[r, z]:
-                            active[n_active] = z
-                            n_active += 1
+                    # the effective inputs (cmd & pass) | on, as the list of heaters that are
+                    # on; it changes only when a relay switches (a few steps in a hundred)
+                    if switched:
+                        switched = False
+                        n_active = 0
+                        for z in range(nz):
+                            if (cmd[z] & pass_[r, z]) | on[r, z]:
+                                active[n_active] = z
+                                n_active += 1
                 countdown -= 1
                 if record:
                     for z in range(nz):
@@ -205,7 +209,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int):
                 else:
                     for b in range(n_blocks):
                         _step(phi_t[b], gam[b], active, n_active, x, xn[b * STEP_BLOCK:])
-                    x[:] = xn
+                    x[:rows] = xn
             for s in range(n_st):
                 y_max[r, s] = ymax[s]
                 y_min[r, s] = ymin[s]
@@ -222,8 +226,10 @@ def _make_kernel(nz: int, n_diff: int, n_st: int):
 # order. It is a compile-time switch of this process's numba.
 numba.config.SLP_VECTORIZE = 1
 _JIT = dict(cache=True, nogil=True, boundscheck=False, fastmath={"contract"})
-_step = numba.njit(**_JIT)(getattr(_products, f"step_{STEP_BLOCK}"))
-_out_product = numba.njit(**_JIT)(getattr(_products, f"product_{OUT_BLOCK}"))
+# (a stale products module still imports, so that `python -m turbineshell.batch` can
+# regenerate it after a change of the block sizes)
+_step = numba.njit(**_JIT)(getattr(_products, f"step_{STEP_BLOCK}", lambda: None))
+_out_product = numba.njit(**_JIT)(getattr(_products, f"product_{OUT_BLOCK}", lambda: None))
 
 
 @functools.lru_cache(maxsize=4)
@@ -318,13 +324,14 @@ def simulate_batch(
     runs, lay, n = model.n_runs, model.layout, params.n_zones_per_half
     nt, nz = lay.n_temperatures, lay.n_zones
     phi, gam, gam0 = model.step_matrices(dt_s)
-    # [Phi | gamma] by columns, with the identity on the constant 1 (row nt), so that a
-    # step can overwrite the state in place
-    rows = -(-(nt + 1) // STEP_BLOCK) * STEP_BLOCK
+    # [Phi | gamma] by columns. The constant 1 (x[nt]) is either past the last row of
+    # the product or kept by an identity row, so a step can overwrite the state in place
+    rows = -(-nt // STEP_BLOCK) * STEP_BLOCK
     columns = np.zeros((model.n_groups, nt + 1, rows))
     columns[:, :nt, :nt] = phi[:, :nt, :nt].transpose(0, 2, 1)
     columns[:, nt, :nt] = gam0[:, :nt]
-    columns[:, nt, nt] = 1.0
+    if nt < rows:
+        columns[:, nt, nt] = 1.0
     heater_rows = np.zeros((model.n_groups, nz, rows))
     heater_rows[:, :, :nt] = gam[:, :nt].transpose(0, 2, 1)
     override = (np.full((nz, runs), -1) if input_override is None
