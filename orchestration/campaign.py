@@ -421,13 +421,15 @@ def _bar(total: int, initial: int, enabled: bool):
                 smoothing=0.05, desc="campaign")
 
 
-#: A chunk is one long numpy loop: the workers' sampling profiler, GIL monitor and
-#: frequent memory polls each take the GIL from it (~2 % of a 30 s chunk, measured).
+#: A chunk is one long compiled loop: the workers' sampling profiler, GIL monitor,
+#: event-loop ticks and frequent memory polls only wake the worker up to take CPU time
+#: from it (the profiler and GIL monitor ~2 % of a 30 s chunk, measured).
 _QUIET_WORKERS = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.system-monitor.gil.enabled": False,
     "distributed.admin.system-monitor.interval": "5s",
     "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.tick.interval": "1s",
 }
 
 
@@ -446,8 +448,10 @@ def _run_dask(todo, args, store, bar, scheduler, workers):
         try:
             with dask_config.set({"distributed.nanny.pre-spawn-environ": one_thread,
                                   **_QUIET_WORKERS}):
+                # memory_limit=0: no memory monitor polling the workers (a chunk's
+                # memory is bounded, ~0.5 GB for 3,000 scenarios)
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                       processes=True, dashboard_address=None)
+                                       processes=True, dashboard_address=None, memory_limit=0)
         finally:
             for key, value in saved.items():
                 if value is None:

@@ -56,17 +56,25 @@ def test_compiled_loop_equals_the_numpy_loop(mode, offset):
         assert got.switch_ons.sum() > 0  # the comparison covers switching
 
 
-def test_a_run_does_not_depend_on_its_batch():
-    """Run by run: a scenario's numbers are bit-identical alone and inside a batch."""
+def test_a_run_does_not_depend_on_its_batch(monkeypatch):
+    """Run by run: a scenario's numbers are bit-identical alone, inside a batch, and
+    when the batch is built and stepped in several passes."""
+    import turbineshell.batch as batch
+
     params, profile = preset()
     cp = ControllerParameters()
     conds, ov = _scenarios()
-    batch, _ = simulate_batch(params, profile, cp, conds, duration_s=6 * 3600.0,
+    whole, _ = simulate_batch(params, profile, cp, conds, duration_s=6 * 3600.0,
                               input_override=ov)
     alone, _ = simulate_batch(params, profile, cp, conds[2:3], duration_s=6 * 3600.0,
                               input_override=ov[:, 2:3])
-    for name in ("mid_max_m", "mid_min_m", "abs_max_m", "blanket_max_K", "heater_energy_J"):
-        assert getattr(alone, name)[0] == getattr(batch, name)[2]
+    monkeypatch.setattr(batch, "RUNS_PER_PASS", 3)  # passes of 3 + 1 runs
+    passes, _ = simulate_batch(params, profile, cp, conds, duration_s=6 * 3600.0,
+                               input_override=ov)
+    for name in ("mid_max_m", "mid_min_m", "abs_max_m", "blanket_max_K", "heater_energy_J",
+                 "switch_ons"):
+        np.testing.assert_array_equal(getattr(alone, name)[..., 0], getattr(whole, name)[..., 2])
+        np.testing.assert_array_equal(getattr(passes, name), getattr(whole, name))
 
 
 def test_the_generated_products_module_is_current():

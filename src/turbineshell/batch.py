@@ -40,12 +40,15 @@ from .core.closed_loop import LoopSummary, _estimate_map, _OutputMap, _whole_ste
 from .core.controller import MODE_FULL, MODE_OFF, ControllerParameters
 from .core.deflection import DeflectionModel
 from .core.parameters import HotShutdownProfile, PlantConditions, ShellParameters
-from .core.thermal import ThermalModel
+from .core.thermal import StateLayout, ThermalModel
 from .core.validation import check_range
 
 #: Rows per block of the plant step product and of the output product: each block's
 #: sums stay in registers (12 and 6 AVX2 vectors) while ``x`` is read once per block.
 STEP_BLOCK, OUT_BLOCK = 48, 24
+#: Runs whose systems are built and stepped together: the step matrices of 256 runs
+#: take ~30 MB (all of a 3,000-scenario chunk at once took ~0.5 GB per worker).
+RUNS_PER_PASS = 256
 
 
 def product_source(rows: int) -> str:
@@ -320,45 +323,40 @@ def simulate_batch(
     sample_every = _whole_steps("sample_period_s", controller.sample_period_s, dt_s)
     if isinstance(conditions, PlantConditions):
         conditions = [conditions]
-    model = ThermalModel(params, list(conditions), gemm_groups=0)
-    runs, lay, n = model.n_runs, model.layout, params.n_zones_per_half
+    conditions = list(conditions)
+    runs, lay, n = len(conditions), StateLayout(params.n_zones_per_half), params.n_zones_per_half
     nt, nz = lay.n_temperatures, lay.n_zones
-    phi, gam, gam0 = model.step_matrices(dt_s)
-    # [Phi | gamma] by columns. The constant 1 (x[nt]) is either past the last row of
-    # the product or kept by an identity row, so a step can overwrite the state in place
-    rows = -(-nt // STEP_BLOCK) * STEP_BLOCK
-    columns = np.zeros((model.n_groups, nt + 1, rows))
-    columns[:, :nt, :nt] = phi[:, :nt, :nt].transpose(0, 2, 1)
-    columns[:, nt, :nt] = gam0[:, :nt]
-    if nt < rows:
-        columns[:, nt, nt] = 1.0
-    heater_rows = np.zeros((model.n_groups, nz, rows))
-    heater_rows[:, :, :nt] = gam[:, :nt].transpose(0, 2, 1)
     override = (np.full((nz, runs), -1) if input_override is None
                 else np.broadcast_to(np.asarray(input_override), (nz, runs)))
-    pass_, on = input_masks(model, override == 1, override == 0)
     defl = DeflectionModel(params)
     outputs = _OutputMap(defl, _estimate_map(defl, n), controller, lay)
-    x0 = model.initial_state(profile)
+    out_t = _output_blocks(outputs, lay)
     n_st = defl.n_stations
     y_max, y_min = np.empty((runs, n_st)), np.empty((runs, n_st))
-    blanket_max = np.empty(runs)
+    blanket_max, energy = np.empty(runs), np.empty(runs)
     closings, on_steps = np.zeros((runs, nz), np.int64), np.zeros((runs, nz), np.int64)
     rec_t = np.zeros((runs, n_steps + 1 if record else 0, nt))
     rec_cmd = np.zeros((runs, n_steps if record else 0, nz), np.bool_)
-    _kernel(nz, lay.nodes_per_half, n_st)(
-        _blocks(columns, STEP_BLOCK),
-        _blocks(heater_rows, STEP_BLOCK),
-        model.group_of_run.astype(np.int64), np.ascontiguousarray(pass_.T),
-        np.ascontiguousarray(on.T), np.ascontiguousarray(x0[:nt].T), _zone_starts(lay, n),
-        np.array([0, lay.nodes_per_half]), lay.blankets.start, _output_blocks(outputs, lay),
-        np.ascontiguousarray(outputs.offset[:, 0]),
-        np.ascontiguousarray(controller.hold_profile_K), controller.mode,
-        0.5 * controller.hysteresis_K, 0.5 * controller.inner_offset_K,
-        controller.reference_min_K, controller.reference_max_K, n_steps, sample_every,
-        y_max, y_min, blanket_max, closings, on_steps, rec_t, rec_cmd)
-    heater_row = gam[:, lay.heater_energy, :]  # (groups, n_zones): P dt per on-step [J]
-    energy = np.einsum("rz,rz->r", heater_row[model.group_of_run], on_steps)
+    kernel = _kernel(nz, lay.nodes_per_half, n_st)
+    for start in range(0, runs, RUNS_PER_PASS):
+        part = slice(start, min(start + RUNS_PER_PASS, runs))
+        model = ThermalModel(params, conditions[part], gemm_groups=0)
+        step_t, heater_t, heater_row = _step_blocks(model, dt_s)
+        pass_, on = input_masks(model, override[:, part] == 1, override[:, part] == 0)
+        x0 = model.initial_state(profile)
+        kernel(
+            step_t, heater_t, model.group_of_run.astype(np.int64),
+            np.ascontiguousarray(pass_.T), np.ascontiguousarray(on.T),
+            np.ascontiguousarray(x0[:nt].T), _zone_starts(lay, n),
+            np.array([0, lay.nodes_per_half]), lay.blankets.start, out_t,
+            np.ascontiguousarray(outputs.offset[:, 0]),
+            np.ascontiguousarray(controller.hold_profile_K), controller.mode,
+            0.5 * controller.hysteresis_K, 0.5 * controller.inner_offset_K,
+            controller.reference_min_K, controller.reference_max_K, n_steps, sample_every,
+            y_max[part], y_min[part], blanket_max[part], closings[part], on_steps[part],
+            rec_t[part], rec_cmd[part])
+        # P dt per step with the heater on [J], per run and zone
+        energy[part] = np.einsum("rz,rz->r", heater_row[model.group_of_run], on_steps[part])
     summary = LoopSummary(
         mid_max_m=y_max[:, -1].copy(),
         mid_min_m=y_min[:, -1].copy(),
@@ -373,6 +371,27 @@ def simulate_batch(
         rec = BatchRecord(temperatures_K=rec_t.transpose(1, 2, 0),
                           heater_command=rec_cmd.transpose(1, 2, 0))
     return summary, rec
+
+
+def _step_blocks(model: ThermalModel, dt_s: float):
+    """The kernel's step operands of every system of ``model``: ``[Phi | gamma]`` by
+    columns and the heater rows of ``Gamma``, both in blocks of :data:`STEP_BLOCK`
+    rows, and the heater-energy row ``P dt`` [J] per zone, ``(n_groups, n_zones)``."""
+    lay = model.layout
+    nt, nz = lay.n_temperatures, lay.n_zones
+    phi, gam, gam0 = model.step_matrices(dt_s)
+    # The constant 1 (x[nt]) is either past the last row of the product or kept by an
+    # identity row, so a step can overwrite the state in place
+    rows = -(-nt // STEP_BLOCK) * STEP_BLOCK
+    columns = np.zeros((model.n_groups, nt + 1, rows))
+    columns[:, :nt, :nt] = phi[:, :nt, :nt].transpose(0, 2, 1)
+    columns[:, nt, :nt] = gam0[:, :nt]
+    if nt < rows:
+        columns[:, nt, nt] = 1.0
+    heater_rows = np.zeros((model.n_groups, nz, rows))
+    heater_rows[:, :, :nt] = gam[:, :nt].transpose(0, 2, 1)
+    return (_blocks(columns, STEP_BLOCK), _blocks(heater_rows, STEP_BLOCK),
+            gam[:, lay.heater_energy, :])
 
 
 def warm_up() -> None:
