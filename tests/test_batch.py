@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ from turbineshell.batch import generated_products, simulate_batch
 from turbineshell.core import preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import MODE_FULL, MODE_INNER, MODE_OFF, ControllerParameters
+from turbineshell.core.parameters import PlantConditions
 from turbineshell.core.scenarios import StudyRow, scenario, variability
 
 HOURS = 12.0
@@ -77,6 +79,35 @@ def test_a_run_does_not_depend_on_its_batch(monkeypatch):
         np.testing.assert_array_equal(getattr(passes, name), getattr(whole, name))
 
 
+def test_another_layout_steps_in_whole_blocks():
+    """6 zones per half (29 temperatures): the kernel's general path (whole padded
+    blocks, the identity row that keeps the constant), against the numpy loop."""
+    params, profile = preset()
+    n = 6
+
+    def resample(values):
+        return tuple(np.interp(np.linspace(0, 1, n), np.linspace(0, 1, len(values)), values))
+
+    params = replace(params, n_zones_per_half=n,
+                     lower_loss_profile=resample(params.lower_loss_profile))
+    cp = ControllerParameters(n_zones_per_half=n,
+                              natural_profile_K=resample(ControllerParameters().natural_profile_K),
+                              gain_K_per_m=tuple((5e4 * np.eye(n)).ravel()),
+                              desired_deflection_m=(0.0,) * n)
+    nominal = PlantConditions(n_zones=2 * n)
+    conds = [nominal, replace(nominal, heater_failed=(True,) + (False,) * (2 * n - 1))]
+    ref, traj = simulate(params, profile, cp, conds, duration_s=HOURS * 3600.0,
+                         record_every=1)
+    got, rec = simulate_batch(params, profile, cp, conds, duration_s=HOURS * 3600.0,
+                              record=True)
+    np.testing.assert_array_equal(rec.heater_command, traj.heater_command[:-1])
+    shell = traj.shell_K.shape[1]
+    np.testing.assert_allclose(rec.temperatures_K[:, :shell], traj.shell_K, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(got.switch_ons, ref.switch_ons)
+    assert got.switch_ons.sum() > 0
+    np.testing.assert_allclose(got.mid_max_m, ref.mid_max_m, rtol=1e-9)
+
+
 def test_the_generated_products_module_is_current():
     """`python -m turbineshell.batch` writes it; the kernel relies on it."""
     assert Path(_products.__file__).read_text() == generated_products()
@@ -89,9 +120,13 @@ def test_the_generated_products_module_is_current():
     inplace = np.concatenate([x, [0.0, 0.0]])
     _products.step_48(mt, gam, active, 3, inplace, inplace)  # every x read before a store
     np.testing.assert_allclose(inplace, mt.T @ x + gam[active].sum(axis=0), rtol=1e-13)
+    _products.step_45(mt, gam, active, 1, x, out)  # the first 45 rows of a 48-row block
+    np.testing.assert_allclose(out[:45], (mt.T @ x + gam[3])[:45], rtol=1e-13)
     mo, d = rng.random((12, 24)), rng.random(12)
     _products.product_24(mo, d, out)
     np.testing.assert_allclose(out[:24], mo.T @ d, rtol=1e-13)
+    _products.product_21(mo, d, out)
+    np.testing.assert_allclose(out[:21], (mo.T @ d)[:21], rtol=1e-13)
 
 
 def test_bad_arguments_are_named():
