@@ -392,10 +392,6 @@ def execute(campaign: Campaign, out_dir: Path, *, chunk_size: int = 2000,
         if log:
             log(f"campaign {campaign.name!r}: {total} scenarios in {len(chunks)} chunks, "
                 f"{left} to run ({len(chunks) - len(todo)} chunks already done)")
-        if todo:  # compile the batch kernel once, here; workers then load numba's cache
-            from turbineshell.batch import warm_up
-
-            warm_up()
         bar = _bar(total, total - left, progress)
         args = (campaign, normaliser)
         try:
@@ -449,7 +445,9 @@ def _run_dask(todo, args, store, bar, scheduler, workers):
             with dask_config.set({"distributed.nanny.pre-spawn-environ": one_thread,
                                   **_QUIET_WORKERS}):
                 # memory_limit=0: no memory monitor polling the workers (a chunk's
-                # memory is bounded, ~0.5 GB for 3,000 scenarios)
+                # memory is bounded: ~0.26 GB per worker for 3,000 scenarios). Each
+                # worker loads the compiled kernel from numba's cache at its first
+                # chunk (on a machine's first campaign both compile it, side by side).
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
                                        processes=True, dashboard_address=None, memory_limit=0)
         finally:

@@ -416,16 +416,6 @@ def _step_blocks(model: ThermalModel, dt_s: float):
             gam[:, lay.heater_energy, :])
 
 
-def warm_up() -> None:
-    """Compile (or load from numba's cache) the kernel with a one-step run, so that
-    worker processes started afterwards load it from the cache instead of compiling."""
-    from .core import preset
-
-    params, profile = preset()
-    simulate_batch(params, profile, ControllerParameters(), [PlantConditions()],
-                   duration_s=60.0, dt_s=60.0)
-
-
 if __name__ == "__main__":  # regenerate the products module
     from pathlib import Path
 
