@@ -266,13 +266,12 @@ def run_chunk(chunk: Chunk, campaign: Campaign,
     from turbineshell.batch import simulate_batch
     from turbineshell.core import preset
     from turbineshell.core.controller import ControllerParameters
-    from turbineshell.core.scenarios import run_batch, scenario_key, variability
+    from turbineshell.core.scenarios import run_batch, scenario_draws
 
     params, profile = preset()
     scenarios = resolve(groups(campaign)[chunk.group], chunk.start, chunk.stop)
     # drawn once: the batch runs them and the store records them
-    bases = [variability(campaign.seed, draw, params.n_zones, key=scenario_key(row, index))
-             for row, index, draw in scenarios]
+    bases = scenario_draws(campaign.seed, scenarios, params.n_zones)
     m = run_batch(params, profile, ControllerParameters(), scenarios, campaign.seed,
                   campaign.duration_s, campaign.dt_s, engine=simulate_batch, bases=bases)
     pct = 100.0 / normaliser_m

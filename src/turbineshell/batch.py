@@ -52,8 +52,9 @@ from .core.validation import check_range
 #: Rows per block of the plant step product and of the output product: each block's
 #: sums stay in registers (12 and 6 AVX2 vectors) while ``x`` is read once per block.
 STEP_BLOCK, OUT_BLOCK = 48, 24
-#: Runs whose systems are built and stepped together: the step matrices of 256 runs
-#: take ~30 MB (all of a 3,000-scenario chunk at once took ~0.5 GB per worker).
+#: Runs whose systems are built and stepped together, which bounds a batch's memory
+#: (a 3,098-scenario chunk in one pass: 461 MB peak RSS per worker; in passes of 256:
+#: 259 MB, benchmarks/bench_campaign.py).
 RUNS_PER_PASS = 256
 #: The default layout's (10 zones per half) temperatures and outputs: products of
 #: exactly these many rows (within the blocks above) skip the zero padding rows,
@@ -65,13 +66,9 @@ def product_source(rows: int) -> str:
     """Source of ``product_<rows>(mt, x, out)``: ``out[:rows] = mt.T @ x`` with one
     named accumulator per row, which the compiler packs into vector registers (the
     sums run over ``j`` in order, so the result does not depend on the packing)."""
-    init = "\n".join(f"    s{b} = x0 * mt[0, {b}]" for b in range(rows))
-    update = "\n".join(f"        s{b} += xj * mt[j, {b}]" for b in range(rows))
-    store = "\n".join(f"    out[{b}] = s{b}" for b in range(rows))
-    return (f"def product_{rows}(mt, x, out):\n"
-            f'    """``out[:{rows}] = mt.T @ x`` for ``mt`` of shape ``(width, {rows})``."""\n'
-            f"    x0 = x[0]\n{init}\n    for j in range(1, mt.shape[0]):\n"
-            f"        xj = x[j]\n{update}\n{store}\n")
+    return _blocked_source(
+        f"product_{rows}(mt, x, out)", rows, heaters=False,
+        doc=f'``out[:{rows}] = mt.T @ x`` for ``mt`` of shape ``(width, {rows})``.')
 
 
 def step_source(rows: int) -> str:
@@ -79,17 +76,27 @@ def step_source(rows: int) -> str:
     mt.T @ x + gam[active[0]] + ... + gam[active[n_active - 1]]``, the heater rows
     added to the sums while they are still in registers. Every ``x`` is read before
     the first store, so ``out`` may be ``x`` itself (a step in place)."""
-    init = "\n".join(f"    s{b} = x0 * mt[0, {b}]" for b in range(rows))
-    update = "\n".join(f"        s{b} += xj * mt[j, {b}]" for b in range(rows))
-    heat = "\n".join(f"        s{b} += gam[z, {b}]" for b in range(rows))
-    store = "\n".join(f"    out[{b}] = s{b}" for b in range(rows))
-    return (f"def step_{rows}(mt, gam, active, n_active, x, out):\n"
-            f'    """``out[:{rows}] = mt.T @ x + gam[active[:n_active]].sum(axis=0)`` for\n'
-            f'    ``mt`` of shape ``(width, {rows})`` and ``gam`` of shape\n'
-            f'    ``(n_zones, {rows})``; ``out`` may be ``x``."""\n'
-            f"    x0 = x[0]\n{init}\n    for j in range(1, mt.shape[0]):\n"
-            f"        xj = x[j]\n{update}\n    for q in range(n_active):\n"
-            f"        z = active[q]\n{heat}\n{store}\n")
+    return _blocked_source(
+        f"step_{rows}(mt, gam, active, n_active, x, out)", rows, heaters=True,
+        doc=f"``out[:{rows}] = mt.T @ x + gam[active[:n_active]].sum(axis=0)`` for\n"
+            f"    ``mt`` of shape ``(width, {rows})`` and ``gam`` of shape\n"
+            f"    ``(n_zones, {rows})``; ``out`` may be ``x``.")
+
+
+def _blocked_source(signature: str, rows: int, heaters: bool, doc: str) -> str:
+    """The register-blocked product shared by :func:`product_source` and
+    :func:`step_source`, with the heater-row loop when ``heaters``."""
+
+    def each_row(line: str) -> str:
+        return "\n".join(line.format(b=b) for b in range(rows))
+
+    heat = ("    for q in range(n_active):\n        z = active[q]\n"
+            + each_row("        s{b} += gam[z, {b}]") + "\n") if heaters else ""
+    return (f'def {signature}:\n    """{doc}"""\n    x0 = x[0]\n'
+            + each_row("    s{b} = x0 * mt[0, {b}]")
+            + "\n    for j in range(1, mt.shape[0]):\n        xj = x[j]\n"
+            + each_row("        s{b} += xj * mt[j, {b}]") + "\n" + heat
+            + each_row("    out[{b}] = s{b}") + "\n")
 
 
 def generated_products() -> str:
@@ -370,7 +377,7 @@ def simulate_batch(
             step_t, heater_t, model.group_of_run.astype(np.int64),
             np.ascontiguousarray(pass_.T), np.ascontiguousarray(on.T),
             np.ascontiguousarray(x0[:nt].T), _zone_starts(lay, n),
-            np.array([0, lay.nodes_per_half]), lay.blankets.start, out_t,
+            np.array([lay.upper.start, lay.lower.start]), lay.blankets.start, out_t,
             np.ascontiguousarray(outputs.offset[:, 0]),
             np.ascontiguousarray(controller.hold_profile_K), controller.mode,
             0.5 * controller.hysteresis_K, 0.5 * controller.inner_offset_K,

@@ -203,6 +203,13 @@ def variability(seed: int, draw: int, n_zones: int = 20, key: tuple[int, ...] = 
     )
 
 
+def scenario_draws(seed: int, scenarios, n_zones: int = 20) -> list[PlantConditions]:
+    """The variability draw of each ``(row, combination index, draw)`` scenario:
+    ``variability(seed, draw, n_zones, key=scenario_key(row, index))``."""
+    return [variability(seed, draw, n_zones, key=scenario_key(row, index))
+            for row, index, draw in scenarios]
+
+
 #: PlantConditions fields that are faults or sizes, not variability factors.
 _NOT_FACTORS = ("n_zones", "heater_failed", "heater_stuck_on")
 
@@ -304,8 +311,7 @@ def run_batch(
         raise ValueError(f"sub_batch = {sub_batch!r} must be a positive multiple of {BATCH_PAD}")
     n_real = len(scenarios)
     if bases is None:
-        bases = [variability(seed, draw, params.n_zones, key=scenario_key(row, index))
-                 for row, index, draw in scenarios]
+        bases = scenario_draws(seed, scenarios, params.n_zones)
     elif len(bases) != n_real:
         raise ValueError(f"bases has {len(bases)} entries: exactly one per scenario "
                          f"({n_real}) is required")
