@@ -168,8 +168,8 @@ def baseline(fmus: dict[str, Path], dt_s: float, duration_s: float, log=None) ->
     return data | {"path": path}
 
 
-def summarise(result: CoSimResult, config: RunConfig, peak_m: float, ppk_uncontrolled_m: float,
-              heater_power_W: float = 11e3) -> dict:
+def summarise(result: CoSimResult, config: RunConfig, peak_m: float,
+              ppk_uncontrolled_m: float) -> dict:
     """Metrics of one run (deflections in % of the uncontrolled peak)."""
     mid = result.deflection_m[:, -1]
     ppk = float(mid.max() - mid.min())

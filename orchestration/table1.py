@@ -18,6 +18,7 @@ from pathlib import Path
 
 from orchestration.faults import parse_faults
 from orchestration.fmus import REPO_ROOT, ensure_built
+from orchestration.master import SimulationError
 from orchestration.study import RunConfig, baseline, cosimulate, summarise
 
 #: (paper's case, faults here, the paper's peak-to-peak [%], the paper's mitigation)
@@ -46,9 +47,17 @@ def run_table(log=print) -> list[dict]:
     nominal = RunConfig()
     for case, specs, paper, _ in (("Nominal (no faults)", [], None, ""), *CASES):
         config = RunConfig(faults=parse_faults(specs)) if specs else nominal
-        metrics = summarise(cosimulate(fmus, config), config, peak, ppk_unc)
         row = {"case": case, "faults": " ".join(specs) or "none",
-               "paper_peak_to_peak_pct": paper} | {k: metrics[k] for k in COLUMNS[3:]}
+               "paper_peak_to_peak_pct": paper}
+        try:
+            metrics = summarise(cosimulate(fmus, config), config, peak, ppk_unc)
+        except SimulationError as exc:  # e.g. a shell beyond the FMUs' 1500 K input range
+            rows.append(row | {k: None for k in COLUMNS[3:]} | {"refused": str(exc)})
+            if log:
+                log(f"{case:34s} {row['faults']:24s} paper {paper!s:>4} %   here REFUSED: "
+                    f"{str(exc).splitlines()[0]}")
+            continue
+        row |= {k: metrics[k] for k in COLUMNS[3:]}
         rows.append(row)
         if log:
             log(f"{case:34s} {row['faults']:24s} paper {paper!s:>4} %   here "
@@ -59,7 +68,7 @@ def run_table(log=print) -> list[dict]:
 def write(rows: list[dict], out_dir: Path) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / "table1.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
     lines = [
@@ -69,6 +78,11 @@ def write(rows: list[dict], out_dir: Path) -> None:
     ]
     for r in rows:
         paper = "—" if r["paper_peak_to_peak_pct"] is None else f"{r['paper_peak_to_peak_pct']}"
+        if "refused" in r:
+            reason = r["refused"].splitlines()
+            lines.append(f"| {r['case']} | `{r['faults']}` | {paper} | not run to the end: "
+                         f"{reason[0]} {reason[-1].strip()} | | | |")
+            continue
         lines.append(
             f"| {r['case']} | `{r['faults']}` | {paper} | {r['peak_to_peak_pct']:.1f} "
             f"({r['peak_to_peak_mm']:.3f}) | {r['mid_span_max_pct']:.1f} | "

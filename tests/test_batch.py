@@ -50,7 +50,7 @@ def test_compiled_loop_equals_the_numpy_loop(mode, offset):
         np.testing.assert_allclose(getattr(got, name), getattr(ref, name), rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(got.blanket_max_K, ref.blanket_max_K, rtol=0, atol=1e-9)
     np.testing.assert_allclose(got.heater_energy_J, ref.heater_energy_J, rtol=1e-12)
-    if mode == MODE_OFF:  # only the relay stuck closed heats: 11 kW for 12 h
+    if mode == MODE_OFF:  # only the relay stuck closed heats: rated power for 12 h
         assert got.switch_ons.sum() == 0
         np.testing.assert_array_equal(got.heater_energy_J,
                                       [0.0, params.heater_power_W * HOURS * 3600.0, 0.0, 0.0])

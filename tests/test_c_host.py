@@ -27,8 +27,10 @@ import pytest
 
 from orchestration.fmi import FmuInstance
 from orchestration.fmus import ensure_built
-from turbineshell.core import DeflectionModel, preset
+from turbineshell.core import DeflectionModel, ShellParameters, preset
 from turbineshell.core.controller import CascadedController, ControllerParameters
+
+HEATER_W = ShellParameters().heater_power_W  # rated power of the default preset [W]
 
 REPO = Path(__file__).resolve().parents[1]
 HOST_DIR = REPO / "hosts" / "c"
@@ -185,9 +187,9 @@ def test_plant_one_hour_equals_fmpy_run_of_the_same_fmu(host, unzipped, fmus):
     nt = len(temps)
     np.testing.assert_allclose(data[:, 1:nt + 1], expected[:, :nt], rtol=0, atol=1e-9)
     np.testing.assert_allclose(data[:, nt + 1:nt + 3], expected[:, nt:nt + 2], rtol=1e-9)
-    np.testing.assert_array_equal(data[1:, nt + 3:], [[11e3, 0.0, 11e3]] * 60)
+    np.testing.assert_array_equal(data[1:, nt + 3:], [[HEATER_W, 0.0, HEATER_W]] * 60)
     assert data[-1, 1 + 2] > data[0, 1 + 2]  # zone 3 heated: warmer after 1 h
-    assert data[-1, nt + 1] == pytest.approx(2 * 11e3 * 3600.0, rel=1e-12)  # E_heater [J]
+    assert data[-1, nt + 1] == pytest.approx(2 * HEATER_W * 3600.0, rel=1e-12)  # E_heater [J]
 
 
 @pytest.mark.parametrize("estimate_ends", [False, True])

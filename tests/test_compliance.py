@@ -109,19 +109,21 @@ def test_controller_default_experiment_follows_the_core(results, fmus):
              .modelVariables if v.causality == "input"}
     t_zone = np.array([[start[f"T_zone_{z}"]] for z in range(1, 21)])
     y_est = np.array([[start[f"y_est_{j}"]] for j in range(1, 11)])
-    assert t_zone.min() > 550.0 and (t_zone[10:] > t_zone[:10]).all()  # lower half hotter
+    assert t_zone.min() > 550.0
+    np.testing.assert_array_equal(t_zone[10:], t_zone[:10])  # d11: halves equal at shutdown
     data = results["controller"]["simulate_fmu"].data["last"]
     ctrl = CascadedController(ControllerParameters())
     for _ in range(2):  # the commands are constant from the first sample on
         cmd = ctrl.execute(t_zone, y_est)[:, 0].copy()
-    assert cmd.any() and not cmd.all()
+    # d11's hot shutdown: every zone above its hold reference and no deflection, so the
+    # cascade commands no heater; references and commands still follow the core
     zones = range(1, 21)
     np.testing.assert_allclose([data[f"T_ref_{z}"] for z in zones], ctrl.references[:, 0],
                                rtol=1e-12)
     assert [data[f"heater_cmd_{z}"] for z in zones] == cmd.astype(float).tolist()
     assert [data[f"relay_operations_{z}"] for z in zones] == cmd.astype(float).tolist()
     assert [data[f"heater_fault_{z}"] for z in zones] == cmd.astype(float).tolist()
-    assert 0 < cmd.sum() < 20
+    assert not cmd.any()
 
 
 def _without_default_experiment(src: Path, dst: Path) -> None:

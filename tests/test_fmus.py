@@ -12,8 +12,16 @@ import pytest
 
 from orchestration.fmi import FmuCallError, FmuInstance
 from orchestration.fmus import ensure_built
-from turbineshell.core import DeflectionModel, PlantConditions, ThermalModel, preset
+from turbineshell.core import (
+    DeflectionModel,
+    PlantConditions,
+    ShellParameters,
+    ThermalModel,
+    preset,
+)
 from turbineshell.fmu.build import validate
+
+HEATER_W = ShellParameters().heater_power_W  # rated power of the default preset [W]
 
 ZONES = range(1, 21)
 NODES = range(12)
@@ -76,9 +84,9 @@ def test_plant_fmu_reproduces_core_with_faults(fmus):
             plant.do_step(60.0 * k, 60.0)
             x = model.step(x, model.effective_heaters(pattern), 60.0)
         np.testing.assert_allclose(nodes.pull(), x[lay.shell, 0], rtol=0, atol=1e-9)
-        expected_power = model.effective_heaters(_switching_pattern(50 * 60 - 1))[:, 0] * 11e3
+        expected_power = model.effective_heaters(_switching_pattern(50 * 60 - 1))[:, 0] * HEATER_W
         np.testing.assert_array_equal(power.pull(), expected_power)
-        assert power.values[2] == 0.0 and power.values[11] == 11e3  # failed 3, stuck 12
+        assert power.values[2] == 0.0 and power.values[11] == HEATER_W  # failed 3, stuck 12
 
 
 def test_plant_fmu_energy_outputs_balance(fmus):
@@ -108,7 +116,7 @@ def test_fault_parameter_changed_mid_run_takes_effect(fmus):
             if k == 120:
                 plant.set_values({"heater_stuck_on_7": True, "loss_lower_factor": 6.0})
             plant.do_step(60.0 * k, 60.0)
-            assert power.pull()[0] == (11e3 if k >= 120 else 0.0)
+            assert power.pull()[0] == (HEATER_W if k >= 120 else 0.0)
 
 
 def test_deflection_fmu_reproduces_core(fmus):
@@ -204,14 +212,16 @@ def test_all_fmus_work_together_in_a_fresh_process(fmus, tmp_path):
             fmu.setupExperiment(startTime=0.0)
             fmu.enterInitializationMode()
             for key, value in params.items():
-                fmu.setBoolean([vr[key]], [value])
+                setter = fmu.setBoolean if isinstance(value, bool) else fmu.setReal
+                setter([vr[key]], [value])
             fmu.exitInitializationMode()
             return fmu, vr
 
         plant, pv = load({str(fmus['plant'])!r}, 'plant')
         est, ev = load({str(fmus['deflection'])!r}, 'estimator')
         truth, tv = load({str(fmus['deflection'])!r}, 'truth', estimate_end_nodes=False)
-        ctrl, cv = load({str(fmus['controller'])!r}, 'controller')
+        # a 500 degC hold, above the shell's start: the relays close from the first sample
+        ctrl, cv = load({str(fmus['controller'])!r}, 'controller', hold_min_K=773.15)
         names = [f'T_upper_{{j}}' for j in range(12)] + [f'T_lower_{{j}}' for j in range(12)]
         zones = [f'T_zone_{{z}}' for z in range(1, 21)]
         closed = 0
@@ -253,7 +263,7 @@ def test_all_fmus_work_together_in_a_fresh_process(fmus, tmp_path):
     expected = DeflectionModel(p).deflection(nodes[:12], nodes[12:])[-1]
     assert result["y_truth"] == pytest.approx(expected, rel=1e-12)
     assert np.isfinite(result["y_est"]) and result["y_est"] != result["y_truth"]
-    assert result["relays_closed"] > 0  # the controller acted on the hot shell's U
+    assert result["relays_closed"] > 0  # the controller acted on its hold references
 
 
 def test_readme_interface_tables_are_current(fmus):

@@ -205,9 +205,10 @@ def test_libcosim_against_the_gauss_seidel_master_is_the_one_step_delay(fmus, st
     In libcosim the plant's input over step k+1 is the command the controller
     returned from step k (zone 7 from 50 h excepted: forced on); in the
     Gauss-Seidel master it is the command of the same step. Measured against
-    that master over 300 h (systems/README.md): mid-span peak-to-peak 168.47 %
-    against 167.30 % of the uncontrolled peak (1.18 points), zone temperatures
-    within 3.71 K. Asserted: within 2.5 points and 5 K.
+    that master over 300 h on d11 (systems/README.md): mid-span peak-to-peak
+    1015.6 % against 1006.7 % of the uncontrolled peak (9.0 points, 0.9 %), zone
+    temperatures within 8.28 K. Asserted: within 1.5 % of the master's peak-to-peak
+    and 12 K.
     """
     lc = stuck_on_7
     gs = run_cosimulation(fmus, duration_s=N_STEPS * DT_S, dt_s=DT_S, record_every=1,
@@ -216,16 +217,17 @@ def test_libcosim_against_the_gauss_seidel_master_is_the_one_step_delay(fmus, st
     delayed[3000 - 1:, ZONE_7] = True
     np.testing.assert_array_equal(lc.plant_input[1:-1], delayed)
     assert not lc.plant_input[0].any()  # the controller's output after initialisation
-    np.testing.assert_array_equal(gs.plant_input[0], gs.heater_command[0])
-    assert gs.plant_input[0].any()  # Gauss-Seidel: the command of step 0 itself
+    # Gauss-Seidel: the plant steps on the command of the same step (before the fault)
+    np.testing.assert_array_equal(gs.plant_input[:3000], gs.heater_command[:3000])
+    assert gs.heater_command[:3000].any()
     assert (lc.plant_input[:-1] != gs.plant_input[:-1]).any()
 
     peak = float(baseline(fmus, DT_S, N_STEPS * DT_S)["peak_m"])
     mid_lc, mid_gs = lc.deflection_m()[:, -1], gs.deflection_m[:, -1]
     ppk_lc = 100 * (mid_lc.max() - mid_lc.min()) / peak
     ppk_gs = 100 * (mid_gs.max() - mid_gs.min()) / peak
-    assert abs(ppk_lc - ppk_gs) <= 2.5, (ppk_lc, ppk_gs)
-    assert np.abs(lc.zone_K - gs.zone_K).max() <= 5.0
+    assert abs(ppk_lc - ppk_gs) <= 0.015 * ppk_gs, (ppk_lc, ppk_gs)
+    assert np.abs(lc.zone_K - gs.zone_K).max() <= 12.0
 
 
 def test_jacobi_master_delays_the_controller_and_the_plant_by_one_step(fmus):

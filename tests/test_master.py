@@ -9,10 +9,12 @@ from orchestration.faults import parse_faults, to_core
 from orchestration.fmi import FmuCallError, FmuInstance
 from orchestration.fmus import ensure_built
 from orchestration.master import SimulationError, run_cosimulation
-from turbineshell.core import preset
+from turbineshell.core import ShellParameters, preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import MODE_FULL, MODE_INNER, ControllerParameters
 from turbineshell.fmu.build import validate
+
+HEATER_W = ShellParameters().heater_power_W  # rated power of the default preset [W]
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +45,7 @@ def test_cosimulation_equals_in_process_loop(fmus, specs, mode):
     assert switched[:-1].any(), "the case must switch heaters to be a test"
     np.testing.assert_array_equal(result.heater_command[:-1], switched[:-1])
     # effective heater states (after overrides and plant faults) as the plant reports them
-    np.testing.assert_array_equal(result.power_W[1:], traj.heater_on[:-1, :, 0] * 11e3)
+    np.testing.assert_array_equal(result.power_W[1:], traj.heater_on[:-1, :, 0] * HEATER_W)
     np.testing.assert_allclose(result.shell_K, traj.shell_K[:, :, 0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(result.blanket_K, traj.blanket_K[:, :, 0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(result.deflection_m, traj.deflection_m[:, :, 0], rtol=0,
@@ -59,7 +61,7 @@ def test_stuck_relay_overrides_plant_input_but_not_the_controller(fmus):
     assert result.plant_input[120:-1, 6].all()
     assert not result.plant_input[:120, 6].all()
     assert not result.heater_command[120:-1, 6].all()  # the controller was not told
-    assert (result.power_W[121:, 6] == 11e3).all()
+    assert (result.power_W[121:, 6] == HEATER_W).all()
 
 
 def test_controller_fmu_validates(fmus):

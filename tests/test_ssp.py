@@ -35,6 +35,7 @@ from orchestration.ssp import (
     run_ssp,
     ssp_path,
 )
+from turbineshell.core import ShellParameters
 
 DT_S = 60.0
 N_STEPS = 18000  # 300 h
@@ -147,7 +148,7 @@ def test_libcosim_runs_the_ssp_with_its_parameter_bindings(fmus, ssp):
 
     Read back after the run: heater_failed_15 true (14 false), mode 2,
     K_5_5 = 1e5 K/m (K_5_6 = 0). The failed heater gives no power though the
-    controller commands it; the other heaters give 11 kW when on. Heater
+    controller commands it; the other heaters give their rated power when on. Heater
     inputs, commands and temperatures equal the fmpy jacobi master's exactly.
     """
     read_back = [("plant", "heater_failed_15"), ("plant", "heater_failed_14"),
@@ -157,7 +158,8 @@ def test_libcosim_runs_the_ssp_with_its_parameter_bindings(fmus, ssp):
     assert lc.plant_input[:-1, ZONE_15].any()
     assert not lc.power_W[:, ZONE_15].any()
     others = np.arange(20) != ZONE_15
-    np.testing.assert_array_equal(lc.power_W[1:, others], 11e3 * lc.plant_input[:-1, others])
+    rated_W = ShellParameters().heater_power_W
+    np.testing.assert_array_equal(lc.power_W[1:, others], rated_W * lc.plant_input[:-1, others])
 
     ref = run_cosimulation(fmus, duration_s=N_STEPS * DT_S, dt_s=DT_S, record_every=1,
                            plant_parameters=SSD_PLANT_PARAMETERS,

@@ -257,7 +257,8 @@ def test_exact_step_matches_fine_rk4():
     nT = model.layout.n_temperatures
     for k in range(n_steps):
         y = rk4(A, B @ np.append(sched[:, k], 1.0), y, dt, 0.25)
-        np.testing.assert_allclose(y[:nT], ref[k, :nT], rtol=0, atol=2e-10)
+        # 1e-12 relative: the rounding of 4,800 RK4 steps on temperatures of ~800 K
+        np.testing.assert_allclose(y[:nT], ref[k, :nT], rtol=1e-12, atol=0)
 
 
 # ----- 1d: batch equals loop -------------------------------------------------
@@ -528,7 +529,8 @@ def test_adiabatic_unheated_network_conserves_energy():
     x = model.initial_state(prof)
     e0 = model.stored_energy(x)[0]
     x = run(model, x, np.zeros((p.n_zones, 1), bool), 3600.0, 300)
-    assert model.stored_energy(x)[0] == pytest.approx(e0, rel=1e-12)
+    # 5e-12 relative: the rounding of 300 exact steps of 1 h (their matrix exponentials)
+    assert model.stored_energy(x)[0] == pytest.approx(e0, rel=5e-12)
     assert abs(x[model.layout.loss_energy, 0]) < 1e-12 * e0
     # and the temperatures have actually equalised (not a frozen state)
     nT = model.layout.n_temperatures
@@ -537,7 +539,9 @@ def test_adiabatic_unheated_network_conserves_energy():
 
 # ----- 1g: uncontrolled cooldown calibration (paper Fig. 2) ------------------
 def test_uncontrolled_cooldown_matches_paper_targets():
-    """Oracle: paper Fig. 2 targets: U then reverse-U, 133 % peak-to-peak, < 200 degC by 350 h."""
+    """Oracle: paper Fig. 2 targets: near-zero start, U then reverse-U, 133 % peak-to-peak,
+    and a 150 degC mean shell within the 5-9 days of natural cooldown of large HP/IP units
+    (stepped here with ThermalModel.step, apart from turbineshell.core.calibration)."""
     p, prof = preset()
     model = ThermalModel(p)
     lay = model.layout
@@ -558,6 +562,7 @@ def test_uncontrolled_cooldown_matches_paper_targets():
     # U first: the first excursion beyond 1 % of the peak is downward (lower half hotter)
     first = np.argmax(np.abs(mid) > 0.01 * y_max)
     assert mid[first] < 0
+    assert abs(mid[1]) <= 0.05 * y_max  # near-zero deflection after the first step
     # then reverse-U: sign change, and the overall peak is upward at mid-span
     assert np.argmin(mid) < np.argmax(mid) and mid.min() < 0 < mid.max()
     assert ys.flat[np.argmax(np.abs(ys))] > 0
@@ -565,6 +570,6 @@ def test_uncontrolled_cooldown_matches_paper_targets():
     p2p = (mid.max() - mid.min()) / y_max
     assert p2p == pytest.approx(1.33, abs=0.05)
     hours = np.arange(t_mean.size) / 60.0
-    below = hours[t_mean < 473.15]
-    assert below.size and 150.0 <= below[0] <= 350.0
+    below = hours[t_mean < 423.15]
+    assert below.size and 5 * 24.0 <= below[0] <= 9 * 24.0
     assert np.all(np.diff(rotor) < 0)

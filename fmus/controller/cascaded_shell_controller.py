@@ -123,7 +123,7 @@ class CascadedShellController(GuardedSlave):
         self.values[self.vr_gain] = nominal.gain_K_per_m
         self.vr_heater_power = self.add_parameter_real(
             "heater_power_W", "Rated heater power, for the feedback diagnostic [W]",
-            11e3, 1.0, 1e7,
+            ShellParameters().heater_power_W, 1.0, 1e7,
         )
         self.vr_tunables = slice(self.vr_mode, self.vr_gain.stop)
         self.ctrl: CascadedController | None = None

@@ -89,9 +89,9 @@ class ControllerParameters:
         ``MODE_OFF`` = 0, ``MODE_INNER`` = 1, ``MODE_FULL`` = 2.
     sample_period_s : float
         Relay execution period [s]. 60 s: a heated element warms by about
-        0.4 K per minute with its heater on (11 kW into 1.76 MJ/K), well
-        inside the 2 K band, so the limit cycle is set by the band and not by
-        sampling; the blanket's own time constant is about 90 s.
+        1.2 K per minute with its heater on (d11: 34 kW into an upper
+        element's 1.76 MJ/K), inside the 2 K band, so the limit cycle is set
+        mostly by the band; the blanket's own time constant is about 90 s.
     hysteresis_K : float
         Full width of the relay band [K].
     hold_min_K : float

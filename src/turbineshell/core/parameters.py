@@ -44,6 +44,15 @@ _H_DEFAULT = 6.0 / 11.0
 #: stations carrying the inlet and outlet nozzles lose more heat.
 D11_LOWER_LOSS_PROFILE = (2.1, 1.5, 1.4, 1.5, 2.3, 2.3, 1.5, 1.4, 1.4, 1.4)
 
+# Calibrated values of the default preset ``d11`` (``python -m orchestration.calibrate``,
+# docs/parameters.md): the lower half's thermal mass per metre (5.61 t per element,
+# nozzle chests and inlet/outlet sections) and the insulation loss of an upper zone
+# fit the uncontrolled cooldown; the heater power is sized so that lower-shell
+# losses x6 are held and x7 are not.
+D11_LOWER_MASS_KG_PER_M = 10280.2
+D11_LOSS_UPPER_W_PER_K = 5.0932
+D11_HEATER_POWER_W = 34.0e3
+
 
 def zone_of(half: str, station: int, n_zones_per_half: int = 10) -> int:
     """Return the 1-based zone number of a heated element.
@@ -96,14 +105,16 @@ class ShellParameters:
         Steel specific heat c_p [J/(kg K)].
     mass_per_length_upper_kg_per_m, mass_per_length_lower_kg_per_m : float
         Thermal mass per metre of each half [kg/m].
-        3.2 t and 4.1 t per 0.545 m element; the lower half carries the nozzles.
+        3.2 t and 5.61 t per 0.545 m element (d11); the lower half carries
+        the nozzle chests and five of the six inlet and outlet sections.
     axial_conduction_W_m_per_K : float
         k*A of each half along the axis [W m/K] (k = 35 W/(m K), A = 0.5 m^2).
     interhalf_conductance_W_per_m_K : float
         Upper-to-lower conductance per metre of span [W/(m K)].
-        Wall plus horizontal joint, about 5 W/K per element.
+        Conduction around the ring wall from one half to the other, about
+        2.4 W/K per element (d11).
     rotor_heat_capacity_J_per_K : float
-        Lumped rotor heat capacity [J/K] (20 t of steel).
+        Lumped rotor heat capacity [J/K] (d11: 30 t of steel under the 6 m span).
     rotor_conductance_W_per_m_K : float
         Shell-to-rotor convective conductance per metre of each half [W/(m K)].
         About 16 W/K per heated element.
@@ -133,17 +144,17 @@ class ShellParameters:
     thermal_expansion_per_K: float = 13.5e-6
     specific_heat_J_per_kg_K: float = 550.0
     mass_per_length_upper_kg_per_m: float = 3200.0 / _H_DEFAULT
-    mass_per_length_lower_kg_per_m: float = 4100.0 / _H_DEFAULT
+    mass_per_length_lower_kg_per_m: float = D11_LOWER_MASS_KG_PER_M
     axial_conduction_W_m_per_K: float = 35.0 * 0.5
-    interhalf_conductance_W_per_m_K: float = 5.0 / _H_DEFAULT
-    rotor_heat_capacity_J_per_K: float = 11.0e6
+    interhalf_conductance_W_per_m_K: float = 2.4 / _H_DEFAULT
+    rotor_heat_capacity_J_per_K: float = 16.5e6
     rotor_conductance_W_per_m_K: float = 16.0 / _H_DEFAULT
     blanket_contact_conductance_W_per_K: float = 200.0
     blanket_heat_capacity_J_per_K: float = 18.0e3
-    blanket_loss_upper_W_per_K: float = 2.0
+    blanket_loss_upper_W_per_K: float = D11_LOSS_UPPER_W_PER_K
     lower_loss_profile: tuple[float, ...] = D11_LOWER_LOSS_PROFILE
     end_loss_W_per_K: float = 1.0
-    heater_power_W: float = 11.0e3
+    heater_power_W: float = D11_HEATER_POWER_W
     ambient_temperature_K: float = 298.15
 
     #: Allowed closed range of every scalar field (also the FMU parameter ranges).
@@ -311,8 +322,10 @@ class HotShutdownProfile:
 
     The axial profile of both halves rises smoothly (sin^2, zero slope at the
     ends as the Neumann ends require) from the turbine end to the mid-span
-    inlets and falls to the generator end. The lower half carries the inlets
-    and is hotter near them by a Gaussian bump.
+    inlets and falls to the generator end. The lower half may start hotter
+    near the inlets by a Gaussian bump (``lower_excess_K``; zero in the
+    default preset ``d11``, whose halves start equal, so that the deflection
+    at shutdown is zero and its U comes from the dynamics).
 
     Parameters
     ----------
@@ -329,16 +342,16 @@ class HotShutdownProfile:
     lower_excess_width : float
         Gaussian 1/e half-width of the lower-half excess, normalised [-].
     rotor_K : float
-        Initial rotor temperature [K].
+        Initial rotor temperature [K] (d11: the shell's mean, 430 degC).
     """
 
     turbine_end_K: float = 370.0 + 273.15
     peak_K: float = 510.0 + 273.15
     generator_end_K: float = 330.0 + 273.15
     peak_position: float = 0.5
-    lower_excess_K: float = 6.4
+    lower_excess_K: float = 0.0
     lower_excess_width: float = 0.2
-    rotor_K: float = 470.0 + 273.15
+    rotor_K: float = 430.0 + 273.15
 
     #: Allowed closed range of every field (also the FMU parameter ranges).
     RANGES = {
@@ -373,9 +386,25 @@ class HotShutdownProfile:
         return self.upper(xi) + self.lower_excess_K * bump
 
 
-#: Named presets: ``name -> (ShellParameters, HotShutdownProfile)``.
+#: The first preset (until December 2026), kept for comparison: the reference
+#: estimates with a lower half 6.4 K hotter at shutdown near the inlets, which
+#: gives its U at t = 0 (-33 % of its peak) instead of from the dynamics.
+D11_V1 = (
+    ShellParameters(
+        mass_per_length_lower_kg_per_m=4100.0 / _H_DEFAULT,
+        interhalf_conductance_W_per_m_K=5.0 / _H_DEFAULT,
+        rotor_heat_capacity_J_per_K=11.0e6,
+        blanket_loss_upper_W_per_K=2.0,
+        heater_power_W=11.0e3,
+    ),
+    HotShutdownProfile(lower_excess_K=6.4, rotor_K=470.0 + 273.15),
+)
+
+#: Named presets: ``name -> (ShellParameters, HotShutdownProfile)``. ``d11`` is
+#: the default (the dataclasses' defaults); docs/parameters.md defends each value.
 PRESETS: dict[str, tuple[ShellParameters, HotShutdownProfile]] = {
     "d11": (ShellParameters(), HotShutdownProfile()),
+    "d11-v1": D11_V1,
 }
 
 
