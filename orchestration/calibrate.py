@@ -46,14 +46,10 @@ def _free(text: str):
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _days(text: str) -> float:
-    from orchestration.faults import FaultSpecError, parse_time
+def _cooldown_time(text: str) -> float:
+    from orchestration.run import positive_time
 
-    try:
-        value = parse_time(text)
-    except FaultSpecError:
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is not a time with unit s, min, h or d (e.g. 7d, 168h)") from None
+    value = positive_time(text)
     if not 3600.0 <= value <= 1e8:
         raise argparse.ArgumentTypeError(f"{text!r} must be between 1 h and 1e8 s")
     return value
@@ -89,7 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "fitted targets, two, makes the fit exact)")
     parser.add_argument("--peak-to-peak", type=_fraction, default=1.33,
                         help="mid-span peak-to-peak / peak (default 1.33, the paper's 133 %%)")
-    parser.add_argument("--cooldown", type=_days, default=7 * 86400.0,
+    parser.add_argument("--cooldown", type=_cooldown_time, default=7 * 86400.0,
                         help="time to a 150 degC mean shell temperature (default 7d)")
     parser.add_argument("--no-heater", action="store_true",
                         help="skip the heater sizing (closed-loop runs, ~15 s)")
@@ -201,7 +197,6 @@ def run(args, log=print) -> int:
         checks = [hold_capacity(params, profile, f) for f in (sizing.held_factor,
                                                               sizing.not_held_factor)]
         print_sizing(sizing, *checks, log=log)
-    args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / f"{args.name}.json"
     path.write_text(json.dumps(preset_record(args.name, result, sizing, params, profile),
                                indent=2) + "\n")

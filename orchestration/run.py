@@ -29,7 +29,8 @@ EXIT_OK, EXIT_USAGE, EXIT_BUILD, EXIT_SIMULATION, EXIT_INTERRUPTED = 0, 2, 3, 4,
 _TEMPERATURE = re.compile(r"^\s*([-+]?[0-9]*\.?[0-9]+)\s*(C|K|degC)\s*$")
 
 
-def _duration(text: str) -> float:
+def positive_time(text: str) -> float:
+    """argparse type: a positive time with unit s, min, h or d, in seconds."""
     from orchestration.faults import FaultSpecError, parse_time
 
     try:
@@ -99,9 +100,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
                         help="fault to inject (repeatable), e.g. stuck_on:7 or failed:15@50h")
-    parser.add_argument("--duration", type=_duration, default=300 * 3600.0, metavar="TIME",
+    parser.add_argument("--duration", type=positive_time, default=300 * 3600.0, metavar="TIME",
                         help="simulated time after shutdown (default 300h)")
-    parser.add_argument("--step", type=_duration, default=60.0, metavar="TIME",
+    parser.add_argument("--step", type=positive_time, default=60.0, metavar="TIME",
                         help="communication step (default 60s)")
     parser.add_argument("--mode", choices=("full", "inner", "off"), default="full",
                         help="controller: full cascade (default), inner relay loop only, "

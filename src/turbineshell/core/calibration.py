@@ -32,7 +32,7 @@ from .closed_loop import simulate
 from .controller import MODE_FULL, ControllerParameters
 from .deflection import DeflectionModel
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
-from .thermal import ThermalModel, heat_capacities
+from .thermal import StateLayout, ThermalModel, heat_capacities
 from .validation import check_range
 
 #: Mean shell metal temperature taken as the end of the natural cooldown [K]:
@@ -109,19 +109,16 @@ def uncontrolled_cooldown(
     n_steps = int(round(check_range("duration_s", duration_s, dt_s, 1e8) / dt_s))
     model = ThermalModel(params, conditions)
     lay = model.layout
-    phi, _, gamma0 = model.step_matrices(dt_s)
-    phi, gamma0 = phi[0], gamma0[0]
+    heaters_off = np.zeros(params.n_zones)
     x = model.initial_state(profile)[:, 0]
-    shell = np.empty((n_steps + 1, lay.shell.stop))
-    shell[0] = x[lay.shell]
+    shell = np.empty((lay.shell.stop, n_steps + 1))
+    shell[:, 0] = x[lay.shell]
     for k in range(1, n_steps + 1):
-        x = phi @ x + gamma0
-        shell[k] = x[lay.shell]
-    defl = DeflectionModel(params)
-    nn = lay.nodes_per_half
-    deflection = (shell[:, :nn] - shell[:, nn:]) @ defl.node_map.T
+        x = model.step(x, heaters_off, dt_s)
+        shell[:, k] = x[lay.shell]
+    deflection = DeflectionModel(params).deflection(shell[lay.upper], shell[lay.lower])
     cap = heat_capacities(params)[lay.shell]
-    return np.arange(n_steps + 1) * dt_s, deflection, shell @ cap / cap.sum()
+    return np.arange(n_steps + 1) * dt_s, deflection.T, cap @ shell / cap.sum()
 
 
 def metrics_of(time_s: np.ndarray, deflection_m: np.ndarray,
@@ -131,10 +128,8 @@ def metrics_of(time_s: np.ndarray, deflection_m: np.ndarray,
     if peak == 0.0:
         raise ValueError("the cooldown has no deflection at all: peak |y| = 0")
     mid = deflection_m[:, -1] / peak
-    signs = np.sign(np.where(np.abs(mid) < 1e-3, 0.0, mid))
-    signs = signs[signs != 0]
-    flips = np.flatnonzero(np.diff(signs) != 0)
     significant = np.flatnonzero(np.abs(mid) >= 1e-3)
+    flips = np.flatnonzero(np.diff(np.sign(mid[significant])) != 0)
     crossing = math.nan
     if flips.size:
         crossing = float(time_s[significant[flips[0] + 1]])
@@ -268,7 +263,7 @@ _SHELL_FIELDS = {f.name for f in fields(ShellParameters)} - {"n_zones_per_half",
                                                              "lower_loss_profile"}
 _PROFILE_FIELDS = {f.name for f in fields(HotShutdownProfile)}
 
-_ELEMENT_M = 6.0 / 11.0  # element length of the 6 m, 10-zone shell [m]
+_ELEMENT_M = ShellParameters().element_length_m  # of the default shell [m]
 
 #: The default free parameters of :func:`calibrate` and their plausible bounds:
 #: the lower half's thermal mass per element (nozzle chests, inlet and outlet
@@ -429,8 +424,8 @@ def hold_capacity(
                        record_every=1, track_hold=False)
     n = params.n_zones_per_half
     window = traj.time_s >= traj.time_s[-1] - window_s
-    lay_nodes = ThermalModel(params).layout.zone_nodes[n:]
-    zone_T = traj.shell_K[window][:, lay_nodes, 0]
+    lower_nodes = StateLayout(n).zone_nodes[n:]  # shell states come first: same indices
+    zone_T = traj.shell_K[window][:, lower_nodes, 0]
     refs = traj.references_K[window][:, n:, 0]
     duty = traj.heater_on[window][:, n:, 0].mean(axis=0)
     shortfall = (refs - zone_T).mean(axis=0)
@@ -499,6 +494,8 @@ def size_heater(params: ShellParameters, profile: HotShutdownProfile, held: floa
             f"no heater power holds x{held:g} but not x{not_held:g}: "
             f"{p_held:.0f} W holds both"
         )
+    # each bisection returns the top of a bracket (hi - resolution, hi]: the window's
+    # middle is half a resolution below the middle of the two returned powers
     power = resolution_W * round(0.5 * (p_held + p_not - resolution_W) / resolution_W)
     return HeaterSizing(held, not_held, p_held, p_not, float(power))
 
