@@ -444,6 +444,11 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2
+    try:  # before the cooldowns run, so that a bad folder loses no work
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"{parser.prog}: error: --out {args.out}: {exc.strerror}", file=sys.stderr)
+        return 2
     rows = sensitivity_table(params, profile)
     write_csv(rows, args.out / CSV_NAME)
     plot_tornado(rows, args.out / FIG_NAME, args.preset)

@@ -137,3 +137,14 @@ def test_cli_rejects_a_bad_preset_without_traceback(tmp_path):
     assert len(message.splitlines()) == 1
     assert "'nope'" in message and "d11" in message
     assert not any(tmp_path.iterdir())
+
+
+def test_cli_rejects_an_unusable_output_folder_without_traceback(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    proc = subprocess.run([sys.executable, "-m", "orchestration.sensitivity", "--out",
+                           str(blocker / "docs")], cwd=REPO, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr + proc.stdout
+    assert f"--out {blocker / 'docs'}" in proc.stderr.strip()
