@@ -15,7 +15,8 @@ lower-shell losses x6 and not x7, and writes the preset as JSON. Table 1 is
 never a target.
 
 Exit status: 0 every target met; 1 a target missed (the preset is still
-written, marked so); 2 bad arguments; 130 interrupted.
+written, marked so); 2 bad arguments; 130 interrupted by Ctrl-C (SIGINT), 143 by
+SIGTERM (no preset written).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from pathlib import Path
 if __package__ in (None, ""):  # run as a script: make the repository importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-EXIT_OK, EXIT_MISSED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_MISSED, EXIT_USAGE = 0, 1, 2
 
 
 def _free(text: str):
@@ -212,14 +213,18 @@ def main(argv=None) -> int:
     except OSError as exc:
         print(f"turbineshell-calibrate: --out {args.out}: {exc.strerror}", file=sys.stderr)
         return EXIT_USAGE
+    from orchestration.interrupts import Interrupted, stop_on_signals
+
     try:
-        return run(args)
+        with stop_on_signals():
+            return run(args)
     except ValueError as exc:
         print(f"turbineshell-calibrate: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("turbineshell-calibrate: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except Interrupted as stop:
+        print(f"turbineshell-calibrate: interrupted by {stop.name}; no preset written",
+              file=sys.stderr)
+        return stop.status
 
 
 if __name__ == "__main__":

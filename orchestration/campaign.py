@@ -35,8 +35,8 @@ Scale-out: ``--scheduler local`` starts a Dask distributed local cluster
 with ``OPENBLAS_NUM_THREADS=1`` and one thread per core), ``--scheduler none``
 (default) runs in this process.
 
-Exit status: 0 done, 2 bad arguments or campaign file, 130 interrupted
-(resumable).
+Exit status: 0 done, 2 bad arguments or campaign file, 130 interrupted by Ctrl-C
+(SIGINT), 143 by SIGTERM (resumable: a chunk is stored whole or not at all).
 """
 
 from __future__ import annotations
@@ -46,8 +46,10 @@ import contextlib
 import fcntl
 import json
 import os
+import signal
 import sqlite3
 import sys
+import threading
 import time
 import tomllib
 from dataclasses import asdict, dataclass
@@ -58,6 +60,7 @@ if __package__ in (None, ""):  # run as a script: make the repository importable
 
 import numpy as np  # noqa: E402
 
+from orchestration.interrupts import Interrupted, stop_on_signals  # noqa: E402
 from turbineshell.core.parameters import PlantConditions  # noqa: E402
 from turbineshell.core.scenarios import (  # noqa: E402
     INPUT_KINDS,
@@ -65,7 +68,7 @@ from turbineshell.core.scenarios import (  # noqa: E402
     variability_columns,
 )
 
-EXIT_OK, EXIT_USAGE, EXIT_INTERRUPTED = 0, 2, 130
+EXIT_OK, EXIT_USAGE = 0, 2
 #: The variability table's factor columns (every study plant has 20 zones).
 VARIABILITY_COLUMNS = tuple(variability_columns(PlantConditions(n_zones=20)))
 SCHEMA = """
@@ -418,6 +421,21 @@ class Store:
         self.db.close()
 
 
+def stored_chunks(db_path: Path) -> list[tuple[str, int, int, float]]:
+    """``(id, start, stop, seconds)`` of the chunks stored so far, read without locking
+    (for watching a running campaign); empty while the file is missing, locked or new."""
+    if not Path(db_path).exists():
+        return []
+    try:
+        db = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True, timeout=0.05)
+        try:
+            return db.execute("SELECT id, start, stop, seconds FROM chunks").fetchall()
+        finally:
+            db.close()
+    except sqlite3.DatabaseError:  # locked, no such table yet, ...
+        return []
+
+
 def execute(campaign: Campaign, out_dir: Path, *, chunk_size: int = 2000,
             scheduler: str = "none", workers: int = 2, progress: bool = True,
             log=print) -> Path:
@@ -471,9 +489,8 @@ def _execute(campaign, out_dir, chunk_size, scheduler, workers, progress, log) -
         try:
             if scheduler == "none":
                 for chunk in todo:
-                    t0 = time.perf_counter()
-                    rows, factors = run_chunk(chunk, *args)
-                    store.write(chunk, rows, factors, time.perf_counter() - t0)
+                    rows, factors, seconds = _in_background(_timed_chunk, chunk, *args)
+                    store.write(chunk, rows, factors, seconds)
                     bar.update(chunk.size)
             else:
                 _run_dask(todo, args, store, bar, scheduler, workers)
@@ -482,6 +499,45 @@ def _execute(campaign, out_dir, chunk_size, scheduler, workers, progress, log) -
         return store.path
     finally:
         store.close()
+
+
+def _in_background(fn, *args):
+    """``fn(*args)`` in a daemon thread while this one waits, so that a signal is
+    handled within 0.1 s even during a long chunk (the compiled kernel releases the
+    GIL). An interrupted chunk is abandoned, never stored; its thread dies with the
+    process."""
+    box = {}
+
+    def target():
+        try:
+            box["result"] = fn(*args)
+        except BaseException as err:  # noqa: BLE001 - re-raised in the waiting thread
+            box["error"] = err
+
+    worker = threading.Thread(target=target, name="campaign-chunk", daemon=True)
+    worker.start()
+    while worker.is_alive():
+        worker.join(0.1)
+    if "error" in box:
+        raise box["error"]
+    return box["result"]
+
+
+def _kill_worker_processes() -> None:
+    """Stop the local cluster's worker processes at once (an interrupt does not wait
+    for their chunks, which are then simply absent from the store)."""
+    import multiprocessing
+    from multiprocessing import resource_tracker
+
+    for child in multiprocessing.active_children():
+        child.kill()
+    # The resource tracker would outlive us and print a warning about the workers'
+    # semaphores: stop it too, so an interrupt stays one line.
+    tracker = getattr(resource_tracker, "_resource_tracker", None)
+    pid = getattr(tracker, "_pid", None)
+    if pid:
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
 
 
 def _bar(total: int, initial: int, enabled: bool):
@@ -545,10 +601,22 @@ def _run_dask(todo, args, store, bar, scheduler, workers):
             chunk = started[fut.key]
             store.write(chunk, rows, factors, seconds)
             bar.update(chunk.size)
-    finally:
-        client.close()
+    except Interrupted:
         if cluster is not None:
-            cluster.close()
+            _kill_worker_processes()  # no clean shutdown: it waits for running chunks
+        else:
+            client.close(timeout=1)  # a remote cluster's workers are not ours to kill
+        raise
+    except BaseException:
+        _close_dask(client, cluster)
+        raise
+    _close_dask(client, cluster)
+
+
+def _close_dask(client, cluster) -> None:
+    client.close()
+    if cluster is not None:
+        cluster.close()
 
 
 def _timed_chunk(chunk, *args):
@@ -612,8 +680,15 @@ def _non_negative(text: str) -> int:
 
 
 def main(argv=None) -> int:
+    """Parse and run a command; returns the exit status. SIGINT and SIGTERM stop it
+    within a second (130, 143), keeping every chunk stored so far."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    with stop_on_signals():
+        return _command(parser, args)
+
+
+def _command(parser, args) -> int:
     from orchestration import campaign_report
 
     try:
@@ -657,12 +732,21 @@ def main(argv=None) -> int:
         parser.print_usage(sys.stderr)
         print(f"campaign.py: error: {err}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("campaign.py: interrupted; run the same command again to resume", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except Interrupted as stop:
+        print(f"campaign.py: interrupted by {stop.name}; the chunks stored so far are kept, "
+              "run the same command again to resume", file=sys.stderr)
+        return stop.status
     return EXIT_OK
 
 
+def console_main() -> None:
+    """Entry point of ``turbineshell-campaign``: :func:`main`, then leave at once
+    (:func:`orchestration.fmi.exit_now`): an interrupted chunk's thread is not waited for."""
+    from orchestration.fmi import exit_now
+
+    exit_now(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()
 

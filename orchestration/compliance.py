@@ -12,6 +12,12 @@ For every FMU in the FMU folder (default ``build/fmus/`` or ``$TURBINESHELL_FMU_
                         every Real output finite
     simulate_fmu        ``fmpy.simulate_fmu(path)`` with the FMU's default experiment
                         reaches stopTime with every recorded value finite
+    FMI semantics       under fmpy, with the inputs at their start values: doStep before
+                        and during initialisation, with a step of 0 or NaN, from a wrong
+                        communication point and after terminate answers fmi2Error;
+                        3 steps replayed after fmi2SetFMUstate, and after a serialise /
+                        deserialise round trip, equal the first 3 bit for bit; a second
+                        fmi2FreeInstance is harmless
 
 The two static checks are :func:`turbineshell.fmu.build.validate`.  The checks that
 load the binary run in a fresh interpreter each (``--worker CHECK FMU``): pythonfmu
@@ -40,9 +46,10 @@ from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
-#: Column order of the table; the last two load the FMU binary (run in workers).
-CHECKS = ("fmpy validate", "fmutool -check", "default experiment", "libcosim", "simulate_fmu")
-WORKER_CHECKS = ("libcosim", "simulate_fmu")
+#: Column order of the table; the last three load the FMU binary (run in workers).
+CHECKS = ("fmpy validate", "fmutool -check", "default experiment", "libcosim", "simulate_fmu",
+          "FMI semantics")
+WORKER_CHECKS = ("libcosim", "simulate_fmu", "FMI semantics")
 #: libcosim check: communication step [ns] and number of steps.
 LIBCOSIM_STEP_NS = int(60e9)
 LIBCOSIM_STEPS = 3
@@ -304,7 +311,81 @@ def check_simulate(path: Path) -> CheckResult:
     return CheckResult(name, True, summary, [], data)
 
 
-_WORKERS = {"libcosim": check_libcosim, "simulate_fmu": check_simulate}
+def check_fmi_semantics(path: Path, steps: int = 3, h: float = 60.0) -> CheckResult:
+    """The FMI guard's state machine and time checks, and exact FMU-state replay.
+
+    Run it in a fresh interpreter (:func:`run_worker` does): it frees an instance twice.
+
+    Returns
+    -------
+    CheckResult
+        ``data``: ``refused`` (call -> status of each call that must be refused) and
+        ``replayed`` (outputs compared after the restore and after deserialisation).
+    """
+    import numpy as np
+
+    from orchestration.fmi import FmuInstance
+
+    name, problems, refused = "FMI semantics", [], {}
+    inst = FmuInstance(path, "semantics")
+    c = inst.fmu.component
+
+    def call(function, *args):
+        return inst.raw(function)(c, *args)
+
+    def expect_error(label, function, *args):
+        refused[label] = status = call(function, *args)
+        if status != 3:
+            problems.append(f"{label}: status {status}, expected 3 (fmi2Error)")
+
+    outputs = [v.name for v in inst.md.modelVariables
+               if v.causality == "output" and v.type == "Real"]
+    port = inst.port(outputs)
+
+    def run(k0):
+        rows = []
+        for k in range(k0, k0 + steps):
+            inst.do_step(k * h, h)
+            rows.append(port.pull().copy())
+        return np.array(rows)
+
+    try:
+        expect_error("doStep when instantiated", "fmi2DoStep", 0.0, h, 1)
+        call("fmi2SetupExperiment", 0, 0.0, 0.0, 0, 0.0)
+        call("fmi2EnterInitializationMode")
+        expect_error("doStep in initialisation", "fmi2DoStep", 0.0, h, 1)
+        call("fmi2ExitInitializationMode")
+        inst._initialised = True
+        expect_error("doStep h = 0", "fmi2DoStep", 0.0, 0.0, 1)
+        expect_error("doStep h = NaN", "fmi2DoStep", 0.0, math.nan, 1)
+        expect_error("doStep from t = 2h", "fmi2DoStep", 2 * h, h, 1)
+        run(0)
+        state = inst.fmu.getFMUstate()
+        first = run(steps)
+        inst.fmu.setFMUstate(state)
+        again = run(steps)
+        inst.fmu.setFMUstate(inst.fmu.deSerializeFMUstate(inst.fmu.serializeFMUstate(state)))
+        loaded = run(steps)
+        for label, rows in (("after fmi2SetFMUstate", again), ("after deserialising", loaded)):
+            if not np.array_equal(rows, first):
+                problems.append(f"replay {label} differs from the first run by up to "
+                                f"{np.abs(rows - first).max():.3g}")
+        call("fmi2Terminate")
+        expect_error("doStep after terminate", "fmi2DoStep", 2 * steps * h, h, 1)
+        call("fmi2FreeInstance")
+        call("fmi2FreeInstance")  # a crash here ends the worker: reported as crashed
+        inst._instantiated = inst._initialised = False
+    finally:
+        inst.close()
+    data = {"refused": refused, "replayed": 2 * steps}
+    summary = f"{len(refused)} refusals, replay of {steps} steps exact"
+    if problems:
+        return _fail(name, *problems, summary="wrong", **data)
+    return CheckResult(name, True, summary, [], data)
+
+
+_WORKERS = {"libcosim": check_libcosim, "simulate_fmu": check_simulate,
+            "FMI semantics": check_fmi_semantics}
 
 
 def run_worker(check: str, path: Path) -> CheckResult:
@@ -391,7 +472,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m orchestration.compliance",
         description="FMI compliance of the built FMUs: fmpy validate, fmutool -check, "
-                    "default experiment, libcosim load and steps, fmpy.simulate_fmu.",
+                    "default experiment, libcosim load and steps, fmpy.simulate_fmu, "
+                    "FMI semantics (state machine, time checks, FMU-state replay).",
     )
     parser.add_argument("--fmu-dir", type=Path, default=None,
                         help="folder of the FMUs (default: the project's build folder, "

@@ -291,10 +291,12 @@ def exit_now(status: int) -> None:
     """Leave the process with ``status`` once the output is flushed, without the
     interpreter's teardown.
 
-    pythonfmu's teardown of FMUs loaded in this process can abort it ("corrupted
-    double-linked list", SIGABRT) after work that succeeded (issue 13; seen in CI on
-    ``run.py``), so a script checking the exit status would see a failure. Callers
-    have written and closed their files before.
+    pythonfmu 0.7.0's binary corrupts the heap at exit, which can abort the process
+    ("corrupted double-linked list", SIGABRT) after work that succeeded (pythonfmu
+    #228). The FMI guard of the project's FMUs fixes that (see README, Known
+    limitations); this is the second line for FMUs built without it (no C compiler),
+    so that a script checking the exit status never sees a failure. Callers have
+    written and closed their files before.
     """
     sys.stdout.flush()
     sys.stderr.flush()

@@ -11,7 +11,9 @@ faults, :mod:`orchestration.fmus` builds the FMUs if missing or stale,
 
 Exit status: 0 done; 2 bad arguments or fault specification; 3 the FMUs could
 not be built or validated; 4 the co-simulation failed (an FMU reported an
-error); 130 interrupted.
+error); 130 interrupted by Ctrl-C (SIGINT), 143 by SIGTERM. An interrupted run
+writes nothing, or, if it was writing its results, leaves its folder marked
+incomplete (an ``INCOMPLETE`` file, no ``summary.json``).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import numpy as np
 if __package__ in (None, ""):  # run as a script: make the repository importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-EXIT_OK, EXIT_USAGE, EXIT_BUILD, EXIT_SIMULATION, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
+EXIT_OK, EXIT_USAGE, EXIT_BUILD, EXIT_SIMULATION = 0, 2, 3, 4
 _TEMPERATURE = re.compile(r"^\s*([-+]?[0-9]*\.?[0-9]+)\s*(C|K|degC)\s*$")
 
 
@@ -140,6 +142,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(_join_signed_values(sys.argv[1:] if argv is None else list(argv)))
     from orchestration import study
     from orchestration.faults import FaultSpecError, parse_faults
+    from orchestration.interrupts import Interrupted, stop_on_signals
     from turbineshell.fmu.build import BuildError
 
     try:
@@ -150,17 +153,20 @@ def main(argv=None) -> int:
         print(f"run.py: error: {err}", file=sys.stderr)
         return EXIT_USAGE
     try:
-        report = study.run_case(config, progress=not args.no_progress, plots=not args.no_plots,
-                                rebuild=args.rebuild, log=print)
+        with stop_on_signals():
+            report = study.run_case(config, progress=not args.no_progress,
+                                    plots=not args.no_plots, rebuild=args.rebuild, log=print)
+    except Interrupted as stop:
+        where = (f"{stop.incomplete} is marked incomplete" if getattr(stop, "incomplete", None)
+                 else "nothing was written")
+        print(f"run.py: interrupted by {stop.name}; {where}", file=sys.stderr)
+        return stop.status
     except BuildError as err:
         print(f"run.py: FMU build failed: {err}", file=sys.stderr)
         return EXIT_BUILD
     except study.SimulationError as err:
         print(f"run.py: co-simulation failed: {err}", file=sys.stderr)
         return EXIT_SIMULATION
-    except KeyboardInterrupt:
-        print("run.py: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
     print(report)
     return EXIT_OK
 

@@ -11,6 +11,7 @@ cached under ``build/cache/`` (keyed by the FMU sources, step and duration).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import json
@@ -22,6 +23,7 @@ import numpy as np
 
 from orchestration.faults import Fault
 from orchestration.fmus import CACHE_DIR, REPO_ROOT, ensure_built, fmu_dir
+from orchestration.interrupts import Interrupted
 from orchestration.master import CoSimResult, SimulationError, run_cosimulation
 from turbineshell.core.controller import (
     DEFAULT_CONTROLLER,
@@ -220,7 +222,8 @@ def baseline(fmus: dict[str, Path], dt_s: float, duration_s: float, log=None) ->
             "peak_m": np.abs(result.deflection_m).max(),
             "ppk_m": mid.max() - mid.min()}
     CACHE_DIR.mkdir(parents=True, exist_ok=True)
-    np.savez(path, **data)
+    with replaced_atomically(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **data)  # a file object: savez would append ".npz" to a name
     return data | {"path": path}
 
 
@@ -299,7 +302,7 @@ def write_timeseries(path: Path, result: CoSimResult, every: int) -> None:
     columns["T_blanket_max_K"] = result.blanket_K[rows].max(axis=1)
     columns["E_heater_J"] = result.heater_energy_J[rows]
     columns["E_loss_J"] = result.loss_energy_J[rows]
-    with open(path, "w", newline="") as fh:
+    with replaced_atomically(path) as tmp, open(tmp, "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(columns)
         writer.writerows(zip(*(np.asarray(c).tolist() for c in columns.values()),
@@ -347,15 +350,55 @@ def run_case(config: RunConfig, *, progress: bool = True, plots: bool = True,
     peak, ppk_unc = float(base["peak_m"]), float(base["ppk_m"])
     metrics = summarise(result, config, peak, ppk_unc)
     out_dir = Path(config.out_dir or REPO_ROOT / "results" / config.slug())
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_timeseries(out_dir / "timeseries.csv", result, config.record_every)
     summary = {"config": config.describe(), "metrics": metrics,
                "fmus": {k: str(v) for k, v in fmus.items()}, "fmu_dir": str(fmu_dir()),
                "baseline_cache": str(base["path"])}
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=_json) + "\n")
-    if plots:
-        draw_case(result, config, base, out_dir)
+    with results_folder(out_dir):
+        write_timeseries(out_dir / "timeseries.csv", result, config.record_every)
+        if plots:
+            draw_case(result, config, base, out_dir)
+        with replaced_atomically(out_dir / "summary.json") as tmp:
+            tmp.write_text(json.dumps(summary, indent=2, default=_json) + "\n")
     return format_summary(metrics, config, out_dir)
+
+
+#: Left in a run folder while its results are written: a folder is complete when it
+#: has summary.json (written last) and no such file.
+INCOMPLETE = "INCOMPLETE"
+
+
+@contextlib.contextmanager
+def results_folder(out_dir: Path):
+    """Write a run's results into ``out_dir`` so that it is either complete or marked.
+
+    The old ``summary.json`` goes first and an ``INCOMPLETE`` file stays until the
+    block has finished (the block writes ``summary.json`` last). If an interrupt
+    stops the block, the :class:`~orchestration.interrupts.Interrupted` carries
+    ``incomplete = out_dir`` for the message.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    marker = out_dir / INCOMPLETE
+    marker.write_text("The results in this folder were being written when the run was "
+                      "stopped: they are incomplete. Run the command again.\n")
+    (out_dir / "summary.json").unlink(missing_ok=True)
+    try:
+        yield out_dir
+    except Interrupted as stop:
+        stop.incomplete = out_dir
+        raise
+    marker.unlink()
+
+
+@contextlib.contextmanager
+def replaced_atomically(path: Path):
+    """Yield a temporary path beside ``path``; on success it replaces ``path`` in one
+    rename, so a reader never sees half a file."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def cosimulate(fmus, config: RunConfig, progress: bool = False) -> CoSimResult:

@@ -15,7 +15,6 @@ import math
 import os
 import shlex
 import shutil
-import signal
 import subprocess
 import sys
 import sysconfig
@@ -305,11 +304,14 @@ def test_bad_command_line_is_a_usage_error_before_the_fmu_is_loaded(host, unzipp
 
 def test_without_libpython_preload_dlopen_fails_with_the_documented_error(host, unzipped,
                                                                          recipe):
-    """No LD_PRELOAD: exit 3, dlopen names the unresolved Python symbol (pythonfmu #202)."""
+    """No LD_PRELOAD: exit 3, dlopen names the unresolved Python symbol (pythonfmu #202).
+
+    The FMI guard (TurbineShellPlant.so) loads; pythonfmu's binary behind it does not,
+    which the guard reports from fmi2Instantiate."""
     proc = _run(host, unzipped["plant"], "--steps", "1", via_script=False,
                 env_extra={"PYTHONPATH": recipe["PYTHONPATH"]})
     assert proc.returncode == 3
-    assert "TurbineShellPlant.so: undefined symbol: _Py_NoneStruct" in proc.stderr
+    assert "TurbineShellPlant.pythonfmu.so: undefined symbol: _Py_NoneStruct" in proc.stderr
     assert "LD_PRELOAD" in proc.stderr and proc.stdout == ""
 
 
@@ -326,17 +328,47 @@ def test_run_host_unzips_an_fmu_file_and_removes_the_copy(host, fmus, tmp_path):
     assert list(tmp.iterdir()) == []
 
 
-def test_normal_exit_results_are_complete_before_any_exit_abort(host, unzipped, recipe):
-    """pythonfmu #228: with --normal-exit (dlclose + return from main) the process may
-    abort at exit (observed: SIGABRT, 'free(): corrupted unsorted chunks' in scipy's
-    libgfortran destructor after pythonfmu's Py_Finalize); the CSV is complete anyway,
-    and the default _exit path exits 0 with the same output."""
-    args = ["--steps", "3", "--output", "y_mid,dT_element_3", "--set", "T_upper_5=650"]
-    default = _run(host, unzipped["deflection"], *args, via_script=False, env_extra=recipe)
-    normal = _run(host, unzipped["deflection"], *args, "--normal-exit", via_script=False,
-                  env_extra=recipe)
-    assert default.returncode == 0, default.stderr
-    assert normal.returncode in (0, -signal.SIGABRT), normal.stderr
-    assert normal.stdout == default.stdout
+@pytest.mark.parametrize("name", ["plant", "deflection", "controller"])
+def test_normal_exit_no_longer_aborts(host, unzipped, recipe, name):
+    """pythonfmu #228: with --normal-exit (dlclose + return from main) pythonfmu's binary
+    alone aborts at every exit ('free(): corrupted unsorted chunks': its library
+    destructor resets a shared_ptr its atexit handler destroyed before). The FMI guard
+    resets it first, so the normal exit is clean, with the output of the _exit path."""
+    args = ["--steps", "3"]
+    if name == "deflection":
+        args += ["--output", "y_mid,dT_element_3", "--set", "T_upper_5=650"]
+    default = _run(host, unzipped[name], *args, via_script=False, env_extra=recipe)
+    for _ in range(3):  # unguarded: 5 aborts in 5 runs
+        normal = _run(host, unzipped[name], *args, "--normal-exit", via_script=False,
+                      env_extra=recipe)
+        assert default.returncode == 0, default.stderr
+        assert normal.returncode == 0, normal.stderr
+        assert normal.stdout == default.stdout
+    if name != "deflection":
+        return
     _, data = _csv(default.stdout)
     assert data.shape == (4, 3) and math.isfinite(data[-1, 1]) and data[-1, 2] > 0
+
+
+def test_unguarded_pythonfmu_binary_aborts_at_normal_exit(host, recipe, tmp_path):
+    """The reproducer of pythonfmu #228 (README, Known limitations): the estimator built
+    without the FMI guard aborts at a normal exit of the C host after printing all its
+    results. If this ever passes cleanly, pythonfmu fixed it and the guard's exit
+    handler can go."""
+    import signal
+
+    from turbineshell.fmu.build import build_fmu, has_guard
+
+    fmu = build_fmu(REPO / "fmus/deflection/shell_deflection_estimator.py", tmp_path / "out",
+                    [REPO / "src/turbineshell"], check=False, guard=False)
+    assert not has_guard(fmu)
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(tmp_path / "unguarded")
+    args = ["--steps", "3", "--output", "y_mid", "--set", "T_upper_5=650"]
+    default = _run(host, tmp_path / "unguarded", *args, via_script=False, env_extra=recipe)
+    normal = _run(host, tmp_path / "unguarded", *args, "--normal-exit", via_script=False,
+                  env_extra=recipe)
+    assert default.returncode == 0, default.stderr
+    assert normal.returncode == -signal.SIGABRT, (normal.returncode, normal.stderr)
+    assert "corrupted" in normal.stderr
+    assert normal.stdout == default.stdout  # every result was out before the abort

@@ -28,7 +28,15 @@ import numpy as np
 import pytest
 
 from orchestration import campaign as campaign_mod
-from orchestration.campaign import Campaign, CampaignError, Store, execute, load_campaign, plan
+from orchestration.campaign import (
+    Campaign,
+    CampaignError,
+    Store,
+    execute,
+    load_campaign,
+    plan,
+    stored_chunks,
+)
 from orchestration.faults import parse_fault
 from turbineshell.core.parameters import PlantConditions
 from turbineshell.core.scenarios import (
@@ -403,19 +411,6 @@ def test_chunk_size_gives_bit_identical_tables(baseline, chunked3):
 # --------------------------------------------------------------------------- 3. resume
 
 
-def _committed_chunks(db_path: Path) -> int | None:
-    if not db_path.exists():
-        return None
-    try:
-        db = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True, timeout=0.05)
-        try:
-            return db.execute("SELECT COUNT(*) FROM chunks").fetchone()[0]
-        finally:
-            db.close()
-    except sqlite3.DatabaseError:  # database is locked, no such table yet, ...
-        return None
-
-
 @pytest.mark.slow
 def test_resume_after_sigkill_matches_uninterrupted_run(tmp_path):
     toml = write_toml(tmp_path / "kill.toml", KILL_HEAD, KILL_ROWS)
@@ -430,8 +425,7 @@ def test_resume_after_sigkill_matches_uninterrupted_run(tmp_path):
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
-            n = _committed_chunks(out / "campaign.sqlite")
-            if n is not None and n >= 2:
+            if len(stored_chunks(out / "campaign.sqlite")) >= 2:
                 proc.send_signal(signal.SIGKILL)
                 break
             time.sleep(0.02)

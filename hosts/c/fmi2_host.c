@@ -461,6 +461,16 @@ static int g_quiet_log = 0;
  * arguments, so formatting it would be undefined behaviour for any '%' in a
  * traceback; the variadic arguments are therefore not used.
  */
+/* Why a pythonfmu binary may not load, for a dlopen error naming a Python symbol. */
+static const char *python_hint(const char *err)
+{
+    return strstr(err, "undefined symbol: _Py") || strstr(err, "undefined symbol: Py")
+               ? "\n  (a pythonfmu binary that does not link libpython: preload it with "
+                 "LD_PRELOAD=<LIBDIR>/<LDLIBRARY> of a Python with numpy and set PYTHONPATH "
+                 "to its site-packages; hosts/c/run_host.sh does both, see hosts/c/README.md)"
+               : "";
+}
+
 static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
                    fmi2String category, fmi2String message, ...)
 {
@@ -891,12 +901,7 @@ int main(int argc, char **argv)
     lib = dlopen(lib_path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) {
         const char *err = dlerror();
-        die(EXIT_LOAD, "dlopen(\"%s\") failed: %s%s", lib_path, err,
-            strstr(err, "undefined symbol: _Py") || strstr(err, "undefined symbol: Py")
-                ? "\n  (a pythonfmu binary that does not link libpython: preload it with "
-                  "LD_PRELOAD=<LIBDIR>/<LDLIBRARY> of a Python with numpy and set PYTHONPATH "
-                  "to its site-packages; hosts/c/run_host.sh does both, see hosts/c/README.md)"
-                : "");
+        die(EXIT_LOAD, "dlopen(\"%s\") failed: %s%s", lib_path, err, python_hint(err));
     }
     bind_api(lib, &g_run.api);
     if (strcmp(g_run.api.GetVersion(), fmi2Version) != 0)
@@ -923,6 +928,11 @@ int main(int argc, char **argv)
     g_last_error[0] = '\0';
     g_run.c = g_run.api.Instantiate(opt.instance, fmi2CoSimulation, m.guid, resources,
                                     &callbacks, fmi2False, opt.logging ? fmi2True : fmi2False);
+    if (!g_run.c && strstr(g_last_error, "cannot load pythonfmu's binary")) {
+        /* The FMI guard loads pythonfmu's binary at instantiation: same failure as above. */
+        die(EXIT_LOAD, "fmi2Instantiate(\"%s\") failed: %s%s", opt.instance, g_last_error,
+            python_hint(g_last_error));
+    }
     if (!g_run.c) {
         fflush(stdout);
         fprintf(stderr, "%s: fmi2Instantiate(\"%s\", fmi2CoSimulation, guid %s, %s) returned "

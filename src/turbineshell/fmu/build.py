@@ -15,6 +15,13 @@ Post-processing of ``modelDescription.xml`` (idempotent):
   ``GuardedSlave.default_stop_time`` / ``default_step_size``);
 * ``<ModelStructure>`` ``<Outputs>`` and ``<InitialUnknowns>`` (PythonFMU issue #193).
 
+The FMI guard (:func:`install_guard`): ``guard/fmi2_guard.c`` is compiled with the
+machine's C compiler (``$CC``, else ``cc`` or ``gcc``) and becomes
+``binaries/linux64/<id>.so``, the library hosts load; pythonfmu's binary moves to
+``<id>.pythonfmu.so`` beside it. The guard enforces the FMI 2.0 co-simulation state
+machine and the communication time, and answers misuse with fmi2Error (which pythonfmu
+cannot). Without a C compiler the FMU keeps pythonfmu's binary alone, with a warning.
+
 A ``<name>.fmu.sources.json`` file next to the FMU records a hash of the sources; see
 :func:`is_stale`.
 """
@@ -38,10 +45,16 @@ from pathlib import Path
 from turbineshell.fmu.glue import parse_unit
 
 __all__ = [
-    "BuildError", "build_fmu", "postprocess_fmu", "validate", "is_stale", "sources_hash", "main",
+    "BuildError", "build_fmu", "postprocess_fmu", "install_guard", "has_guard", "validate",
+    "is_stale", "sources_hash", "main",
 ]
 
 MODEL_DESCRIPTION = "modelDescription.xml"
+GUARD_SOURCE = Path(__file__).with_name("guard") / "fmi2_guard.c"
+GUARDED_BINARY_DIR = "binaries/linux64/"
+INNER_SUFFIX = ".pythonfmu.so"
+#: pythonfmu build options: the FMU states are implemented by GuardedSlave.
+PYTHONFMU_OPTIONS = ("--handle-state", "--serialize-state")
 
 # unit name -> (SI base-unit exponents, [(display unit, factor, offset)])
 KNOWN_UNITS: dict[str, tuple[dict[str, int], list[tuple[str, float, float]]]] = {
@@ -245,6 +258,83 @@ def postprocess_fmu(fmu_path: Path) -> None:
             os.remove(tmp)
 
 
+# ---------------------------------------------------------------------- FMI guard
+def _c_compiler() -> str | None:
+    for name in (os.environ.get("CC"), "cc", "gcc"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+def compile_guard(out: Path) -> Path | None:
+    """Compile the FMI guard to ``out``; None if this machine has no C compiler."""
+    import fmpy
+
+    cc = _c_compiler()
+    if cc is None:
+        return None
+    headers = Path(fmpy.__file__).parent / "c-code"
+    # -z nodelete: a host's dlclose must not run the guard's exit handler early
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{headers}",
+           "-Wl,-z,nodelete", "-o", str(out), str(GUARD_SOURCE), "-ldl", "-lpthread", "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"compiling the FMI guard failed ({' '.join(cmd)}):\n"
+                         f"{proc.stdout}{proc.stderr}")
+    return out
+
+
+def install_guard(fmu_path: Path, log=None) -> bool:
+    """Put the compiled FMI guard in front of pythonfmu's Linux binary (idempotent).
+
+    Returns False, after a warning through ``log`` (default: stderr), if no C compiler
+    was found; the FMU is then left with pythonfmu's binary alone.
+    """
+    fmu_path = Path(fmu_path)
+    with tempfile.TemporaryDirectory(prefix="fmi2guard_") as tmp:
+        guard = compile_guard(Path(tmp) / "guard.so")
+        if guard is None:
+            message = (f"warning: {fmu_path.name}: no C compiler ($CC, cc or gcc), so the FMI "
+                       "guard (state machine and time checks) is not installed")
+            (log or (lambda m: print(m, file=sys.stderr)))(message)
+            return False
+        with zipfile.ZipFile(fmu_path) as zin:
+            members = {info.filename: (info, zin.read(info)) for info in zin.infolist()}
+        libraries = [n for n in members if n.startswith(GUARDED_BINARY_DIR)
+                     and n.endswith(".so") and not n.endswith(INNER_SUFFIX)]
+        if len(libraries) != 1:
+            raise BuildError(f"{fmu_path}: expected one {GUARDED_BINARY_DIR}*.so, "
+                             f"found {libraries}")
+        name = libraries[0]
+        inner = name[: -len(".so")] + INNER_SUFFIX
+        if inner not in members:  # first time: pythonfmu's binary moves aside
+            info, data = members.pop(name)
+            info.filename = inner
+            members[inner] = (info, data)
+        info = zipfile.ZipInfo(name, date_time=members[inner][0].date_time)
+        info.compress_type = zipfile.ZIP_DEFLATED
+        info.external_attr = 0o755 << 16
+        members[name] = (info, guard.read_bytes())
+        fd, out = tempfile.mkstemp(dir=fmu_path.parent, suffix=".fmu.tmp")
+        os.close(fd)
+        try:
+            with zipfile.ZipFile(out, "w") as zout:
+                for info, data in members.values():
+                    zout.writestr(info, data)
+            os.replace(out, fmu_path)
+        finally:
+            if os.path.exists(out):
+                os.remove(out)
+    return True
+
+
+def has_guard(fmu_path: Path) -> bool:
+    """True if ``fmu_path`` carries the FMI guard in front of pythonfmu's binary."""
+    with zipfile.ZipFile(fmu_path) as z:
+        return any(n.startswith(GUARDED_BINARY_DIR) and n.endswith(INNER_SUFFIX)
+                   for n in z.namelist())
+
+
 # ---------------------------------------------------------------------- validation
 def _fmutool_command() -> list[str]:
     exe = Path(sys.executable).with_name("fmutool")
@@ -289,6 +379,7 @@ def build_fmu(
     *,
     check: bool = True,
     if_stale: bool = False,
+    guard: bool = True,
 ) -> Path:
     """Build ``script`` with pythonfmu, post-process and (by default) validate the FMU.
 
@@ -307,6 +398,9 @@ def build_fmu(
     if_stale : bool
         Return the existing FMU without rebuilding if :func:`is_stale` says it is current
         (needs the model name, so only works after one build created the stamp).
+    guard : bool
+        Install the FMI guard (:func:`install_guard`); False leaves pythonfmu's binary
+        alone, which only serves to reproduce what the guard prevents.
 
     Returns
     -------
@@ -336,7 +430,7 @@ def build_fmu(
     env["PYTHONDONTWRITEBYTECODE"] = "1"
     with tempfile.TemporaryDirectory(prefix="fmubuild_") as tmp:
         cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", tmp,
-               *map(str, package_dirs)]
+               *PYTHONFMU_OPTIONS, *map(str, package_dirs)]
         proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp)
         built = list(Path(tmp).glob("*.fmu"))
         if proc.returncode != 0 or len(built) != 1:
@@ -345,6 +439,8 @@ def build_fmu(
                 f"{proc.stdout}{proc.stderr}"
             )
         postprocess_fmu(built[0])
+        if guard:
+            install_guard(built[0])
         target = out_dir / built[0].name
         shutil.move(str(built[0]), target)
     stamp = {"sha256": digest, "script": script.name, "sources": [str(s) for s in sources]}
@@ -369,13 +465,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="package folder to bundle into resources/ (repeatable)")
     b.add_argument("--if-stale", action="store_true", help="skip if sources are unchanged")
     b.add_argument("--no-check", action="store_true", help="skip validation")
+    b.add_argument("--no-guard", action="store_true",
+                   help="leave pythonfmu's binary without the FMI guard (to reproduce "
+                        "pythonfmu's own behaviour, e.g. its exit-time abort)")
     v = sub.add_parser("validate", help="run fmpy validate_fmu and fmutool -check")
     v.add_argument("fmus", type=Path, nargs="+")
     args = parser.parse_args(argv)
     try:
         if args.cmd == "build":
             fmu = build_fmu(args.script, args.out_dir, args.package_dir,
-                            check=not args.no_check, if_stale=args.if_stale)
+                            check=not args.no_check, if_stale=args.if_stale,
+                            guard=not args.no_guard)
             print(fmu)
             return 0
         status = 0

@@ -25,6 +25,24 @@ PySlaveInstance.cpp`` + ``fmi2.cpp``) and confirmed under fmpy 0.3.32 ``FMU2Slav
   undefined tolerance arrives as None).  ``fmi2Reset`` re-runs the class constructor.
   Value references are passed as C ``int``: a vr >= 2**31 arrives negative.
 
+What the FMI guard adds in front
+--------------------------------
+The built FMUs' Linux binary is the FMI guard (``guard/fmi2_guard.c``, see
+:func:`turbineshell.fmu.build.install_guard`), with pythonfmu's binary behind it. The
+guard answers calls out of the FMI 2.0 co-simulation state machine, a step size that is
+not finite and > 0 and a ``currentCommunicationPoint`` other than the end of the previous
+step with **fmi2Error** and a logged message, before any Python runs; it wraps FMU states
+with its phase and time, and ignores a second ``fmi2FreeInstance``. What remains for this
+class is what only the model knows: the values.
+
+FMU states and signals
+----------------------
+``fmi2GetFMUstate`` copies everything of an instance that can change (:meth:`GuardedSlave.
+_get_fmu_state`), so a restored state replays exactly; serialised states are pickles read
+back by a restricted unpickler (numpy, this package, a few builtins). A Python signal
+handler never runs inside an FMU call (:func:`defer_signals_in_fmu`): a Ctrl-C reaches the
+host's own code as its KeyboardInterrupt, never as an FMI error.
+
 Where this class reports bad values
 -----------------------------------
 Every value the host sets is checked (finite, inside ``[lo, hi]``, right type, settable)
@@ -46,8 +64,15 @@ inside ``set_real/set_integer/set_boolean``; nothing ever raises out of this cla
 
 from __future__ import annotations
 
+import _signal
+import _thread
+import copy
+import io
 import math
+import pickle
 import re
+import signal
+import threading
 import traceback
 from abc import abstractmethod
 from collections.abc import Sequence
@@ -64,7 +89,7 @@ from pythonfmu import (
 )
 from pythonfmu.enums import Fmi2Status
 
-__all__ = ["GuardedSlave", "parse_unit", "REAL", "INTEGER", "BOOLEAN"]
+__all__ = ["GuardedSlave", "parse_unit", "REAL", "INTEGER", "BOOLEAN", "defer_signals_in_fmu"]
 
 REAL, INTEGER, BOOLEAN = 0, 1, 2
 _KIND_NAMES = ("Real", "Integer", "Boolean")
@@ -87,6 +112,108 @@ def parse_unit(description: str | None) -> str | None:
 
 def _fmt(x: float) -> str:
     return f"{x:.10g}"
+
+
+# ---------------------------------------------------------------------- signals
+#: Methods through which a host enters an FMU's Python code (pythonfmu's wrapper calls them).
+FMI_ENTRY_POINTS = (
+    "__init__", "setup_experiment", "enter_initialization_mode", "exit_initialization_mode",
+    "do_step", "terminate", "get_real", "get_integer", "get_boolean", "get_string",
+    "set_real", "set_integer", "set_boolean", "set_string", "_get_fmu_state",
+    "_set_fmu_state", "_fmu_state_to_bytes", "_fmu_state_from_bytes", "_get_log_queue",
+)
+_ENTRY_CODES: set = set()
+
+
+def _register_entry_points(cls) -> None:
+    for name in FMI_ENTRY_POINTS:
+        fn = cls.__dict__.get(name)
+        fn = getattr(fn, "__func__", fn)  # staticmethod
+        if hasattr(fn, "__code__"):
+            _ENTRY_CODES.add(fn.__code__)
+
+
+def _inside_fmu_call(frame) -> bool:
+    while frame is not None:
+        if frame.f_code in _ENTRY_CODES:
+            return True
+        frame = frame.f_back
+    return False
+
+
+class _Deferring:
+    """A Python signal handler that never runs inside an FMU call.
+
+    An exception raised by a handler (KeyboardInterrupt from Python's default SIGINT
+    handler, or a host's own) inside the FMU's Python code would reach pythonfmu's
+    wrapper, which answers fmi2Fatal and leaves the instance unusable. Inside an FMU
+    call this handler has the signal raised again 1 ms later, from a helper thread
+    (``_thread.interrupt_main``; raising it from the handler itself would call the
+    handler again at once, recursively), until it finds the main thread back in the
+    host's own code, and calls the host's handler there. The FMU call completes as if
+    no signal had come; the host sees its KeyboardInterrupt (or its own handler's
+    effect) about a millisecond after the call returned.
+    """
+
+    #: How many times a signal was held back in this process (a diagnostic for tests).
+    held = 0
+
+    def __init__(self, signum: int, host_handler):
+        self.signum, self.host_handler = signum, host_handler
+
+    def __call__(self, signum, frame):
+        if _inside_fmu_call(frame):
+            _Deferring.held += 1
+            retry = threading.Timer(0.001, _thread.interrupt_main, (signum,))
+            retry.daemon = True
+            retry.start()
+            return None
+        return self.host_handler(signum, frame)
+
+
+_getsignal = _signal.getsignal
+_SIGINT, _SIGTERM = int(signal.SIGINT), int(signal.SIGTERM)
+
+
+def defer_signals_in_fmu() -> None:
+    """Wrap the host's Python handlers of SIGINT and SIGTERM in :class:`_Deferring`.
+
+    Only a Python callable is wrapped (``SIG_DFL``/``SIG_IGN`` are the OS's business,
+    not an exception), only from the main thread (where Python runs handlers), and a
+    handler already wrapped is left alone. Called at instantiation and at every doStep,
+    so a handler the host installs later is wrapped too.
+    """
+    # Called at every doStep: the common case (nothing new to wrap) is two lookups,
+    # made with _signal's getsignal (signal.getsignal adds an enum conversion, 1.8 us).
+    todo = [(s, h) for s, h in ((_SIGINT, _getsignal(_SIGINT)), (_SIGTERM, _getsignal(_SIGTERM)))
+            if callable(h) and type(h) is not _Deferring]
+    if todo and threading.current_thread() is threading.main_thread():
+        for signum, current in todo:
+            signal.signal(signum, _Deferring(signum, current))
+
+
+# ---------------------------------------------------------------------- FMU state
+#: pythonfmu's own attributes and this class's lookup tables: built by the constructor,
+#: the same in every state of an instance, so not part of an FMU state.
+_NOT_STATE = frozenset({
+    "vars", "instance_name", "resources", "visible", "log_queue", "guid", "author",
+    "license", "version", "copyright", "modelName", "description", "default_experiment",
+    "_meta", "_get_cache", "_set_cache", "_out_real",
+})
+_STATE_TAG = "turbineshell-fmu-state-1"
+#: What a serialised state may contain: numpy arrays, this package's dataclasses and
+#: models, builtins. Anything else in the bytes is refused, not imported.
+_STATE_MODULES = ("numpy", "turbineshell.", "collections", "copyreg", "_codecs")
+
+
+class _StateUnpickler(pickle.Unpickler):
+    def find_class(self, module, name):
+        if module == "builtins" and name in ("slice", "range", "set", "frozenset",
+                                             "complex", "bytearray"):
+            return super().find_class(module, name)
+        if module.startswith(_STATE_MODULES) or module in ("numpy", "turbineshell"):
+            return super().find_class(module, name)
+        raise pickle.UnpicklingError(f"a serialised FMU state cannot contain {module}.{name}")
 
 
 class GuardedSlave(Fmi2Slave):
@@ -114,8 +241,13 @@ class GuardedSlave(Fmi2Slave):
     default_step_size: float | None = None
     check_outputs_finite: bool = True
 
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        _register_entry_points(cls)
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        defer_signals_in_fmu()
         self.values = np.zeros(0)
         self._meta: list[tuple] = []  # per vr: (name, kind, causality, variability, lo, hi)
         # per kind: accepted [lo, hi] per vr as plain lists (fast); NaN = not settable as this kind
@@ -293,6 +425,7 @@ class GuardedSlave(Fmi2Slave):
             self._init_error = self._log_exception("initialize()")
 
     def do_step(self, current_time, step_size):
+        defer_signals_in_fmu()
         try:
             if self._init_error or self._invalid or self._pending:
                 reasons = [self._init_error] if self._init_error else []
@@ -460,3 +593,41 @@ class GuardedSlave(Fmi2Slave):
 
     def set_string(self, vrs, values):
         self._reject(f"setString({list(vrs)}): no String variables")
+
+    # ------------------------------------------------------------------ FMI: FMU state
+    # The model description says canGetAndSetFMUstate and canSerializeFMUstate. A state
+    # is a deep copy of everything an instance holds that can change (values, model
+    # state, fault latches, validation flags), so restoring it replays exactly; the C
+    # guard in front of pythonfmu adds the FMI phase and communication time to it.
+    def _get_fmu_state(self):
+        saved = {k: v for k, v in vars(self).items() if k not in _NOT_STATE}
+        return (_STATE_TAG, type(self).__name__, copy.deepcopy(saved))
+
+    def _set_fmu_state(self, state):
+        try:
+            tag, owner, saved = state
+            if tag == "invalid":
+                raise ValueError(owner)
+            if tag != _STATE_TAG or owner != type(self).__name__:
+                raise ValueError(f"it was taken from a {owner!r}")
+        except (TypeError, ValueError) as err:
+            self._reject(f"fmi2SetFMUstate: not a state of this FMU ({err}); nothing restored")
+            return
+        self.__dict__.update(copy.deepcopy(saved))
+        for cache in self._set_cache:  # settable bounds depend on the restored phase
+            cache.clear()
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        try:
+            return _StateUnpickler(io.BytesIO(data)).load()
+        except Exception as err:  # noqa: BLE001 - refused by _set_fmu_state, with the reason
+            return ("invalid", f"bytes not readable: {err}", None)
+
+
+_register_entry_points(Fmi2Slave)
+_register_entry_points(GuardedSlave)
