@@ -189,7 +189,14 @@ def defer_signals_in_fmu() -> None:
             if callable(h) and type(h) is not _Deferring]
     if todo and threading.current_thread() is threading.main_thread():
         for signum, current in todo:
-            signal.signal(signum, _Deferring(signum, current))
+            try:
+                signal.signal(signum, _Deferring(signum, current))
+            except ValueError:
+                # "signal only works in main thread of the main interpreter": a host
+                # that embeds Python and calls in from another thread (the C host via
+                # pythonfmu's worker thread). Python never runs handlers there, so
+                # there is nothing to hold back.
+                return
 
 
 # ---------------------------------------------------------------------- FMU state
