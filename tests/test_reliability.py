@@ -299,12 +299,14 @@ from orchestration.campaign import load_campaign, plan, stored_chunks
 from orchestration.fmi import FmuInstance
 import turbineshell.fmu.glue as glue
 
-H, N, SIGNALS = 60.0, {steps}, {signals}
+H, N_MIN, SIGNALS = 60.0, {steps}, {signals}
 
 def command(k):
     return [bool((k // (2 + z % 3) + z) % 3 == 0) for z in range(1, 21)]
 
-def run(pestered):
+def run(pestered, n_steps=None):
+    # step until N_MIN steps are done and, if pestered, every signal was sent and
+    # handled (or exactly n_steps); the outputs, steps, interrupts caught, FMI errors
     inst = FmuInstance(sys.argv[1], "host-" + str(pestered))
     inst.initialize()
     port = inst.port([f"heater_cmd_{{z}}" for z in range(1, 21)], "Boolean")
@@ -320,6 +322,7 @@ def run(pestered):
                 return
             time.sleep(random.uniform(0.0, 0.002))
             os.kill(os.getpid(), signal.SIGINT)
+        ack.wait()  # alive until the last one was handled
 
     def handled():
         caught[0] += 1
@@ -330,8 +333,13 @@ def run(pestered):
     thread = threading.Thread(target=pester, daemon=True)
     if pestered:
         thread.start()
+    def more(k):
+        if n_steps is not None:
+            return k < n_steps
+        return k < N_MIN or (pestered and thread.is_alive())
+
     k = 0
-    while k < N:
+    while more(k):
         try:
             port.push(command(k))
             inst.do_step(k * H, H)
@@ -350,30 +358,30 @@ def run(pestered):
             handled()
     values = out.pull().tolist()
     inst.close()
-    return values, caught[0], errors
+    return values, k, caught[0], errors
 
 random.seed(1)
-quiet, _, _ = run(False)
-loud, caught, errors = run(True)
-print({{"equal": quiet == loud, "caught": caught, "held": glue._Deferring.held,
-       "errors": errors}})
+loud, steps, caught, errors = run(True)
+quiet, _, _, _ = run(False, n_steps=steps)
+print({{"equal": quiet == loud, "steps": steps, "caught": caught,
+       "held": glue._Deferring.held, "errors": errors}})
 sys.stdout.flush()
 os._exit(0)
 """
 
 
 def test_sigint_in_a_python_host_never_becomes_an_fmi_error(fmus, tmp_path):
-    """An fmpy host under a SIGINT every millisecond: the interrupts reach the host's
-    own code as KeyboardInterrupt, some of them after being held back while the FMU's
-    Python code ran; no FMI call fails and the results equal an undisturbed run."""
+    """An fmpy host under 200 SIGINTs, 0-2 ms apart: every one reaches the host's own
+    code as KeyboardInterrupt, some after being held back while the FMU's Python code
+    ran; no FMI call fails and the results equal an undisturbed run of as many steps."""
     script = tmp_path / "host.py"
-    script.write_text(HOST_SCRIPT.format(steps=20000, signals=200))
+    script.write_text(HOST_SCRIPT.format(steps=5000, signals=200))
     proc = subprocess.run([sys.executable, str(script), str(fmus["plant"])], cwd=REPO,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     result = eval(proc.stdout.strip().splitlines()[-1])  # noqa: S307 - our own dict literal
     assert result["errors"] == []
-    assert result["caught"] > 50
+    assert result["caught"] == 200  # every signal reached the host's own code
     assert result["held"] > 0, "no interrupt landed inside the FMU: the test proved nothing"
     assert result["equal"]
 
