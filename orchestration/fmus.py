@@ -2,9 +2,12 @@
 
 The FMUs are built from the slave scripts under ``fmus/<name>/`` into
 ``build/fmus/`` at the repository root (override with the environment
-variable ``TURBINESHELL_FMU_DIR``). A stamp file next to each FMU records a
-hash of its script and of the bundled ``turbineshell`` package, so a changed
-source triggers a rebuild and an unchanged one does not.
+variable ``TURBINESHELL_FMU_DIR``). Each FMU bundles only what it runs of the
+``turbineshell`` package (:data:`BUNDLE`: the physics core and the FMU glue; not the
+campaign kernel, its generated products or the build tool). A stamp file next to
+each FMU records a hash of its script, that bundle and the FMI guard's source, so a
+changed source triggers a rebuild and an unchanged one, or a change elsewhere in
+the package, does not.
 
 Command line::
 
@@ -18,7 +21,10 @@ import os
 import sys
 from pathlib import Path
 
-from turbineshell.fmu.build import BuildError, build_fmu, is_stale
+import shutil
+import tempfile
+
+from turbineshell.fmu.build import BuildError, build_fmu, fmu_sources, is_stale
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_DIR = REPO_ROOT / "src" / "turbineshell"
@@ -37,6 +43,24 @@ FMU_SOURCES: dict[str, tuple[Path, str]] = {
         "CascadedShellController",
     ),
 }
+
+
+#: The parts of the package an FMU carries, relative to :data:`PACKAGE_DIR`.
+BUNDLE = ("__init__.py", "core", "fmu/__init__.py", "fmu/glue.py", "fmu/interface.py",
+          "fmu/dataclass_params.py")
+
+
+def stage_bundle(dest: Path) -> Path:
+    """Copy the :data:`BUNDLE` into ``dest/turbineshell`` and return that folder."""
+    root = Path(dest) / "turbineshell"
+    for part in BUNDLE:
+        src, out = PACKAGE_DIR / part, root / part
+        if src.is_dir():
+            shutil.copytree(src, out, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        else:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, out)
+    return root
 
 
 def fmu_dir() -> Path:
@@ -61,7 +85,8 @@ def _source(name: str) -> tuple[Path, str]:
 def is_current(name: str) -> bool:
     """True if the FMU exists and was built from the current sources."""
     script, _ = _source(name)
-    return not is_stale(fmu_path(name), [script, PACKAGE_DIR])
+    with tempfile.TemporaryDirectory(prefix="fmubundle_") as tmp:
+        return not is_stale(fmu_path(name), fmu_sources(script, [stage_bundle(Path(tmp))]))
 
 
 def ensure_built(names=None, force: bool = False, log=None) -> dict[str, Path]:
@@ -77,7 +102,8 @@ def ensure_built(names=None, force: bool = False, log=None) -> dict[str, Path]:
         if force or not is_current(name):
             if log:
                 log(f"building {name} FMU from {script.relative_to(REPO_ROOT)} ...")
-            build_fmu(script, fmu_dir(), [PACKAGE_DIR])
+            with tempfile.TemporaryDirectory(prefix="fmubundle_") as tmp:
+                build_fmu(script, fmu_dir(), [stage_bundle(Path(tmp))])
         out[name] = fmu_path(name)
     if set(out) == set(FMU_SOURCES):  # the .ssp packages all three: rebuilt when one is
         from orchestration.ssp import ensure_ssp

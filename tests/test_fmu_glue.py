@@ -30,9 +30,17 @@ OK, DISCARD, FATAL = 0, 2, 4
 
 
 @pytest.fixture(scope="session")
-def toy_fmu(tmp_path_factory):
+def toy_package(tmp_path_factory):
+    """The package as the real FMUs carry it (orchestration.fmus.BUNDLE)."""
+    from orchestration.fmus import stage_bundle
+
+    return stage_bundle(tmp_path_factory.mktemp("bundle"))
+
+
+@pytest.fixture(scope="session")
+def toy_fmu(tmp_path_factory, toy_package):
     out = tmp_path_factory.mktemp("fmu")
-    return build.build_fmu(SCRIPT, out, [PACKAGE])  # validates; raises BuildError on problems
+    return build.build_fmu(SCRIPT, out, [toy_package])  # validates; raises on problems
 
 
 @pytest.fixture(scope="session")
@@ -171,15 +179,16 @@ def test_postprocess_is_idempotent_and_keeps_other_members(toy_fmu, tmp_path):
         assert "resources/turbineshell/fmu/glue.py" in names
 
 
-def test_is_stale(toy_fmu, tmp_path):
-    assert not build.is_stale(toy_fmu, [SCRIPT, PACKAGE])
+def test_is_stale(toy_fmu, toy_package, tmp_path):
+    assert not build.is_stale(toy_fmu, build.fmu_sources(SCRIPT, [toy_package]))
     changed = tmp_path / SCRIPT.name
     changed.write_text(SCRIPT.read_text() + "\n# changed\n")
-    assert build.is_stale(toy_fmu, [changed, PACKAGE])
-    assert build.is_stale(tmp_path / "missing.fmu", [SCRIPT, PACKAGE])
+    assert build.is_stale(toy_fmu, build.fmu_sources(changed, [toy_package]))
+    assert build.is_stale(toy_fmu, build.fmu_sources(SCRIPT, [toy_package], guard=False))
+    assert build.is_stale(tmp_path / "missing.fmu", build.fmu_sources(SCRIPT, [toy_package]))
     # build_fmu(if_stale=True) reuses the current FMU instead of rebuilding it
     mtime = toy_fmu.stat().st_mtime_ns
-    assert build.build_fmu(SCRIPT, toy_fmu.parent, [PACKAGE], if_stale=True) == toy_fmu
+    assert build.build_fmu(SCRIPT, toy_fmu.parent, [toy_package], if_stale=True) == toy_fmu
     assert toy_fmu.stat().st_mtime_ns == mtime
 
 

@@ -272,3 +272,25 @@ def test_readme_interface_tables_are_current(fmus):
     from orchestration import interface_tables
 
     assert interface_tables.main(["--check"]) == 0
+
+
+def test_fmus_bundle_only_the_core_and_the_glue(fmus):
+    """Each FMU carries the physics core and the FMU glue, not the campaign kernel, its
+    generated products or the build tool, so changing those stales no FMU."""
+    import zipfile
+
+    from orchestration.fmus import BUNDLE, PACKAGE_DIR, is_current
+
+    expected = set()
+    for part in BUNDLE:
+        path = PACKAGE_DIR / part
+        files = sorted(path.rglob("*.py")) if path.is_dir() else [path]
+        expected |= {f"resources/turbineshell/{f.relative_to(PACKAGE_DIR).as_posix()}"
+                     for f in files}
+    for name, path in fmus.items():
+        with zipfile.ZipFile(path) as z:
+            bundled = {n for n in z.namelist() if n.startswith("resources/turbineshell/")}
+        assert bundled == expected, name
+        assert not any(n.endswith(("batch.py", "_products.py", "fmu/build.py", ".c"))
+                       for n in bundled)
+        assert is_current(name)

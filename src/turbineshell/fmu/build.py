@@ -46,7 +46,7 @@ from turbineshell.fmu.glue import parse_unit
 
 __all__ = [
     "BuildError", "build_fmu", "postprocess_fmu", "install_guard", "has_guard", "validate",
-    "is_stale", "sources_hash", "main",
+    "is_stale", "sources_hash", "fmu_sources", "main",
 ]
 
 MODEL_DESCRIPTION = "modelDescription.xml"
@@ -119,6 +119,13 @@ def sources_hash(sources: Iterable[Path]) -> str:
     for name, path in _source_files(sources):
         h.update(name.encode() + b"\0" + path.read_bytes() + b"\0")
     return h.hexdigest()
+
+
+def fmu_sources(script: Path, package_dirs: Sequence[Path] = (), *, guard: bool = True
+                ) -> list[Path]:
+    """What an FMU is built from, for its staleness hash: the slave script, the bundled
+    package folders and, with the FMI guard, the guard's C source."""
+    return [Path(script), *map(Path, package_dirs), *([GUARD_SOURCE] if guard else [])]
 
 
 def _stamp_path(fmu_path: Path) -> Path:
@@ -411,7 +418,7 @@ def build_fmu(
     package_dirs = [Path(p).resolve() for p in package_dirs]
     if not script.is_file():
         raise BuildError(f"slave script {script} does not exist")
-    sources = [script, *package_dirs]
+    sources = fmu_sources(script, package_dirs, guard=guard)
     if if_stale:
         for stamp in out_dir.glob("*.fmu.sources.json"):
             try:
