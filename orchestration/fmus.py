@@ -18,11 +18,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
-from pathlib import Path
-
 import shutil
+import sys
 import tempfile
+from pathlib import Path
 
 from turbineshell.fmu.build import BuildError, build_fmu, fmu_sources, is_stale
 
