@@ -67,6 +67,7 @@ def _fraction(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``turbineshell-calibrate``."""
     from turbineshell.core import PRESETS
 
     parser = argparse.ArgumentParser(
@@ -137,6 +138,7 @@ def load_preset(path: Path):
 
 
 def print_fit(result, targets, log=print) -> None:
+    """Log the calibrated parameters and each target, met or missed."""
     m = result.metrics
     log("free parameters (start -> calibrated, bounds):")
     for f, a, b in zip(result.free, result.start, result.values, strict=True):
@@ -166,6 +168,7 @@ def print_fit(result, targets, log=print) -> None:
 
 
 def print_sizing(sizing, held, not_held, log=print) -> None:
+    """Log the heater sizing and the duty of the lower zones at both loss factors."""
     log(f"heater power: x{sizing.held_factor:g} lower-shell losses held from "
         f"{sizing.min_power_held_W / 1e3:.2f} kW, x{sizing.not_held_factor:g} from "
         f"{sizing.min_power_not_held_W / 1e3:.2f} kW: {sizing.power_W / 1e3:.2f} kW per zone")
@@ -177,6 +180,7 @@ def print_sizing(sizing, held, not_held, log=print) -> None:
 
 
 def run(args, log=print) -> int:
+    """Calibrate, size the heaters and write the preset record; returns the exit status."""
     from turbineshell.core import preset
     from turbineshell.core.calibration import (
         DEFAULT_FREE,
@@ -206,6 +210,7 @@ def run(args, log=print) -> int:
 
 
 def main(argv=None) -> int:
+    """Command-line entry point; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -111,9 +111,11 @@ class Campaign:
 
     @property
     def n_scenarios(self) -> int:
+        """Scenarios of all rows."""
         return sum(r.n_scenarios for r in self.rows)
 
     def to_json(self) -> str:
+        """The definition as canonical JSON (what a store is bound to)."""
         return json.dumps({"name": self.name, "seed": self.seed, "draws": self.draws,
                            "duration_s": self.duration_s, "dt_s": self.dt_s,
                            "controller": self.controller, "isolation": self.isolation,
@@ -130,6 +132,7 @@ class Campaign:
         return replace(params, isolation_contactors=self.isolation), profile
 
     def controller_parameters(self, params):
+        """The campaign's controller for plant ``params``."""
         from turbineshell.core.controller import controller_preset
 
         return controller_preset(self.controller, params)
@@ -154,10 +157,12 @@ class Chunk:
 
     @property
     def id(self) -> str:
+        """Stable name of the chunk in the store: group, start and stop."""
         return f"{self.group}|{self.start}-{self.stop}"
 
     @property
     def size(self) -> int:
+        """Number of scenarios in the chunk."""
         return self.stop - self.start
 
 
@@ -387,6 +392,7 @@ class Store:
                                 "away or use another --out folder") from None
 
     def meta(self, key: str) -> str | None:
+        """The stored value of ``key``, or None."""
         row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
         return row[0] if row else None
 
@@ -404,6 +410,7 @@ class Store:
                             (repr(normaliser_m),))
 
     def done(self) -> set[str]:
+        """Ids of the chunks stored so far."""
         return {r[0] for r in self.db.execute("SELECT id FROM chunks")}
 
     def write(self, chunk: Chunk, rows: list[tuple], factors: list[tuple],
@@ -418,6 +425,7 @@ class Store:
                             (chunk.id, chunk.group, chunk.start, chunk.stop, seconds))
 
     def close(self) -> None:
+        """Close the database."""
         self.db.close()
 
 
@@ -626,6 +634,7 @@ def _timed_chunk(chunk, *args):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``campaign.py`` (run, report, compare)."""
     parser = argparse.ArgumentParser(
         prog="campaign.py",
         description="Brute-force fault-tolerance campaign: every combination of faults under "

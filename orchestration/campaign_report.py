@@ -63,6 +63,7 @@ def load(folder: Path) -> tuple[dict, dict[str, np.ndarray], list[dict]]:
 
 def table(values: dict[str, np.ndarray], worst: list[dict], days: float = 12.5
           ) -> list[dict]:
+    """Table 1 rows: worst and percentile peak-to-peak, relay operations, energy, alarms."""
     rows = []
     for w in worst:
         v = values[w["row"]]

@@ -122,6 +122,7 @@ def nominal_ops(cp, params, profile, peak_m) -> tuple[float, int]:
 
 
 def run_study(draws: int, log=print):
+    """Score every candidate gain design over the design set; returns the study."""
     from turbineshell.core import preset
     from turbineshell.core.closed_loop import uncontrolled_peak_m
     from turbineshell.core.controller import (
@@ -164,6 +165,7 @@ def run_study(draws: int, log=print):
 
 
 def write(study: dict, out: Path, command: str) -> list[Path]:
+    """Write the study as CSV and Markdown into ``out``; returns the paths."""
     out.mkdir(parents=True, exist_ok=True)
     names = [r.name for r, _ in study["rows"]]
     csv_path = out / "controller-design.csv"
@@ -248,6 +250,7 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
 
 
 def main(argv=None) -> int:
+    """Command-line entry point; exit status 1 if the preset is not the study's best."""
     parser = argparse.ArgumentParser(
         prog="python -m orchestration.design",
         description="Design study of the robust controller: relay band from the relay budget, "

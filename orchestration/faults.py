@@ -83,6 +83,7 @@ class FaultKind:
     forced_input: bool | None = None  # input kinds: the value the plant input is forced to
 
     def overrides(self, fault: Fault):
+        """The plant parameter or input overrides that realise ``fault``."""
         if self.forced_input is not None:
             return [InputOverride(self.target.format(z=z), self.forced_input, fault.onset_s)
                     for z in fault.zones]

@@ -127,6 +127,7 @@ FIGURES = {"fig2": fig2, "fig5": fig5, "fig6": fig6}
 
 
 def main(argv=None) -> int:
+    """Command-line entry point: draw the named figures into docs/."""
     parser = argparse.ArgumentParser(prog="python -m orchestration.figures",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("names", nargs="*", choices=list(FIGURES),

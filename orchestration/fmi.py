@@ -68,6 +68,7 @@ def add_log_sink(instance_name: str, sink) -> None:
 
 
 def remove_log_sink(instance_name: str) -> None:
+    """Stop routing the messages of ``instance_name``."""
     _SINKS.pop(instance_name, None)
 
 

@@ -80,6 +80,7 @@ def table(fmu: Path) -> str:
 
 
 def readme_path(name: str) -> Path:
+    """The README that holds the interface table of FMU ``name``."""
     return FMU_SOURCES[name][0].parent / "README.md"
 
 
@@ -108,6 +109,7 @@ def targets(fmus: dict[str, Path]):
 
 
 def main(argv=None) -> int:
+    """Command-line entry point: regenerate (or, with --check, check) the tables."""
     parser = argparse.ArgumentParser(prog="python -m orchestration.interface_tables")
     parser.add_argument("--check", action="store_true", help="only check, exit 1 if stale")
     args = parser.parse_args(argv)

@@ -90,6 +90,7 @@ def _positive_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``run.py``, with the fault grammar in its help."""
     from orchestration.faults import grammar_help
 
     parser = argparse.ArgumentParser(

@@ -434,6 +434,7 @@ def write_page(rows, path: Path, preset_name: str, params, figure: str = FIG_NAM
 
 
 def main(argv=None) -> int:
+    """Command-line entry point: the sensitivity study and its tornado figure."""
     parser = argparse.ArgumentParser(prog="python -m orchestration.sensitivity",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=DOCS, help="output folder (default: docs)")

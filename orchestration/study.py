@@ -72,6 +72,7 @@ class RunConfig:
 
     @classmethod
     def from_cli(cls, args, faults) -> RunConfig:
+        """The case given by ``run.py``'s arguments and parsed faults; ValueError if invalid."""
         gain = None
         if args.gain is not None and args.gain_matrix is not None:
             raise ValueError("give either --gain or --gain-matrix, not both")
@@ -131,12 +132,14 @@ class RunConfig:
         return {"isolation_contactors": self.isolation}
 
     def slug(self) -> str:
+        """Folder name of the case's results, e.g. ``robust_full_stuck_on-7``."""
         faults = "+".join(f.spec.replace(":", "-").replace(",", "_").replace("@", "at")
                           for f in self.faults) or "nominal"
         hardware = "" if self.isolation else "-no-isolation"
         return f"{self.controller_name}{hardware}_{self.mode}_{faults}"
 
     def describe(self) -> dict:
+        """The case as a JSON-ready dict (for summary.json)."""
         cp = self.controller()
         return {
             "controller": self.controller_name,
@@ -310,6 +313,7 @@ def write_timeseries(path: Path, result: CoSimResult, every: int) -> None:
 
 
 def format_summary(metrics: dict, config: RunConfig, out_dir: Path) -> str:
+    """The text summary ``run.py`` prints."""
     faults = ", ".join(f.spec for f in config.faults) or "none"
     hold = metrics["time_to_hold_h"]
     hardware = ("no isolation contactors" if not config.isolation else

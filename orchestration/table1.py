@@ -49,6 +49,7 @@ CONTROLLERS = (("paper", "paper", True), ("robust", "robust", True),
 
 
 def run_table(log=print) -> list[dict]:
+    """Co-simulate every Table 1 case through the FMUs for each controller."""
     fmus = ensure_built()
     base = baseline(fmus, 60.0, 300 * 3600.0)
     peak, ppk_unc = float(base["peak_m"]), float(base["ppk_m"])
@@ -77,6 +78,7 @@ def run_table(log=print) -> list[dict]:
 
 
 def write(rows: list[dict], out_dir: Path) -> None:
+    """Write docs/table1.md and docs/table1.csv."""
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / "table1.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
@@ -107,6 +109,7 @@ def write(rows: list[dict], out_dir: Path) -> None:
 
 
 def main() -> int:
+    """Command-line entry point: regenerate Table 1 through the FMUs."""
     write(run_table(), REPO_ROOT / "docs")
     return 0
 

@@ -32,6 +32,7 @@ class ByteCounts:
             self.flush()
 
     def flush(self) -> None:
+        """Add the recent counts to the totals (uint8 buffers would overflow past 255)."""
         self.totals += self._recent
         self._recent[:] = 0
         self._adds = 0

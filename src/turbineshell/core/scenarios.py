@@ -93,12 +93,14 @@ class StudyRow:
 
     @property
     def n_combinations(self) -> int:
+        """Zone combinations of the row (ordered pairs for stuck_mixed; 1 for factor kinds)."""
         if self.kind == "stuck_mixed":  # ordered: which of the two is the closed one
             return 2 * math.comb(20, self.k)
         return math.comb(20, self.k) if self.kind in ZONE_KINDS else 1
 
     @property
     def n_scenarios(self) -> int:
+        """Combinations times variability draws (at least one: the nominal plant)."""
         return self.n_combinations * max(self.draws, 1)
 
     def combination(self, index: int) -> tuple[int, ...]:

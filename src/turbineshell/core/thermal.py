@@ -59,47 +59,58 @@ class StateLayout:
 
     @cached_property
     def nodes_per_half(self) -> int:
+        """Shell nodes per half: the heated elements and the two unheated end half-cells."""
         return self.n_zones_per_half + 2
 
     @cached_property
     def n_zones(self) -> int:
+        """Heated zones in both halves."""
         return 2 * self.n_zones_per_half
 
     @cached_property
     def upper(self) -> slice:
+        """State indices of the upper half's nodes (turbine end first)."""
         return slice(0, self.nodes_per_half)
 
     @cached_property
     def lower(self) -> slice:
+        """State indices of the lower half's nodes (turbine end first)."""
         return slice(self.nodes_per_half, 2 * self.nodes_per_half)
 
     @cached_property
     def shell(self) -> slice:
+        """State indices of all shell nodes (upper half, then lower)."""
         return slice(0, 2 * self.nodes_per_half)
 
     @cached_property
     def blankets(self) -> slice:
+        """State indices of the blanket temperatures, zone 1 first."""
         start = 2 * self.nodes_per_half
         return slice(start, start + self.n_zones)
 
     @cached_property
     def rotor(self) -> int:
+        """State index of the lumped rotor temperature."""
         return 2 * self.nodes_per_half + self.n_zones
 
     @cached_property
     def loss_energy(self) -> int:
+        """State index of the heat lost to ambient since t = 0 [J]."""
         return self.rotor + 1
 
     @cached_property
     def heater_energy(self) -> int:
+        """State index of the heater energy delivered since t = 0 [J]."""
         return self.rotor + 2
 
     @cached_property
     def n_temperatures(self) -> int:
+        """Number of temperature states (shell, blankets, rotor)."""
         return self.rotor + 1
 
     @cached_property
     def n_states(self) -> int:
+        """Number of states: the temperatures and the two energy integrators."""
         return self.rotor + 3
 
     @cached_property

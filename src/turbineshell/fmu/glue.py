@@ -400,6 +400,7 @@ class GuardedSlave(Fmi2Slave):
 
     # ------------------------------------------------------------------ FMI: lifecycle
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        """fmi2SetupExperiment: keep the start time, stop time and tolerance."""
         self.start_time, self.stop_time, self.tolerance = start_time, stop_time, tolerance
 
     def enter_initialization_mode(self):
@@ -408,6 +409,7 @@ class GuardedSlave(Fmi2Slave):
         # must then get the initial state, not the start values (0 K). Compute it from
         # the values set so far; exitInitializationMode recomputes it from the final
         # values and is where any problem is reported, so nothing is logged here.
+        """fmi2EnterInitializationMode: compute the initial state from the values set so far."""
         if self._invalid:
             return
         try:
@@ -416,6 +418,7 @@ class GuardedSlave(Fmi2Slave):
             pass
 
     def exit_initialization_mode(self):
+        """fmi2ExitInitializationMode: freeze fixed parameters, validate, initialise."""
         try:
             self._initialized = True
             for vr, (_, kind, _, variability, _, _) in enumerate(self._meta):
@@ -432,6 +435,7 @@ class GuardedSlave(Fmi2Slave):
             self._init_error = self._log_exception("initialize()")
 
     def do_step(self, current_time, step_size):
+        """fmi2DoStep: step the model; False (fmi2Discard) for refused values or failures."""
         defer_signals_in_fmu()
         try:
             if self._init_error or self._invalid or self._pending:
@@ -460,6 +464,7 @@ class GuardedSlave(Fmi2Slave):
             return False
 
     def terminate(self):
+        """fmi2Terminate: call :meth:`finalize`."""
         try:
             self.finalize()
         except BaseException:
@@ -492,12 +497,15 @@ class GuardedSlave(Fmi2Slave):
         return idx
 
     def get_real(self, vrs):
+        """fmi2GetReal of the value references ``vrs``."""
         return self._get(REAL, vrs)
 
     def get_integer(self, vrs):
+        """fmi2GetInteger of the value references ``vrs``."""
         return self._get(INTEGER, vrs)
 
     def get_boolean(self, vrs):
+        """fmi2GetBoolean of the value references ``vrs``."""
         return self._get(BOOLEAN, vrs)
 
     # ------------------------------------------------------------------ FMI: set
@@ -585,20 +593,25 @@ class GuardedSlave(Fmi2Slave):
         self.log_error(msg)
 
     def set_real(self, vrs, values):
+        """fmi2SetReal: store checked values (a refused one makes the next doStep discard)."""
         self._set(REAL, vrs, values)
 
     def set_integer(self, vrs, values):
+        """fmi2SetInteger: store checked values (a refused one makes the next doStep discard)."""
         self._set(INTEGER, vrs, values)
 
     def set_boolean(self, vrs, values):
+        """fmi2SetBoolean: store checked values (a refused one makes the next doStep discard)."""
         self._set(BOOLEAN, vrs, values)
 
     def get_string(self, vrs):
+        """fmi2GetString: there are no String variables; refused."""
         self._pending.append(f"getString({list(vrs)}): no String variables")
         self.log_error(self._pending[-1])
         return [""] * len(vrs)
 
     def set_string(self, vrs, values):
+        """fmi2SetString: there are no String variables; refused."""
         self._reject(f"setString({list(vrs)}): no String variables")
 
     # ------------------------------------------------------------------ FMI: FMU state
