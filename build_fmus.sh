@@ -4,4 +4,4 @@
 # Fails loudly: any pythonfmu or validation error exits non-zero.
 set -euo pipefail
 cd "$(dirname "$0")"
-exec "${PYTHON:-python}" -m orchestration.fmus "$@"
+exec "${PYTHON:-python}" -m orchestration.interop.build "$@"

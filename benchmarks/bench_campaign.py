@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from orchestration.campaign import execute, load_campaign
-from orchestration.fmus import REPO_ROOT, ensure_built
-from orchestration.study import RunConfig, cosimulate
+from orchestration.case.study import RunConfig, cosimulate
+from orchestration.interop.fmus import REPO_ROOT, ensure_built
 
 
 def dense_matmul_rate(n: int = 1000, repeats: int = 5) -> float:

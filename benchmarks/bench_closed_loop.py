@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-from orchestration.fmus import ensure_built
-from orchestration.study import RunConfig, cosimulate
+from orchestration.case.study import RunConfig, cosimulate
+from orchestration.interop.fmus import ensure_built
 from turbineshell.core import preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import controller_preset

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestration.campaign import stored_chunks
-from orchestration.fmus import ensure_built
+from orchestration.interop.fmus import ensure_built
 
 REPO = Path(__file__).resolve().parents[1]
 CAMPAIGN = """
@@ -70,7 +70,7 @@ def main() -> None:
                     lambda t0=t0: time.perf_counter() - t0 > 4.0))
                 db = Path(tmp) / f"camp-{signum}-{k}" / "campaign.sqlite"
                 cases.setdefault("campaign.py", []).append(one_try(
-                    [sys.executable, "orchestration/campaign.py", "run", str(toml), "--out",
+                    [sys.executable, "-m", "orchestration.campaign", "run", str(toml), "--out",
                      str(db.parent), "--chunk-size", "40", "--no-progress", "--no-report"],
                     signum, lambda db=db: len(stored_chunks(db)) >= 1))
             for name, tries in cases.items():

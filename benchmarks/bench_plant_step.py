@@ -4,7 +4,7 @@ One step = set the 20 heater commands, doStep, read the 20 zone temperatures
 and the 20 heater-power feedbacks (what the controller consumes). Measured
 two ways: through fmpy's convenience API (``setBoolean``/``doStep``/``getReal``,
 which rebuild ctypes arrays on each call) and through fmpy's FMI functions with
-preallocated buffers (``orchestration.fmi.Port``, what the master uses).
+preallocated buffers (``orchestration.cosim.fmi.Port``, what the master uses).
 
     python benchmarks/bench_plant_step.py [--steps 20000] [--repeats 5]
 """
@@ -18,8 +18,8 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from orchestration.fmi import FmuInstance
-from orchestration.fmus import ensure_built
+from orchestration.cosim.fmi import FmuInstance
+from orchestration.interop.fmus import ensure_built
 
 ZONES = range(1, 21)
 

@@ -4,10 +4,10 @@
     python orchestration/run.py --fault stuck_on:7 --controller paper
     python orchestration/run.py --fault failed:15,16 --mode inner --duration 200h
 
-The command parses and delegates: :mod:`orchestration.faults` parses the
-faults, :mod:`orchestration.fmus` builds the FMUs if missing or stale,
-:mod:`orchestration.master` runs the co-simulation and
-:mod:`orchestration.study` turns it into files and a summary.
+The command parses and delegates: :mod:`turbineshell.faults` parses the
+faults, :mod:`orchestration.interop.fmus` builds the FMUs if missing or stale,
+:mod:`orchestration.cosim.master` runs the co-simulation and
+:mod:`orchestration.case.study` turns it into files and a summary.
 
 Exit status: 0 done; 2 bad arguments or fault specification; 3 the FMUs could
 not be built or validated; 4 the co-simulation failed (an FMU reported an
@@ -25,16 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
-if __package__ in (None, ""):  # run as a script: make the repository importable
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 EXIT_OK, EXIT_USAGE, EXIT_BUILD, EXIT_SIMULATION = 0, 2, 3, 4
 _TEMPERATURE = re.compile(r"^\s*([-+]?[0-9]*\.?[0-9]+)\s*(C|K|degC)\s*$")
 
 
 def positive_time(text: str) -> float:
     """argparse type: a positive time with unit s, min, h or d, in seconds."""
-    from orchestration.faults import FaultSpecError, parse_time
+    from turbineshell.faults import FaultSpecError, parse_time
 
     try:
         value = parse_time(text)
@@ -91,7 +88,7 @@ def _positive_int(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``run.py``, with the fault grammar in its help."""
-    from orchestration.faults import grammar_help
+    from turbineshell.faults import grammar_help
 
     parser = argparse.ArgumentParser(
         prog="run.py",
@@ -141,9 +138,9 @@ def main(argv=None) -> int:
     """Parse, delegate, report; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(_join_signed_values(sys.argv[1:] if argv is None else list(argv)))
-    from orchestration import study
-    from orchestration.faults import FaultSpecError, parse_faults
-    from orchestration.interrupts import Interrupted, stop_on_signals
+    from orchestration.case import study
+    from orchestration.process import Interrupted, stop_on_signals
+    from turbineshell.faults import FaultSpecError, parse_faults
     from turbineshell.fmu.build import BuildError
 
     try:
@@ -174,8 +171,8 @@ def main(argv=None) -> int:
 
 def console_main() -> None:
     """Entry point of ``turbineshell-run``: :func:`main`, then
-    :func:`orchestration.fmi.exit_now` (no interpreter teardown after FMUs were loaded)."""
-    from orchestration.fmi import exit_now
+    :func:`orchestration.cosim.fmi.exit_now` (no interpreter teardown after FMUs were loaded)."""
+    from orchestration.process import exit_now
 
     exit_now(main())
 

@@ -12,8 +12,8 @@ def pytest_sessionfinish(session, exitstatus):
 def pytest_unconfigure(config):
     """End the test process with pytest's own status once everything is reported,
     without the interpreter's teardown, which pythonfmu can abort after the suite has
-    passed (see orchestration.fmi.exit_now)."""
+    passed (see orchestration.cosim.fmi.exit_now)."""
     if "exit" in _STATUS and not hasattr(config, "workerinput"):
-        from orchestration.fmi import exit_now
+        from orchestration.process import exit_now
 
         exit_now(_STATUS["exit"])

@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration.fmi import FmuInstance
-from orchestration.fmus import ensure_built
+from orchestration.cosim.fmi import FmuInstance
+from orchestration.interop.fmus import ensure_built
 from turbineshell.core import DeflectionModel, ShellParameters, ThermalModel, preset
 from turbineshell.core.controller import (
     CascadedController,
@@ -351,7 +351,7 @@ def test_normal_exit_no_longer_aborts(host, unzipped, recipe, name):
 
 
 def test_unguarded_pythonfmu_binary_aborts_at_normal_exit(host, recipe, tmp_path):
-    """The reproducer of pythonfmu #228 (README, Known limitations): the estimator built
+    """The reproducer of pythonfmu #228 (docs/fmus.md, Known limitations): the estimator built
     without the FMI guard aborts at a normal exit of the C host after printing all its
     results. If this ever passes cleanly, pythonfmu fixed it and the guard's exit
     handler can go."""

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration.calibrate import load_preset
-from orchestration.calibrate import main as calibrate_main
-from orchestration.fmi import FmuInstance
-from orchestration.fmus import ensure_built
+from orchestration.analysis.calibrate import load_preset
+from orchestration.analysis.calibrate import main as calibrate_main
+from orchestration.cosim.fmi import FmuInstance
+from orchestration.interop.fmus import ensure_built
 from turbineshell.core import PRESETS, HotShutdownProfile, ShellParameters, preset
 from turbineshell.core.calibration import (
     DEFAULT_FREE,
@@ -182,7 +182,8 @@ def test_calibrate_command_writes_a_preset_that_loads_back(tmp_path, capsys):
     (["--start", "d12"], "invalid choice: 'd12'"),
 ])
 def test_calibrate_command_rejects_bad_arguments_without_traceback(args, needle):
-    proc = subprocess.run([sys.executable, "-m", "orchestration.calibrate", "--no-heater", *args],
+    proc = subprocess.run([sys.executable, "-m", "orchestration.analysis.calibrate", "--no-heater",
+                           *args],
                           cwd=REPO, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert needle in proc.stderr and "Traceback" not in proc.stderr

@@ -1,4 +1,5 @@
-"""The fault-tolerance campaign runner (orchestration/campaign.py and campaign_report.py).
+"""The fault-tolerance campaign runner (orchestration/campaign/: definition, store, scheduler,
+report).
 
 Reproducibility, chunking, resume after a real SIGKILL, the Dask local cluster, the
 refusal to mix definitions, campaign-file validation, the report and the SQLite store.
@@ -35,9 +36,10 @@ from orchestration.campaign import (
     execute,
     load_campaign,
     plan,
+    scheduler,
+    store,
     stored_chunks,
 )
-from orchestration.faults import parse_fault
 from turbineshell.core.parameters import PlantConditions
 from turbineshell.core.scenarios import (
     FACTOR_KINDS,
@@ -47,9 +49,10 @@ from turbineshell.core.scenarios import (
     variability,
     variability_columns,
 )
+from turbineshell.faults import parse_fault
 
 REPO = Path(__file__).resolve().parents[1]
-SCRIPT = REPO / "orchestration" / "campaign.py"
+SCRIPT = REPO / "orchestration" / "campaign"  # a package run as a script: __main__.py
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 TABLE_QUERY = "SELECT * FROM scenarios ORDER BY row, combo, draw"
 COLUMNS = ("row", "combo", "draw", "zones", "faults", "peak_to_peak_pct", "mid_max_pct",
@@ -85,7 +88,7 @@ _memo_normaliser = functools.cache(campaign_mod.nominal_uncontrolled_peak_m)
 @pytest.fixture(scope="module", autouse=True)
 def _shared_normaliser():
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(campaign_mod, "nominal_uncontrolled_peak_m", _memo_normaliser)
+        mp.setattr(scheduler, "nominal_uncontrolled_peak_m", _memo_normaliser)
         yield
 
 
@@ -565,7 +568,7 @@ def test_a_second_campaign_on_a_folder_in_use_is_refused(baseline, tmp_path):
     once it is released the folder resumes normally (issue 13)."""
     folder = tmp_path / "busy"
     shutil.copytree(baseline.folder, folder)
-    with campaign_mod._folder_lock(folder):
+    with store.folder_lock(folder):
         proc = run_cli(["run", baseline.toml, "--out", folder, "--no-progress",
                         "--no-report"], tmp_path)
         assert_usage_error(proc, str(folder), "in use by another campaign", "pid ")
@@ -827,13 +830,13 @@ def test_normaliser_cache_returns_the_computed_value_bit_for_bit(tmp_path, monke
     from turbineshell.core.closed_loop import uncontrolled_peak_m
 
     normaliser = _memo_normaliser.__wrapped__  # the module's own, not the memo
-    monkeypatch.setattr(campaign_mod, "_cache_dir", lambda: tmp_path)
+    monkeypatch.setattr(scheduler, "_cache_dir", lambda: tmp_path)
     first = normaliser(300 * 3600.0, 60.0)
     (cached,) = tmp_path.glob("normaliser-*.txt")
     assert first == uncontrolled_peak_m(*preset(), 300 * 3600.0, 60.0)
     cached.write_text(repr(2 * first))  # proves the second call reads the file
     assert normaliser(300 * 3600.0, 60.0) == 2 * first
-    monkeypatch.setattr(campaign_mod, "_core_digest", lambda: "another-core")
+    monkeypatch.setattr(scheduler, "_core_digest", lambda: "another-core")
     assert normaliser(300 * 3600.0, 60.0) == first
 
 

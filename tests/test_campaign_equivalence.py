@@ -5,15 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestration.faults import plant_fmu_parameters
-from orchestration.fmus import ensure_built
-from orchestration.master import run_cosimulation
-from orchestration.study import controller_fmu_parameters
+from orchestration.case.study import controller_fmu_parameters
+from orchestration.cosim.master import run_cosimulation
+from orchestration.interop.fmus import ensure_built
 from turbineshell.batch import simulate_batch
 from turbineshell.core import preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import controller_preset
 from turbineshell.core.scenarios import StudyRow, run_batch, scenario, scenario_key, variability
+from turbineshell.faults import plant_fmu_parameters
 
 HOURS = 12.0
 
@@ -49,7 +49,7 @@ def test_batch_scenarios_equal_fmu_cosimulation(row, combos, controller):
     if controller == "robust" and row.kind != "airgap":  # (a failed heater is found only
         assert metrics["flagged_zones"].any()             # once it is commanded on)
     fmus = ensure_built()
-    from orchestration.faults import parse_faults
+    from turbineshell.faults import parse_faults
 
     for r, (cond, ov) in enumerate(zip(conds, overrides, strict=True)):
         forced = ([f"stuck_on:{z + 1}" for z in np.flatnonzero(ov == 1)]

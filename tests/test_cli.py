@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestration.faults import FAULT_KINDS
+from turbineshell.faults import FAULT_KINDS
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "orchestration" / "run.py"
@@ -158,8 +158,8 @@ def test_gain_matrix_not_numbers_exits_2(tmp_path):
 ])
 def test_step_dividing_the_sample_period_is_accepted(step, seconds):
     """Every step that divides the 60 s controller period is accepted (0.1 s: bug)."""
+    from orchestration.case.study import RunConfig
     from orchestration.run import build_parser
-    from orchestration.study import RunConfig
 
     args = build_parser().parse_args(["--step", step, "--duration", "1h"])
     config = RunConfig.from_cli(args, [])
@@ -288,9 +288,9 @@ def test_unwritable_out_is_refused_before_any_simulation(tmp_path):
 
 def test_unwritable_out_check_names_the_folder(tmp_path, monkeypatch):
     """The same check in process, for a user who can write anywhere: os.access says no."""
-    from orchestration.study import check_writable_folder
+    from orchestration.case.study import check_writable_folder
 
-    monkeypatch.setattr("orchestration.study.os.access", lambda path, mode: False)
+    monkeypatch.setattr("orchestration.case.study.os.access", lambda path, mode: False)
     with pytest.raises(ValueError, match=f"{tmp_path} is not a writable folder"):
         check_writable_folder(tmp_path / "a" / "b")
 

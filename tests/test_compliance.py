@@ -1,4 +1,4 @@
-"""FMI compliance of each built FMU (orchestration.compliance) and of its command line."""
+"""FMI compliance of each built FMU (orchestration.interop.compliance) and of its command line."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestration import compliance
-from orchestration.fmus import ensure_built
+from orchestration.interop import compliance
+from orchestration.interop.fmus import ensure_built
 
 REPO = Path(__file__).resolve().parents[1]
 NAMES = ["plant", "deflection", "controller"]
@@ -136,14 +136,14 @@ def _without_default_experiment(src: Path, dst: Path) -> None:
 
 
 def test_command_prints_the_table_and_names_each_failure(fmus, tmp_path):
-    """``python -m orchestration.compliance --fmu-dir DIR``: the good FMU passes, a copy
+    """``python -m orchestration.interop.compliance --fmu-dir DIR``: the good FMU passes, a copy
     without DefaultExperiment and a file that is not a zip fail, each failure named
     with its check; exit status 1 (0 for the good FMU alone)."""
     good = tmp_path / fmus["deflection"].name
     good.write_bytes(fmus["deflection"].read_bytes())
     _without_default_experiment(good, tmp_path / "NoExperiment.fmu")
     (tmp_path / "Garbage.fmu").write_bytes(b"not a zip file" * 20)
-    cmd = [sys.executable, "-m", "orchestration.compliance", "--fmu-dir", str(tmp_path)]
+    cmd = [sys.executable, "-m", "orchestration.interop.compliance", "--fmu-dir", str(tmp_path)]
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=600)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     out = proc.stdout

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from orchestration.fmus import ensure_built
+from orchestration.interop.fmus import ensure_built
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCES = sorted(p for folder in ("src/turbineshell", "orchestration")

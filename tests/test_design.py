@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestration import design
+from orchestration.analysis import design
 from turbineshell.core import DeflectionModel, ShellParameters
 from turbineshell.core.controller import (
     INTEGRAL_STRUCTURES,

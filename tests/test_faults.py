@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from orchestration.faults import (
+from orchestration.cosim.master import onset_step
+from turbineshell.faults import (
     AIRGAP_DEFAULT,
     FAULT_KINDS,
     Fault,
@@ -15,7 +16,6 @@ from orchestration.faults import (
     parse_fault,
     parse_faults,
 )
-from orchestration.master import onset_step
 
 PO, IO = ParameterOverride, InputOverride
 

@@ -3,15 +3,12 @@
 import math
 import shutil
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT / "src") not in sys.path:
-    sys.path.insert(0, str(ROOT / "src"))
 
 fmpy = pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
@@ -21,7 +18,7 @@ from fmpy.fmi1 import FMICallException  # noqa: E402  (fmpy.fmi2 does not export
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from orchestration import fmi  # noqa: E402
+from orchestration.cosim import fmi  # noqa: E402
 from turbineshell.fmu import build  # noqa: E402
 
 SCRIPT = ROOT / "tests" / "fmu_toy" / "toy_slave.py"
@@ -31,8 +28,8 @@ OK, DISCARD, FATAL = 0, 2, 4
 
 @pytest.fixture(scope="session")
 def toy_package(tmp_path_factory):
-    """The package as the real FMUs carry it (orchestration.fmus.BUNDLE)."""
-    from orchestration.fmus import stage_bundle
+    """The package as the real FMUs carry it (orchestration.interop.fmus.BUNDLE)."""
+    from orchestration.interop.fmus import stage_bundle
 
     return stage_bundle(tmp_path_factory.mktemp("bundle"))
 

@@ -10,8 +10,8 @@ import textwrap
 import numpy as np
 import pytest
 
-from orchestration.fmi import FmuCallError, FmuInstance
-from orchestration.fmus import ensure_built
+from orchestration.cosim.fmi import FmuCallError, FmuInstance
+from orchestration.interop.fmus import ensure_built
 from turbineshell.core import (
     DeflectionModel,
     PlantConditions,
@@ -249,7 +249,7 @@ def test_all_fmus_work_together_in_a_fresh_process(fmus, tmp_path):
             fmu.freeInstance()
         print(json.dumps(result), flush=True)
         # pythonfmu 0.7.0 FMUs in a fresh Python host can corrupt the heap at interpreter
-        # exit, after every result (README, Known limitations): end without the exit
+        # exit, after every result (docs/fmus.md, Known limitations): end without the exit
         # handlers, as hosts/c does; everything above has run and been checked
         os._exit(0)
     """)
@@ -267,9 +267,9 @@ def test_all_fmus_work_together_in_a_fresh_process(fmus, tmp_path):
 
 
 def test_readme_interface_tables_are_current(fmus):
-    """The interface tables in fmus/*/README.md and README.md match the built model
-    descriptions (regenerate with python -m orchestration.interface_tables)."""
-    from orchestration import interface_tables
+    """The interface tables in fmus/*/README.md and docs/fmus.md match the built model
+    descriptions (regenerate with python -m orchestration.interop.interface_tables)."""
+    from orchestration.interop import interface_tables
 
     assert interface_tables.main(["--check"]) == 0
 
@@ -279,7 +279,7 @@ def test_fmus_bundle_only_the_core_and_the_glue(fmus):
     generated products or the build tool, so changing those stales no FMU."""
     import zipfile
 
-    from orchestration.fmus import BUNDLE, PACKAGE_DIR, is_current
+    from orchestration.interop.fmus import BUNDLE, PACKAGE_DIR, is_current
 
     expected = set()
     for part in BUNDLE:

@@ -1,15 +1,15 @@
-"""Golden reference trajectories (tests/golden/*_ref.csv, see orchestration.golden): the
+"""Golden reference trajectories (tests/golden/*_ref.csv, see orchestration.case.golden): the
 three 300 h cooldowns through the FMUs equal the reviewed files within the stated
 tolerances. A failure names the column, the time and both values; if the change was
-meant, regenerate with ``python -m orchestration.golden`` and review the diff."""
+meant, regenerate with ``python -m orchestration.case.golden`` and review the diff."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from orchestration import golden
-from orchestration.fmus import ensure_built
+from orchestration.case import golden
+from orchestration.interop.fmus import ensure_built
 
 
 @pytest.fixture(scope="module")

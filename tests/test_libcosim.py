@@ -31,10 +31,10 @@ from libcosimpy.CosimExecution import CosimExecution
 from libcosimpy.CosimManipulator import CosimManipulator
 from libcosimpy.CosimSlave import CosimLocalSlave
 
-from orchestration.faults import parse_faults
-from orchestration.fmus import ensure_built
-from orchestration.master import SimulationError, onset_step, run_cosimulation
-from orchestration.ssp import (
+from orchestration.case.study import baseline, controller_fmu_parameters
+from orchestration.cosim.master import SimulationError, onset_step, run_cosimulation
+from orchestration.interop.fmus import ensure_built
+from orchestration.interop.ssp import (
     OSP_CONFIG,
     PAPER_CONTROLLER_SCENARIO,
     STUCK_ON_7_SCENARIO,
@@ -50,8 +50,8 @@ from orchestration.ssp import (
     quiet_libcosim,
     run_osp,
 )
-from orchestration.study import baseline, controller_fmu_parameters
 from turbineshell.core.controller import controller_preset
+from turbineshell.faults import parse_faults
 
 DT_S = 60.0
 N_STEPS = 18000  # 300 h

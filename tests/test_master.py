@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestration.faults import parse_faults, to_core
-from orchestration.fmi import FmuCallError, FmuInstance
-from orchestration.fmus import ensure_built
-from orchestration.master import SimulationError, run_cosimulation
-from orchestration.study import controller_fmu_parameters
+from orchestration.case.study import controller_fmu_parameters
+from orchestration.cosim.fmi import FmuCallError, FmuInstance
+from orchestration.cosim.master import SimulationError, run_cosimulation
+from orchestration.interop.fmus import ensure_built
 from turbineshell.core import ShellParameters, preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import MODE_FULL, MODE_INNER, controller_preset
+from turbineshell.faults import parse_faults, to_core
 from turbineshell.fmu.build import validate
 
 HEATER_W = ShellParameters().heater_power_W  # rated power of the default preset [W]
@@ -129,7 +129,7 @@ def test_master_reports_which_fmu_and_call_failed(fmus):
 
 def test_master_reports_failure_time_of_a_mid_run_error(fmus, monkeypatch):
     """A discard during the run names the instance, the call and the time step."""
-    import orchestration.master as master
+    import orchestration.cosim.master as master
 
     original = master._apply_input_overrides
 

@@ -22,10 +22,10 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Boolean, fmi2Real, fmi2ValueReference
 
 from orchestration.campaign import load_campaign, plan, stored_chunks
-from orchestration.fmi import FmuInstance
-from orchestration.fmus import ensure_built
-from orchestration.interrupts import Interrupted
-from orchestration.study import INCOMPLETE, replaced_atomically, results_folder
+from orchestration.case.study import INCOMPLETE, replaced_atomically, results_folder
+from orchestration.cosim.fmi import FmuInstance
+from orchestration.interop.fmus import ensure_built
+from orchestration.process import Interrupted
 from turbineshell.core import ShellParameters
 from turbineshell.fmu.build import has_guard
 
@@ -268,7 +268,7 @@ def test_double_free_and_calls_on_a_freed_instance_are_harmless(fmus, tmp_path):
     script.write_text(textwrap.dedent("""
         import json, os, sys
         from fmpy.fmi2 import fmi2Real, fmi2ValueReference
-        from orchestration.fmi import FmuInstance
+        from orchestration.cosim.fmi import FmuInstance
         for name, path in json.loads(sys.argv[1]).items():
             inst = FmuInstance(path, "df-" + name)
             inst.initialize()
@@ -296,7 +296,7 @@ HOST_SCRIPT = """
 import math, os, random, signal, sys, threading, time
 from fmpy.fmi2 import fmi2LastSuccessfulTime
 from orchestration.campaign import load_campaign, plan, stored_chunks
-from orchestration.fmi import FmuInstance
+from orchestration.cosim.fmi import FmuInstance
 import turbineshell.fmu.glue as glue
 
 H, N_MIN, SIGNALS = 60.0, {steps}, {signals}
@@ -469,7 +469,7 @@ def test_campaign_stops_on_a_signal_mid_chunk_and_resumes(tmp_path, signum, stat
     toml = tmp_path / "signal.toml"
     toml.write_text(CAMPAIGN)
     out = tmp_path / "out"
-    command = [sys.executable, "orchestration/campaign.py", "run", str(toml), "--out", str(out),
+    command = [sys.executable, "-m", "orchestration.campaign", "run", str(toml), "--out", str(out),
                "--chunk-size", "50", "--no-progress", "--no-report", "--scheduler", scheduler]
     db = out / "campaign.sqlite"
     proc = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE,

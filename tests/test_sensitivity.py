@@ -1,4 +1,5 @@
-"""The one-at-a-time sensitivity study of the uncontrolled cooldown (orchestration.sensitivity)."""
+"""The one-at-a-time sensitivity study of the uncontrolled cooldown
+(orchestration.analysis.sensitivity)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestration import sensitivity as sens
+from orchestration.analysis import sensitivity as sens
 from turbineshell.core import PlantConditions, preset
 from turbineshell.core.calibration import uncontrolled_metrics
 from turbineshell.core.scenarios import CONTACT_SPREAD, HTC_SPREAD, variability
@@ -128,7 +129,7 @@ def test_cli_writes_the_three_files(tmp_path, capsys):
 
 
 def test_cli_rejects_a_bad_preset_without_traceback(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "orchestration.sensitivity", "--preset",
+    proc = subprocess.run([sys.executable, "-m", "orchestration.analysis.sensitivity", "--preset",
                            "nope", "--out", str(tmp_path)], cwd=REPO, capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 2
@@ -142,7 +143,7 @@ def test_cli_rejects_a_bad_preset_without_traceback(tmp_path):
 def test_cli_rejects_an_unusable_output_folder_without_traceback(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
-    proc = subprocess.run([sys.executable, "-m", "orchestration.sensitivity", "--out",
+    proc = subprocess.run([sys.executable, "-m", "orchestration.analysis.sensitivity", "--out",
                            str(blocker / "docs")], cwd=REPO, capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 2

@@ -22,9 +22,10 @@ import pytest
 from fmpy import read_model_description
 from fmpy.ssp.ssd import read_ssd
 
-from orchestration.fmus import FMU_SOURCES, ensure_built
-from orchestration.master import run_cosimulation
-from orchestration.ssp import (
+from orchestration.cosim.master import run_cosimulation
+from orchestration.interop.build import build_all
+from orchestration.interop.fmus import FMU_SOURCES, ensure_built
+from orchestration.interop.ssp import (
     SSD_CONTROLLER_PARAMETERS,
     SSD_PLANT_PARAMETERS,
     SSD_SOURCE,
@@ -114,7 +115,7 @@ def test_ssd_is_schema_valid_and_wires_the_loop_like_the_master(ssp):
 def test_ssp_packages_the_built_fmus_and_is_rebuilt_with_them(fmus, ssp, tmp_path, monkeypatch):
     """The .ssp holds the SSD and the FMUs byte for byte; an FMU newer than it rebuilds it.
 
-    ``ensure_built`` (``./build_fmus.sh``) calls :func:`ensure_ssp`: checked in
+    ``build_all`` (``./build_fmus.sh``) calls :func:`ensure_ssp`: checked in
     a scratch FMU folder (``TURBINESHELL_FMU_DIR``) holding current FMUs.
     """
     assert ssp == ssp_path() and ssp.name == SSP_NAME
@@ -132,7 +133,7 @@ def test_ssp_packages_the_built_fmus_and_is_rebuilt_with_them(fmus, ssp, tmp_pat
         shutil.copy2(path, scratch)
         shutil.copy2(path.with_name(path.name + ".sources.json"), scratch)
     monkeypatch.setenv("TURBINESHELL_FMU_DIR", str(scratch))
-    built = ensure_built()  # current FMUs: nothing rebuilt, the .ssp written
+    built = build_all()  # current FMUs: nothing rebuilt, the .ssp written
     assert set(built) == set(FMU_SOURCES) and (scratch / SSP_NAME).is_file()
     first = (scratch / SSP_NAME).stat().st_mtime_ns
     assert ensure_ssp() == scratch / SSP_NAME

@@ -6,7 +6,7 @@ heater power feedbacks and the 20 blanket thermocouples (over-temperature
 cutout). Outputs: the 20 relay commands, held between samples, the 20
 isolation-contactor commands, and the latched heater faults with their
 detection times. The parameters default to the ``robust`` design; the paper's
-controller is one parameter set away (``orchestration.study.controller_fmu_parameters``).
+controller is one parameter set away (``orchestration.case.study.controller_fmu_parameters``).
 The control law is :mod:`turbineshell.core.controller`; see
 ``fmus/controller/README.md``.
 """

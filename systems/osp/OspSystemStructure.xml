@@ -2,16 +2,16 @@
 <!--
   turbineshell closed loop for libcosim (OSP-IS system structure).
 
-  The three FMUs wired exactly as orchestration/master.py wires them; every
+  The three FMUs wired exactly as orchestration/cosim/master.py wires them; every
   connection is output (first Variable) -> input (second Variable). Sources
   are relative to this file: build them with ./build_fmus.sh first.
   Base step 60 s (OSP-IS times are in seconds; libcosimpy's API uses ns).
   libcosim's fixedStep algorithm is Jacobi: every FMU steps from t_k with the
-  outputs of the other FMUs after step k-1; orchestration.master's
+  outputs of the other FMUs after step k-1; orchestration.cosim.master's
   scheme="jacobi" reproduces it. libcosim initialises the loop only because
   the plant reports its initial state in Initialization Mode. See
-  systems/README.md; run with orchestration.ssp.run_osp or
-  python -m orchestration.ssp compare osp.
+  systems/README.md; run with orchestration.interop.ssp.run_osp or
+  python -m orchestration.interop.ssp compare osp.
 -->
 <OspSystemStructure xmlns="http://opensimulationplatform.com/MSMI/OSPSystemStructure" version="0.1">
     <StartTime>0.0</StartTime>

@@ -5,7 +5,7 @@ the same order, on the same core, vectorised over runs (trailing axis), so a
 batch of scenarios costs one set of array operations per step.
 
 Order within communication step ``k`` (time ``t_k = k dt``), identical to
-``orchestration.master``:
+``orchestration.cosim.master``:
 
 1. read the plant's zone temperatures at ``t_k``;
 2. at controller sample instants (every ``sample_period_s``): estimate the

@@ -563,7 +563,7 @@ INTEGRAL_STRUCTURES = {
 
 @dataclass(frozen=True)
 class RobustDesign:
-    """The choices of the ``robust`` controller, from ``python -m orchestration.design``
+    """The choices of the ``robust`` controller, from ``python -m orchestration.analysis.design``
     (``docs/controller-design.md`` shows the study that picked them).
 
     Parameters

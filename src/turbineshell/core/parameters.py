@@ -44,7 +44,7 @@ _H_DEFAULT = 6.0 / 11.0
 #: stations carrying the inlet and outlet nozzles lose more heat.
 D11_LOWER_LOSS_PROFILE = (2.1, 1.5, 1.4, 1.5, 2.3, 2.3, 1.5, 1.4, 1.4, 1.4)
 
-# Calibrated values of the default preset ``d11`` (``python -m orchestration.calibrate``,
+# Calibrated values of the default preset ``d11`` (``python -m orchestration.analysis.calibrate``,
 # docs/parameters.md): the lower half's thermal mass per metre (5.61 t per element,
 # nozzle chests and inlet/outlet sections) and the insulation loss of an upper zone
 # fit the uncontrolled cooldown; the heater power is sized so that lower-shell

@@ -1,7 +1,7 @@
 """Figures and tables of a campaign's SQLite results (the paper's Figure 8 and Table 1).
 
-    python orchestration/campaign.py report results/campaign-paper-robust
-    python orchestration/campaign.py compare results/campaign-paper-paper \
+    python -m orchestration.campaign report results/campaign-paper-robust
+    python -m orchestration.campaign compare results/campaign-paper-paper \
         results/campaign-paper-robust
 """
 

@@ -11,9 +11,7 @@ costs more than the plant's physics.
 
 from __future__ import annotations
 
-import os
 import shutil
-import sys
 import tempfile
 from collections.abc import Iterable, Sequence
 from ctypes import byref
@@ -286,19 +284,3 @@ class FmuInstance:
 
 
 __all__ = ["FmuCallError", "FmuInstance", "Port"]
-
-
-def exit_now(status: int) -> None:
-    """Leave the process with ``status`` once the output is flushed, without the
-    interpreter's teardown.
-
-    pythonfmu 0.7.0's binary corrupts the heap at exit, which can abort the process
-    ("corrupted double-linked list", SIGABRT) after work that succeeded (pythonfmu
-    #228). The FMI guard of the project's FMUs fixes that (see README, Known
-    limitations); this is the second line for FMUs built without it (no C compiler),
-    so that a script checking the exit status never sees a failure. Callers have
-    written and closed their files before.
-    """
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(status)

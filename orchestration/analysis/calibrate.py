@@ -1,7 +1,7 @@
 """Calibrate the plant to the paper's uncontrolled cooldown and size the heaters.
 
-    python -m orchestration.calibrate                       # refit the d11 preset
-    python -m orchestration.calibrate --free blanket_loss_upper_W_per_K:1:6 \\
+    python -m orchestration.analysis.calibrate                       # refit the d11 preset
+    python -m orchestration.analysis.calibrate --free blanket_loss_upper_W_per_K:1:6 \\
         --free rotor_heat_capacity_J_per_K:11e6:25e6 --cooldown 8d
 
 The command parses and delegates to :mod:`turbineshell.core.calibration`: it
@@ -27,9 +27,6 @@ import math
 import sys
 from dataclasses import asdict, replace
 from pathlib import Path
-
-if __package__ in (None, ""):  # run as a script: make the repository importable
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 EXIT_OK, EXIT_MISSED, EXIT_USAGE = 0, 1, 2
 
@@ -218,7 +215,7 @@ def main(argv=None) -> int:
     except OSError as exc:
         print(f"turbineshell-calibrate: --out {args.out}: {exc.strerror}", file=sys.stderr)
         return EXIT_USAGE
-    from orchestration.interrupts import Interrupted, stop_on_signals
+    from orchestration.process import Interrupted, stop_on_signals
 
     try:
         with stop_on_signals():

@@ -1,8 +1,8 @@
 """Regenerate the committed figures under ``docs/``.
 
-    python -m orchestration.figures fig2     # uncontrolled cooldown (paper's Figure 2)
-    python -m orchestration.figures fig5     # nominal controlled cooldown (Figure 5)
-    python -m orchestration.figures fig6     # inner loop only vs full, 2 failed heaters (Figure 6)
+    python -m orchestration.case.figures fig2     # uncontrolled cooldown (paper's Figure 2)
+    python -m orchestration.case.figures fig5     # nominal controlled cooldown (Figure 5)
+    python -m orchestration.case.figures fig6  # inner loop only vs full, 2 failed (Figure 6)
 
 Figure 2 is computed from the physics core in process (the FMUs run the same
 core, which ``tests/test_fmus.py`` checks); Figures 5 and 6 are co-simulated
@@ -18,13 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestration.faults import parse_faults
-from orchestration.fmus import REPO_ROOT, ensure_built
-from orchestration.plots import plot_mid_span_comparison, plot_profiles
-from orchestration.study import RunConfig, _as_trajectory, baseline, cosimulate, summarise
+from orchestration.case.plots import plot_mid_span_comparison, plot_profiles
+from orchestration.case.study import RunConfig, _as_trajectory, baseline, cosimulate, summarise
+from orchestration.interop.fmus import REPO_ROOT, ensure_built
 from turbineshell.core import DeflectionModel, preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import MODE_INNER, MODE_OFF, ControllerParameters
+from turbineshell.faults import parse_faults
 
 DOCS = REPO_ROOT / "docs"
 
@@ -128,7 +128,7 @@ FIGURES = {"fig2": fig2, "fig5": fig5, "fig6": fig6}
 
 def main(argv=None) -> int:
     """Command-line entry point: draw the named figures into docs/."""
-    parser = argparse.ArgumentParser(prog="python -m orchestration.figures",
+    parser = argparse.ArgumentParser(prog="python -m orchestration.case.figures",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("names", nargs="*", choices=list(FIGURES),
                         help="figures to draw (default: all)")

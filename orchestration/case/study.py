@@ -21,10 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestration.faults import Fault
-from orchestration.fmus import CACHE_DIR, REPO_ROOT, ensure_built, fmu_dir
-from orchestration.interrupts import Interrupted
-from orchestration.master import CoSimResult, SimulationError, run_cosimulation
+from orchestration.cosim.master import CoSimResult, SimulationError, run_cosimulation
+from orchestration.interop.fmus import CACHE_DIR, REPO_ROOT, ensure_built, fmu_dir
+from orchestration.process import Interrupted
 from turbineshell.core.controller import (
     DEFAULT_CONTROLLER,
     MODE_NAMES,
@@ -32,6 +31,7 @@ from turbineshell.core.controller import (
     controller_preset,
     hold_reached,
 )
+from turbineshell.faults import Fault
 
 __all__ = ["RunConfig", "SimulationError", "baseline", "run_case", "summarise"]
 
@@ -377,7 +377,7 @@ def results_folder(out_dir: Path):
 
     The old ``summary.json`` goes first and an ``INCOMPLETE`` file stays until the
     block has finished (the block writes ``summary.json`` last). If an interrupt
-    stops the block, the :class:`~orchestration.interrupts.Interrupted` carries
+    stops the block, the :class:`~orchestration.process.Interrupted` carries
     ``incomplete = out_dir`` for the message.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -426,7 +426,7 @@ def cosimulate(fmus, config: RunConfig, progress: bool = False) -> CoSimResult:
 
 def draw_case(result: CoSimResult, config: RunConfig, base: dict, out_dir: Path) -> None:
     """The paper's Figure 5 style profiles and the mid-span history against the baseline."""
-    from orchestration.plots import plot_mid_span_comparison, plot_profiles
+    from orchestration.case.plots import plot_mid_span_comparison, plot_profiles
     from turbineshell.core import DeflectionModel, ShellParameters
 
     params = ShellParameters()

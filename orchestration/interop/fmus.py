@@ -9,23 +9,20 @@ each FMU records a hash of its script, that bundle and the FMI guard's source, s
 changed source triggers a rebuild and an unchanged one, or a change elsewhere in
 the package, does not.
 
-Command line::
-
-    python -m orchestration.fmus [--force] [--quiet] [NAME ...]
+The command line (``./build_fmus.sh``, which also packages the ``.ssp``) is
+:mod:`orchestration.interop.build`.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import shutil
-import sys
 import tempfile
 from pathlib import Path
 
 from turbineshell.fmu.build import BuildError, build_fmu, fmu_sources, is_stale
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+REPO_ROOT = Path(__file__).resolve().parents[2]
 PACKAGE_DIR = REPO_ROOT / "src" / "turbineshell"
 #: Results computed once per set of sources (uncontrolled baselines, normalisers).
 CACHE_DIR = REPO_ROOT / "build" / "cache"
@@ -104,37 +101,4 @@ def ensure_built(names=None, force: bool = False, log=None) -> dict[str, Path]:
             with tempfile.TemporaryDirectory(prefix="fmubundle_") as tmp:
                 build_fmu(script, fmu_dir(), [stage_bundle(Path(tmp))])
         out[name] = fmu_path(name)
-    if set(out) == set(FMU_SOURCES):  # the .ssp packages all three: rebuilt when one is
-        from orchestration.ssp import ensure_ssp
-
-        ensure_ssp(out, log=log)
     return out
-
-
-def main(argv=None) -> int:
-    """Build the FMUs; exit status 0 on success, 1 on a build or validation failure."""
-    parser = argparse.ArgumentParser(
-        prog="python -m orchestration.fmus",
-        description=f"Build and validate the project's FMUs into {fmu_dir()}.",
-    )
-    parser.add_argument("names", nargs="*", metavar="NAME",
-                        help=f"FMUs to build (default all: {', '.join(FMU_SOURCES)})")
-    parser.add_argument("--force", action="store_true", help="rebuild even if current")
-    parser.add_argument("--quiet", action="store_true", help="print only errors")
-    args = parser.parse_args(argv)
-    log = None if args.quiet else (lambda msg: print(msg, flush=True))
-    try:
-        paths = ensure_built(args.names or None, force=args.force, log=log)
-    except BuildError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
-    if log:
-        for name, path in paths.items():
-            log(f"{name}: {path} (validated: fmpy validate_fmu, fmutool -check)")
-    return 0
-
-
-if __name__ == "__main__":
-    from orchestration.fmi import exit_now
-
-    exit_now(main())  # (no interpreter teardown after FMUs were loaded: see exit_now)

@@ -54,9 +54,9 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestration.faults import Fault, InputOverride, ParameterOverride
-from orchestration.fmi import FmuCallError, FmuInstance
+from orchestration.cosim.fmi import FmuCallError, FmuInstance
 from turbineshell.core import DeflectionModel, ShellParameters
+from turbineshell.faults import Fault, InputOverride, ParameterOverride
 
 N = 10
 ZONES = range(1, 2 * N + 1)
@@ -160,7 +160,7 @@ def run_cosimulation(
     controller_parameters, plant_parameters : dict, optional
         FMU parameter values by variable name (e.g. ``{"mode": 1}``).
     faults : list of Fault
-        Parsed faults (:mod:`orchestration.faults`).
+        Parsed faults (:mod:`turbineshell.faults`).
     progress : callable, optional
         Called with the number of steps done since the last call.
     record_every : int

@@ -1,5 +1,6 @@
-"""Ctrl-C and SIGTERM for the command-line tools: stop at once with one line and
-the shell's status for the signal (130 for SIGINT, 143 for SIGTERM).
+"""How the command-line tools stop: Ctrl-C and SIGTERM at once with one line and the
+shell's status for the signal (130 for SIGINT, 143 for SIGTERM), and the exit itself
+(:func:`exit_now`).
 
 While :func:`stop_on_signals` is active, SIGINT and SIGTERM raise
 :class:`Interrupted` in the main thread. Inside an FMU's Python code the FMU glue
@@ -11,10 +12,12 @@ catch :class:`Interrupted` where they can leave their files consistent.
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
+import sys
 import threading
 
-__all__ = ["Interrupted", "stop_on_signals", "SIGNALS"]
+__all__ = ["Interrupted", "stop_on_signals", "SIGNALS", "exit_now"]
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -59,3 +62,19 @@ def stop_on_signals():
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+def exit_now(status: int) -> None:
+    """Leave the process with ``status`` once the output is flushed, without the
+    interpreter's teardown.
+
+    pythonfmu 0.7.0's binary corrupts the heap at exit, which can abort the process
+    ("corrupted double-linked list", SIGABRT) after work that succeeded (pythonfmu
+    #228). The FMI guard of the project's FMUs fixes that (docs/fmus.md, Known
+    limitations); this is the second line for FMUs built without it (no C compiler), so
+    that a script checking the exit status never sees a failure. Callers have written
+    and closed their files before.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)

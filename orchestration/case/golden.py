@@ -16,7 +16,7 @@ the FMU glue then shows as a reviewed diff of these files, not only as moved ass
 
 Regenerate (after a change you mean)::
 
-    python -m orchestration.golden [--out tests/golden]
+    python -m orchestration.case.golden [--out tests/golden]
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestration.faults import parse_faults
-from orchestration.fmus import REPO_ROOT, ensure_built
-from orchestration.study import RunConfig, cosimulate
+from orchestration.case.study import RunConfig, cosimulate
+from orchestration.interop.fmus import REPO_ROOT, ensure_built
+from turbineshell.faults import parse_faults
 
 GOLDEN_DIR = REPO_ROOT / "tests" / "golden"
 HOURS, STEP_S, EVERY = 300.0, 60.0, 60  # record every 60 steps = 1 h
@@ -94,7 +94,7 @@ def read(path: Path) -> dict[str, np.ndarray]:
 
 def main(argv=None) -> int:
     """Regenerate the golden files; exit status 0."""
-    parser = argparse.ArgumentParser(prog="python -m orchestration.golden",
+    parser = argparse.ArgumentParser(prog="python -m orchestration.case.golden",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=GOLDEN_DIR)
     args = parser.parse_args(argv)
@@ -108,6 +108,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from orchestration.fmi import exit_now
+    from orchestration.process import exit_now
 
     exit_now(main(sys.argv[1:]))

@@ -28,7 +28,7 @@ the same process (``No module named 'turbineshell.core.controller'``).
 
 Command line::
 
-    python -m orchestration.compliance [--fmu-dir DIR] [FMU ...]
+    python -m orchestration.interop.compliance [--fmu-dir DIR] [FMU ...]
 
 Exit status 0 if every check of every FMU passes, 1 otherwise (each failure named).
 """
@@ -44,7 +44,7 @@ import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+REPO_ROOT = Path(__file__).resolve().parents[2]
 
 #: Column order of the table; the last three load the FMU binary (run in workers).
 CHECKS = ("fmpy validate", "fmutool -check", "default experiment", "libcosim", "simulate_fmu",
@@ -324,7 +324,7 @@ def check_fmi_semantics(path: Path, steps: int = 3, h: float = 60.0) -> CheckRes
     """
     import numpy as np
 
-    from orchestration.fmi import FmuInstance
+    from orchestration.cosim.fmi import FmuInstance
 
     name, problems, refused = "FMI semantics", [], {}
     inst = FmuInstance(path, "semantics")
@@ -396,7 +396,7 @@ def run_worker(check: str, path: Path) -> CheckResult:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(
         [str(REPO_ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    cmd = [sys.executable, "-m", "orchestration.compliance", "--worker", check, str(path)]
+    cmd = [sys.executable, "-m", "orchestration.interop.compliance", "--worker", check, str(path)]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=REPO_ROOT,
                               timeout=_WORKER_TIMEOUT_S)
@@ -470,7 +470,7 @@ def format_table(reports: dict[str, list[CheckResult]]) -> str:
 def main(argv=None) -> int:
     """Check every FMU and print the table; exit status 0 if all pass, 1 otherwise."""
     parser = argparse.ArgumentParser(
-        prog="python -m orchestration.compliance",
+        prog="python -m orchestration.interop.compliance",
         description="FMI compliance of the built FMUs: fmpy validate, fmutool -check, "
                     "default experiment, libcosim load and steps, fmpy.simulate_fmu, "
                     "FMI semantics (state machine, time checks, FMU-state replay).",
@@ -491,7 +491,7 @@ def main(argv=None) -> int:
     if args.fmus:
         paths = list(args.fmus)
     else:
-        from orchestration.fmus import FMU_SOURCES, fmu_dir
+        from orchestration.interop.fmus import FMU_SOURCES, fmu_dir
 
         folder = (args.fmu_dir or fmu_dir()).resolve()
         paths = sorted(folder.glob("*.fmu"))
@@ -507,6 +507,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from orchestration.fmi import exit_now
+    from orchestration.process import exit_now
 
     exit_now(main())  # (no interpreter teardown after FMUs were loaded: see exit_now)

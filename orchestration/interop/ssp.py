@@ -3,7 +3,7 @@
 Sources, in the repository:
 
 - ``systems/osp/OspSystemStructure.xml``: the three FMUs wired as
-  :mod:`orchestration.master` wires them, for libcosim
+  :mod:`orchestration.cosim.master` wires them, for libcosim
   (``CosimExecution.from_osp_config_file``); FMU sources relative to the file;
 - ``systems/osp/scenarios/*.json``: libcosim scenarios (fault injection);
 - ``systems/ssp/SystemStructure.ssd``: the same system as an SSP 1.0 system
@@ -12,23 +12,23 @@ Sources, in the repository:
 :func:`build_ssp` packages the SSD and the three built FMUs (``resources/*.fmu``)
 into ``TurbineShellClosedLoop.ssp``; :func:`ensure_ssp` does so when the
 package is missing or older than the SSD or an FMU, and is called at the end of
-:func:`orchestration.fmus.ensure_built`, so ``./build_fmus.sh`` writes
+:func:`orchestration.interop.fmus.ensure_built`, so ``./build_fmus.sh`` writes
 ``build/fmus/TurbineShellClosedLoop.ssp``.
 
 :func:`run_osp` and :func:`run_ssp` run the system in libcosim (libcosimpy)
 and return the plant's shell temperatures, the plant's heater inputs and the
 controller's relay commands at every step, as :class:`LibcosimResult`, laid out
-like :class:`orchestration.master.CoSimResult` so the two compare row by row.
+like :class:`orchestration.cosim.master.CoSimResult` so the two compare row by row.
 libcosim's fixed-step algorithm is Jacobi; ``run_cosimulation(...,
 scheme="jacobi")`` reproduces it (``systems/README.md``).
 
 Command line::
 
-    python -m orchestration.ssp build            # write the .ssp next to the FMUs
-    python -m orchestration.ssp compare osp      # 300 h, stuck_on:7@50h, libcosim vs masters
-    python -m orchestration.ssp compare osp --controller paper   # the same, paper's controller
-    python -m orchestration.ssp scenarios        # write systems/osp/scenarios/paper_controller.json
-    python -m orchestration.ssp compare ssp      # 300 h, the SSD's parameters
+    python -m orchestration.interop.ssp build            # write the .ssp next to the FMUs
+    python -m orchestration.interop.ssp compare osp   # 300 h, stuck_on:7@50h, libcosim vs masters
+    python -m orchestration.interop.ssp compare osp --controller paper   # the paper's controller
+    python -m orchestration.interop.ssp scenarios     # systems/osp/scenarios/paper_controller.json
+    python -m orchestration.interop.ssp compare ssp      # 300 h, the SSD's parameters
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestration.fmus import FMU_SOURCES, REPO_ROOT, fmu_dir, fmu_path
+from orchestration.interop.fmus import FMU_SOURCES, REPO_ROOT, fmu_dir, fmu_path
 
 N = 10
 ZONES = range(1, 2 * N + 1)
@@ -63,7 +63,7 @@ PAPER_CONTROLLER_SCENARIO = SCENARIO_DIR / "paper_controller.json"
 SSD_SOURCE = SYSTEMS_DIR / "ssp" / "SystemStructure.ssd"
 SSP_NAME = "TurbineShellClosedLoop.ssp"
 
-#: System element name -> FMU key of :data:`orchestration.fmus.FMU_SOURCES`
+#: System element name -> FMU key of :data:`orchestration.interop.fmus.FMU_SOURCES`
 #: (the element names are the master's FMU instance names).
 ELEMENTS = {"plant": "plant", "estimator": "deflection", "controller": "controller"}
 
@@ -89,7 +89,7 @@ class Connection:
 
 
 def closed_loop_connections() -> tuple[Connection, ...]:
-    """The master's wiring (:func:`orchestration.master._loop`), one entry per scalar."""
+    """The master's wiring (:func:`orchestration.cosim.master._loop`), one entry per scalar."""
     c = Connection
     return tuple(
         [c("plant", f"T_zone_{j}", "estimator", f"T_upper_{j}") for j in STATIONS]
@@ -113,7 +113,7 @@ def by_element(fmus: dict[str, Path] | None) -> dict[str, Path]:
     """FMU paths by element name, from either keying (or the built FMUs for None).
 
     Accepts the element names of :data:`ELEMENTS` or the keys of
-    :func:`orchestration.fmus.ensure_built` (``plant``, ``deflection``, ``controller``).
+    :func:`orchestration.interop.fmus.ensure_built` (``plant``, ``deflection``, ``controller``).
     """
     if fmus is None:
         return default_fmus()
@@ -224,7 +224,7 @@ class LibcosimError(RuntimeError):
 
 @dataclass
 class LibcosimResult:
-    """One libcosim run, row ``k`` at ``t_k`` (as :class:`orchestration.master.CoSimResult`).
+    """One libcosim run, row ``k`` at ``t_k`` (as :class:`orchestration.cosim.master.CoSimResult`).
 
     ``plant_input[k]`` is the plant's heater input held over the step from
     ``t_k``, ``heater_command[k]`` the command the controller returned from the
@@ -365,8 +365,8 @@ def paper_controller_scenario(end_s: float = 1080000.0) -> dict:
     """The libcosim scenario that turns the controller FMU's default (robust) parameters
     into the paper's controller at t = 0: an override of every tunable parameter whose
     value differs (``systems/osp/scenarios/paper_controller.json`` is this, written by
-    ``python -m orchestration.ssp scenarios``)."""
-    from orchestration.study import controller_fmu_parameters
+    ``python -m orchestration.interop.ssp scenarios``)."""
+    from orchestration.case.study import controller_fmu_parameters
     from turbineshell.core.controller import controller_preset
 
     paper = controller_fmu_parameters(controller_preset("paper"))
@@ -377,7 +377,7 @@ def paper_controller_scenario(end_s: float = 1080000.0) -> dict:
         "description": "Selects the paper's controller (K = 50 I K/mm, 2 K band, no integral, "
                        "no accommodation, no isolation, no blanket cutout) from t = 0 by "
                        "overriding the controller FMU's tunable parameters that differ from "
-                       "its robust defaults. Generated by python -m orchestration.ssp "
+                       "its robust defaults. Generated by python -m orchestration.interop.ssp "
                        "scenarios. Load it with any fault scenario; 'end' must not be "
                        "earlier than the end of the run.",
         "events": events,
@@ -534,7 +534,7 @@ def plant_initial_outputs(plant_fmu: Path | None = None) -> np.ndarray:
     estimator and the controller leave initialisation with these values as
     their temperature inputs.
     """
-    from orchestration.fmi import FmuInstance
+    from orchestration.cosim.fmi import FmuInstance
 
     names = [f"T_zone_{z}" for z in ZONES]
     with FmuInstance(plant_fmu or fmu_path("plant"), "plant-initialisation-probe") as inst:
@@ -577,7 +577,7 @@ def compare(result: LibcosimResult, reference, peak_m: float | None = None) -> d
 
 def main(argv=None) -> int:
     """``build`` the .ssp, or ``compare`` a libcosim run with the masters and print the numbers."""
-    parser = argparse.ArgumentParser(prog="python -m orchestration.ssp", description=__doc__
+    parser = argparse.ArgumentParser(prog="python -m orchestration.interop.ssp", description=__doc__
                                      .split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("build", help=f"package the SSD and the FMUs into {ssp_path()}")
@@ -595,15 +595,15 @@ def main(argv=None) -> int:
         print(PAPER_CONTROLLER_SCENARIO)
         return 0
 
-    from orchestration.fmus import ensure_built
+    from orchestration.interop.fmus import ensure_built
 
     fmus = ensure_built()
     if args.command == "build":
         print(build_ssp(ssp_path()))
         return 0
-    from orchestration.faults import parse_faults
-    from orchestration.master import run_cosimulation
-    from orchestration.study import baseline
+    from orchestration.case.study import baseline
+    from orchestration.cosim.master import run_cosimulation
+    from turbineshell.faults import parse_faults
 
     dt_s = 60.0
     n = int(round(args.hours * 3600 / dt_s))
@@ -611,7 +611,7 @@ def main(argv=None) -> int:
         case = {"faults": parse_faults(["stuck_on:7@50h"])}
         scenarios = [STUCK_ON_7_SCENARIO]
         if args.controller == "paper":
-            from orchestration.study import controller_fmu_parameters
+            from orchestration.case.study import controller_fmu_parameters
             from turbineshell.core.controller import controller_preset
 
             scenarios.append(PAPER_CONTROLLER_SCENARIO)

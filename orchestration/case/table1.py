@@ -1,6 +1,6 @@
 """The paper's Table 1 as single nominal runs through the FMUs, beside the paper's numbers.
 
-    python -m orchestration.table1        # writes docs/table1.md and docs/table1.csv
+    python -m orchestration.case.table1        # writes docs/table1.md and docs/table1.csv
 
 Each row of the paper's Table 1 is run once with the nominal parameters (no
 component variability), with the paper's controller (K = 50 I K/mm, 2 K band)
@@ -19,10 +19,10 @@ import csv
 import sys
 from pathlib import Path
 
-from orchestration.faults import parse_faults
-from orchestration.fmus import REPO_ROOT, ensure_built
-from orchestration.master import SimulationError
-from orchestration.study import RunConfig, baseline, cosimulate, summarise
+from orchestration.case.study import RunConfig, baseline, cosimulate, summarise
+from orchestration.cosim.master import SimulationError
+from orchestration.interop.fmus import REPO_ROOT, ensure_built
+from turbineshell.faults import parse_faults
 
 #: (paper's case, faults here, the paper's peak-to-peak [%], the paper's mitigation)
 CASES = (
@@ -85,7 +85,7 @@ def write(rows: list[dict], out_dir: Path) -> None:
         writer.writeheader()
         writer.writerows(rows)
     lines = [
-        "Single nominal runs through the FMUs (`python -m orchestration.table1`).",
+        "Single nominal runs through the FMUs (`python -m orchestration.case.table1`).",
         "",
         "| case (paper's Table 1) | faults here | controller | paper: peak-to-peak % | "
         "here: peak-to-peak % (mm) | here: max hog % | relay operations | worst zone "

@@ -1,13 +1,14 @@
 """Interface tables of the FMUs, generated from their model descriptions.
 
-    python -m orchestration.interface_tables          # rewrite the tables in the READMEs
-    python -m orchestration.interface_tables --check  # exit 1 if a README is out of date
+    python -m orchestration.interop.interface_tables          # rewrite the tables
+    python -m orchestration.interop.interface_tables --check  # exit 1 if one is out of date
 
 Numbered families (``T_zone_1`` .. ``T_zone_20``) are folded into one row.
 The tables sit in each component README between the markers
-``<!-- interface:begin -->`` and ``<!-- interface:end -->``, and all three in the
-top-level README's section *Using the FMUs in your simulator*, between
-``<!-- interface:NAME:begin -->`` and ``<!-- interface:NAME:end -->``.
+``<!-- interface:begin -->`` and ``<!-- interface:end -->``, and all three in
+``docs/fmus.md`` (*Using the FMUs in your simulator*), between
+``<!-- interface:NAME:begin -->`` and ``<!-- interface:NAME:end -->``. The top-level
+README links to them and holds none.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
-from orchestration.fmus import FMU_SOURCES, REPO_ROOT, ensure_built
+from orchestration.interop.fmus import FMU_SOURCES, REPO_ROOT, ensure_built
 
 BEGIN, END = "<!-- interface:begin -->", "<!-- interface:end -->"
 _FAMILY = re.compile(r"^(.*?)(\d+)$")
@@ -61,7 +62,8 @@ def _name(row) -> str:
 def table(fmu: Path) -> str:
     """Markdown table of one FMU's variables."""
     md = read_model_description(str(fmu))
-    lines = [f"Generated from `{fmu.name}` (`python -m orchestration.interface_tables`).", "",
+    lines = [f"Generated from `{fmu.name}` "
+             "(`python -m orchestration.interop.interface_tables`).", "",
              "| variable | causality | variability | type | unit | start | description |",
              "|---|---|---|---|---|---|---|"]
     for row in _fold(md.modelVariables):
@@ -85,7 +87,7 @@ def readme_path(name: str) -> Path:
 
 
 def markers(name: str | None = None) -> tuple[str, str]:
-    """Begin and end markers, plain (component README) or named (top-level README)."""
+    """Begin and end markers, plain (component README) or named (docs/fmus.md)."""
     if name is None:
         return BEGIN, END
     return f"<!-- interface:{name}:begin -->", f"<!-- interface:{name}:end -->"
@@ -105,12 +107,12 @@ def targets(fmus: dict[str, Path]):
     """``(README path, marker name or None, FMU path)`` for every table to keep current."""
     for name, fmu in fmus.items():
         yield readme_path(name), None, fmu
-        yield REPO_ROOT / "README.md", name, fmu
+        yield REPO_ROOT / "docs" / "fmus.md", name, fmu
 
 
 def main(argv=None) -> int:
     """Command-line entry point: regenerate (or, with --check, check) the tables."""
-    parser = argparse.ArgumentParser(prog="python -m orchestration.interface_tables")
+    parser = argparse.ArgumentParser(prog="python -m orchestration.interop.interface_tables")
     parser.add_argument("--check", action="store_true", help="only check, exit 1 if stale")
     args = parser.parse_args(argv)
     fmus = ensure_built()

@@ -1,0 +1,5 @@
+"""``python -m orchestration.campaign`` (or ``python orchestration/campaign``)."""
+
+from orchestration.campaign.cli import console_main
+
+console_main()

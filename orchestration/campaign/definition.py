@@ -1,0 +1,216 @@
+"""A campaign's definition: the TOML file, its rows and the chunks the work is cut into."""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from turbineshell.core.scenarios import INPUT_KINDS, StudyRow
+
+__all__ = ["Campaign", "CampaignError", "Chunk", "groups", "load_campaign", "plan", "resolve"]
+
+
+class CampaignError(ValueError):
+    """A campaign file or option that cannot be used; the message says why."""
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A parsed campaign definition."""
+
+    name: str
+    seed: int
+    draws: int
+    duration_s: float
+    dt_s: float
+    rows: tuple[StudyRow, ...]
+    controller: str = "robust"
+    isolation: bool = True
+
+    @property
+    def n_scenarios(self) -> int:
+        """Scenarios of all rows."""
+        return sum(r.n_scenarios for r in self.rows)
+
+    def to_json(self) -> str:
+        """The definition as canonical JSON (what a store is bound to)."""
+        return json.dumps({"name": self.name, "seed": self.seed, "draws": self.draws,
+                           "duration_s": self.duration_s, "dt_s": self.dt_s,
+                           "controller": self.controller, "isolation": self.isolation,
+                           "rows": [asdict(r) for r in self.rows]}, sort_keys=True)
+
+    def plant(self):
+        """``(ShellParameters, HotShutdownProfile)``: the preset with this campaign's
+        isolation-contactor setting."""
+        from dataclasses import replace
+
+        from turbineshell.core import preset
+
+        params, profile = preset()
+        return replace(params, isolation_contactors=self.isolation), profile
+
+    def controller_parameters(self, params):
+        """The campaign's controller for plant ``params``."""
+        from turbineshell.core.controller import controller_preset
+
+        return controller_preset(self.controller, params)
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """One unit of work: scenarios ``[start, stop)`` of one batch group.
+
+    Group ``inputs|D`` holds every scenario of draw number ``D`` whose faults
+    only change heater inputs (failed and stuck-on rows, in file order). A row
+    whose faults change the matrix (air gaps, losses) is a group of its own over
+    all its draws and combinations. The grouping fixes the chunk ids (what a
+    resume matches); it no longer means a shared system: every scenario has its
+    own draw, so only the nominal plant (``inputs|0``) is shared, and the
+    compiled engine steps each scenario on its own either way.
+    """
+
+    group: str
+    start: int
+    stop: int
+
+    @property
+    def id(self) -> str:
+        """Stable name of the chunk in the store: group, start and stop."""
+        return f"{self.group}|{self.start}-{self.stop}"
+
+    @property
+    def size(self) -> int:
+        """Number of scenarios in the chunk."""
+        return self.stop - self.start
+
+
+def _draws_of(row: StudyRow) -> range:
+    return range(1, row.draws + 1) if row.draws else range(0, 1)
+
+
+def groups(campaign: Campaign) -> dict[str, list[tuple[StudyRow, tuple[int, ...]]]]:
+    """Each batch group as segments ``(row, draws)``, in a fixed order."""
+    out: dict[str, list] = {}
+    for row in campaign.rows:
+        if row.kind in INPUT_KINDS:
+            for d in _draws_of(row):
+                out.setdefault(f"inputs|{d}", []).append((row, (d,)))
+        else:
+            out[row.name] = [(row, tuple(_draws_of(row)))]
+    return out
+
+
+def resolve(segments, start: int, stop: int) -> list[tuple[StudyRow, int, int]]:
+    """Scenarios ``[start, stop)`` of a group as ``(row, combination, draw)``."""
+    scenarios, offset = [], 0
+    for row, draws in segments:
+        for draw in draws:
+            n = row.n_combinations
+            lo, hi = max(start - offset, 0), min(stop - offset, n)
+            scenarios += [(row, c, draw) for c in range(lo, hi)]
+            offset += n
+    return scenarios
+
+
+_CAMPAIGN_KEYS = {"name", "seed", "draws", "duration_h", "step_s", "controller", "isolation"}
+_ROW_KEYS = {"name", "kind", "k", "factor", "draws", "paper_pct"}
+
+
+def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
+                  rows: list[str] | None = None, controller: str | None = None,
+                  isolation: bool | None = None) -> Campaign:
+    """Parse and validate a campaign file (and command-line overrides)."""
+    from turbineshell.core.controller import CONTROLLER_NAMES, DEFAULT_CONTROLLER
+
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        raise CampaignError(f"campaign file {path}: {err}") from None
+    head = data.get("campaign")
+    if not isinstance(head, dict):
+        raise CampaignError(f"campaign file {path}: missing [campaign] table")
+    unknown = set(head) - _CAMPAIGN_KEYS
+    if unknown:
+        raise CampaignError(f"campaign file {path}: unknown [campaign] keys {sorted(unknown)}; "
+                            f"valid keys are {sorted(_CAMPAIGN_KEYS)}")
+    where = f"campaign file {path}"
+    n_draws = _integer(head.get("draws", 1) if draws is None else draws, f"{where}: draws", 0)
+    parsed = []
+    for i, raw in enumerate(data.get("row", []), start=1):
+        unknown = set(raw) - _ROW_KEYS
+        if unknown:
+            raise CampaignError(f"campaign file {path}: row {i}: unknown keys "
+                                f"{sorted(unknown)}; valid keys are {sorted(_ROW_KEYS)}")
+        try:
+            row_draws = n_draws if draws is not None else raw.get("draws", n_draws)
+            paper = raw.get("paper_pct")
+            parsed.append(StudyRow(
+                name=str(raw["name"]), kind=str(raw["kind"]),
+                k=_integer(raw.get("k", 0), f"{where}: row {i}: k", 0),
+                factor=_number(raw.get("factor", 1.0), f"{where}: row {i}: factor"),
+                draws=_integer(row_draws, f"{where}: row {i}: draws", 0),
+                paper_pct=None if paper is None else _number(paper, f"{where}: row {i}: "
+                                                                   "paper_pct")))
+        except KeyError as err:
+            raise CampaignError(f"campaign file {path}: row {i} needs {err}") from None
+        except (TypeError, ValueError) as err:
+            raise CampaignError(f"campaign file {path}: row {i}: {err}") from None
+    if rows:
+        known = {r.name for r in parsed}
+        missing = [r for r in rows if r not in known]
+        if missing:
+            raise CampaignError(f"--rows {missing} not in {path}: rows are {sorted(known)}")
+        parsed = [r for r in parsed if r.name in rows]
+    if not parsed:
+        raise CampaignError(f"campaign file {path}: no [[row]] entries")
+    names = [r.name for r in parsed]
+    if len(set(names)) != len(names):
+        raise CampaignError(f"campaign file {path}: row names must be unique, got {names}")
+    hours = _number(head.get("duration_h", 300), f"{where}: duration_h")
+    dt_s = _number(head.get("step_s", 60), f"{where}: step_s")
+    if hours <= 0 or dt_s <= 0:
+        raise CampaignError(f"{where}: duration_h = {hours:g} and step_s = {dt_s:g} must both "
+                            "be positive")
+    duration_s = hours * 3600.0
+    steps = duration_s / dt_s
+    if steps < 1 or abs(steps - round(steps)) > 1e-9 * steps:
+        raise CampaignError(f"{where}: duration_h = {hours:g} h is not a whole number (>= 1) "
+                            f"of step_s = {dt_s:g} s steps")
+    seed_value = _integer(head.get("seed", 0) if seed is None else seed, f"{where}: seed", 0)
+    name = head.get("controller", DEFAULT_CONTROLLER) if controller is None else controller
+    if name not in CONTROLLER_NAMES:
+        raise CampaignError(f"{where}: controller = {name!r} is unknown: valid controllers "
+                            f"are {', '.join(CONTROLLER_NAMES)}")
+    isolated = head.get("isolation", True) if isolation is None else isolation
+    if not isinstance(isolated, bool):
+        raise CampaignError(f"{where}: isolation = {isolated!r} must be true or false")
+    return Campaign(name=str(head.get("name", Path(path).stem)), seed=seed_value,
+                    draws=n_draws, duration_s=duration_s, dt_s=dt_s, rows=tuple(parsed),
+                    controller=name, isolation=isolated)
+
+
+def _integer(value, what: str, minimum: int) -> int:
+    """A whole number >= ``minimum`` (TOML ints, or floats with no fraction)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or (
+            isinstance(value, float) and not value.is_integer()) or value < minimum:
+        raise CampaignError(f"{what} = {value!r} is not a whole number >= {minimum}")
+    return int(value)
+
+
+def _number(value, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise CampaignError(f"{what} = {value!r} is not a finite number")
+    return float(value)
+
+
+def plan(campaign: Campaign, chunk_size: int) -> list[Chunk]:
+    """All chunks, in a fixed order."""
+    chunks = []
+    for group, segments in groups(campaign).items():
+        total = sum(row.n_combinations * len(draws) for row, draws in segments)
+        for start in range(0, total, chunk_size):
+            chunks.append(Chunk(group, start, min(start + chunk_size, total)))
+    return chunks

@@ -1,0 +1,132 @@
+"""The campaign's SQLite store: one transaction per chunk, integrity-checked when opened,
+and the folder lock that keeps a second campaign out while one runs."""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import sqlite3
+from pathlib import Path
+
+from orchestration.campaign.definition import Campaign, CampaignError, Chunk
+from turbineshell.core.parameters import PlantConditions
+from turbineshell.core.scenarios import variability_columns
+
+__all__ = ["SCHEMA", "Store", "VARIABILITY_COLUMNS", "folder_lock", "stored_chunks"]
+
+#: The variability table's factor columns (every study plant has 20 zones).
+VARIABILITY_COLUMNS = tuple(variability_columns(PlantConditions(n_zones=20)))
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS variability (
+    row TEXT NOT NULL, combo INTEGER NOT NULL, draw INTEGER NOT NULL,
+    """ + "".join(f"{name} REAL NOT NULL, " for name in VARIABILITY_COLUMNS) + """
+    PRIMARY KEY (row, combo, draw));
+CREATE TABLE IF NOT EXISTS chunks (
+    id TEXT PRIMARY KEY, batch_group TEXT NOT NULL,
+    start INTEGER NOT NULL, stop INTEGER NOT NULL, seconds REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS scenarios (
+    row TEXT NOT NULL, combo INTEGER NOT NULL, draw INTEGER NOT NULL,
+    zones TEXT NOT NULL, faults TEXT NOT NULL,
+    peak_to_peak_pct REAL NOT NULL, mid_max_pct REAL NOT NULL, mid_min_pct REAL NOT NULL,
+    max_abs_deflection_pct REAL NOT NULL, max_deflection_mm REAL NOT NULL,
+    relay_ops_total INTEGER NOT NULL, relay_ops_max_zone INTEGER NOT NULL,
+    blanket_max_degC REAL NOT NULL, heater_energy_kWh REAL NOT NULL,
+    flagged_zones INTEGER NOT NULL, false_alarms INTEGER NOT NULL, first_detection_h REAL,
+    PRIMARY KEY (row, combo, draw));
+"""
+
+
+class Store:
+    """The campaign's SQLite file: one transaction per chunk, so a kill loses nothing done."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.db = sqlite3.connect(self.path, timeout=60)
+        try:
+            # a truncated, garbage or page-corrupted file is refused, never counted as done
+            (verdict,) = self.db.execute("PRAGMA quick_check").fetchone()
+            if verdict != "ok":
+                raise sqlite3.DatabaseError(verdict)
+            self.db.executescript(SCHEMA)
+        except sqlite3.DatabaseError as err:
+            self.db.close()
+            raise CampaignError(f"{self.path} is not a usable campaign store ({err}): move it "
+                                "away or use another --out folder") from None
+
+    def meta(self, key: str) -> str | None:
+        """The stored value of ``key``, or None."""
+        row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return row[0] if row else None
+
+    def bind(self, campaign: Campaign, normaliser_m: float) -> None:
+        """Record the definition, or refuse to mix results of another definition."""
+        definition = campaign.to_json()
+        stored = self.meta("definition")
+        if stored is not None and stored != definition:
+            raise CampaignError(
+                f"{self.path} holds results of a different campaign definition: use another "
+                "--out folder (or delete it) to run this one")
+        with self.db:
+            self.db.execute("INSERT OR IGNORE INTO meta VALUES ('definition', ?)", (definition,))
+            self.db.execute("INSERT OR IGNORE INTO meta VALUES ('normaliser_m', ?)",
+                            (repr(normaliser_m),))
+
+    def done(self) -> set[str]:
+        """Ids of the chunks stored so far."""
+        return {r[0] for r in self.db.execute("SELECT id FROM chunks")}
+
+    def write(self, chunk: Chunk, rows: list[tuple], factors: list[tuple],
+              seconds: float) -> None:
+        """Store a chunk's scenario and variability rows (as run_chunk gives them)."""
+        marks = ",".join("?" * (3 + len(VARIABILITY_COLUMNS)))
+        with self.db:  # one transaction: the chunk, its scenarios and their draws, or nothing
+            self.db.executemany(
+                "INSERT OR REPLACE INTO scenarios VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)", rows)
+            self.db.executemany(f"INSERT OR REPLACE INTO variability VALUES ({marks})", factors)
+            self.db.execute("INSERT INTO chunks VALUES (?,?,?,?,?)",
+                            (chunk.id, chunk.group, chunk.start, chunk.stop, seconds))
+
+    def close(self) -> None:
+        """Close the database."""
+        self.db.close()
+
+
+def stored_chunks(db_path: Path) -> list[tuple[str, int, int, float]]:
+    """``(id, start, stop, seconds)`` of the chunks stored so far, read without locking
+    (for watching a running campaign); empty while the file is missing, locked or new."""
+    if not Path(db_path).exists():
+        return []
+    try:
+        db = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True, timeout=0.05)
+        try:
+            return db.execute("SELECT id, start, stop, seconds FROM chunks").fetchall()
+        finally:
+            db.close()
+    except sqlite3.DatabaseError:  # locked, no such table yet, ...
+        return []
+
+
+@contextlib.contextmanager
+def folder_lock(out_dir: Path):
+    """Hold ``campaign.lock`` in ``out_dir`` for the run: a second campaign on the same
+    folder is refused at once instead of racing the first one's chunks (released by the
+    OS if the process dies, so a killed campaign still resumes)."""
+    path = out_dir / "campaign.lock"
+    handle = open(path, "a+")
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.seek(0)
+            owner = handle.read().strip() or "another process"
+            raise CampaignError(f"{out_dir} is in use by another campaign ({owner}): wait for "
+                                "it or use another --out folder") from None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"pid {os.getpid()}")
+        handle.flush()
+        yield
+    finally:
+        handle.close()
