@@ -14,7 +14,7 @@ from turbineshell.core import preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import MODE_FULL, MODE_INNER, MODE_OFF, ControllerParameters
 from turbineshell.core.parameters import PlantConditions
-from turbineshell.core.scenarios import StudyRow, scenario, variability
+from turbineshell.scenarios import StudyRow, scenario, variability
 
 HOURS = 12.0
 

@@ -41,7 +41,8 @@ from orchestration.campaign import (
     stored_chunks,
 )
 from turbineshell.core.parameters import PlantConditions
-from turbineshell.core.scenarios import (
+from turbineshell.faults import parse_fault
+from turbineshell.scenarios import (
     FACTOR_KINDS,
     ZONE_KINDS,
     StudyRow,
@@ -49,7 +50,6 @@ from turbineshell.core.scenarios import (
     variability,
     variability_columns,
 )
-from turbineshell.faults import parse_fault
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "orchestration" / "campaign"  # a package run as a script: __main__.py
@@ -799,7 +799,7 @@ def test_stored_variability_is_the_plant_each_scenario_ran(baseline):
     from turbineshell.batch import simulate_batch
     from turbineshell.core import preset
     from turbineshell.core.controller import controller_preset
-    from turbineshell.core.scenarios import run_batch
+    from turbineshell.scenarios import run_batch
 
     campaign = baseline.campaign
     rows = {r.name: r for r in campaign.rows}
@@ -843,7 +843,7 @@ def test_normaliser_cache_returns_the_computed_value_bit_for_bit(tmp_path, monke
 def test_run_batch_refuses_an_empty_batch_and_a_bad_sub_batch():
     from turbineshell.core import preset
     from turbineshell.core.controller import ControllerParameters
-    from turbineshell.core.scenarios import run_batch
+    from turbineshell.scenarios import run_batch
 
     params, profile = preset()
     with pytest.raises(ValueError, match="scenarios is empty"):

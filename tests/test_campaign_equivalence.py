@@ -12,8 +12,8 @@ from turbineshell.batch import simulate_batch
 from turbineshell.core import preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import controller_preset
-from turbineshell.core.scenarios import StudyRow, run_batch, scenario, scenario_key, variability
 from turbineshell.faults import plant_fmu_parameters
+from turbineshell.scenarios import StudyRow, run_batch, scenario, scenario_key, variability
 
 HOURS = 12.0
 

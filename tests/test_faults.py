@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import pytest
 
-from orchestration.cosim.master import onset_step
 from turbineshell.faults import (
     AIRGAP_DEFAULT,
     FAULT_KINDS,
@@ -13,6 +12,7 @@ from turbineshell.faults import (
     InputOverride,
     ParameterOverride,
     grammar_help,
+    onset_step,
     parse_fault,
     parse_faults,
 )
@@ -21,25 +21,25 @@ PO, IO = ParameterOverride, InputOverride
 
 # spec -> (kind, zones, factor, overrides)
 VALID = {
-    "failed:7": ("failed", (7,), None, [PO("heater_failed_7", True, 0.0)]),
-    "stuck_on:7": ("stuck_on", (7,), None, [IO("heater_cmd_7", True, 0.0)]),
-    "stuck_off:3": ("stuck_off", (3,), None, [IO("heater_cmd_3", False, 0.0)]),
-    "airgap:3": ("airgap", (3,), 20.0, [PO("contact_resistance_factor_3", 20.0, 0.0)]),
-    "airgap:3:5.5": ("airgap", (3,), 5.5, [PO("contact_resistance_factor_3", 5.5, 0.0)]),
-    "loss_lower:6": ("loss_lower", (), 6.0, [PO("loss_lower_factor", 6.0, 0.0)]),
-    "loss_upper:2": ("loss_upper", (), 2.0, [PO("loss_upper_factor", 2.0, 0.0)]),
+    "failed:7": ("failed", (7,), None, [PO("heater_failed", 7, True, 0.0)]),
+    "stuck_on:7": ("stuck_on", (7,), None, [IO(7, True, 0.0)]),
+    "stuck_off:3": ("stuck_off", (3,), None, [IO(3, False, 0.0)]),
+    "airgap:3": ("airgap", (3,), 20.0, [PO("contact_resistance_factor", 3, 20.0, 0.0)]),
+    "airgap:3:5.5": ("airgap", (3,), 5.5, [PO("contact_resistance_factor", 3, 5.5, 0.0)]),
+    "loss_lower:6": ("loss_lower", (), 6.0, [PO("loss_lower_factor", None, 6.0, 0.0)]),
+    "loss_upper:2": ("loss_upper", (), 2.0, [PO("loss_upper_factor", None, 2.0, 0.0)]),
     "failed:15,16": ("failed", (15, 16), None,
-                     [PO("heater_failed_15", True, 0.0), PO("heater_failed_16", True, 0.0)]),
+                     [PO("heater_failed", 15, True, 0.0), PO("heater_failed", 16, True, 0.0)]),
     "stuck_on:1,20": ("stuck_on", (1, 20), None,
-                      [IO("heater_cmd_1", True, 0.0), IO("heater_cmd_20", True, 0.0)]),
-    "airgap:4,5:2": ("airgap", (4, 5), 2.0, [PO("contact_resistance_factor_4", 2.0, 0.0),
-                                             PO("contact_resistance_factor_5", 2.0, 0.0)]),
-    "stuck_on:7@50h": ("stuck_on", (7,), None, [IO("heater_cmd_7", True, 180000.0)]),
-    "failed:15,16@2h": ("failed", (15, 16), None, [PO("heater_failed_15", True, 7200.0),
-                                                   PO("heater_failed_16", True, 7200.0)]),
+                      [IO(1, True, 0.0), IO(20, True, 0.0)]),
+    "airgap:4,5:2": ("airgap", (4, 5), 2.0, [PO("contact_resistance_factor", 4, 2.0, 0.0),
+                                             PO("contact_resistance_factor", 5, 2.0, 0.0)]),
+    "stuck_on:7@50h": ("stuck_on", (7,), None, [IO(7, True, 180000.0)]),
+    "failed:15,16@2h": ("failed", (15, 16), None, [PO("heater_failed", 15, True, 7200.0),
+                                                   PO("heater_failed", 16, True, 7200.0)]),
     "airgap:3:20@24h": ("airgap", (3,), 20.0,
-                        [PO("contact_resistance_factor_3", 20.0, 86400.0)]),
-    "loss_lower:6@30min": ("loss_lower", (), 6.0, [PO("loss_lower_factor", 6.0, 1800.0)]),
+                        [PO("contact_resistance_factor", 3, 20.0, 86400.0)]),
+    "loss_lower:6@30min": ("loss_lower", (), 6.0, [PO("loss_lower_factor", None, 6.0, 1800.0)]),
 }
 
 
@@ -72,7 +72,7 @@ def test_every_registered_kind_has_a_valid_example_here():
 def test_onset_units(onset, seconds):
     fault = parse_fault(f"stuck_on:7@{onset}")
     assert fault.onset_s == pytest.approx(seconds, rel=1e-12, abs=0.0)
-    assert fault.overrides() == [IO("heater_cmd_7", True, fault.onset_s)]
+    assert fault.overrides() == [IO(7, True, fault.onset_s)]
 
 
 def test_no_onset_means_from_t0():
@@ -174,7 +174,7 @@ def test_parse_faults_accepts_independent_faults():
              "loss_upper:2@10h", "failed:15,16"]
     faults = parse_faults(specs)
     assert [f.spec for f in faults] == specs
-    names = [o.name for f in faults for o in f.overrides()]
+    names = [o.variable for f in faults for o in f.overrides()]
     assert len(names) == len(set(names)) == 8
 
 
@@ -217,3 +217,68 @@ def test_onset_step_is_first_step_at_or_after_onset(onset, dt, step):
     result = onset_step(onset, dt)
     assert isinstance(result, int)
     assert result == step
+
+
+# --------------------------------------------------------------------------- one fault model
+@pytest.mark.parametrize("spec", list(VALID))
+def test_format_is_the_inverse_of_parse(spec):
+    from turbineshell.faults import format_fault
+
+    fault = parse_fault(spec)
+    again = parse_fault(format_fault(fault))
+    assert (again.kind, again.zones, again.factor, again.onset_s) == \
+        (fault.kind, fault.zones, fault.factor, fault.onset_s)
+
+
+def test_overrides_carry_zone_numbers_and_name_the_fmu_variable_only_at_the_boundary():
+    (po,) = parse_fault("airgap:3:5").overrides()
+    assert (po.field, po.zone, po.value, po.variable) == \
+        ("contact_resistance_factor", 3, 5.0, "contact_resistance_factor_3")
+    (io,) = parse_fault("stuck_on:7@1h").overrides()
+    assert (io.zone, io.value, io.onset_s, io.variable) == (7, True, 3600.0, "heater_cmd_7")
+    (loss,) = parse_fault("loss_lower:6").overrides()
+    assert (loss.zone, loss.variable) == (None, "loss_lower_factor")
+
+
+def test_a_fault_multiplies_a_varied_plant_and_sets_the_nominal_fmu_parameter():
+    """One rule for both paths: on the nominal plant the override value is the factor
+    (the FMU parameter), on a varied plant the fault multiplies the drawn factor."""
+    from turbineshell.core import PlantConditions
+
+    base = PlantConditions(n_zones=20).with_zone("contact_resistance_factor", 3, 1.25)
+    fault = parse_fault("airgap:3:20")
+    assert fault.apply(base).contact_resistance_factor[2] == 1.25 * 20.0
+    assert fault.overrides()[0].value == 20.0
+    assert fault.overrides(base)[0].value == 25.0
+    assert parse_fault("failed:4").apply(base).heater_failed[3] is True
+    assert parse_fault("stuck_on:4").apply(base) == base  # an input fault: plant unchanged
+
+
+@pytest.mark.parametrize("kind, combo, factor, specs", [
+    ("failed", (2, 5), 1.0, ["failed:2,5"]),
+    ("stuck_on", (7,), 1.0, ["stuck_on:7"]),
+    ("stuck_mixed", (3, 9), 1.0, ["stuck_on:3", "stuck_off:9"]),
+    ("airgap", (1, 2), 20.0, ["airgap:1,2:20"]),
+    ("loss_lower", (), 6.0, ["loss_lower:6"]),
+    ("loss_upper", (), 2.0, ["loss_upper:2"]),
+])
+def test_campaign_rows_enumerate_faults_of_the_registry(kind, combo, factor, specs):
+    from turbineshell.faults import (
+        STUDY_KINDS,
+        expected_latches,
+        forced_inputs,
+        format_fault,
+        study_faults,
+    )
+
+    faults = study_faults(kind, combo, factor)
+    assert [format_fault(f) for f in faults] == specs
+    assert [(f.kind, f.zones) for f in faults] == \
+        [(parse_fault(s).kind, parse_fault(s).zones) for s in specs]
+    override = forced_inputs(faults)
+    latches = expected_latches(faults)
+    for f in faults:
+        for z in f.zones:
+            assert override[z - 1] == {"stuck_on": 1, "stuck_off": 0}.get(f.kind, -1)
+            assert latches[z - 1] == FAULT_KINDS[f.kind].latch
+    assert set(STUDY_KINDS) >= {"failed", "stuck_on", "stuck_mixed", "airgap", "loss_lower"}

@@ -32,7 +32,7 @@ from libcosimpy.CosimManipulator import CosimManipulator
 from libcosimpy.CosimSlave import CosimLocalSlave
 
 from orchestration.case.study import baseline, controller_fmu_parameters
-from orchestration.cosim.master import SimulationError, onset_step, run_cosimulation
+from orchestration.cosim.master import SimulationError, run_cosimulation
 from orchestration.interop.fmus import ensure_built
 from orchestration.interop.ssp import (
     OSP_CONFIG,
@@ -51,7 +51,7 @@ from orchestration.interop.ssp import (
     run_osp,
 )
 from turbineshell.core.controller import controller_preset
-from turbineshell.faults import parse_faults
+from turbineshell.faults import onset_step, parse_faults
 
 DT_S = 60.0
 N_STEPS = 18000  # 300 h
@@ -94,7 +94,7 @@ def test_scenario_is_the_masters_stuck_on_7_at_50h():
     scenario = json.loads(STUCK_ON_7_SCENARIO.read_text())
     (event,) = scenario["events"]
     (override,) = parse_faults(["stuck_on:7@50h"])[0].overrides()
-    assert (event["model"], event["variable"], event["action"]) == ("plant", override.name,
+    assert (event["model"], event["variable"], event["action"]) == ("plant", override.variable,
                                                                     "override")
     assert event["value"] is True and override.value is True
     assert event["time"] == override.onset_s == 50 * 3600.0

@@ -315,6 +315,7 @@ def run(pestered, n_steps=None):
     ack.set()
 
     def pester():  # one SIGINT at a time, the next once the host has handled it
+        time.sleep(0.05)  # let the host reach its loop first
         for _ in range(SIGNALS):
             ack.wait()
             ack.clear()

@@ -15,7 +15,7 @@ import pytest
 from orchestration.analysis import sensitivity as sens
 from turbineshell.core import PlantConditions, preset
 from turbineshell.core.calibration import uncontrolled_metrics
-from turbineshell.core.scenarios import CONTACT_SPREAD, HTC_SPREAD, variability
+from turbineshell.scenarios import CONTACT_SPREAD, HTC_SPREAD, variability
 
 REPO = Path(__file__).resolve().parents[1]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

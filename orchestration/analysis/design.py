@@ -64,7 +64,7 @@ SEED = 20161212  # not the campaign's seed: the design set is not the validation
 
 def design_rows(draws: int):
     """``[(StudyRow, combination indices)]`` of the design set."""
-    from turbineshell.core.scenarios import StudyRow, all_combinations
+    from turbineshell.scenarios import StudyRow, all_combinations
 
     out = []
     for name, kind, k, factor, paper, adjacent in DESIGN_ROWS:
@@ -83,7 +83,7 @@ def design_rows(draws: int):
 def evaluate(cp, rows, params, profile, peak_m) -> dict[str, dict]:
     """Worst and median peak-to-peak [%] and median relay operations of each row."""
     from turbineshell.batch import simulate_batch
-    from turbineshell.core.scenarios import run_batch
+    from turbineshell.scenarios import run_batch
 
     scenarios = [(row, index, draw) for row, indices in rows for index in indices
                  for draw in (range(1, row.draws + 1) if row.draws else (0,))]

@@ -6,13 +6,13 @@
 A campaign is a TOML file (``campaigns/paper.toml`` is the paper's study):
 ``[campaign]`` with ``name``, ``seed``, ``draws``, ``duration_h``, ``step_s``,
 and one ``[[row]]`` per line of the paper's Table 1 (``name``, ``kind``, ``k``,
-``factor``, ``draws``, ``paper_pct``; see :class:`turbineshell.core.scenarios.StudyRow`).
+``factor``, ``draws``, ``paper_pct``; see :class:`turbineshell.scenarios.StudyRow`).
 
 The work is cut into chunks, each simulated as one batch by the physics
 core, the same closed loop the FMU co-simulation runs. Every scenario
 ``(row, combination, draw)`` has its own component-variability draw, seeded
 by the campaign seed, its faults (kind, k, factor, combination; not the row
-name) and the draw number (:func:`turbineshell.core.scenarios.scenario_key`),
+name) and the draw number (:func:`turbineshell.scenarios.scenario_key`),
 so it has a system of its own, except under draw 0, the nominal plant. The
 chunks keep the grouping by batch groups (heater-input faults of one draw
 number across rows; each other row on its own) for their ids; the compiled

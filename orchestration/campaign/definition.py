@@ -8,7 +8,7 @@ import tomllib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from turbineshell.core.scenarios import INPUT_KINDS, StudyRow
+from turbineshell.scenarios import INPUT_KINDS, StudyRow
 
 __all__ = ["Campaign", "CampaignError", "Chunk", "groups", "load_campaign", "plan", "resolve"]
 

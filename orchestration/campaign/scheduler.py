@@ -16,7 +16,7 @@ import numpy as np
 from orchestration.campaign.definition import Campaign, Chunk, groups, plan, resolve
 from orchestration.campaign.store import VARIABILITY_COLUMNS, Store, folder_lock
 from orchestration.process import Interrupted
-from turbineshell.core.scenarios import variability_columns
+from turbineshell.scenarios import variability_columns
 
 __all__ = ["execute", "nominal_uncontrolled_peak_m", "run_chunk"]
 
@@ -33,7 +33,7 @@ def run_chunk(chunk: Chunk, campaign: Campaign,
         scenario's draw before its faults) per scenario, in the same order.
     """
     from turbineshell.batch import simulate_batch
-    from turbineshell.core.scenarios import run_batch, scenario_draws
+    from turbineshell.scenarios import run_batch, scenario_draws
 
     params, profile = campaign.plant()
     scenarios = resolve(groups(campaign)[chunk.group], chunk.start, chunk.stop)

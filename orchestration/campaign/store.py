@@ -11,7 +11,7 @@ from pathlib import Path
 
 from orchestration.campaign.definition import Campaign, CampaignError, Chunk
 from turbineshell.core.parameters import PlantConditions
-from turbineshell.core.scenarios import variability_columns
+from turbineshell.scenarios import variability_columns
 
 __all__ = ["SCHEMA", "Store", "VARIABILITY_COLUMNS", "folder_lock", "stored_chunks"]
 

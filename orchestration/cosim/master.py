@@ -56,7 +56,7 @@ import numpy as np
 
 from orchestration.cosim.fmi import FmuCallError, FmuInstance
 from turbineshell.core import DeflectionModel, ShellParameters
-from turbineshell.faults import Fault, InputOverride, ParameterOverride
+from turbineshell.faults import Fault, InputOverride, ParameterOverride, onset_step
 
 N = 10
 ZONES = range(1, 2 * N + 1)
@@ -121,19 +121,14 @@ def _push_if_changed(port, wanted, current):
 
 def _apply_input_overrides(cmd, overrides, k):
     out = cmd.copy()
-    for zone_index, value, onset_step in overrides:
-        if k >= onset_step:
+    for zone_index, value, first_step in overrides:
+        if k >= first_step:
             out[zone_index] = value
     return out
 
 
 #: Exchange orders of :func:`run_cosimulation`.
 SCHEMES = ("gauss-seidel", "jacobi")
-
-
-def onset_step(onset_s: float, dt_s: float) -> int:
-    """First communication step at or after ``onset_s`` [s]."""
-    return int(np.ceil(onset_s / dt_s - 1e-9))
 
 
 def run_cosimulation(
@@ -186,10 +181,9 @@ def run_cosimulation(
         for ov in fault.overrides():
             step = onset_step(ov.onset_s, dt_s)
             if isinstance(ov, ParameterOverride):
-                param_faults.setdefault(step, {})[ov.name] = ov.value
+                param_faults.setdefault(step, {})[ov.variable] = ov.value
             elif isinstance(ov, InputOverride):
-                zone = int(ov.name.rsplit("_", 1)[1])
-                input_faults.append((zone - 1, ov.value, step))
+                input_faults.append((ov.zone - 1, ov.value, step))
     initial_plant = dict(plant_parameters or {}) | param_faults.pop(0, {})
 
     instances: list[FmuInstance] = []

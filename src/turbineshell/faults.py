@@ -17,13 +17,26 @@ Grammar (one fault per ``--fault``, several allowed)::
 ``s``, ``min``, ``h`` or ``d`` (``stuck_on:7@50h``); without it the fault is
 present from t = 0. Input overrides act on the plant's input only: the
 controller still sees its own command and is not told.
+
+This module is the project's one fault model. For each kind, :class:`FaultKind`
+says how it parses, how it acts on a plant's :class:`~turbineshell.core.PlantConditions`
+(:meth:`FaultKind.apply`: a flag set, a factor multiplied), how it is injected into
+the FMUs (:meth:`FaultKind.overrides`: plant parameter or input overrides carrying zone
+numbers; the FMU variable name is made only at the FMU boundary,
+:attr:`ParameterOverride.variable`) and which heater fault the controller should latch
+(:attr:`FaultKind.latch`). The campaign's rows enumerate faults of these kinds
+(:data:`STUDY_KINDS`, used by :mod:`turbineshell.scenarios`).
 """
 
 from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from turbineshell.core.controller import FAULT_FAILED, FAULT_STUCK
 
 N_ZONES = 20
 AIRGAP_DEFAULT = 20.0
@@ -38,20 +51,42 @@ class FaultSpecError(ValueError):
 
 @dataclass(frozen=True)
 class ParameterOverride:
-    """Set a plant FMU parameter at ``onset_s`` (and keep it)."""
+    """Set a plant parameter at ``onset_s`` (and keep it).
 
-    name: str
+    ``field`` is a :class:`~turbineshell.core.PlantConditions` field (the plant FMU's
+    parameter family), ``zone`` its 1-based zone, or None for a half-wide factor.
+    """
+
+    field: str
+    zone: int | None
     value: float | bool
     onset_s: float = 0.0
+
+    @property
+    def variable(self) -> str:
+        """The plant FMU parameter, e.g. ``heater_failed_7`` or ``loss_lower_factor``."""
+        return self.field if self.zone is None else f"{self.field}_{self.zone}"
+
+    def apply(self, conditions):
+        """``conditions`` with this parameter set (what the FMU parameter means)."""
+        if self.zone is None:
+            return replace(conditions, **{self.field: self.value})
+        return conditions.with_zone(self.field, self.zone, self.value)
 
 
 @dataclass(frozen=True)
 class InputOverride:
-    """Force a plant FMU input from ``onset_s`` on, whatever the controller commands."""
+    """Force the plant's heater input of ``zone`` from ``onset_s`` on, whatever the
+    controller commands (a relay stuck closed or open)."""
 
-    name: str
+    zone: int
     value: bool
     onset_s: float = 0.0
+
+    @property
+    def variable(self) -> str:
+        """The plant FMU input, ``heater_cmd_<zone>``."""
+        return f"{INPUT_FIELD}_{self.zone}"
 
 
 @dataclass(frozen=True)
@@ -64,14 +99,42 @@ class Fault:
     factor: float | None
     onset_s: float
 
-    def overrides(self) -> list[ParameterOverride | InputOverride]:
-        """The plant parameter and input overrides that realise this fault."""
-        return FAULT_KINDS[self.kind].overrides(self)
+    def overrides(self, base=None) -> list[ParameterOverride | InputOverride]:
+        """The plant parameter and input overrides that realise this fault (values from
+        :meth:`apply` on ``base``, by default the nominal plant)."""
+        return FAULT_KINDS[self.kind].overrides(self, base)
+
+    def apply(self, conditions):
+        """``conditions`` with this fault's parameter effect (input kinds: unchanged)."""
+        return FAULT_KINDS[self.kind].apply(conditions, self)
+
+    @property
+    def forced_inputs(self) -> dict[int, bool]:
+        """Zone -> the value its heater input is forced to (input kinds only)."""
+        forced = FAULT_KINDS[self.kind].forced_input
+        return {} if forced is None else {z: forced for z in self.zones}
+
+
+#: The plant input that input faults override.
+INPUT_FIELD = "heater_cmd"
 
 
 @dataclass(frozen=True)
 class FaultKind:
-    """A registered kind: how its arguments parse and what it overrides."""
+    """A registered kind: how it parses, acts on the plant and is injected into the FMUs.
+
+    Attributes
+    ----------
+    field : str
+        The :class:`~turbineshell.core.PlantConditions` field it changes (a flag set for
+        kinds without a factor, a factor multiplied otherwise), or ``heater_cmd`` for
+        input kinds (the plant input it forces).
+    forced_input : bool or None
+        Input kinds: the value the plant input is forced to.
+    latch : int
+        The heater fault the controller should latch on the kind's zones
+        (``controller.FAULT_FAILED`` / ``FAULT_STUCK``; 0 for none).
+    """
 
     name: str
     usage: str
@@ -79,19 +142,45 @@ class FaultKind:
     takes_zones: bool
     default_factor: float | None
     factor_range: tuple[float, float] | None
-    target: str  # FMU variable (with {z} for zone kinds)
-    forced_input: bool | None = None  # input kinds: the value the plant input is forced to
+    field: str
+    forced_input: bool | None = None
+    latch: int = 0
 
-    def overrides(self, fault: Fault):
-        """The plant parameter or input overrides that realise ``fault``."""
+    def value(self, conditions, fault: Fault, zone: int | None = None):
+        """The value ``fault`` gives this kind's field in ``conditions`` (at ``zone``): the
+        rule written once, for the plant conditions and for the FMU parameter."""
+        current = getattr(conditions, self.field)
+        if zone is not None:
+            current = current[zone - 1]
+        return True if self.factor_range is None else current * fault.factor
+
+    def apply(self, conditions, fault: Fault):
+        """``conditions`` with ``fault`` (input kinds: unchanged)."""
         if self.forced_input is not None:
-            return [InputOverride(self.target.format(z=z), self.forced_input, fault.onset_s)
-                    for z in fault.zones]
-        if self.takes_zones:
-            value = True if self.factor_range is None else fault.factor
-            return [ParameterOverride(self.target.format(z=z), value, fault.onset_s)
-                    for z in fault.zones]
-        return [ParameterOverride(self.target, fault.factor, fault.onset_s)]
+            return conditions
+        if not self.takes_zones:
+            return replace(conditions, **{self.field: self.value(conditions, fault)})
+        values = list(getattr(conditions, self.field))
+        for z in fault.zones:
+            values[z - 1] = self.value(conditions, fault, z)
+        return replace(conditions, **{self.field: tuple(values)})
+
+    def overrides(self, fault: Fault, base=None):
+        """The plant parameter or input overrides that realise ``fault`` (not validated
+        here: the FMU checks every value it is given)."""
+        if self.forced_input is not None:
+            return [InputOverride(z, self.forced_input, fault.onset_s) for z in fault.zones]
+        base = _nominal() if base is None else base
+        if not self.takes_zones:
+            return [ParameterOverride(self.field, None, self.value(base, fault), fault.onset_s)]
+        return [ParameterOverride(self.field, z, self.value(base, fault, z), fault.onset_s)
+                for z in fault.zones]
+
+
+def _nominal():
+    from turbineshell.core import PlantConditions
+
+    return PlantConditions(n_zones=N_ZONES)
 
 
 #: Registry of fault kinds (string-selected strategies, as scipy's METHODS).
@@ -99,20 +188,88 @@ FAULT_KINDS: dict[str, FaultKind] = {
     k.name: k
     for k in (
         FaultKind("failed", "failed:Z", "heater Z failed open: no power whatever the command",
-                  True, None, None, "heater_failed_{z}"),
+                  True, None, None, "heater_failed", latch=FAULT_FAILED),
         FaultKind("stuck_on", "stuck_on:Z", "relay Z stuck closed: full power, controller "
-                  "not told", True, None, None, "heater_cmd_{z}", forced_input=True),
+                  "not told", True, None, None, INPUT_FIELD, forced_input=True,
+                  latch=FAULT_STUCK),
         FaultKind("stuck_off", "stuck_off:Z", "relay Z stuck open: no power, controller "
-                  "not told", True, None, None, "heater_cmd_{z}", forced_input=False),
+                  "not told", True, None, None, INPUT_FIELD, forced_input=False,
+                  latch=FAULT_FAILED),
         FaultKind("airgap", "airgap:Z[:FACTOR]", "out-of-spec air gap: contact resistance of "
                   f"blanket Z x FACTOR (default {AIRGAP_DEFAULT:g})", True, AIRGAP_DEFAULT,
-                  CONTACT_RANGE, "contact_resistance_factor_{z}"),
+                  CONTACT_RANGE, "contact_resistance_factor"),
         FaultKind("loss_lower", "loss_lower:FACTOR", "heat losses of the lower half x FACTOR "
                   "(paper: 6, 7)", False, None, FACTOR_RANGE, "loss_lower_factor"),
         FaultKind("loss_upper", "loss_upper:FACTOR", "heat losses of the upper half x FACTOR",
                   False, None, FACTOR_RANGE, "loss_upper_factor"),
     )
 }
+
+
+def make_fault(kind: str, zones: tuple[int, ...] = (), factor: float | None = None,
+               onset_s: float = 0.0) -> Fault:
+    """A :class:`Fault` built from its parts, with its spec written by :func:`format_fault`."""
+    k = FAULT_KINDS[kind]
+    factor = k.default_factor if factor is None and k.factor_range is not None else factor
+    fault = Fault(spec="", kind=kind, zones=tuple(zones), factor=factor, onset_s=onset_s)
+    return replace(fault, spec=format_fault(fault))
+
+
+def format_fault(fault: Fault) -> str:
+    """The grammar's text of ``fault`` (the inverse of :func:`parse_fault`): the factor is
+    always written for kinds that take one, the onset when it is not 0."""
+    kind = FAULT_KINDS[fault.kind]
+    parts = [",".join(map(str, fault.zones))] if kind.takes_zones else []
+    if kind.factor_range is not None:
+        parts.append(f"{fault.factor:g}")
+    onset = "" if fault.onset_s == 0 else f"@{fault.onset_s:g}s"
+    return f"{fault.kind}:{':'.join(parts)}{onset}"
+
+
+#: What a campaign row of each kind means, for a combination of zones ``combo`` and the
+#: row's factor: the faults of one scenario. ``stuck_mixed`` is the other reading of the
+#: paper's "two heaters stuck": the first zone's relay stuck closed, the second's open.
+STUDY_KINDS = {
+    "failed": lambda combo, factor: (make_fault("failed", combo),),
+    "stuck_on": lambda combo, factor: (make_fault("stuck_on", combo),),
+    "stuck_mixed": lambda combo, factor: (make_fault("stuck_on", combo[:1]),
+                                          make_fault("stuck_off", combo[1:])),
+    "airgap": lambda combo, factor: (make_fault("airgap", combo, factor),),
+    "loss_lower": lambda combo, factor: (make_fault("loss_lower", (), factor),),
+    "loss_upper": lambda combo, factor: (make_fault("loss_upper", (), factor),),
+}
+
+
+def study_faults(kind: str, combo: tuple[int, ...], factor: float) -> tuple[Fault, ...]:
+    """The faults of one campaign scenario: a row of ``kind`` at zones ``combo``."""
+    return STUDY_KINDS[kind](tuple(combo), factor)
+
+
+def apply_faults(conditions, faults):
+    """``conditions`` with every fault's parameter effect applied, in order."""
+    for fault in faults:
+        conditions = fault.apply(conditions)
+    return conditions
+
+
+def forced_inputs(faults, n_zones: int = N_ZONES) -> np.ndarray:
+    """The plant input override of faults present from t = 0, as the core's loop takes
+    it: per zone -1 (the command passes), 0 (forced off) or 1 (forced on)."""
+    override = np.full(n_zones, -1)
+    for fault in faults:
+        for zone, value in fault.forced_inputs.items():
+            override[zone - 1] = int(value)
+    return override
+
+
+def expected_latches(faults, n_zones: int = N_ZONES) -> np.ndarray:
+    """Per zone, the heater fault the controller should latch (``FaultKind.latch``)."""
+    kinds = np.zeros(n_zones, np.int8)
+    for fault in faults:
+        latch = FAULT_KINDS[fault.kind].latch
+        if latch:
+            kinds[[z - 1 for z in fault.zones]] = latch
+    return kinds
 
 
 def grammar_help() -> str:
@@ -207,14 +364,20 @@ def parse_faults(specs) -> list[Fault]:
     targets: dict[str, str] = {}
     for fault in faults:
         for override in fault.overrides():
-            other = targets.get(override.name)
+            other = targets.get(override.variable)
             if other is not None:
                 raise FaultSpecError(
-                    f"faults {other!r} and {fault.spec!r} both set {override.name}: "
+                    f"faults {other!r} and {fault.spec!r} both set {override.variable}: "
                     "give each zone and factor at most one fault"
                 )
-            targets[override.name] = fault.spec
+            targets[override.variable] = fault.spec
     return faults
+
+
+def onset_step(onset_s: float, dt_s: float) -> int:
+    """First communication step at or after ``onset_s`` [s] (the master and the
+    in-process loop both start a fault there)."""
+    return int(math.ceil(onset_s / dt_s - 1e-9))
 
 
 def to_core(faults, dt_s: float, n_zones: int = N_ZONES) -> dict:
@@ -233,18 +396,17 @@ def to_core(faults, dt_s: float, n_zones: int = N_ZONES) -> dict:
     by_step: dict[int, list[ParameterOverride]] = {}
     for fault in faults:
         for ov in fault.overrides():
-            step = int(math.ceil(ov.onset_s / dt_s - 1e-9))
+            step = onset_step(ov.onset_s, dt_s)
             if isinstance(ov, InputOverride):
-                zone = int(ov.name.rsplit("_", 1)[1])
-                override[zone - 1] = [int(ov.value)]
-                override_step[zone - 1] = [step]
+                override[ov.zone - 1] = [int(ov.value)]
+                override_step[ov.zone - 1] = [step]
             else:
                 by_step.setdefault(step, []).append(ov)
     conditions = PlantConditions(n_zones=n_zones)
     changes = []
     for step in sorted(by_step):
         for ov in by_step[step]:
-            conditions = _apply_parameter(conditions, ov)
+            conditions = ov.apply(conditions)
         if step == 0:
             initial = conditions
         else:
@@ -255,15 +417,6 @@ def to_core(faults, dt_s: float, n_zones: int = N_ZONES) -> dict:
         "input_override": override,
         "input_override_step": override_step,
     }
-
-
-def _apply_parameter(conditions, ov: ParameterOverride):
-    from dataclasses import replace
-
-    name, _, zone = ov.name.rpartition("_")
-    if zone.isdigit():
-        return conditions.with_zone(name, int(zone), ov.value)
-    return replace(conditions, **{ov.name: ov.value})
 
 
 def plant_fmu_parameters(conditions) -> dict:

@@ -24,14 +24,21 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .closed_loop import LoopSummary, simulate
-from .controller import ControllerParameters
-from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
-from .validation import check_int_range, check_range
+from turbineshell.core.closed_loop import LoopSummary, simulate
+from turbineshell.core.controller import ControllerParameters
+from turbineshell.core.parameters import HotShutdownProfile, PlantConditions, ShellParameters
+from turbineshell.core.validation import check_int_range, check_range
+from turbineshell.faults import (
+    apply_faults,
+    expected_latches,
+    forced_inputs,
+    format_fault,
+    study_faults,
+)
 
 ZONE_KINDS = ("failed", "stuck_on", "airgap", "stuck_mixed")
 FACTOR_KINDS = ("loss_lower", "loss_upper")
@@ -113,16 +120,13 @@ class StudyRow:
             return pair[::-1] if index % 2 else pair
         return _unrank_combination(index, 20, self.k)
 
+    def faults(self, combo: tuple[int, ...]):
+        """The faults of this row at zones ``combo`` (:data:`turbineshell.faults.STUDY_KINDS`)."""
+        return study_faults(self.kind, combo, self.factor)
+
     def fault_specs(self, combo: tuple[int, ...]) -> list[str]:
         """The same scenario in run.py's fault grammar (for reports and cross-checks)."""
-        if self.kind in FACTOR_KINDS:
-            return [f"{self.kind}:{self.factor:g}"]
-        zones = ",".join(map(str, combo))
-        if self.kind == "stuck_mixed":
-            return [f"stuck_on:{combo[0]}", f"stuck_off:{combo[1]}"]
-        if self.kind == "airgap":
-            return [f"airgap:{zones}:{self.factor:g}"]
-        return [f"{self.kind}:{zones}"]
+        return [format_fault(f) for f in self.faults(combo)]
 
 
 def _unrank_combination(index: int, n: int, k: int) -> tuple[int, ...]:
@@ -256,27 +260,10 @@ def variability_columns(cond: PlantConditions) -> dict[str, float]:
 
 
 def scenario(row: StudyRow, combo: tuple[int, ...], base: PlantConditions):
-    """Plant conditions and input override (one column) of one scenario."""
-    override = np.full(base.n_zones, -1)
-    cond = base
-    if row.kind == "failed":
-        failed = list(cond.heater_failed)
-        for z in combo:
-            failed[z - 1] = True
-        cond = replace(cond, heater_failed=tuple(failed))
-    elif row.kind == "stuck_on":  # a relay stuck closed: an input override, as in run.py
-        override[[z - 1 for z in combo]] = 1
-    elif row.kind == "stuck_mixed":  # the first stuck closed, the second stuck open
-        override[combo[0] - 1], override[combo[1] - 1] = 1, 0
-    elif row.kind == "airgap":
-        contact = list(cond.contact_resistance_factor)
-        for z in combo:
-            contact[z - 1] *= row.factor
-        cond = replace(cond, contact_resistance_factor=tuple(contact))
-    else:
-        field = f"{row.kind}_factor"
-        cond = replace(cond, **{field: getattr(cond, field) * row.factor})
-    return cond, override
+    """Plant conditions and input override (one column) of one scenario: the row's faults
+    (:meth:`StudyRow.faults`) applied to ``base`` by the fault model."""
+    faults = row.faults(combo)
+    return apply_faults(base, faults), forced_inputs(faults, base.n_zones)
 
 
 def _balanced_parts(n: int, target: int) -> list[slice]:
@@ -390,14 +377,5 @@ def run_batch(
 def scenario_faults(row: StudyRow, combo: tuple[int, ...], n_zones: int = 20) -> np.ndarray:
     """The heater fault the controller should latch on each zone of a scenario
     (``controller.FAULT_*``): failed heaters and relays stuck open read as failed,
-    relays stuck closed as stuck; the other kinds none."""
-    from .controller import FAULT_FAILED, FAULT_STUCK
-
-    kinds = np.zeros(n_zones, np.int8)
-    if row.kind == "failed":
-        kinds[[z - 1 for z in combo]] = FAULT_FAILED
-    elif row.kind == "stuck_on":
-        kinds[[z - 1 for z in combo]] = FAULT_STUCK
-    elif row.kind == "stuck_mixed":
-        kinds[combo[0] - 1], kinds[combo[1] - 1] = FAULT_STUCK, FAULT_FAILED
-    return kinds
+    relays stuck closed as stuck; the other kinds none (``FaultKind.latch``)."""
+    return expected_latches(row.faults(combo), n_zones)
