@@ -45,17 +45,17 @@ def test_compiled_loop_equals_the_numpy_loop(mode, offset):
                                atol=1e-9)
     np.testing.assert_allclose(rec.temperatures_K[:, lay_shell:lay_shell + 20], traj.blanket_K,
                                rtol=0, atol=1e-9)
-    np.testing.assert_array_equal(got.switch_ons, ref.switch_ons)
+    np.testing.assert_array_equal(got.relay_operations, ref.relay_operations)
     for name in ("mid_max_m", "mid_min_m", "abs_max_m"):
         np.testing.assert_allclose(getattr(got, name), getattr(ref, name), rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(got.blanket_max_K, ref.blanket_max_K, rtol=0, atol=1e-9)
     np.testing.assert_allclose(got.heater_energy_J, ref.heater_energy_J, rtol=1e-12)
     if mode == MODE_OFF:  # only the relay stuck closed heats: rated power for 12 h
-        assert got.switch_ons.sum() == 0
+        assert got.relay_operations.sum() == 0
         np.testing.assert_array_equal(got.heater_energy_J,
                                       [0.0, params.heater_power_W * HOURS * 3600.0, 0.0, 0.0])
     else:
-        assert got.switch_ons.sum() > 0  # the comparison covers switching
+        assert got.relay_operations.sum() > 0  # the comparison covers switching
 
 
 def test_a_run_does_not_depend_on_its_batch(monkeypatch):
@@ -74,7 +74,7 @@ def test_a_run_does_not_depend_on_its_batch(monkeypatch):
     passes, _ = simulate_batch(params, profile, cp, conds, duration_s=6 * 3600.0,
                                input_override=ov)
     for name in ("mid_max_m", "mid_min_m", "abs_max_m", "blanket_max_K", "heater_energy_J",
-                 "switch_ons"):
+                 "relay_operations"):
         np.testing.assert_array_equal(getattr(alone, name)[..., 0], getattr(whole, name)[..., 2])
         np.testing.assert_array_equal(getattr(passes, name), getattr(whole, name))
 
@@ -103,8 +103,8 @@ def test_another_layout_steps_in_whole_blocks():
     np.testing.assert_array_equal(rec.heater_command, traj.heater_command[:-1])
     shell = traj.shell_K.shape[1]
     np.testing.assert_allclose(rec.temperatures_K[:, :shell], traj.shell_K, rtol=0, atol=1e-9)
-    np.testing.assert_array_equal(got.switch_ons, ref.switch_ons)
-    assert got.switch_ons.sum() > 0
+    np.testing.assert_array_equal(got.relay_operations, ref.relay_operations)
+    assert got.relay_operations.sum() > 0
     np.testing.assert_allclose(got.mid_max_m, ref.mid_max_m, rtol=1e-9)
 
 

@@ -820,7 +820,7 @@ def test_stored_variability_is_the_plant_each_scenario_ran(baseline):
         s = stored[f[:3]]
         assert (s["mid_max_pct"], s["mid_min_pct"], s["relay_ops_total"]) == (
             float(m["mid_max_m"][i] * pct), float(m["mid_min_m"][i] * pct),
-            int(m["relay_ops_total"][i])), f[:3]
+            int(m["relay_operations_total"][i])), f[:3]
 
 
 def test_normaliser_cache_returns_the_computed_value_bit_for_bit(tmp_path, monkeypatch):

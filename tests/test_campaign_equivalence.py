@@ -42,7 +42,7 @@ def test_batch_scenarios_equal_fmu_cosimulation(row, combos, controller):
                        duration_s=HOURS * 3600.0, engine=simulate_batch)
     for name in ("mid_max_m", "mid_min_m"):  # other summation orders: rounding only
         np.testing.assert_allclose(kernel[name], metrics[name], rtol=1e-9, err_msg=name)
-    for name in ("relay_ops_total", "flagged_zones", "false_alarms"):
+    for name in ("relay_operations_total", "flagged_zones", "false_alarms"):
         np.testing.assert_array_equal(kernel[name], metrics[name], err_msg=name)
     np.testing.assert_array_equal(kernel["first_detection_s"], metrics["first_detection_s"])
     assert (metrics["false_alarms"] == 0).all()
@@ -63,5 +63,5 @@ def test_batch_scenarios_equal_fmu_cosimulation(row, combos, controller):
         mid = result.deflection_m[:, -1]
         assert mid.max() == pytest.approx(metrics["mid_max_m"][r], rel=1e-9, abs=1e-15)
         assert mid.min() == pytest.approx(metrics["mid_min_m"][r], rel=1e-9, abs=1e-15)
-        assert result.relay_operations.sum() == metrics["relay_ops_total"][r]
+        assert result.relay_operations.sum() == metrics["relay_operations_total"][r]
         np.testing.assert_array_equal(result.fault_kind, summary.fault_kind[:, r])

@@ -204,7 +204,7 @@ def test_closed_loop_batch_equals_runs_one_by_one():
     batch, _ = simulate(p, profile, cp, conds, input_override=override, **kwargs)
     for r, cond in enumerate(conds):
         alone, _ = simulate(p, profile, cp, cond, input_override=override[:, [r]], **kwargs)
-        np.testing.assert_array_equal(batch.switch_ons[:, r], alone.switch_ons[:, 0])
+        np.testing.assert_array_equal(batch.relay_operations[:, r], alone.relay_operations[:, 0])
         # the batch steps group by group, a lone run by one fused product: the sums
         # run in another order, so agreement is to rounding (1e-15 m, 1e-9 K)
         for name in ("mid_max_m", "mid_min_m", "abs_max_m"):

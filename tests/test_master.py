@@ -57,7 +57,7 @@ def test_cosimulation_equals_in_process_loop(fmus, specs, mode, controller):
     np.testing.assert_allclose(result.blanket_K, traj.blanket_K[:, :, 0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(result.deflection_m, traj.deflection_m[:, :, 0], rtol=0,
                                atol=1e-15)
-    np.testing.assert_array_equal(result.relay_operations, summary.switch_ons[:, 0])
+    np.testing.assert_array_equal(result.relay_operations, summary.relay_operations[:, 0])
     assert result.time_s[-1] == 24 * 3600.0  # integer step counting: no drift
     np.testing.assert_array_equal(result.fault_kind, summary.fault_kind[:, 0])
     latched = summary.fault_kind[:, 0] != 0

@@ -95,7 +95,7 @@ def evaluate(cp, rows, params, profile, peak_m) -> dict[str, dict]:
         sel = names == row.name
         out[row.name] = {"worst_pct": float(ppk[sel].max()),
                          "median_pct": float(np.median(ppk[sel])),
-                         "median_ops": float(np.median(m["relay_ops_total"][sel])),
+                         "median_ops": float(np.median(m["relay_operations_total"][sel])),
                          "false_alarms": int(m["false_alarms"][sel].sum()),
                          "paper_pct": row.paper_pct}
     return out
@@ -118,7 +118,7 @@ def nominal_ops(cp, params, profile, peak_m) -> tuple[float, int]:
     from turbineshell.core import PlantConditions
 
     summary, _ = simulate_batch(params, profile, cp, [PlantConditions()])
-    return float(100 * summary.peak_to_peak(peak_m)[0]), int(summary.switch_ons.sum())
+    return float(100 * summary.peak_to_peak(peak_m)[0]), int(summary.relay_operations.sum())
 
 
 def run_study(draws: int, log=print):

@@ -51,7 +51,7 @@ def run_chunk(chunk: Chunk, campaign: Campaign,
             float((m["mid_max_m"][i] - m["mid_min_m"][i]) * pct),
             float(m["mid_max_m"][i] * pct), float(m["mid_min_m"][i] * pct),
             float(m["abs_max_m"][i] * pct), float(m["abs_max_m"][i] * 1e3),
-            int(m["relay_ops_total"][i]), int(m["relay_ops_max_zone"][i]),
+            int(m["relay_operations_total"][i]), int(m["relay_operations_max_zone"][i]),
             float(m["blanket_max_K"][i] - 273.15), float(m["heater_energy_J"][i] / 3.6e6),
             int(m["flagged_zones"][i]), int(m["false_alarms"][i]),
             None if np.isnan(m["first_detection_s"][i]) else

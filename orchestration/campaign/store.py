@@ -17,6 +17,9 @@ __all__ = ["SCHEMA", "Store", "VARIABILITY_COLUMNS", "folder_lock", "stored_chun
 
 #: The variability table's factor columns (every study plant has 20 zones).
 VARIABILITY_COLUMNS = tuple(variability_columns(PlantConditions(n_zones=20)))
+#: The tables. ``relay_ops_total`` / ``relay_ops_max_zone`` are the store's names for the
+#: relay operations (``relay_operations_*`` everywhere in code), kept so that stores
+#: already run stay readable and resumable.
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS variability (

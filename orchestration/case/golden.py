@@ -55,8 +55,8 @@ def columns(result) -> dict[str, np.ndarray]:
     cols["y_mid_m"] = result.deflection_m[rows, -1]
     cols["y_est_mid_m"] = result.deflection_estimate_m[rows, -1]
     cols["E_heater_J"] = result.heater_energy_J[rows]
-    closings = np.diff(result.heater_command.astype(int), axis=0, prepend=0) > 0
-    cols["relay_operations"] = np.cumsum(closings.sum(axis=1))[rows]
+    closed = np.diff(result.heater_command.astype(int), axis=0, prepend=0) > 0
+    cols["relay_operations"] = np.cumsum(closed.sum(axis=1))[rows]
     return cols
 
 

@@ -111,6 +111,31 @@ class CoSimResult:
         return float(mid.max() - mid.min())
 
 
+class _Columns:
+    """Named groups of consecutive columns (one FMI port's variables, in order), so the
+    loop slices its buffers by name, not by number."""
+
+    def __init__(self, **groups: list[str]):
+        self.names, self._slices, start = [], {}, 0
+        for key, names in groups.items():
+            self.names += names
+            self._slices[key] = slice(start, start + len(names))
+            start += len(names)
+
+    def __getitem__(self, key: str) -> slice:
+        return self._slices[key]
+
+    def index(self, key: str) -> int:
+        """The column of a one-variable group."""
+        sl = self._slices[key]
+        assert sl.stop - sl.start == 1, key
+        return sl.start
+
+    def span(self, first: str, last: str) -> slice:
+        """The columns from group ``first`` to group ``last``, both included."""
+        return slice(self._slices[first].start, self._slices[last].stop)
+
+
 def _push_if_changed(port, wanted, current):
     """Set the plant's isolation inputs when they change (rarely: once per stuck relay)."""
     if not np.array_equal(wanted, current):
@@ -222,33 +247,38 @@ def _open(instances, path, name) -> FmuInstance:
 
 def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_faults, progress,
           record_every, geometry, jacobi=False):
-    names = ([f"T_zone_{z}" for z in ZONES] + [f"T_upper_{j}" for j in NODES]
-             + [f"T_lower_{j}" for j in NODES] + [f"T_blanket_{z}" for z in ZONES]
-             + ["T_rotor"] + [f"P_heater_{z}" for z in ZONES]
-             + ["E_heater", "E_loss", "E_stored"])
-    plant_out = plant.port(names)
+    pcol = _Columns(T_zone=[f"T_zone_{z}" for z in ZONES],
+                    T_upper=[f"T_upper_{j}" for j in NODES],
+                    T_lower=[f"T_lower_{j}" for j in NODES],
+                    T_blanket=[f"T_blanket_{z}" for z in ZONES], T_rotor=["T_rotor"],
+                    P_heater=[f"P_heater_{z}" for z in ZONES], E_heater=["E_heater"],
+                    E_loss=["E_loss"], E_stored=["E_stored"])
+    plant_out = plant.port(pcol.names)
     plant_cmd = plant.port([f"heater_cmd_{z}" for z in ZONES], "Boolean")
     plant_isolate = plant.port([f"isolate_{z}" for z in ZONES], "Boolean")
     est_in = estimator.port([f"T_upper_{j}" for j in range(1, N + 1)]
                             + [f"T_lower_{j}" for j in range(1, N + 1)])
     est_out = estimator.port([f"y_station_{j}" for j in range(1, N + 1)])
-    ctrl_in = controller.port([f"T_zone_{z}" for z in ZONES]
-                              + [f"y_est_{j}" for j in range(1, N + 1)]
-                              + [f"P_heater_{z}" for z in ZONES]
-                              + [f"T_blanket_{z}" for z in ZONES])
+    ccol = _Columns(T_zone=[f"T_zone_{z}" for z in ZONES],
+                    y_est=[f"y_est_{j}" for j in range(1, N + 1)],
+                    P_heater=[f"P_heater_{z}" for z in ZONES],
+                    T_blanket=[f"T_blanket_{z}" for z in ZONES])
+    ctrl_in = controller.port(ccol.names)
     ctrl_cmd = controller.port([f"heater_cmd_{z}" for z in ZONES], "Boolean")
     ctrl_isolate = controller.port([f"isolate_{z}" for z in ZONES], "Boolean")
     ctrl_ref = controller.port([f"T_ref_{z}" for z in ZONES])
     ctrl_ops = controller.port([f"relay_operations_{z}" for z in ZONES], "Integer")
 
-    rows = np.zeros((n_steps + 1, len(names)))
+    rows = np.zeros((n_steps + 1, len(pcol.names)))
     y_est = np.zeros((n_steps + 1, N))
     commands = np.zeros((n_steps + 1, 2 * N), bool)
     inputs = np.zeros((n_steps + 1, 2 * N), bool)
     refs = np.zeros((n_steps // record_every + 1, 2 * N))
     isolated = np.zeros((n_steps + 1, 2 * N), bool)
     out, cin = plant_out.values, ctrl_in.values
-    zone, blanket, power = slice(0, 20), slice(44, 64), slice(65, 85)
+    zone, blanket, power = pcol["T_zone"], pcol["T_blanket"], pcol["P_heater"]
+    c_zone, c_est, c_power, c_blanket = (ccol[k] for k in ("T_zone", "y_est", "P_heater",
+                                                           "T_blanket"))
     rows[0] = plant_out.pull()
     isolate = np.zeros(2 * N, bool)
     if jacobi:  # what the estimator and the controller hold after initialisation
@@ -265,10 +295,10 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
                 # every FMU steps from t_k on what the others returned after step k-1
                 est_in.values[:] = out[zone]
                 est_in.push()
-                cin[:20] = out[zone]
-                cin[20:30] = est_out.values  # the estimate of step k-1
-                cin[30:50] = out[power]
-                cin[50:] = out[blanket]
+                cin[c_zone] = out[zone]
+                cin[c_est] = est_out.values  # the estimate of step k-1
+                cin[c_power] = out[power]
+                cin[c_blanket] = out[blanket]
                 ctrl_in.push()
                 plant_input = (_apply_input_overrides(held_cmd, input_faults, k)
                                if input_faults else held_cmd)
@@ -285,10 +315,10 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
                 est_in.push()
                 estimator.do_step(t, dt_s)
                 est_out.pull()
-                cin[:20] = out[zone]
-                cin[20:30] = est_out.values
-                cin[30:50] = out[power]
-                cin[50:] = out[blanket]
+                cin[c_zone] = out[zone]
+                cin[c_est] = est_out.values
+                cin[c_power] = out[power]
+                cin[c_blanket] = out[blanket]
                 ctrl_in.push()
                 controller.do_step(t, dt_s)
                 cmd = ctrl_cmd.pull() != 0
@@ -316,13 +346,13 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
     result = CoSimResult(
         time_s=np.arange(n_steps + 1) * dt_s,
         zone_K=rows[:, zone],
-        shell_K=rows[:, 20:20 + 2 * nn],
-        blanket_K=rows[:, 44:64],
-        rotor_K=rows[:, 64],
+        shell_K=rows[:, pcol.span("T_upper", "T_lower")],
+        blanket_K=rows[:, blanket],
+        rotor_K=rows[:, pcol.index("T_rotor")],
         power_W=rows[:, power],
-        heater_energy_J=rows[:, 85],
-        loss_energy_J=rows[:, 86],
-        stored_energy_J=rows[:, 87],
+        heater_energy_J=rows[:, pcol.index("E_heater")],
+        loss_energy_J=rows[:, pcol.index("E_loss")],
+        stored_energy_J=rows[:, pcol.index("E_stored")],
         deflection_estimate_m=y_est,
         heater_command=commands,
         plant_input=inputs,

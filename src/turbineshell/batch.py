@@ -132,7 +132,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
 
     def kernel(step_t, gam_t, group, pass_, on, x0, zones, diffs, blanket0, out_t, offset, hold,
                mode, half_band, inner_corr, ref_min, ref_max, n_steps, sample_every, dt_s,
-               logic, blanket_limit, integral_limit, y_max, y_min, blanket_max, closings,
+               logic, blanket_limit, integral_limit, y_max, y_min, blanket_max, relay_operations,
                on_steps, fault_kind, detection_s, rec_t, rec_cmd):
         """Closed loop of every run, run by run (compiled by numba; see the module docstring).
 
@@ -168,7 +168,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         flagged = np.zeros(nz, np.bool_)
         isolated = np.zeros(nz, np.bool_)
         active = np.zeros(nz, np.int64)
-        ops = np.zeros(nz, np.int64)
+        zone_ops = np.zeros(nz, np.int64)
         heated = np.zeros(nz, np.int64)
         bz = np.empty(nz)
         refs = np.empty(nz)
@@ -189,7 +189,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
             eff[:] = False
             flagged[:] = False
             isolated[:] = False
-            ops[:] = 0
+            zone_ops[:] = 0
             heated[:] = 0
             cooled[:] = np.inf
             integral[:] = 0.0
@@ -259,7 +259,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                                 blanket_permits(x[blanket0 + z], blanket_limit), flagged[z])
                             flip = new ^ cmd[z]
                             switched |= flip
-                            ops[z] += flip & new
+                            zone_ops[z] += flip & new
                             cmd[z] = new
                         if integrating and mode == MODE_FULL:
                             for j in range(n):
@@ -305,7 +305,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                 y_max[r, s] = ymax[s]
                 y_min[r, s] = ymin[s]
             blanket_max[r] = bz.max()
-            closings[r] = ops
+            relay_operations[r] = zone_ops
             on_steps[r] = heated
 
     return kernel
@@ -429,7 +429,7 @@ def simulate_batch(
     n_st = defl.n_stations
     y_max, y_min = np.empty((runs, n_st)), np.empty((runs, n_st))
     blanket_max, energy = np.empty(runs), np.empty(runs)
-    closings, on_steps = np.zeros((runs, nz), np.int64), np.zeros((runs, nz), np.int64)
+    relay_operations, on_steps = np.zeros((runs, nz), np.int64), np.zeros((runs, nz), np.int64)
     fault_kind, detection_s = np.zeros((runs, nz), np.int8), np.full((runs, nz), np.nan)
     rec_t = np.zeros((runs, n_steps + 1 if record else 0, nt))
     rec_cmd = np.zeros((runs, n_steps if record else 0, nz), np.bool_)
@@ -452,7 +452,7 @@ def simulate_batch(
             0.5 * controller.hysteresis_K, 0.5 * controller.inner_offset_K,
             controller.reference_min_K, controller.reference_max_K, n_steps, sample_every,
             dt_s, logic, controller.blanket_limit_K, controller.integral_limit_K,
-            y_max[part], y_min[part], blanket_max[part], closings[part], on_steps[part],
+            y_max[part], y_min[part], blanket_max[part], relay_operations[part], on_steps[part],
             fault_kind[part], detection_s[part], rec_t[part], rec_cmd[part])
         # P dt per step with the heater on [J], per run and zone
         energy[part] = np.einsum("rz,rz->r", heater_row[model.group_of_run], on_steps[part])
@@ -460,7 +460,7 @@ def simulate_batch(
         mid_max_m=y_max[:, -1].copy(),
         mid_min_m=y_min[:, -1].copy(),
         abs_max_m=np.maximum(y_max.max(axis=1), -y_min.min(axis=1)),
-        switch_ons=closings.T.copy(),
+        relay_operations=relay_operations.T.copy(),
         blanket_max_K=blanket_max,
         heater_energy_J=energy,
         hold_time_s=np.full(runs, np.nan),

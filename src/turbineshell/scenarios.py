@@ -350,7 +350,7 @@ def run_batch(
         parts.append(summary)
     summary = LoopSummary(**{
         name: np.concatenate([getattr(p, name) for p in parts], axis=-1)
-        for name in ("mid_max_m", "mid_min_m", "abs_max_m", "switch_ons", "blanket_max_K",
+        for name in ("mid_max_m", "mid_min_m", "abs_max_m", "relay_operations", "blanket_max_K",
                      "heater_energy_J", "fault_kind", "detection_time_s")
     })
     expected = np.array([scenario_faults(row, row.combination(int(index)))
@@ -360,8 +360,8 @@ def run_batch(
         "mid_max_m": summary.mid_max_m,
         "mid_min_m": summary.mid_min_m,
         "abs_max_m": summary.abs_max_m,
-        "relay_ops_total": summary.switch_ons.sum(axis=0),
-        "relay_ops_max_zone": summary.switch_ons.max(axis=0),
+        "relay_operations_total": summary.relay_operations.sum(axis=0),
+        "relay_operations_max_zone": summary.relay_operations.max(axis=0),
         "blanket_max_K": summary.blanket_max_K,
         "heater_energy_J": summary.heater_energy_J,
     }

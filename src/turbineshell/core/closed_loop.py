@@ -96,7 +96,7 @@ class LoopSummary:
     mid_max_m: np.ndarray
     mid_min_m: np.ndarray
     abs_max_m: np.ndarray
-    switch_ons: np.ndarray = field(repr=False)  # (2 n, n_runs) relay closings commanded
+    relay_operations: np.ndarray = field(repr=False)  # (2 n, n_runs) relay closings commanded
     blanket_max_K: np.ndarray = None
     heater_energy_J: np.ndarray = None
     hold_time_s: np.ndarray = None  # first time a station's cooler zone reached its hold
@@ -217,7 +217,7 @@ def simulate(
                                integral_rate_K_per_s=rate if controller.has_integral else None,
                                drawing=effective, t_blanket_K=plant.blankets,
                                time_s=k * dt_s)
-            stats.count_closings(cmd, previous)
+            stats.count_relay_operations(cmd, previous)
             if isolating:
                 isolated = ctrl.isolate
         # plant input (overrides, the controller not told), then the plant's own faults
@@ -436,7 +436,7 @@ class _RunningStats:
         self.y_max = np.full((n_stations, runs), -np.inf)
         self.y_min = np.full((n_stations, runs), np.inf)
         self.blanket_max = np.full((n_zones, runs), -np.inf)
-        self.closings = ByteCounts((n_zones, runs))  # at most one per zone and sample
+        self.relay_operations = ByteCounts((n_zones, runs))  # at most one per zone and sample
         self._closed = np.empty((n_zones, runs), bool)
 
     def update(self, y_true: np.ndarray, blankets: np.ndarray) -> None:
@@ -444,15 +444,15 @@ class _RunningStats:
         np.minimum(self.y_min, y_true, out=self.y_min)
         np.maximum(self.blanket_max, blankets, out=self.blanket_max)
 
-    def count_closings(self, cmd: np.ndarray, previous: np.ndarray) -> None:
-        self.closings.add(np.greater(cmd, previous, out=self._closed))
+    def count_relay_operations(self, cmd: np.ndarray, previous: np.ndarray) -> None:
+        self.relay_operations.add(np.greater(cmd, previous, out=self._closed))
 
     def summary(self, heater_energy_J, hold_time_s) -> LoopSummary:
         return LoopSummary(
             mid_max_m=self.y_max[-1].copy(),
             mid_min_m=self.y_min[-1].copy(),
             abs_max_m=np.maximum(self.y_max.max(axis=0), -self.y_min.min(axis=0)),
-            switch_ons=self.closings.current(),
+            relay_operations=self.relay_operations.current(),
             blanket_max_K=self.blanket_max.max(axis=0),
             heater_energy_J=np.array(heater_energy_J, copy=True),
             hold_time_s=hold_time_s,
