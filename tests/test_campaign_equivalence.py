@@ -58,10 +58,11 @@ def test_batch_scenarios_equal_fmu_cosimulation(row, combos, controller):
                                   controller_parameters=controller_fmu_parameters(cp),
                                   plant_parameters=plant_fmu_parameters(cond),
                                   faults=parse_faults(forced), record_every=1)
-        np.testing.assert_array_equal(result.heater_command[:-1], traj.heater_command[:-1, :, r])
-        np.testing.assert_allclose(result.shell_K, traj.shell_K[:, :, r], rtol=0, atol=1e-9)
-        mid = result.deflection_m[:, -1]
+        np.testing.assert_array_equal(result.heater_command[:-1, :, 0],
+                                      traj.heater_command[:-1, :, r])
+        np.testing.assert_allclose(result.shell_K[..., 0], traj.shell_K[:, :, r], rtol=0, atol=1e-9)
+        mid = result.deflection_m[..., 0][:, -1]
         assert mid.max() == pytest.approx(metrics["mid_max_m"][r], rel=1e-9, abs=1e-15)
         assert mid.min() == pytest.approx(metrics["mid_min_m"][r], rel=1e-9, abs=1e-15)
-        assert result.relay_operations.sum() == metrics["relay_operations_total"][r]
-        np.testing.assert_array_equal(result.fault_kind, summary.fault_kind[:, r])
+        assert result.relay_operations[..., 0].sum() == metrics["relay_operations_total"][r]
+        np.testing.assert_array_equal(result.fault_kind[..., 0], summary.fault_kind[:, r])

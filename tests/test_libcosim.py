@@ -172,7 +172,7 @@ def test_plant_reports_its_initial_state_in_initialization_mode(fmus):
     """
     t0 = plant_initial_outputs(fmus["plant"])
     master = run_cosimulation(fmus, duration_s=DT_S, dt_s=DT_S)
-    np.testing.assert_array_equal(t0, master.zone_K[0])
+    np.testing.assert_array_equal(t0, master.zone_K[..., 0][0])
     assert np.all((t0 > 200.0) & (t0 < 1500.0))  # the range the estimator and controller accept
     np.testing.assert_array_equal(run_osp(1).zone_K[0], t0)
 
@@ -193,10 +193,10 @@ def test_libcosim_300h_stuck_on_7_equals_the_jacobi_master(fmus, stuck_on_7):
     ref = run_cosimulation(fmus, duration_s=N_STEPS * DT_S, dt_s=DT_S, record_every=1,
                            faults=parse_faults(["stuck_on:7@50h"]), scheme="jacobi")
     assert lc.heater_command[:-1].any() and not lc.heater_command[:-1].all()
-    np.testing.assert_array_equal(lc.plant_input[:-1], ref.plant_input[:-1])
-    np.testing.assert_array_equal(lc.heater_command[:-1], ref.heater_command[:-1])
-    np.testing.assert_array_equal(lc.shell_K, ref.shell_K)
-    np.testing.assert_array_equal(lc.power_W, ref.power_W)
+    np.testing.assert_array_equal(lc.plant_input[:-1], ref.heater_on[..., 0][:-1])
+    np.testing.assert_array_equal(lc.heater_command[:-1], ref.heater_command[..., 0][:-1])
+    np.testing.assert_array_equal(lc.shell_K, ref.shell_K[..., 0])
+    np.testing.assert_array_equal(lc.power_W, ref.power_W[..., 0])
     # the scenario: zone 7 forced on from 50 h (step 3000), the controller not told
     assert lc.plant_input[3000:-1, ZONE_7].all() and not lc.plant_input[:3000, ZONE_7].all()
     assert not lc.heater_command[3000:-1, ZONE_7].all()
@@ -218,7 +218,7 @@ def test_libcosim_against_the_gauss_seidel_master_is_the_one_step_delay(fmus, st
     lc = stuck_on_7
     gs = run_cosimulation(fmus, duration_s=N_STEPS * DT_S, dt_s=DT_S, record_every=1,
                           faults=parse_faults(["stuck_on:7@50h"]))
-    isolated = gs.isolate[:, ZONE_7]
+    isolated = gs.isolate[..., 0][:, ZONE_7]
     delayed = lc.heater_command[:-2].copy()
     delayed[3000 - 1:, ZONE_7] = True
     # zone 7's input is forced on from 50 h; the rest is the delayed command
@@ -226,18 +226,19 @@ def test_libcosim_against_the_gauss_seidel_master_is_the_one_step_delay(fmus, st
     np.testing.assert_array_equal(lc.plant_input[1:-1, others], delayed[:, others])
     assert not lc.plant_input[0].any()  # the controller's output after initialisation
     # Gauss-Seidel: the plant steps on the command of the same step (before the fault)
-    np.testing.assert_array_equal(gs.plant_input[:3000], gs.heater_command[:3000])
-    assert gs.heater_command[:3000].any()
-    assert (lc.plant_input[:-1] != gs.plant_input[:-1]).any()
-    assert gs.fault_kind[ZONE_7] == 2 and gs.fault_time_s[ZONE_7] == pytest.approx(180060.0)
+    np.testing.assert_array_equal(gs.heater_on[..., 0][:3000], gs.heater_command[..., 0][:3000])
+    assert gs.heater_command[..., 0][:3000].any()
+    assert (lc.plant_input[:-1] != gs.heater_on[..., 0][:-1]).any()
+    assert gs.fault_kind[ZONE_7, 0] == 2
+    assert gs.fault_time_s[ZONE_7, 0] == pytest.approx(180060.0)
     assert isolated[3001:].all() and not isolated[:3001].any()
 
     peak = float(baseline(fmus, DT_S, N_STEPS * DT_S)["peak_m"])
-    mid_lc, mid_gs = lc.deflection_m()[:, -1], gs.deflection_m[:, -1]
+    mid_lc, mid_gs = lc.deflection_m()[:, -1], gs.deflection_m[..., 0][:, -1]
     ppk_lc = 100 * (mid_lc.max() - mid_lc.min()) / peak
     ppk_gs = 100 * (mid_gs.max() - mid_gs.min()) / peak
     assert abs(ppk_lc - ppk_gs) <= 45.0, (ppk_lc, ppk_gs)
-    assert np.abs(lc.zone_K - gs.zone_K).max() <= 120.0
+    assert np.abs(lc.zone_K - gs.zone_K[..., 0]).max() <= 120.0
 
 
 def test_paper_controller_scenario_is_generated_and_selects_the_paper(fmus, stuck_on_7):
@@ -253,16 +254,16 @@ def test_paper_controller_scenario_is_generated_and_selects_the_paper(fmus, stuc
     kwargs = dict(duration_s=N_STEPS * DT_S, dt_s=DT_S, record_every=1,
                   faults=parse_faults(["stuck_on:7@50h"]), controller_parameters=paper)
     jacobi = run_cosimulation(fmus, scheme="jacobi", **kwargs)
-    np.testing.assert_array_equal(lc.heater_command[:-1], jacobi.heater_command[:-1])
-    np.testing.assert_array_equal(lc.shell_K, jacobi.shell_K)
-    assert not jacobi.isolate.any() and not jacobi.fault_kind.any()
+    np.testing.assert_array_equal(lc.heater_command[:-1], jacobi.heater_command[..., 0][:-1])
+    np.testing.assert_array_equal(lc.shell_K, jacobi.shell_K[..., 0])
+    assert not jacobi.isolate[..., 0].any() and not jacobi.fault_kind[..., 0].any()
     gs = run_cosimulation(fmus, **kwargs)
     peak = float(baseline(fmus, DT_S, N_STEPS * DT_S)["peak_m"])
     ppk_lc = 100 * np.ptp(lc.deflection_m()[:, -1]) / peak
-    ppk_gs = 100 * np.ptp(gs.deflection_m[:, -1]) / peak
+    ppk_gs = 100 * np.ptp(gs.deflection_m[..., 0][:, -1]) / peak
     assert ppk_lc > 500.0  # the paper's controller cannot hold a stuck relay: not robust
     assert abs(ppk_lc - ppk_gs) <= 0.015 * ppk_gs, (ppk_lc, ppk_gs)
-    assert np.abs(lc.zone_K - gs.zone_K).max() <= 12.0
+    assert np.abs(lc.zone_K - gs.zone_K[..., 0]).max() <= 12.0
     robust = stuck_on_7  # the same configuration without the scenario: robust defaults
     assert not np.array_equal(robust.heater_command, lc.heater_command)
 
@@ -281,16 +282,16 @@ def test_jacobi_master_delays_the_controller_and_the_plant_by_one_step(fmus):
     jac = run_cosimulation(fmus, scheme="jacobi", **run)
     gs = run_cosimulation(fmus, **run)
     gs2 = run_cosimulation(fmus, scheme="gauss-seidel", **run)
-    delayed = jac.heater_command[:-2].copy()
+    delayed = jac.heater_command[..., 0][:-2].copy()
     delayed[120 - 1:, ZONE_7] = True
-    np.testing.assert_array_equal(jac.plant_input[1:-1], delayed)
-    assert not jac.plant_input[0].any()
-    np.testing.assert_array_equal(jac.heater_command[0], gs.heater_command[0])
+    np.testing.assert_array_equal(jac.heater_on[..., 0][1:-1], delayed)
+    assert not jac.heater_on[..., 0][0].any()
+    np.testing.assert_array_equal(jac.heater_command[..., 0][0], gs.heater_command[..., 0][0])
     np.testing.assert_array_equal(jac.deflection_estimate_m[0], gs.deflection_estimate_m[0])
     others = np.arange(20) != ZONE_7
-    np.testing.assert_array_equal(gs.plant_input[:-1, others], gs.heater_command[:-1, others])
-    assert not np.array_equal(jac.shell_K, gs.shell_K)
-    np.testing.assert_array_equal(gs2.shell_K, gs.shell_K)
+    np.testing.assert_array_equal(gs.heater_on[:-1, others], gs.heater_command[:-1, others])
+    assert not np.array_equal(jac.shell_K[..., 0], gs.shell_K[..., 0])
+    np.testing.assert_array_equal(gs2.shell_K[..., 0], gs.shell_K[..., 0])
     with pytest.raises(SimulationError, match="unknown exchange scheme 'seidel'"):
         run_cosimulation(fmus, scheme="seidel", **run)
 

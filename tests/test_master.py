@@ -50,24 +50,24 @@ def test_cosimulation_equals_in_process_loop(fmus, specs, mode, controller):
                                      controller=controller)
     switched = traj.heater_command[:, :, 0]
     assert switched[:-1].any(), "the case must switch heaters to be a test"
-    np.testing.assert_array_equal(result.heater_command[:-1], switched[:-1])
+    np.testing.assert_array_equal(result.heater_command[..., 0][:-1], switched[:-1])
     # effective heater states (after overrides and plant faults) as the plant reports them
-    np.testing.assert_array_equal(result.power_W[1:], traj.heater_on[:-1, :, 0] * HEATER_W)
-    np.testing.assert_allclose(result.shell_K, traj.shell_K[:, :, 0], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(result.blanket_K, traj.blanket_K[:, :, 0], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(result.deflection_m, traj.deflection_m[:, :, 0], rtol=0,
+    np.testing.assert_array_equal(result.power_W[..., 0][1:], traj.heater_on[:-1, :, 0] * HEATER_W)
+    np.testing.assert_allclose(result.shell_K[..., 0], traj.shell_K[:, :, 0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.blanket_K[..., 0], traj.blanket_K[:, :, 0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.deflection_m[..., 0], traj.deflection_m[:, :, 0], rtol=0,
                                atol=1e-15)
-    np.testing.assert_array_equal(result.relay_operations, summary.relay_operations[:, 0])
+    np.testing.assert_array_equal(result.relay_operations[..., 0], summary.relay_operations[:, 0])
     assert result.time_s[-1] == 24 * 3600.0  # integer step counting: no drift
-    np.testing.assert_array_equal(result.fault_kind, summary.fault_kind[:, 0])
+    np.testing.assert_array_equal(result.fault_kind[..., 0], summary.fault_kind[:, 0])
     latched = summary.fault_kind[:, 0] != 0
-    np.testing.assert_array_equal(result.fault_time_s[latched],
+    np.testing.assert_array_equal(result.fault_time_s[..., 0][latched],
                                   summary.detection_time_s[latched, 0])
     if controller == "robust":  # the accommodation acted: a fault latched, a zone isolated
-        assert latched.any() and result.isolate[-1].any()
-        np.testing.assert_array_equal(result.isolate[-1], summary.fault_kind[:, 0] == 2)
+        assert latched.any() and result.isolate[..., 0][-1].any()
+        np.testing.assert_array_equal(result.isolate[..., 0][-1], summary.fault_kind[:, 0] == 2)
     else:
-        assert not latched.any() and not result.isolate.any()
+        assert not latched.any() and not result.isolate[..., 0].any()
 
 
 def test_stuck_relay_overrides_plant_input_but_not_the_controller(fmus):
@@ -76,10 +76,10 @@ def test_stuck_relay_overrides_plant_input_but_not_the_controller(fmus):
     result = run_cosimulation(
         fmus, duration_s=6 * 3600.0, dt_s=60.0, faults=parse_faults(["stuck_on:7@2h"]),
         controller_parameters=controller_fmu_parameters(controller_preset("paper")))
-    assert result.plant_input[120:-1, 6].all()
-    assert not result.plant_input[:120, 6].all()
-    assert not result.heater_command[120:-1, 6].all()  # the controller was not told
-    assert (result.power_W[121:, 6] == HEATER_W).all()
+    assert result.heater_on[..., 0][120:-1, 6].all()
+    assert not result.heater_on[..., 0][:120, 6].all()
+    assert not result.heater_command[..., 0][120:-1, 6].all()  # the controller was not told
+    assert (result.power_W[..., 0][121:, 6] == HEATER_W).all()
 
 
 def test_robust_controller_isolates_a_relay_stuck_closed(fmus):
@@ -88,12 +88,12 @@ def test_robust_controller_isolates_a_relay_stuck_closed(fmus):
     contactor opened from then on, so zone 7 draws nothing; no other zone is flagged."""
     result = run_cosimulation(fmus, duration_s=6 * 3600.0, dt_s=60.0,
                               faults=parse_faults(["stuck_on:7@2h"]))
-    k = int(round(result.fault_time_s[6] / 60.0))
-    assert result.fault_kind.tolist() == [0] * 6 + [2] + [0] * 13
-    assert 120 < k and result.power_W[k, 6] == HEATER_W  # drew power while commanded off
-    assert not result.heater_command[k - 1, 6]
-    assert not result.isolate[:k, 6].any() and result.isolate[k:, 6].all()
-    assert (result.power_W[k + 1:, 6] == 0.0).all()  # isolated: a failed heater now
+    k = int(round(result.fault_time_s[..., 0][6] / 60.0))
+    assert result.fault_kind[..., 0].tolist() == [0] * 6 + [2] + [0] * 13
+    assert 120 < k and result.power_W[..., 0][k, 6] == HEATER_W  # drew power while commanded off
+    assert not result.heater_command[..., 0][k - 1, 6]
+    assert not result.isolate[..., 0][:k, 6].any() and result.isolate[..., 0][k:, 6].all()
+    assert (result.power_W[..., 0][k + 1:, 6] == 0.0).all()  # isolated: a failed heater now
 
 
 def test_controller_fmu_validates(fmus):
@@ -159,8 +159,9 @@ def test_true_deflection_uses_the_plants_beam_geometry(fmus):
     result = run_cosimulation(fmus, duration_s=3600.0, dt_s=60.0,
                               plant_parameters={"span_m": 8.0})
     model = DeflectionModel(ShellParameters(span_m=8.0))
-    nodes = result.shell_K[-1]
-    np.testing.assert_allclose(result.deflection_m[-1], model.deflection(nodes[:12], nodes[12:]),
+    nodes = result.shell_K[..., 0][-1]
+    np.testing.assert_allclose(result.deflection_m[-1, :, 0],
+                               model.deflection(nodes[:12], nodes[12:]),
                                rtol=1e-12, atol=1e-18)
     default = DeflectionModel(ShellParameters()).deflection(nodes[:12], nodes[12:])
-    assert not np.allclose(result.deflection_m[-1], default)
+    assert not np.allclose(result.deflection_m[..., 0][-1], default)

@@ -165,10 +165,10 @@ def test_libcosim_runs_the_ssp_with_its_parameter_bindings(fmus, ssp):
     ref = run_cosimulation(fmus, duration_s=N_STEPS * DT_S, dt_s=DT_S, record_every=1,
                            plant_parameters=SSD_PLANT_PARAMETERS,
                            controller_parameters=SSD_CONTROLLER_PARAMETERS, scheme="jacobi")
-    np.testing.assert_array_equal(lc.plant_input[:-1], ref.plant_input[:-1])
-    np.testing.assert_array_equal(lc.heater_command[:-1], ref.heater_command[:-1])
-    np.testing.assert_array_equal(lc.shell_K, ref.shell_K)
-    np.testing.assert_array_equal(lc.power_W, ref.power_W)
+    np.testing.assert_array_equal(lc.plant_input[:-1], ref.heater_on[..., 0][:-1])
+    np.testing.assert_array_equal(lc.heater_command[:-1], ref.heater_command[..., 0][:-1])
+    np.testing.assert_array_equal(lc.shell_K, ref.shell_K[..., 0])
+    np.testing.assert_array_equal(lc.power_W, ref.power_W[..., 0])
 
 
 SIMULATE_SSP = textwrap.dedent("""

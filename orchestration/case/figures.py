@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestration.case.plots import plot_mid_span_comparison, plot_profiles
-from orchestration.case.study import RunConfig, _as_trajectory, baseline, cosimulate, summarise
+from orchestration.case.study import RunConfig, baseline, cosimulate, summarise
 from orchestration.interop.fmus import REPO_ROOT, ensure_built
 from turbineshell.core import DeflectionModel, preset
 from turbineshell.core.closed_loop import simulate
@@ -57,9 +57,9 @@ def fig5(out_dir: Path = DOCS) -> Path:
     result = cosimulate(fmus, config)
     params, _ = preset()
     peak = float(base["peak_m"])
-    ppk = 100.0 * result.peak_to_peak_m() / peak
+    ppk = 100.0 * float(result.peak_to_peak_m()[0]) / peak
     return plot_profiles(
-        _as_trajectory(result), params.node_positions_m / params.span_m,
+        result, params.node_positions_m / params.span_m,
         station_positions(params), peak, (0, 37, 117),
         Path(out_dir) / "fig5_controlled_cooldown.png",
         f"Controlled cooldown (robust controller, hold 300 °C): mid-span peak-to-peak "
@@ -114,7 +114,7 @@ def fig6(out_dir: Path = DOCS) -> Path:
     series, numbers = {}, {"inner_offset_K": offset}
     for label, config in cases.items():
         result = cosimulate(fmus, config)
-        mid = result.deflection_m[:, -1]
+        mid = result.deflection_m[:, -1, 0]
         series[label] = (result.time_s, mid)
         numbers[label] = summarise(result, config, peak, float(base["ppk_m"]))
     series["uncontrolled, no faults"] = (base["time_s"], base["mid_m"])

@@ -50,12 +50,12 @@ def columns(result) -> dict[str, np.ndarray]:
     rows = np.arange(0, result.time_s.size, EVERY)
     cols = {"time_s": result.time_s[rows]}
     for z in range(20):
-        cols[f"T_zone_{z + 1}_K"] = result.zone_K[rows, z]
-    cols["T_rotor_K"] = result.rotor_K[rows]
-    cols["y_mid_m"] = result.deflection_m[rows, -1]
-    cols["y_est_mid_m"] = result.deflection_estimate_m[rows, -1]
-    cols["E_heater_J"] = result.heater_energy_J[rows]
-    closed = np.diff(result.heater_command.astype(int), axis=0, prepend=0) > 0
+        cols[f"T_zone_{z + 1}_K"] = result.zone_K[..., 0][rows, z]
+    cols["T_rotor_K"] = result.rotor_K[..., 0][rows]
+    cols["y_mid_m"] = result.deflection_m[..., 0][rows, -1]
+    cols["y_est_mid_m"] = result.deflection_estimate_m[..., 0][rows, -1]
+    cols["E_heater_J"] = result.heater_energy_J[..., 0][rows]
+    closed = np.diff(result.heater_command[..., 0].astype(int), axis=0, prepend=0) > 0
     cols["relay_operations"] = np.cumsum(closed.sum(axis=1))[rows]
     return cols
 

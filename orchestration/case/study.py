@@ -21,9 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestration.cosim.master import CoSimResult, SimulationError, run_cosimulation
+from orchestration.cosim.master import SimulationError, run_cosimulation
 from orchestration.interop.fmus import CACHE_DIR, REPO_ROOT, ensure_built, fmu_dir
 from orchestration.process import Interrupted
+from turbineshell.core.closed_loop import Trajectory
 from turbineshell.core.controller import (
     DEFAULT_CONTROLLER,
     MODE_NAMES,
@@ -220,9 +221,9 @@ def baseline(fmus: dict[str, Path], dt_s: float, duration_s: float, log=None) ->
     config = RunConfig(mode="off", duration_s=hours * 3600.0, dt_s=dt_s)
     result = run_cosimulation(fmus, duration_s=config.duration_s, dt_s=dt_s,
                               controller_parameters=config.controller_fmu_parameters())
-    mid = result.deflection_m[:, -1]
+    mid = result.deflection_m[..., 0][:, -1]
     data = {"time_s": result.time_s, "mid_m": mid,
-            "peak_m": np.abs(result.deflection_m).max(),
+            "peak_m": np.abs(result.deflection_m[..., 0]).max(),
             "ppk_m": mid.max() - mid.min()}
     CACHE_DIR.mkdir(parents=True, exist_ok=True)
     with replaced_atomically(path) as tmp, open(tmp, "wb") as fh:
@@ -230,13 +231,21 @@ def baseline(fmus: dict[str, Path], dt_s: float, duration_s: float, log=None) ->
     return data | {"path": path}
 
 
-def summarise(result: CoSimResult, config: RunConfig, peak_m: float,
+def _one_run(result: Trajectory) -> dict[str, np.ndarray]:
+    """The arrays of a one-run trajectory without their runs axis (for summaries)."""
+    names = ("deflection_m", "zone_K", "relay_operations", "heater_energy_J", "blanket_K",
+             "shell_K")
+    return {name: getattr(result, name)[..., 0] for name in names}
+
+
+def summarise(result: Trajectory, config: RunConfig, peak_m: float,
               ppk_uncontrolled_m: float) -> dict:
     """Metrics of one run (deflections in % of the uncontrolled peak)."""
-    mid = result.deflection_m[:, -1]
+    one = _one_run(result)
+    mid = one["deflection_m"][:, -1]
     ppk = float(mid.max() - mid.min())
     cp = config.controller()
-    reached = hold_reached(cp, result.zone_K.T)
+    reached = hold_reached(cp, one["zone_K"].T)
     hold_h = float(result.time_s[np.argmax(reached)] / 3600.0) if reached.any() else None
     days = result.time_s[-1] / 86400.0
     return {
@@ -247,16 +256,16 @@ def summarise(result: CoSimResult, config: RunConfig, peak_m: float,
         "reduction_vs_uncontrolled_pct": 100.0 * (1.0 - ppk / ppk_uncontrolled_m),
         "mid_span_max_pct": 100.0 * float(mid.max()) / peak_m,
         "mid_span_min_pct": 100.0 * float(mid.min()) / peak_m,
-        "max_abs_deflection_pct": 100.0 * float(np.abs(result.deflection_m).max()) / peak_m,
+        "max_abs_deflection_pct": 100.0 * float(np.abs(one["deflection_m"]).max()) / peak_m,
         "time_to_hold_h": hold_h,
-        "relay_operations_total": int(result.relay_operations.sum()),
-        "relay_operations_max_zone": int(result.relay_operations.max()),
-        "relay_operations_per_zone_per_day_max": float(result.relay_operations.max() / days),
-        "relay_operations_by_zone": result.relay_operations.tolist(),
-        "heater_energy_kWh": float(result.heater_energy_J[-1] / 3.6e6),
-        "mean_heater_power_kW": float(result.heater_energy_J[-1] / result.time_s[-1] / 1e3),
-        "max_blanket_temperature_degC": float(result.blanket_K.max() - 273.15),
-        "final_mean_shell_temperature_degC": float(result.shell_K[-1].mean() - 273.15),
+        "relay_operations_total": int(one["relay_operations"].sum()),
+        "relay_operations_max_zone": int(one["relay_operations"].max()),
+        "relay_operations_per_zone_per_day_max": float(one["relay_operations"].max() / days),
+        "relay_operations_by_zone": one["relay_operations"].tolist(),
+        "heater_energy_kWh": float(one["heater_energy_J"][-1] / 3.6e6),
+        "mean_heater_power_kW": float(one["heater_energy_J"][-1] / result.time_s[-1] / 1e3),
+        "max_blanket_temperature_degC": float(one["blanket_K"].max() - 273.15),
+        "final_mean_shell_temperature_degC": float(one["shell_K"][-1].mean() - 273.15),
         "detected_faults": detected_faults(result),
     }
 
@@ -264,47 +273,47 @@ def summarise(result: CoSimResult, config: RunConfig, peak_m: float,
 _FAULT_NAMES = {1: "failed", 2: "stuck closed"}
 
 
-def detected_faults(result: CoSimResult) -> list[dict]:
+def detected_faults(result: Trajectory) -> list[dict]:
     """The heater faults the controller latched: zone, kind, detection time [h] and
     whether its isolation contactor was opened, in detection order."""
     if result.fault_kind is None:
         return []
     found = [{"zone": z + 1, "kind": _FAULT_NAMES[int(k)],
-              "detected_h": float(result.fault_time_s[z] / 3600.0),
-              "isolated": bool(result.isolate[-1, z])}
-             for z, k in enumerate(result.fault_kind) if k]
+              "detected_h": float(result.fault_time_s[..., 0][z] / 3600.0),
+              "isolated": bool(result.isolate[..., 0][-1, z])}
+             for z, k in enumerate(result.fault_kind[..., 0]) if k]
     return sorted(found, key=lambda f: (f["detected_h"], f["zone"]))
 
 
-def write_timeseries(path: Path, result: CoSimResult, every: int) -> None:
+def write_timeseries(path: Path, result: Trajectory, every: int) -> None:
     """CSV, time first, every ``every``-th communication point."""
     rows = np.arange(0, result.time_s.size, every)
     if rows[-1] != result.time_s.size - 1:  # always end with the final time
         rows = np.append(rows, result.time_s.size - 1)
     # references exist every `every` steps; the final row repeats the last one
-    ref_rows = np.minimum(rows // every, result.references_K.shape[0] - 1)
+    ref_rows = np.minimum(rows // every, result.references_K[..., 0].shape[0] - 1)
     columns = {"time_s": result.time_s[rows], "time_h": result.time_s[rows] / 3600.0}
     for z in range(20):
-        columns[f"T_zone_{z + 1}_K"] = result.zone_K[rows, z]
+        columns[f"T_zone_{z + 1}_K"] = result.zone_K[..., 0][rows, z]
     for z in range(20):
-        columns[f"T_ref_{z + 1}_K"] = result.references_K[ref_rows, z]
+        columns[f"T_ref_{z + 1}_K"] = result.references_K[..., 0][ref_rows, z]
     for z in range(20):
-        columns[f"heater_cmd_{z + 1}"] = result.heater_command[rows, z].astype(int)
+        columns[f"heater_cmd_{z + 1}"] = result.heater_command[..., 0][rows, z].astype(int)
     for z in range(20):
-        columns[f"heater_input_{z + 1}"] = result.plant_input[rows, z].astype(int)
+        columns[f"heater_input_{z + 1}"] = result.heater_on[..., 0][rows, z].astype(int)
     for z in range(20):
-        columns[f"isolate_{z + 1}"] = result.isolate[rows, z].astype(int)
+        columns[f"isolate_{z + 1}"] = result.isolate[..., 0][rows, z].astype(int)
     for z in range(20):
-        columns[f"P_heater_{z + 1}_W"] = result.power_W[rows, z]
+        columns[f"P_heater_{z + 1}_W"] = result.power_W[..., 0][rows, z]
     for j in range(10):
-        columns[f"y_station_{j + 1}_m"] = result.deflection_m[rows, j]
-    columns["y_mid_m"] = result.deflection_m[rows, -1]
+        columns[f"y_station_{j + 1}_m"] = result.deflection_m[..., 0][rows, j]
+    columns["y_mid_m"] = result.deflection_m[..., 0][rows, -1]
     for j in range(10):
-        columns[f"y_est_{j + 1}_m"] = result.deflection_estimate_m[rows, j]
-    columns["T_rotor_K"] = result.rotor_K[rows]
-    columns["T_blanket_max_K"] = result.blanket_K[rows].max(axis=1)
-    columns["E_heater_J"] = result.heater_energy_J[rows]
-    columns["E_loss_J"] = result.loss_energy_J[rows]
+        columns[f"y_est_{j + 1}_m"] = result.deflection_estimate_m[..., 0][rows, j]
+    columns["T_rotor_K"] = result.rotor_K[..., 0][rows]
+    columns["T_blanket_max_K"] = result.blanket_K[..., 0][rows].max(axis=1)
+    columns["E_heater_J"] = result.heater_energy_J[..., 0][rows]
+    columns["E_loss_J"] = result.loss_energy_J[..., 0][rows]
     with replaced_atomically(path) as tmp, open(tmp, "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(columns)
@@ -405,7 +414,7 @@ def replaced_atomically(path: Path):
         tmp.unlink(missing_ok=True)
 
 
-def cosimulate(fmus, config: RunConfig, progress: bool = False) -> CoSimResult:
+def cosimulate(fmus, config: RunConfig, progress: bool = False) -> Trajectory:
     """The co-simulation of one case, with an optional progress bar."""
     n_steps = int(round(config.duration_s / config.dt_s))
     bar = None
@@ -424,41 +433,23 @@ def cosimulate(fmus, config: RunConfig, progress: bool = False) -> CoSimResult:
             bar.close()
 
 
-def draw_case(result: CoSimResult, config: RunConfig, base: dict, out_dir: Path) -> None:
+def draw_case(result: Trajectory, config: RunConfig, base: dict, out_dir: Path) -> None:
     """The paper's Figure 5 style profiles and the mid-span history against the baseline."""
     from orchestration.case.plots import plot_mid_span_comparison, plot_profiles
     from turbineshell.core import DeflectionModel, ShellParameters
 
     params = ShellParameters()
-    traj = _as_trajectory(result)
     peak = float(base["peak_m"])
     faults = ", ".join(f.spec for f in config.faults) or "no faults"
     marks = [h for h in (0, 37, 117) if h * 3600.0 <= result.time_s[-1]]
-    plot_profiles(traj, params.node_positions_m / params.span_m,
+    plot_profiles(result, params.node_positions_m / params.span_m,
                   DeflectionModel(params).stations_m / params.span_m, peak, marks,
                   out_dir / "profiles.png",
                   f"Controlled cooldown, mode {config.mode}, {faults}")
     plot_mid_span_comparison(
-        {f"mode {config.mode}, {faults}": (result.time_s, result.deflection_m[:, -1]),
+        {f"mode {config.mode}, {faults}": (result.time_s, result.deflection_m[..., 0][:, -1]),
          "uncontrolled, no faults": (base["time_s"], base["mid_m"])},
         peak, out_dir / "midspan.png", "Mid-span deflection")
-
-
-def _as_trajectory(result: CoSimResult):
-    """View a co-simulation result as the core's Trajectory (for the plots)."""
-    from turbineshell.core.closed_loop import Trajectory
-
-    def col(a):
-        return a[..., None]  # one run: add the trailing runs axis
-
-    return Trajectory(
-        time_s=result.time_s, shell_K=col(result.shell_K), blanket_K=col(result.blanket_K),
-        rotor_K=col(result.rotor_K), deflection_m=col(result.deflection_m),
-        deflection_estimate_m=col(result.deflection_estimate_m),
-        heater_command=col(result.heater_command), heater_on=col(result.plant_input),
-        references_K=col(result.references_K), heater_energy_J=col(result.heater_energy_J),
-        loss_energy_J=col(result.loss_energy_J),
-    )
 
 
 def _json(obj):

@@ -49,13 +49,13 @@ instances are terminated and freed on every path.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from orchestration.cosim.fmi import FmuCallError, FmuInstance
 from turbineshell.core import DeflectionModel, ShellParameters
+from turbineshell.core.closed_loop import Trajectory
 from turbineshell.faults import Fault, InputOverride, ParameterOverride, onset_step
 
 N = 10
@@ -69,46 +69,6 @@ _BEAM_FIELDS = ("span_m", "beam_depth_m", "thermal_expansion_per_K")
 
 class SimulationError(RuntimeError):
     """A co-simulation that could not complete; the message says where and why."""
-
-
-@dataclass
-class CoSimResult:
-    """Time series of one co-simulation, one row per communication point.
-
-    ``heater_command`` and ``plant_input`` at row ``k`` are what was held
-    over the step from ``t_k`` (the last row repeats the one before it);
-    ``power_W`` at row ``k`` is the feedback over the step ending at ``t_k``.
-    ``references_K`` has one row every ``record_every`` steps
-    (``reference_time_s``).
-    """
-
-    time_s: np.ndarray
-    zone_K: np.ndarray
-    shell_K: np.ndarray
-    blanket_K: np.ndarray
-    rotor_K: np.ndarray
-    power_W: np.ndarray
-    heater_energy_J: np.ndarray
-    loss_energy_J: np.ndarray
-    stored_energy_J: np.ndarray
-    deflection_estimate_m: np.ndarray
-    heater_command: np.ndarray
-    plant_input: np.ndarray
-    references_K: np.ndarray
-    relay_operations: np.ndarray
-    reference_time_s: np.ndarray = field(default=None)
-    deflection_m: np.ndarray = field(default=None)
-    #: (n_steps + 1, 20) isolation contactors commanded open over the step from t_k
-    isolate: np.ndarray = field(default=None)
-    #: (20,) latched heater fault per zone at the end (0 none, 1 failed, 2 stuck closed)
-    fault_kind: np.ndarray = field(default=None)
-    #: (20,) time each fault was latched [s], -1 where none
-    fault_time_s: np.ndarray = field(default=None)
-
-    def peak_to_peak_m(self) -> float:
-        """Mid-span peak-to-peak true deflection [m]."""
-        mid = self.deflection_m[:, -1]
-        return float(mid.max() - mid.min())
 
 
 class _Columns:
@@ -167,7 +127,7 @@ def run_cosimulation(
     progress=None,
     record_every: int = 10,
     scheme: str = "gauss-seidel",
-) -> CoSimResult:
+) -> Trajectory:
     """Run the closed loop through the three FMUs.
 
     Parameters
@@ -190,8 +150,14 @@ def run_cosimulation(
         Exchange order (see the module docstring): ``"gauss-seidel"`` (the
         default) or ``"jacobi"``, libcosim's fixed-step order. With
         ``"jacobi"``, ``heater_command[k]`` is what the controller computed in
-        step ``k`` and ``plant_input[k]`` the plant's input over step ``k``,
+        step ``k`` and ``heater_on[k]`` the plant's input over step ``k``,
         derived from ``heater_command[k-1]``.
+
+    Returns
+    -------
+    Trajectory
+        One run (trailing runs axis of length 1), every communication point recorded,
+        the references every ``record_every`` steps (``reference_time_s``).
     """
     if scheme not in SCHEMES:
         raise SimulationError(f"unknown exchange scheme {scheme!r}: valid schemes are "
@@ -343,27 +309,31 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
     if n_steps % record_every == 0:
         refs[-1] = refs[-2]
     nn = N + 2
-    result = CoSimResult(
+    shell = rows[:, pcol.span("T_upper", "T_lower")]
+    model = DeflectionModel(ShellParameters(**geometry))
+    fault_kind = controller.port([f"fault_kind_{z}" for z in ZONES], "Integer").pull()
+
+    def run(a):  # one run: the trailing runs axis of a Trajectory
+        return np.asarray(a)[..., None]
+
+    result = Trajectory(
         time_s=np.arange(n_steps + 1) * dt_s,
-        zone_K=rows[:, zone],
-        shell_K=rows[:, pcol.span("T_upper", "T_lower")],
-        blanket_K=rows[:, blanket],
-        rotor_K=rows[:, pcol.index("T_rotor")],
-        power_W=rows[:, power],
-        heater_energy_J=rows[:, pcol.index("E_heater")],
-        loss_energy_J=rows[:, pcol.index("E_loss")],
-        stored_energy_J=rows[:, pcol.index("E_stored")],
-        deflection_estimate_m=y_est,
-        heater_command=commands,
-        plant_input=inputs,
-        references_K=refs,
-        relay_operations=ctrl_ops.pull().astype(int),
-        isolate=isolated,
-        fault_kind=controller.port([f"fault_kind_{z}" for z in ZONES], "Integer").pull()
-        .astype(int),
-        fault_time_s=controller.port([f"fault_time_{z}" for z in ZONES]).pull().copy(),
+        shell_K=run(shell),
+        blanket_K=run(rows[:, blanket]),
+        rotor_K=run(rows[:, pcol.index("T_rotor")]),
+        deflection_m=run((model.node_map @ (shell[:, :nn] - shell[:, nn:]).T).T),
+        deflection_estimate_m=run(y_est),
+        heater_command=run(commands),
+        heater_on=run(inputs),
+        references_K=run(refs),
+        heater_energy_J=run(rows[:, pcol.index("E_heater")]),
+        loss_energy_J=run(rows[:, pcol.index("E_loss")]),
+        power_W=run(rows[:, power]),
+        stored_energy_J=run(rows[:, pcol.index("E_stored")]),
+        isolate=run(isolated),
+        relay_operations=run(ctrl_ops.pull().astype(int)),
+        fault_kind=run(fault_kind.astype(int)),
+        fault_time_s=run(controller.port([f"fault_time_{z}" for z in ZONES]).pull().copy()),
         reference_time_s=np.arange(refs.shape[0]) * record_every * dt_s,
     )
-    model = DeflectionModel(ShellParameters(**geometry))
-    result.deflection_m = (model.node_map @ (result.shell_K[:, :nn] - result.shell_K[:, nn:]).T).T
     return result

@@ -18,7 +18,8 @@ package is missing or older than the SSD or an FMU, and is called at the end of
 :func:`run_osp` and :func:`run_ssp` run the system in libcosim (libcosimpy)
 and return the plant's shell temperatures, the plant's heater inputs and the
 controller's relay commands at every step, as :class:`LibcosimResult`, laid out
-like :class:`orchestration.cosim.master.CoSimResult` so the two compare row by row.
+like the master's one-run :class:`~turbineshell.core.closed_loop.Trajectory`, so the
+two compare row by row.
 libcosim's fixed-step algorithm is Jacobi; ``run_cosimulation(...,
 scheme="jacobi")`` reproduces it (``systems/README.md``).
 
@@ -224,7 +225,8 @@ class LibcosimError(RuntimeError):
 
 @dataclass
 class LibcosimResult:
-    """One libcosim run, row ``k`` at ``t_k`` (as :class:`orchestration.cosim.master.CoSimResult`).
+    """One libcosim run, row ``k`` at ``t_k`` (the rows of the master's one-run
+    :class:`~turbineshell.core.closed_loop.Trajectory`).
 
     ``plant_input[k]`` is the plant's heater input held over the step from
     ``t_k``, ``heater_command[k]`` the command the controller returned from the
@@ -549,25 +551,27 @@ def plant_initial_outputs(plant_fmu: Path | None = None) -> np.ndarray:
 
 # ---------------------------------------------------------------------- comparison
 def compare(result: LibcosimResult, reference, peak_m: float | None = None) -> dict:
-    """How a libcosim run differs from a master run (:class:`CoSimResult`) of the same case.
+    """How a libcosim run differs from a master run (a one-run
+    :class:`~turbineshell.core.closed_loop.Trajectory`) of the same case.
 
     Returns the number of differing heater inputs and commands, the largest
     shell-temperature difference [K] and, with ``peak_m`` (the uncontrolled
     peak deflection [m]), the mid-span peak-to-peak of both in % of it.
     """
-    if result.shell_K.shape != reference.shell_K.shape:
+    shell, zone = reference.shell_K[..., 0], reference.zone_K[..., 0]
+    if result.shell_K.shape != shell.shape:
         raise ValueError("runs of different lengths")
     n = result.shell_K.shape[0] - 1
     out = {
         "steps": n,
-        "plant_input_differences": int((result.plant_input[:n] != reference.plant_input[:n])
+        "plant_input_differences": int((result.plant_input[:n] != reference.heater_on[:n, :, 0])
                                        .sum()),
-        "command_differences": int((result.heater_command[:n] != reference.heater_command[:n])
-                                   .sum()),
-        "max_abs_shell_K": float(np.abs(result.shell_K - reference.shell_K).max()),
-        "max_abs_zone_K": float(np.abs(result.zone_K - reference.zone_K).max()),
+        "command_differences": int((result.heater_command[:n]
+                                    != reference.heater_command[:n, :, 0]).sum()),
+        "max_abs_shell_K": float(np.abs(result.shell_K - shell).max()),
+        "max_abs_zone_K": float(np.abs(result.zone_K - zone).max()),
     }
-    mine, theirs = result.deflection_m()[:, -1], reference.deflection_m[:, -1]
+    mine, theirs = result.deflection_m()[:, -1], reference.deflection_m[:, -1, 0]
     out["max_abs_midspan_m"] = float(np.abs(mine - theirs).max())
     if peak_m:
         out["midspan_ppk_pct"] = float(100 * (mine.max() - mine.min()) / peak_m)

@@ -52,7 +52,10 @@ class ConditionsChange:
 
 @dataclass
 class Trajectory:
-    """Recorded time series of one batch (arrays carry a trailing runs axis).
+    """Recorded time series of closed-loop runs: the one result type of a run, from the
+    in-process loop (:func:`simulate`, a batch) and from the FMU master
+    (:func:`orchestration.cosim.master.run_cosimulation`, one run). Every array but the
+    times carries a trailing runs axis.
 
     Attributes
     ----------
@@ -68,9 +71,22 @@ class Trajectory:
     heater_command : ndarray, shape (n_rec, 2 n, n_runs)
         Controller outputs held over the step starting at each record (bool).
     heater_on : ndarray, shape (n_rec, 2 n, n_runs)
-        Effective heater states after overrides and faults (bool).
-    references_K : ndarray, shape (n_rec, 2 n, n_runs)
+        Effective heater states after overrides and faults (bool): the plant's input.
+    references_K : ndarray, shape (n_ref, 2 n, n_runs)
+        At ``reference_time_s`` (by default at every record).
     heater_energy_J, loss_energy_J : ndarray, shape (n_rec, n_runs)
+    power_W : ndarray, shape (n_rec, 2 n, n_runs), optional
+        Heater power over the step ending at each record (the FMU master records it).
+    stored_energy_J : ndarray, shape (n_rec, n_runs), optional
+    isolate : ndarray, shape (n_rec, 2 n, n_runs), optional
+        Isolation contactors commanded open over the step from each record (bool).
+    relay_operations : ndarray, shape (2 n, n_runs), optional
+        Relay closings per zone over the run.
+    fault_kind : ndarray, shape (2 n, n_runs), optional
+        Latched heater fault per zone at the end (``controller.FAULT_*``).
+    fault_time_s : ndarray, shape (2 n, n_runs), optional
+        When it was latched [s], -1 where none.
+    reference_time_s : ndarray, shape (n_ref,), optional
     """
 
     time_s: np.ndarray
@@ -84,6 +100,25 @@ class Trajectory:
     references_K: np.ndarray
     heater_energy_J: np.ndarray
     loss_energy_J: np.ndarray
+    power_W: np.ndarray | None = None
+    stored_energy_J: np.ndarray | None = None
+    isolate: np.ndarray | None = None
+    relay_operations: np.ndarray | None = None
+    fault_kind: np.ndarray | None = None
+    fault_time_s: np.ndarray | None = None
+    reference_time_s: np.ndarray | None = None
+
+    @property
+    def zone_K(self) -> np.ndarray:
+        """Thermocouple (heated element) temperatures, zone 1 first, shape
+        (n_rec, 2 n, n_runs) [K]."""
+        nn = self.shell_K.shape[1] // 2
+        return np.concatenate([self.shell_K[:, 1:nn - 1], self.shell_K[:, nn + 1:-1]], axis=1)
+
+    def peak_to_peak_m(self) -> np.ndarray:
+        """Mid-span peak-to-peak true deflection of each run, shape (n_runs,) [m]."""
+        mid = self.deflection_m[:, -1]
+        return mid.max(axis=0) - mid.min(axis=0)
 
 
 @dataclass
