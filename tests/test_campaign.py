@@ -854,3 +854,22 @@ def test_run_batch_refuses_an_empty_batch_and_a_bad_sub_batch():
     with pytest.raises(ValueError, match=r"bases has 2 entries: exactly one per scenario \(1\)"):
         run_batch(params, profile, ControllerParameters(), [(row, 0, 1)], 1,
                   bases=[PlantConditions()] * 2)
+
+
+def test_scenario_rows_are_built_by_column_name(tmp_path):
+    """The store's scenarios table has exactly SCENARIO_COLUMNS, in order, and a row
+    missing a column or carrying an unknown one is refused, not shifted."""
+    from orchestration.campaign.store import SCENARIO_COLUMNS, scenario_row
+
+    store = Store(tmp_path / "campaign.sqlite")
+    try:
+        names = tuple(r[1] for r in store.db.execute("PRAGMA table_info(scenarios)"))
+    finally:
+        store.close()
+    assert names == SCENARIO_COLUMNS == COLUMNS
+    values = dict.fromkeys(SCENARIO_COLUMNS, 0)
+    assert scenario_row(values) == (0,) * len(SCENARIO_COLUMNS)
+    with pytest.raises(ValueError, match="missing"):
+        scenario_row({k: v for k, v in values.items() if k != "faults"})
+    with pytest.raises(ValueError, match="unknown"):
+        scenario_row(values | {"bogus": 1})

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestration.campaign.definition import Campaign, Chunk, groups, plan, resolve
-from orchestration.campaign.store import VARIABILITY_COLUMNS, Store, folder_lock
+from orchestration.campaign.store import VARIABILITY_COLUMNS, Store, folder_lock, scenario_row
 from orchestration.process import Interrupted
 from turbineshell.scenarios import variability_columns
 
@@ -46,17 +46,23 @@ def run_chunk(chunk: Chunk, campaign: Campaign,
     out, factors = [], []
     for i, (row, index, draw) in enumerate(scenarios):
         combo = row.combination(index)
-        out.append((
-            row.name, index, draw, ",".join(map(str, combo)), " ".join(row.fault_specs(combo)),
-            float((m["mid_max_m"][i] - m["mid_min_m"][i]) * pct),
-            float(m["mid_max_m"][i] * pct), float(m["mid_min_m"][i] * pct),
-            float(m["abs_max_m"][i] * pct), float(m["abs_max_m"][i] * 1e3),
-            int(m["relay_operations_total"][i]), int(m["relay_operations_max_zone"][i]),
-            float(m["blanket_max_K"][i] - 273.15), float(m["heater_energy_J"][i] / 3.6e6),
-            int(m["flagged_zones"][i]), int(m["false_alarms"][i]),
-            None if np.isnan(m["first_detection_s"][i]) else
+        out.append(scenario_row({
+            "row": row.name, "combo": index, "draw": draw, "zones": ",".join(map(str, combo)),
+            "faults": " ".join(row.fault_specs(combo)),
+            "peak_to_peak_pct": float((m["mid_max_m"][i] - m["mid_min_m"][i]) * pct),
+            "mid_max_pct": float(m["mid_max_m"][i] * pct),
+            "mid_min_pct": float(m["mid_min_m"][i] * pct),
+            "max_abs_deflection_pct": float(m["abs_max_m"][i] * pct),
+            "max_deflection_mm": float(m["abs_max_m"][i] * 1e3),
+            "relay_ops_total": int(m["relay_operations_total"][i]),
+            "relay_ops_max_zone": int(m["relay_operations_max_zone"][i]),
+            "blanket_max_degC": float(m["blanket_max_K"][i] - 273.15),
+            "heater_energy_kWh": float(m["heater_energy_J"][i] / 3.6e6),
+            "flagged_zones": int(m["flagged_zones"][i]),
+            "false_alarms": int(m["false_alarms"][i]),
+            "first_detection_h": None if np.isnan(m["first_detection_s"][i]) else
             float(m["first_detection_s"][i] / 3600.0),
-        ))
+        }))
         columns = variability_columns(bases[i])
         factors.append((row.name, index, draw, *(columns[c] for c in VARIABILITY_COLUMNS)))
     return out, factors

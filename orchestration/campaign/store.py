@@ -13,10 +13,30 @@ from orchestration.campaign.definition import Campaign, CampaignError, Chunk
 from turbineshell.core.parameters import PlantConditions
 from turbineshell.scenarios import variability_columns
 
-__all__ = ["SCHEMA", "Store", "VARIABILITY_COLUMNS", "folder_lock", "stored_chunks"]
+__all__ = ["SCENARIO_COLUMNS", "SCHEMA", "Store", "VARIABILITY_COLUMNS", "folder_lock",
+           "scenario_row", "stored_chunks"]
 
 #: The variability table's factor columns (every study plant has 20 zones).
 VARIABILITY_COLUMNS = tuple(variability_columns(PlantConditions(n_zones=20)))
+#: The ``scenarios`` table's columns, in order: a scenario's key, its zones and faults
+#: (the fault grammar), then its metrics. Rows are built by name from these
+#: (:func:`scenario_row`), never by position.
+SCENARIO_COLUMNS = (
+    "row", "combo", "draw", "zones", "faults", "peak_to_peak_pct", "mid_max_pct",
+    "mid_min_pct", "max_abs_deflection_pct", "max_deflection_mm", "relay_ops_total",
+    "relay_ops_max_zone", "blanket_max_degC", "heater_energy_kWh", "flagged_zones",
+    "false_alarms", "first_detection_h",
+)
+
+
+def scenario_row(values: dict) -> tuple:
+    """A ``scenarios`` row from its values by column name (every column, no other)."""
+    if set(values) != set(SCENARIO_COLUMNS):
+        raise ValueError(f"scenario row: missing {set(SCENARIO_COLUMNS) - set(values)}, "
+                         f"unknown {set(values) - set(SCENARIO_COLUMNS)}")
+    return tuple(values[c] for c in SCENARIO_COLUMNS)
+
+
 #: The tables. ``relay_ops_total`` / ``relay_ops_max_zone`` are the store's names for the
 #: relay operations (``relay_operations_*`` everywhere in code), kept so that stores
 #: already run stay readable and resumable.
@@ -86,7 +106,8 @@ class Store:
         marks = ",".join("?" * (3 + len(VARIABILITY_COLUMNS)))
         with self.db:  # one transaction: the chunk, its scenarios and their draws, or nothing
             self.db.executemany(
-                "INSERT OR REPLACE INTO scenarios VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)", rows)
+                f"INSERT OR REPLACE INTO scenarios ({', '.join(SCENARIO_COLUMNS)}) "
+                f"VALUES ({','.join('?' * len(SCENARIO_COLUMNS))})", rows)
             self.db.executemany(f"INSERT OR REPLACE INTO variability VALUES ({marks})", factors)
             self.db.execute("INSERT INTO chunks VALUES (?,?,?,?,?)",
                             (chunk.id, chunk.group, chunk.start, chunk.stop, seconds))

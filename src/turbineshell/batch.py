@@ -130,11 +130,16 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
     can_raise_differential, integral_update = _rules["can_raise_differential"], \
         _rules["integral_update"]
 
-    def kernel(step_t, gam_t, group, pass_, on, x0, zones, diffs, blanket0, out_t, offset, hold,
-               mode, half_band, inner_corr, ref_min, ref_max, n_steps, sample_every, dt_s,
-               logic, blanket_limit, integral_limit, y_max, y_min, blanket_max, relay_operations,
-               on_steps, fault_kind, detection_s, rec_t, rec_cmd):
+    def kernel(plant, layout, control, timing, results):
         """Closed loop of every run, run by run (compiled by numba; see the module docstring).
+
+        Five tuples, named by what they hold (see :func:`simulate_batch`, which packs them):
+        ``plant = (step_t, gam_t, group, pass_, on, x0)``, ``layout = (zones, diffs,
+        blanket0)``, ``control = (out_t, offset, hold, mode, half_band, inner_corr,
+        ref_min, ref_max, logic, blanket_limit, integral_limit)``, ``timing = (n_steps,
+        sample_every, dt_s)`` and the outputs it fills, ``results = (y_max, y_min,
+        blanket_max, relay_operations, on_steps, fault_kind, detection_s, rec_t,
+        rec_cmd)``.
 
         System ``g`` is ``step_t[g]``, the columns of ``[Phi | gamma]`` in blocks of
         :data:`STEP_BLOCK` rows, ``(n_blocks, n_temperatures + 1, STEP_BLOCK)`` (zero rows
@@ -150,6 +155,13 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         ``logic = (accommodation, isolation acting)``. Arrays are run-major:
         ``(n_runs, ...)``. The control rules are :mod:`turbineshell.core.rules`.
         """
+        step_t, gam_t, group, pass_, on, x0 = plant
+        zones, diffs, blanket0 = layout
+        (out_t, offset, hold, mode, half_band, inner_corr, ref_min, ref_max, logic,
+         blanket_limit, integral_limit) = control
+        n_steps, sample_every, dt_s = timing
+        (y_max, y_min, blanket_max, relay_operations, on_steps, fault_kind, detection_s,
+         rec_t, rec_cmd) = results
         n = nz // 2
         n_runs, nt = x0.shape
         n_blocks = step_t.shape[1]
@@ -442,18 +454,20 @@ def simulate_batch(
         step_t, heater_t, heater_row = _step_blocks(model, dt_s)
         pass_, on = input_masks(model, override[:, part] == 1, override[:, part] == 0)
         x0 = model.initial_state(profile)
-        kernel(
-            step_t, heater_t, model.group_of_run.astype(np.int64),
-            np.ascontiguousarray(pass_.T), np.ascontiguousarray(on.T),
-            np.ascontiguousarray(x0[:nt].T), _zone_starts(lay, n),
-            np.array([lay.upper.start, lay.lower.start]), lay.blankets.start, out_t,
-            np.ascontiguousarray(outputs.offset[:, 0]),
-            np.ascontiguousarray(controller.hold_profile_K), controller.mode,
-            0.5 * controller.hysteresis_K, 0.5 * controller.inner_offset_K,
-            controller.reference_min_K, controller.reference_max_K, n_steps, sample_every,
-            dt_s, logic, controller.blanket_limit_K, controller.integral_limit_K,
-            y_max[part], y_min[part], blanket_max[part], relay_operations[part], on_steps[part],
-            fault_kind[part], detection_s[part], rec_t[part], rec_cmd[part])
+        plant = (step_t, heater_t, model.group_of_run.astype(np.int64),
+                 np.ascontiguousarray(pass_.T), np.ascontiguousarray(on.T),
+                 np.ascontiguousarray(x0[:nt].T))
+        layout = (_zone_starts(lay, n), np.array([lay.upper.start, lay.lower.start]),
+                  lay.blankets.start)
+        control = (out_t, np.ascontiguousarray(outputs.offset[:, 0]),
+                   np.ascontiguousarray(controller.hold_profile_K), controller.mode,
+                   0.5 * controller.hysteresis_K, 0.5 * controller.inner_offset_K,
+                   controller.reference_min_K, controller.reference_max_K, logic,
+                   controller.blanket_limit_K, controller.integral_limit_K)
+        results = (y_max[part], y_min[part], blanket_max[part], relay_operations[part],
+                   on_steps[part], fault_kind[part], detection_s[part], rec_t[part],
+                   rec_cmd[part])
+        kernel(plant, layout, control, (n_steps, sample_every, dt_s), results)
         # P dt per step with the heater on [J], per run and zone
         energy[part] = np.einsum("rz,rz->r", heater_row[model.group_of_run], on_steps[part])
     summary = LoopSummary(
