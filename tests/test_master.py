@@ -165,3 +165,29 @@ def test_true_deflection_uses_the_plants_beam_geometry(fmus):
                                rtol=1e-12, atol=1e-18)
     default = DeflectionModel(ShellParameters()).deflection(nodes[:12], nodes[12:])
     assert not np.allclose(result.deflection_m[..., 0][-1], default)
+
+
+@pytest.mark.parametrize("controller", ["paper", "robust"])
+def test_one_summary_rule_for_the_loop_and_the_master(fmus, controller):
+    """summary_of(trajectory) applies the loop's own summary rules: on the in-process
+    loop's every-step trajectory it equals the LoopSummary the loop accumulated, and on
+    the master's trajectory it gives the same extremes, relay operations and latched
+    faults. (Heater energy is compared for the loop only: the loop's energy integrator
+    reads one step ahead of the plant FMU's E_heater, noted in issue 14's note.)"""
+    from turbineshell.core.closed_loop import summary_of
+
+    result, summary, traj = _compare(fmus, ["failed:15", "stuck_on:7@5h"], 24.0, MODE_FULL,
+                                     offset=-1.0, controller=controller)
+    cp = controller_preset(controller, ShellParameters())
+    for got in (summary_of(traj, cp), summary_of(result, cp)):
+        np.testing.assert_allclose(got.mid_max_m, summary.mid_max_m, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(got.mid_min_m, summary.mid_min_m, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(got.abs_max_m, summary.abs_max_m, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(got.blanket_max_K, summary.blanket_max_K, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(got.relay_operations, summary.relay_operations)
+    np.testing.assert_array_equal(summary_of(traj, cp).heater_energy_J, summary.heater_energy_J)
+    assert summary.relay_operations.sum() > 0
+    mine = summary_of(result, cp)
+    np.testing.assert_array_equal(mine.fault_kind, summary.fault_kind)
+    np.testing.assert_array_equal(np.isnan(mine.detection_time_s),
+                                  np.isnan(summary.detection_time_s))

@@ -24,13 +24,12 @@ import numpy as np
 from orchestration.cosim.master import SimulationError, run_cosimulation
 from orchestration.interop.fmus import CACHE_DIR, REPO_ROOT, ensure_built, fmu_dir
 from orchestration.process import Interrupted
-from turbineshell.core.closed_loop import Trajectory
+from turbineshell.core.closed_loop import Trajectory, summary_of
 from turbineshell.core.controller import (
     DEFAULT_CONTROLLER,
     MODE_NAMES,
     ControllerParameters,
     controller_preset,
-    hold_reached,
 )
 from turbineshell.faults import Fault
 
@@ -231,41 +230,35 @@ def baseline(fmus: dict[str, Path], dt_s: float, duration_s: float, log=None) ->
     return data | {"path": path}
 
 
-def _one_run(result: Trajectory) -> dict[str, np.ndarray]:
-    """The arrays of a one-run trajectory without their runs axis (for summaries)."""
-    names = ("deflection_m", "zone_K", "relay_operations", "heater_energy_J", "blanket_K",
-             "shell_K")
-    return {name: getattr(result, name)[..., 0] for name in names}
-
-
 def summarise(result: Trajectory, config: RunConfig, peak_m: float,
               ppk_uncontrolled_m: float) -> dict:
-    """Metrics of one run (deflections in % of the uncontrolled peak)."""
-    one = _one_run(result)
-    mid = one["deflection_m"][:, -1]
-    ppk = float(mid.max() - mid.min())
-    cp = config.controller()
-    reached = hold_reached(cp, one["zone_K"].T)
-    hold_h = float(result.time_s[np.argmax(reached)] / 3600.0) if reached.any() else None
+    """Metrics of one run (deflections in % of the uncontrolled peak): the run's
+    :class:`~turbineshell.core.closed_loop.LoopSummary`, by the rules the campaign's
+    summaries use (:func:`~turbineshell.core.closed_loop.summary_of`), in the units of
+    ``summary.json``."""
+    s = summary_of(result, config.controller())
+    ppk = float(s.mid_max_m[0] - s.mid_min_m[0])
+    hold_s = float(s.hold_time_s[0])
     days = result.time_s[-1] / 86400.0
+    ops = s.relay_operations[:, 0]
     return {
         "normaliser_uncontrolled_peak_mm": peak_m * 1e3,
         "peak_to_peak_pct": 100.0 * ppk / peak_m,
         "peak_to_peak_mm": ppk * 1e3,
         "uncontrolled_peak_to_peak_pct": 100.0 * ppk_uncontrolled_m / peak_m,
         "reduction_vs_uncontrolled_pct": 100.0 * (1.0 - ppk / ppk_uncontrolled_m),
-        "mid_span_max_pct": 100.0 * float(mid.max()) / peak_m,
-        "mid_span_min_pct": 100.0 * float(mid.min()) / peak_m,
-        "max_abs_deflection_pct": 100.0 * float(np.abs(one["deflection_m"]).max()) / peak_m,
-        "time_to_hold_h": hold_h,
-        "relay_operations_total": int(one["relay_operations"].sum()),
-        "relay_operations_max_zone": int(one["relay_operations"].max()),
-        "relay_operations_per_zone_per_day_max": float(one["relay_operations"].max() / days),
-        "relay_operations_by_zone": one["relay_operations"].tolist(),
-        "heater_energy_kWh": float(one["heater_energy_J"][-1] / 3.6e6),
-        "mean_heater_power_kW": float(one["heater_energy_J"][-1] / result.time_s[-1] / 1e3),
-        "max_blanket_temperature_degC": float(one["blanket_K"].max() - 273.15),
-        "final_mean_shell_temperature_degC": float(one["shell_K"][-1].mean() - 273.15),
+        "mid_span_max_pct": 100.0 * float(s.mid_max_m[0]) / peak_m,
+        "mid_span_min_pct": 100.0 * float(s.mid_min_m[0]) / peak_m,
+        "max_abs_deflection_pct": 100.0 * float(s.abs_max_m[0]) / peak_m,
+        "time_to_hold_h": None if np.isnan(hold_s) else hold_s / 3600.0,
+        "relay_operations_total": int(ops.sum()),
+        "relay_operations_max_zone": int(ops.max()),
+        "relay_operations_per_zone_per_day_max": float(ops.max() / days),
+        "relay_operations_by_zone": ops.tolist(),
+        "heater_energy_kWh": float(s.heater_energy_J[0] / 3.6e6),
+        "mean_heater_power_kW": float(s.heater_energy_J[0] / result.time_s[-1] / 1e3),
+        "max_blanket_temperature_degC": float(s.blanket_max_K[0] - 273.15),
+        "final_mean_shell_temperature_degC": float(result.shell_K[-1, :, 0].mean() - 273.15),
         "detected_faults": detected_faults(result),
     }
 

@@ -145,6 +145,43 @@ class LoopSummary:
         return (self.mid_max_m - self.mid_min_m) / normaliser_m
 
 
+def summary_of(trajectory: Trajectory, controller: ControllerParameters | None = None
+               ) -> LoopSummary:
+    """The :class:`LoopSummary` of recorded runs, by the rules the loop applies as it
+    runs: the campaign's summary type, for the FMU master's run too.
+
+    Extremes are over the recorded rows, so they equal the loop's own summary when
+    every step was recorded (the master records every step). Relay operations are the
+    controller's count when the trajectory has it, else the off-to-on switchings of the
+    recorded commands. ``controller`` gives the time to hold (else NaN).
+    """
+    mid = trajectory.deflection_m[:, -1]
+    runs = mid.shape[-1]
+    if trajectory.relay_operations is not None:
+        operations = trajectory.relay_operations
+    else:
+        cmd = trajectory.heater_command.astype(np.int8)
+        first = cmd[:1] > 0
+        operations = first[0] + (np.diff(cmd, axis=0) > 0).sum(axis=0)
+    hold = np.full(runs, np.nan)
+    if controller is not None:
+        reached = hold_reached(controller, np.moveaxis(trajectory.zone_K, 0, 1))  # (rec, runs)
+        hit = reached.any(axis=0)
+        hold[hit] = trajectory.time_s[np.argmax(reached, axis=0)[hit]]
+    return LoopSummary(
+        mid_max_m=mid.max(axis=0),
+        mid_min_m=mid.min(axis=0),
+        abs_max_m=np.abs(trajectory.deflection_m).max(axis=(0, 1)),
+        relay_operations=operations,
+        blanket_max_K=trajectory.blanket_K.max(axis=(0, 1)),
+        heater_energy_J=trajectory.heater_energy_J[-1],
+        hold_time_s=hold,
+        fault_kind=trajectory.fault_kind,
+        detection_time_s=None if trajectory.fault_time_s is None else
+        np.where(trajectory.fault_time_s >= 0, trajectory.fault_time_s, np.nan),
+    )
+
+
 def simulate(
     params: ShellParameters,
     profile: HotShutdownProfile,
