@@ -44,7 +44,7 @@ def flops_per_scenario_step(controller: str = "robust") -> float:
     the node differentials (the heater columns, added only for heaters that are on, and
     the elementwise controller work are left out)."""
     from turbineshell.core import ShellParameters, ThermalModel
-    from turbineshell.core.closed_loop import _OutputMap
+    from turbineshell.core.closed_loop import OutputMap
     from turbineshell.core.controller import controller_preset
     from turbineshell.core.deflection import DeflectionModel
 
@@ -52,7 +52,7 @@ def flops_per_scenario_step(controller: str = "robust") -> float:
     model = ThermalModel(p)
     nt = model.layout.n_temperatures
     defl = DeflectionModel(p)
-    out = _OutputMap(defl, defl.zone_estimate_map(p.n_zones_per_half),
+    out = OutputMap(defl, defl.zone_estimate_map(p.n_zones_per_half),
                      controller_preset(controller), model.layout)
     return 2.0 * (nt * (nt + 1) + out.matrix.size)
 

@@ -31,6 +31,7 @@ from turbineshell.core.controller import (
     ControllerParameters,
     controller_preset,
 )
+from turbineshell.core.validation import steps_of
 from turbineshell.faults import Fault
 
 __all__ = ["RunConfig", "SimulationError", "baseline", "run_case", "summarise"]
@@ -90,10 +91,10 @@ class RunConfig:
             option = next((opt for name, opt in _OPTION_OF.items() if str(err).startswith(name)),
                           "controller setting")
             raise ValueError(f"{option}: {err}") from None
-        if not _is_whole(config.duration_s / config.dt_s):
+        if steps_of(config.duration_s, config.dt_s) is None:
             raise ValueError(f"--duration {config.duration_s:g} s is not a whole number of "
                              f"--step {config.dt_s:g} s")
-        if not _is_whole(period / config.dt_s):
+        if steps_of(period, config.dt_s) is None:
             raise ValueError(f"--step {config.dt_s:g} s must divide the controller sample "
                              f"period {period:g} s")
         for fault in faults:
@@ -181,10 +182,6 @@ def controller_fmu_parameters(cp: ControllerParameters) -> dict:
 
 _OPTION_OF = {"hold_min_K": "--hold", "inner_offset_K": "--inner-offset",
               "gain_K_per_m": "--gain/--gain-matrix"}
-
-
-def _is_whole(ratio: float) -> bool:
-    return round(ratio) >= 1 and abs(ratio - round(ratio)) <= 1e-9 * ratio
 
 
 def read_gain_matrix(path: Path) -> np.ndarray:

@@ -56,6 +56,7 @@ import numpy as np
 from orchestration.cosim.fmi import FmuCallError, FmuInstance
 from turbineshell.core import DeflectionModel, ShellParameters
 from turbineshell.core.closed_loop import Trajectory
+from turbineshell.core.validation import steps_of
 from turbineshell.faults import Fault, InputOverride, ParameterOverride, onset_step
 
 N = 10
@@ -162,8 +163,8 @@ def run_cosimulation(
     if scheme not in SCHEMES:
         raise SimulationError(f"unknown exchange scheme {scheme!r}: valid schemes are "
                               f"{', '.join(SCHEMES)}")
-    n_steps = int(round(duration_s / dt_s))
-    if n_steps < 1 or abs(n_steps * dt_s - duration_s) > 1e-9 * duration_s:
+    n_steps = steps_of(duration_s, dt_s)
+    if n_steps is None:
         raise SimulationError(
             f"duration {duration_s} s is not a whole number of {dt_s} s steps")
     param_faults: dict[int, dict] = {}

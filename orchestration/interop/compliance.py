@@ -173,8 +173,10 @@ def check_default_experiment(path: Path) -> CheckResult:
         problems.append(f"stopTime {stop:g} s is not after startTime {start:g} s")
     if not step > 0:
         problems.append(f"stepSize {step:g} s is not positive")
+    from turbineshell.core.validation import steps_of
+
     steps = (stop - start) / step if step > 0 else math.nan
-    if step > 0 and stop > start and abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
+    if step > 0 and stop > start and steps_of(stop - start, step) is None:
         problems.append(f"duration {stop - start:g} s is not a whole number of "
                         f"{step:g} s steps ({steps:.6g})")
     summary = f"{_duration(stop - start)} at {_duration(step)}"

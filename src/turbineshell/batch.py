@@ -43,12 +43,12 @@ import numpy as np
 
 from . import _products
 from .core import rules
-from .core.closed_loop import LoopSummary, _OutputMap, _whole_steps, input_masks
+from .core.closed_loop import LoopSummary, OutputMap, input_masks
 from .core.controller import FAULT_FAILED, FAULT_STUCK, MODE_FULL, MODE_OFF, ControllerParameters
 from .core.deflection import DeflectionModel
 from .core.parameters import HotShutdownProfile, PlantConditions, ShellParameters
 from .core.thermal import StateLayout, ThermalModel
-from .core.validation import check_range
+from .core.validation import check_range, whole_steps
 
 #: Rows per block of the plant step product and of the output product: each block's
 #: sums stay in registers (12 and 6 AVX2 vectors) while ``x`` is read once per block.
@@ -365,7 +365,7 @@ def _zone_starts(lay, n: int) -> np.ndarray:
     return np.array([upper[0], lower[0]])
 
 
-def _output_blocks(outputs: _OutputMap, lay) -> np.ndarray:
+def _output_blocks(outputs: OutputMap, lay) -> np.ndarray:
     """The output map's columns put in node order (the kernel forms the differentials
     ``T_u,i - T_l,i`` of shell nodes ``i = 0..nn-1`` as one contiguous difference), in
     blocks of :data:`OUT_BLOCK` outputs: ``(n_blocks, nn, OUT_BLOCK)``."""
@@ -426,8 +426,8 @@ def simulate_batch(
         ``hold_time_s`` is not tracked (NaN).
     """
     dt_s = check_range("dt_s", dt_s, 1e-3, 1e6)
-    n_steps = _whole_steps("duration_s", duration_s, dt_s)
-    sample_every = _whole_steps("sample_period_s", controller.sample_period_s, dt_s)
+    n_steps = whole_steps("duration_s", duration_s, dt_s)
+    sample_every = whole_steps("sample_period_s", controller.sample_period_s, dt_s)
     if isinstance(conditions, PlantConditions):
         conditions = [conditions]
     conditions = list(conditions)
@@ -436,7 +436,7 @@ def simulate_batch(
     override = (np.full((nz, runs), -1) if input_override is None
                 else np.broadcast_to(np.asarray(input_override), (nz, runs)))
     defl = DeflectionModel(params)
-    outputs = _OutputMap(defl, defl.zone_estimate_map(n), controller, lay)
+    outputs = OutputMap(defl, defl.zone_estimate_map(n), controller, lay)
     out_t = _output_blocks(outputs, lay)
     n_st = defl.n_stations
     y_max, y_min = np.empty((runs, n_st)), np.empty((runs, n_st))

@@ -31,7 +31,7 @@ from .counting import ByteCounts
 from .deflection import DeflectionModel
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
 from .thermal import FusedStepper, ThermalModel
-from .validation import check_int_range, check_range
+from .validation import check_int_range, check_range, whole_steps
 
 
 @dataclass(frozen=True)
@@ -235,14 +235,14 @@ def simulate(
     (LoopSummary, Trajectory or None)
     """
     dt_s = check_range("dt_s", dt_s, 1e-3, 1e6)
-    n_steps = _whole_steps("duration_s", duration_s, dt_s)
-    sample_every = _whole_steps("sample_period_s", controller.sample_period_s, dt_s)
+    n_steps = whole_steps("duration_s", duration_s, dt_s)
+    sample_every = whole_steps("sample_period_s", controller.sample_period_s, dt_s)
     check_int_range("record_every", record_every, 0, max(n_steps, 1))
     model = ThermalModel(params, conditions, n_runs=n_runs, gemm_groups=gemm_groups)
     runs, lay, n = model.n_runs, model.layout, params.n_zones_per_half
     defl = DeflectionModel(params)
     estimate_map = defl.zone_estimate_map(n)
-    outputs = _OutputMap(defl, estimate_map, controller, lay)
+    outputs = OutputMap(defl, estimate_map, controller, lay)
     ctrl = CascadedController(controller, runs)
     override = (np.full((2 * n, runs), -1) if input_override is None
                 else np.broadcast_to(np.asarray(input_override), (2 * n, runs)))
@@ -409,7 +409,7 @@ class _PlantInputs:
         return out
 
 
-class _OutputMap:
+class OutputMap:
     """True deflection at every station and, at controller samples, the outer-loop
     correction, with one small product on the upper-minus-lower node differences.
 
@@ -529,16 +529,6 @@ class _RunningStats:
             heater_energy_J=np.array(heater_energy_J, copy=True),
             hold_time_s=hold_time_s,
         )
-
-
-def _whole_steps(name: str, value: float, dt_s: float) -> int:
-    steps = round(value / dt_s)
-    if steps < 1 or abs(steps * dt_s - value) > 1e-9 * max(value, 1.0):
-        raise ValueError(
-            f"{name} = {value!r} s is not a whole number (>= 1) of communication steps "
-            f"of {dt_s!r} s"
-        )
-    return steps
 
 
 def _switch_conditions(model, params, change: ConditionsChange, runs: int) -> ThermalModel:

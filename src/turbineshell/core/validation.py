@@ -90,3 +90,27 @@ def check_fields(instance, ranges: dict) -> None:
     """Check every field named in ``ranges`` (``{name: (lo, hi)}``) of a dataclass."""
     for name, (lo, hi) in ranges.items():
         check_range(name, getattr(instance, name), lo, hi)
+
+
+def steps_of(value: float, dt_s: float) -> int | None:
+    """The number of ``dt_s`` steps in ``value`` if it is a whole number >= 1 (within
+    1e-9 of ``value``, or of 1 s for shorter spans), else None: the one rule for run
+    durations, sample periods and default experiments."""
+    if not (dt_s > 0 and math.isfinite(value) and math.isfinite(dt_s)):
+        return None
+    steps = round(value / dt_s)
+    if steps < 1 or abs(steps * dt_s - value) > 1e-9 * max(value, 1.0):
+        return None
+    return steps
+
+
+def whole_steps(name: str, value: float, dt_s: float) -> int:
+    """:func:`steps_of`, or a ValueError naming ``name``, the value and the step."""
+    steps = steps_of(value, dt_s)
+    if steps is None:
+        raise ValueError(
+            f"{name} = {value!r} s is not a whole number (>= 1) of communication steps "
+            f"of {dt_s!r} s"
+        )
+    return steps
+
