@@ -39,13 +39,13 @@ def run_chunk(chunk: Chunk, campaign: Campaign,
     scenarios = resolve(groups(campaign)[chunk.group], chunk.start, chunk.stop)
     # drawn once: the batch runs them and the store records them
     bases = scenario_draws(campaign.seed, scenarios, params.n_zones)
+    combos = [row.combination(index) for row, index, _ in scenarios]  # unranked once
     m = run_batch(params, profile, campaign.controller_parameters(params), scenarios,
                   campaign.seed, campaign.duration_s, campaign.dt_s, engine=simulate_batch,
-                  bases=bases)
+                  bases=bases, combos=combos)
     pct = 100.0 / normaliser_m
     out, factors = [], []
-    for i, (row, index, draw) in enumerate(scenarios):
-        combo = row.combination(index)
+    for i, ((row, index, draw), combo) in enumerate(zip(scenarios, combos, strict=True)):
         out.append(scenario_row({
             "row": row.name, "combo": index, "draw": draw, "zones": ",".join(map(str, combo)),
             "faults": " ".join(row.fault_specs(combo)),

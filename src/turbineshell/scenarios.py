@@ -286,6 +286,7 @@ def run_batch(
     sub_batch: int = SUB_BATCH,
     engine=None,
     bases: list[PlantConditions] | None = None,
+    combos: list[tuple[int, ...]] | None = None,
 ) -> dict[str, np.ndarray]:
     """Simulate ``(row, combination index, draw)`` scenarios as one batch.
 
@@ -308,7 +309,8 @@ def run_batch(
 
     ``bases`` may give the scenarios' variability draws, one per scenario, as
     computed above (a caller that also stores them draws them once); they are
-    drawn here when omitted.
+    drawn here when omitted. ``combos`` may likewise give each scenario's zones
+    (``row.combination(index)``), so a caller that also records them unranks once.
 
     Returns per-scenario metrics: mid-span max/min and max |y| over all
     stations [m], relay closings (total and worst zone), hottest blanket [K],
@@ -325,9 +327,14 @@ def run_batch(
     elif len(bases) != n_real:
         raise ValueError(f"bases has {len(bases)} entries: exactly one per scenario "
                          f"({n_real}) is required")
+    if combos is None:
+        combos = [row.combination(int(index)) for row, index, _ in scenarios]
+    elif len(combos) != n_real:
+        raise ValueError(f"combos has {len(combos)} entries: exactly one per scenario "
+                         f"({n_real}) is required")
     conds, overrides = [], []
-    for (row, index, _), base in zip(scenarios, bases, strict=True):
-        cond, ov = scenario(row, row.combination(int(index)), base)
+    for (row, _, _), combo, base in zip(scenarios, combos, bases, strict=True):
+        cond, ov = scenario(row, combo, base)
         conds.append(cond)
         overrides.append(ov)
     if engine is None:
@@ -353,8 +360,8 @@ def run_batch(
         for name in ("mid_max_m", "mid_min_m", "abs_max_m", "relay_operations", "blanket_max_K",
                      "heater_energy_J", "fault_kind", "detection_time_s")
     })
-    expected = np.array([scenario_faults(row, row.combination(int(index)))
-                         for row, index, _ in scenarios]).T
+    expected = np.array([scenario_faults(row, combo)
+                         for (row, _, _), combo in zip(scenarios, combos, strict=True)]).T
     flagged = summary.fault_kind[:, :n_real] != 0
     out = {
         "mid_max_m": summary.mid_max_m,
