@@ -263,6 +263,14 @@ def summarise(result: Trajectory, config: RunConfig, peak_m: float,
 _FAULT_NAMES = {1: "failed", 2: "stuck closed"}
 
 
+def _shown(path: Path) -> str:
+    """``path`` relative to the working directory when it is below it (as typed)."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def detected_faults(result: Trajectory) -> list[dict]:
     """The heater faults the controller latched: zone, kind, detection time [h] and
     whether its isolation contactor was opened, in detection order."""
@@ -339,7 +347,7 @@ def format_summary(metrics: dict, config: RunConfig, out_dir: Path) -> str:
         f"(mean {metrics['mean_heater_power_kW']:.1f} kW); hottest blanket "
         f"{metrics['max_blanket_temperature_degC']:.0f} degC",
         f"  faults detected       : {detected}",
-        f"  results               : {out_dir}",
+        f"  results               : {_shown(out_dir)}",
     ]
     return "\n".join(lines)
 
