@@ -172,8 +172,9 @@ def test_one_summary_rule_for_the_loop_and_the_master(fmus, controller):
     """summary_of(trajectory) applies the loop's own summary rules: on the in-process
     loop's every-step trajectory it equals the LoopSummary the loop accumulated, and on
     the master's trajectory it gives the same extremes, relay operations and latched
-    faults. (Heater energy is compared for the loop only: the loop's energy integrator
-    reads one step ahead of the plant FMU's E_heater, noted in issue 14's note.)"""
+    faults. (Heater energy is compared for the loop only: with this mid-run onset the
+    loop's energy reads one step ahead of the plant FMU's E_heater, a discrepancy
+    recorded in issue 14's note and not yet located.)"""
     from turbineshell.core.closed_loop import summary_of
 
     result, summary, traj = _compare(fmus, ["failed:15", "stuck_on:7@5h"], 24.0, MODE_FULL,
