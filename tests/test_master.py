@@ -171,10 +171,10 @@ def test_true_deflection_uses_the_plants_beam_geometry(fmus):
 def test_one_summary_rule_for_the_loop_and_the_master(fmus, controller):
     """summary_of(trajectory) applies the loop's own summary rules: on the in-process
     loop's every-step trajectory it equals the LoopSummary the loop accumulated, and on
-    the master's trajectory it gives the same extremes, relay operations and latched
-    faults. (Heater energy is compared for the loop only: with this mid-run onset the
-    loop's energy reads one step ahead of the plant FMU's E_heater, a discrepancy
-    recorded in issue 14's note and not yet located.)"""
+    the master's trajectory it gives the same extremes, relay operations, heater energy
+    and latched faults. The recorded energy rows equal the plant FMU's E_heater: with
+    a mid-run onset they used to read one step ahead (the fused stepper counts a step's
+    energy when its inputs are set; the loop recorded after setting them)."""
     from turbineshell.core.closed_loop import summary_of
 
     result, summary, traj = _compare(fmus, ["failed:15", "stuck_on:7@5h"], 24.0, MODE_FULL,
@@ -186,7 +186,9 @@ def test_one_summary_rule_for_the_loop_and_the_master(fmus, controller):
         np.testing.assert_allclose(got.abs_max_m, summary.abs_max_m, rtol=0, atol=1e-15)
         np.testing.assert_allclose(got.blanket_max_K, summary.blanket_max_K, rtol=0, atol=1e-9)
         np.testing.assert_array_equal(got.relay_operations, summary.relay_operations)
-    np.testing.assert_array_equal(summary_of(traj, cp).heater_energy_J, summary.heater_energy_J)
+        np.testing.assert_allclose(got.heater_energy_J, summary.heater_energy_J, rtol=1e-12)
+    np.testing.assert_allclose(traj.heater_energy_J, result.heater_energy_J, rtol=1e-12,
+                               atol=1e-3)
     assert summary.relay_operations.sum() > 0
     mine = summary_of(result, cp)
     np.testing.assert_array_equal(mine.fault_kind, summary.fault_kind)

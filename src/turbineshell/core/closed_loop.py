@@ -292,18 +292,23 @@ def simulate(
             stats.count_relay_operations(cmd, previous)
             if isolating:
                 isolated = ctrl.isolate
+        # the state at t_k is read before the step's inputs are set: the fused stepper
+        # counts a step's heater energy when its inputs are set
+        recording = record_every and k % record_every == 0
+        state = plant.state() if recording else None
         # plant input (overrides, the controller not told), then the plant's own faults
         # and the isolation contactors; ``effective`` is also the next power feedback
         plant.set_inputs(inputs.apply(cmd, isolated, out=effective))
-        if record_every and k % record_every == 0:
-            _record(rec, k // record_every, k * dt_s, plant.state(), lay, y_true, y_est, cmd,
+        if recording:
+            _record(rec, k // record_every, k * dt_s, state, lay, y_true, y_est, cmd,
                     plant.inputs > 0.5, ctrl.references)
         plant.advance()
+    final = plant.state()  # at t_end, before any inputs for a step that is not taken
     if record_every and n_steps % record_every == 0:
         plant.set_inputs(inputs.apply(cmd, isolated, out=effective))
-        _record(rec, n_rec - 1, n_steps * dt_s, plant.state(), lay, y_true, y_est, cmd,
+        _record(rec, n_rec - 1, n_steps * dt_s, final, lay, y_true, y_est, cmd,
                 plant.inputs > 0.5, ctrl.references)
-    summary = stats.summary(plant.state()[lay.heater_energy], hold_time)
+    summary = stats.summary(final[lay.heater_energy], hold_time)
     summary.fault_kind = ctrl.fault_kind.copy()
     summary.detection_time_s = ctrl.detection_time_s.copy()
     trajectory = Trajectory(**rec) if record_every else None
