@@ -30,6 +30,7 @@ import numpy as np
 
 from orchestration.case.study import RunConfig, cosimulate
 from orchestration.interop.fmus import REPO_ROOT, ensure_built
+from turbineshell.core.closed_loop import relay_closings
 from turbineshell.faults import parse_faults
 
 GOLDEN_DIR = REPO_ROOT / "tests" / "golden"
@@ -55,7 +56,7 @@ def columns(result) -> dict[str, np.ndarray]:
     cols["y_mid_m"] = result.deflection_m[..., 0][rows, -1]
     cols["y_est_mid_m"] = result.deflection_estimate_m[..., 0][rows, -1]
     cols["E_heater_J"] = result.heater_energy_J[..., 0][rows]
-    closed = np.diff(result.heater_command[..., 0].astype(int), axis=0, prepend=0) > 0
+    closed = relay_closings(result.heater_command[..., 0])
     cols["relay_operations"] = np.cumsum(closed.sum(axis=1))[rows]
     return cols
 

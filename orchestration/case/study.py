@@ -414,7 +414,7 @@ def replaced_atomically(path: Path):
 
 def cosimulate(fmus, config: RunConfig, progress: bool = False) -> Trajectory:
     """The co-simulation of one case, with an optional progress bar."""
-    n_steps = int(round(config.duration_s / config.dt_s))
+    n_steps = steps_of(config.duration_s, config.dt_s)
     bar = None
     if progress:
         from tqdm import tqdm

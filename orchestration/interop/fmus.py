@@ -80,25 +80,29 @@ def _source(name: str) -> tuple[Path, str]:
 
 def is_current(name: str) -> bool:
     """True if the FMU exists and was built from the current sources."""
-    script, _ = _source(name)
     with tempfile.TemporaryDirectory(prefix="fmubundle_") as tmp:
-        return not is_stale(fmu_path(name), fmu_sources(script, [stage_bundle(Path(tmp))]))
+        return _is_current(name, stage_bundle(Path(tmp)))
+
+
+def _is_current(name: str, bundle: Path) -> bool:
+    return not is_stale(fmu_path(name), fmu_sources(_source(name)[0], [bundle]))
 
 
 def ensure_built(names=None, force: bool = False, log=None) -> dict[str, Path]:
     """Build the named FMUs (all by default) if missing or stale; return their paths."""
     names = list(FMU_SOURCES) if names is None else list(names)
     out = {}
-    for name in names:
-        script, _ = _source(name)
-        if not script.is_file():
-            raise BuildError(
-                f"FMU source {script} is missing: build the FMUs from a source checkout"
-            )
-        if force or not is_current(name):
-            if log:
-                log(f"building {name} FMU from {script.relative_to(REPO_ROOT)} ...")
-            with tempfile.TemporaryDirectory(prefix="fmubundle_") as tmp:
-                build_fmu(script, fmu_dir(), [stage_bundle(Path(tmp))])
-        out[name] = fmu_path(name)
+    with tempfile.TemporaryDirectory(prefix="fmubundle_") as tmp:
+        bundle = stage_bundle(Path(tmp))  # once: every FMU carries the same bundle
+        for name in names:
+            script, _ = _source(name)
+            if not script.is_file():
+                raise BuildError(
+                    f"FMU source {script} is missing: build the FMUs from a source checkout"
+                )
+            if force or not _is_current(name, bundle):
+                if log:
+                    log(f"building {name} FMU from {script.relative_to(REPO_ROOT)} ...")
+                build_fmu(script, fmu_dir(), [bundle])
+            out[name] = fmu_path(name)
     return out

@@ -145,6 +145,12 @@ class LoopSummary:
         return (self.mid_max_m - self.mid_min_m) / normaliser_m
 
 
+def relay_closings(heater_command: np.ndarray) -> np.ndarray:
+    """Where a relay closed: ``True`` at record ``k`` of a zone commanded on there and off
+    at record ``k - 1`` (off before the first), same shape as ``heater_command``."""
+    return np.diff(heater_command.astype(np.int8), axis=0, prepend=0) > 0
+
+
 def summary_of(trajectory: Trajectory, controller: ControllerParameters | None = None
                ) -> LoopSummary:
     """The :class:`LoopSummary` of recorded runs, by the rules the loop applies as it
@@ -160,9 +166,7 @@ def summary_of(trajectory: Trajectory, controller: ControllerParameters | None =
     if trajectory.relay_operations is not None:
         operations = trajectory.relay_operations
     else:
-        cmd = trajectory.heater_command.astype(np.int8)
-        first = cmd[:1] > 0
-        operations = first[0] + (np.diff(cmd, axis=0) > 0).sum(axis=0)
+        operations = relay_closings(trajectory.heater_command).sum(axis=0)
     hold = np.full(runs, np.nan)
     if controller is not None:
         reached = hold_reached(controller, np.moveaxis(trajectory.zone_K, 0, 1))  # (rec, runs)

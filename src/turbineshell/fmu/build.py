@@ -29,6 +29,7 @@ A ``<name>.fmu.sources.json`` file next to the FMU records a hash of the sources
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import json
 import os
@@ -243,26 +244,35 @@ def postprocess_model_description(xml: bytes) -> bytes:
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
 
-def postprocess_fmu(fmu_path: Path) -> None:
-    """Rewrite ``modelDescription.xml`` inside ``fmu_path``; every other member is copied as is."""
-    fmu_path = Path(fmu_path)
+def _read_members(fmu_path: Path) -> list[tuple[zipfile.ZipInfo, bytes]]:
     with zipfile.ZipFile(fmu_path) as zin:
-        members = [(info, zin.read(info)) for info in zin.infolist()]
-    names = [info.filename for info, _ in members]
-    if MODEL_DESCRIPTION not in names:
-        raise BuildError(f"{fmu_path}: no {MODEL_DESCRIPTION}")
+        return [(info, zin.read(info)) for info in zin.infolist()]
+
+
+def _rewrite(fmu_path: Path, members) -> None:
+    """Write ``members`` (``(ZipInfo, bytes)`` pairs) as ``fmu_path``, replacing it in
+    one rename (a half-written FMU is never left under its name)."""
     fd, tmp = tempfile.mkstemp(dir=fmu_path.parent, suffix=".fmu.tmp")
     os.close(fd)
     try:
         with zipfile.ZipFile(tmp, "w") as zout:
             for info, data in members:
-                if info.filename == MODEL_DESCRIPTION:
-                    data = postprocess_model_description(data)
                 zout.writestr(info, data)
         os.replace(tmp, fmu_path)
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
+
+
+def postprocess_fmu(fmu_path: Path) -> None:
+    """Rewrite ``modelDescription.xml`` inside ``fmu_path``; every other member is copied as is."""
+    fmu_path = Path(fmu_path)
+    members = _read_members(fmu_path)
+    if MODEL_DESCRIPTION not in [info.filename for info, _ in members]:
+        raise BuildError(f"{fmu_path}: no {MODEL_DESCRIPTION}")
+    _rewrite(fmu_path, [(info, postprocess_model_description(data)
+                         if info.filename == MODEL_DESCRIPTION else data)
+                        for info, data in members])
 
 
 # ---------------------------------------------------------------------- FMI guard
@@ -291,6 +301,16 @@ def compile_guard(out: Path) -> Path | None:
     return out
 
 
+@functools.cache
+def _compiled_guard(source_digest: str, cc: str | None) -> bytes | None:
+    """The guard's binary for one source and compiler (the three FMUs of a build share
+    one compilation)."""
+    if cc is None:
+        return None
+    with tempfile.TemporaryDirectory(prefix="fmi2guard_") as tmp:
+        return compile_guard(Path(tmp) / "guard.so").read_bytes()
+
+
 def install_guard(fmu_path: Path, log=None) -> bool:
     """Put the compiled FMI guard in front of pythonfmu's Linux binary (idempotent).
 
@@ -298,40 +318,30 @@ def install_guard(fmu_path: Path, log=None) -> bool:
     was found; the FMU is then left with pythonfmu's binary alone.
     """
     fmu_path = Path(fmu_path)
-    with tempfile.TemporaryDirectory(prefix="fmi2guard_") as tmp:
-        guard = compile_guard(Path(tmp) / "guard.so")
-        if guard is None:
-            message = (f"warning: {fmu_path.name}: no C compiler ($CC, cc or gcc), so the FMI "
-                       "guard (state machine and time checks) is not installed")
-            (log or (lambda m: print(m, file=sys.stderr)))(message)
-            return False
-        with zipfile.ZipFile(fmu_path) as zin:
-            members = {info.filename: (info, zin.read(info)) for info in zin.infolist()}
-        libraries = [n for n in members if n.startswith(GUARDED_BINARY_DIR)
-                     and n.endswith(".so") and not n.endswith(INNER_SUFFIX)]
-        if len(libraries) != 1:
-            raise BuildError(f"{fmu_path}: expected one {GUARDED_BINARY_DIR}*.so, "
-                             f"found {libraries}")
-        name = libraries[0]
-        inner = name[: -len(".so")] + INNER_SUFFIX
-        if inner not in members:  # first time: pythonfmu's binary moves aside
-            info, data = members.pop(name)
-            info.filename = inner
-            members[inner] = (info, data)
-        info = zipfile.ZipInfo(name, date_time=members[inner][0].date_time)
-        info.compress_type = zipfile.ZIP_DEFLATED
-        info.external_attr = 0o755 << 16
-        members[name] = (info, guard.read_bytes())
-        fd, out = tempfile.mkstemp(dir=fmu_path.parent, suffix=".fmu.tmp")
-        os.close(fd)
-        try:
-            with zipfile.ZipFile(out, "w") as zout:
-                for info, data in members.values():
-                    zout.writestr(info, data)
-            os.replace(out, fmu_path)
-        finally:
-            if os.path.exists(out):
-                os.remove(out)
+    guard = _compiled_guard(hashlib.sha256(GUARD_SOURCE.read_bytes()).hexdigest(),
+                            _c_compiler())
+    if guard is None:
+        message = (f"warning: {fmu_path.name}: no C compiler ($CC, cc or gcc), so the FMI "
+                   "guard (state machine and time checks) is not installed")
+        (log or (lambda m: print(m, file=sys.stderr)))(message)
+        return False
+    members = {info.filename: (info, data) for info, data in _read_members(fmu_path)}
+    libraries = [n for n in members if n.startswith(GUARDED_BINARY_DIR)
+                 and n.endswith(".so") and not n.endswith(INNER_SUFFIX)]
+    if len(libraries) != 1:
+        raise BuildError(f"{fmu_path}: expected one {GUARDED_BINARY_DIR}*.so, "
+                         f"found {libraries}")
+    name = libraries[0]
+    inner = name[: -len(".so")] + INNER_SUFFIX
+    if inner not in members:  # first time: pythonfmu's binary moves aside
+        info, data = members.pop(name)
+        info.filename = inner
+        members[inner] = (info, data)
+    info = zipfile.ZipInfo(name, date_time=members[inner][0].date_time)
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.external_attr = 0o755 << 16
+    members[name] = (info, guard)
+    _rewrite(fmu_path, list(members.values()))
     return True
 
 

@@ -210,7 +210,7 @@ _NOT_STATE = frozenset({
 _STATE_TAG = "turbineshell-fmu-state-1"
 #: What a serialised state may contain: numpy arrays, this package's dataclasses and
 #: models, builtins. Anything else in the bytes is refused, not imported.
-_STATE_MODULES = ("numpy", "turbineshell.", "collections", "copyreg", "_codecs")
+_STATE_MODULES = ("numpy", "turbineshell", "collections", "copyreg", "_codecs")
 
 
 class _StateUnpickler(pickle.Unpickler):
@@ -218,7 +218,7 @@ class _StateUnpickler(pickle.Unpickler):
         if module == "builtins" and name in ("slice", "range", "set", "frozenset",
                                              "complex", "bytearray"):
             return super().find_class(module, name)
-        if module.startswith(_STATE_MODULES) or module in ("numpy", "turbineshell"):
+        if module.split(".", 1)[0] in _STATE_MODULES:
             return super().find_class(module, name)
         raise pickle.UnpicklingError(f"a serialised FMU state cannot contain {module}.{name}")
 
@@ -404,12 +404,12 @@ class GuardedSlave(Fmi2Slave):
         self.start_time, self.stop_time, self.tolerance = start_time, stop_time, tolerance
 
     def enter_initialization_mode(self):
+        """fmi2EnterInitializationMode: compute the initial state from the values set so far."""
         # The outputs are initial unknowns: a master may read them in Initialization
         # Mode (libcosim propagates outputs to inputs there, before it leaves it), and
         # must then get the initial state, not the start values (0 K). Compute it from
         # the values set so far; exitInitializationMode recomputes it from the final
         # values and is where any problem is reported, so nothing is logged here.
-        """fmi2EnterInitializationMode: compute the initial state from the values set so far."""
         if self._invalid:
             return
         try:
