@@ -826,18 +826,25 @@ def test_stored_variability_is_the_plant_each_scenario_ran(baseline):
 def test_normaliser_cache_returns_the_computed_value_bit_for_bit(tmp_path, monkeypatch):
     """The cached normaliser is the uncontrolled cooldown's peak itself, and a changed
     core (another digest) does not read it."""
+    from orchestration.case import baseline as baseline_mod
     from turbineshell.core import preset
     from turbineshell.core.closed_loop import uncontrolled_peak_m
 
-    normaliser = _memo_normaliser.__wrapped__  # the module's own, not the memo
-    monkeypatch.setattr(scheduler, "_cache_dir", lambda: tmp_path)
-    first = normaliser(300 * 3600.0, 60.0)
-    (cached,) = tmp_path.glob("normaliser-*.txt")
-    assert first == uncontrolled_peak_m(*preset(), 300 * 3600.0, 60.0)
-    cached.write_text(repr(2 * first))  # proves the second call reads the file
-    assert normaliser(300 * 3600.0, 60.0) == 2 * first
-    monkeypatch.setattr(scheduler, "_core_digest", lambda: "another-core")
-    assert normaliser(300 * 3600.0, 60.0) == first
+    def normaliser():
+        return baseline_mod.uncontrolled_baseline(60.0, 300 * 3600.0, cache_dir=tmp_path)
+
+    first = normaliser()
+    (cached,) = tmp_path.glob("baseline-core-*.npz")
+    assert first.path == cached
+    assert first.peak_m == uncontrolled_peak_m(*preset(), 300 * 3600.0, 60.0)
+    with np.load(cached) as data:
+        doubled = {k: data[k] for k in data.files} | {"peak_m": 2 * first.peak_m}
+    with open(cached, "wb") as fh:
+        np.savez(fh, **doubled)  # proves the second call reads the file
+    assert normaliser().peak_m == 2 * first.peak_m
+    monkeypatch.setattr(baseline_mod, "core_digest", lambda: "another-core")
+    assert normaliser().peak_m == first.peak_m
+    assert campaign_mod.nominal_uncontrolled_peak_m(300 * 3600.0, 60.0) == first.peak_m
 
 
 def test_run_batch_refuses_an_empty_batch_and_a_bad_sub_batch():

@@ -31,7 +31,8 @@ from libcosimpy.CosimExecution import CosimExecution
 from libcosimpy.CosimManipulator import CosimManipulator
 from libcosimpy.CosimSlave import CosimLocalSlave
 
-from orchestration.case.study import baseline, controller_fmu_parameters
+from orchestration.case.baseline import uncontrolled_baseline
+from orchestration.case.study import controller_fmu_parameters
 from orchestration.cosim.master import SimulationError, run_cosimulation
 from orchestration.interop.fmus import ensure_built
 from orchestration.interop.ssp import (
@@ -233,7 +234,7 @@ def test_libcosim_against_the_gauss_seidel_master_is_the_one_step_delay(fmus, st
     assert gs.fault_time_s[ZONE_7, 0] == pytest.approx(180060.0)
     assert isolated[3001:].all() and not isolated[:3001].any()
 
-    peak = float(baseline(fmus, DT_S, N_STEPS * DT_S)["peak_m"])
+    peak = uncontrolled_baseline(DT_S, N_STEPS * DT_S).peak_m
     mid_lc, mid_gs = lc.deflection_m()[:, -1], gs.deflection_m[..., 0][:, -1]
     ppk_lc = 100 * (mid_lc.max() - mid_lc.min()) / peak
     ppk_gs = 100 * (mid_gs.max() - mid_gs.min()) / peak
@@ -258,7 +259,7 @@ def test_paper_controller_scenario_is_generated_and_selects_the_paper(fmus, stuc
     np.testing.assert_array_equal(lc.shell_K, jacobi.shell_K[..., 0])
     assert not jacobi.isolate[..., 0].any() and not jacobi.fault_kind[..., 0].any()
     gs = run_cosimulation(fmus, **kwargs)
-    peak = float(baseline(fmus, DT_S, N_STEPS * DT_S)["peak_m"])
+    peak = uncontrolled_baseline(DT_S, N_STEPS * DT_S).peak_m
     ppk_lc = 100 * np.ptp(lc.deflection_m()[:, -1]) / peak
     ppk_gs = 100 * np.ptp(gs.deflection_m[..., 0][:, -1]) / peak
     assert ppk_lc > 500.0  # the paper's controller cannot hold a stuck relay: not robust

@@ -15,6 +15,7 @@ import numpy as np
 
 from orchestration.campaign.definition import Campaign, Chunk, groups, plan, resolve
 from orchestration.campaign.store import VARIABILITY_COLUMNS, Store, folder_lock, scenario_row
+from orchestration.case.baseline import uncontrolled_baseline
 from orchestration.process import Interrupted
 from turbineshell.scenarios import variability_columns
 
@@ -69,41 +70,10 @@ def run_chunk(chunk: Chunk, campaign: Campaign,
 
 
 def nominal_uncontrolled_peak_m(duration_s: float, dt_s: float) -> float:
-    """The normaliser: peak |deflection| of the nominal uncontrolled cooldown (>= 300 h).
-
-    Cached under ``build/cache/`` keyed by the physics core's sources, the step and the
-    duration (the value is a pure function of them; computing it is a ~1 s cooldown).
-    """
-    from turbineshell.core import preset
-    from turbineshell.core.closed_loop import uncontrolled_peak_m
-
-    duration_s = max(duration_s, 300 * 3600.0)
-    path = _cache_dir() / f"normaliser-{_core_digest()}-{dt_s:g}s-{duration_s:g}s.txt"
-    if path.is_file():
-        return float(path.read_text())
-    params, profile = preset()
-    peak = uncontrolled_peak_m(params, profile, duration_s, dt_s)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(repr(peak))
-        tmp.replace(path)  # atomic: concurrent campaigns never read half a file
-    except OSError:
-        pass  # a read-only checkout: just recompute next time
-    return peak
-
-
-def _cache_dir() -> Path:
-    from orchestration.interop.fmus import CACHE_DIR
-
-    return CACHE_DIR
-
-
-def _core_digest() -> str:
-    import turbineshell.core as core
-    from turbineshell.fmu.build import sources_hash
-
-    return sources_hash([Path(core.__file__).parent])[:16]
+    """The normaliser: peak |deflection| of the nominal uncontrolled cooldown (>= 300 h),
+    the same number ``run.py``, the figures and Table 1 divide by
+    (:func:`orchestration.case.baseline.uncontrolled_baseline`, cached)."""
+    return uncontrolled_baseline(dt_s, duration_s).peak_m
 
 
 def execute(campaign: Campaign, out_dir: Path, *, chunk_size: int = 2000,

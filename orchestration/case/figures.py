@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+from orchestration.case.baseline import uncontrolled_baseline
 from orchestration.case.plots import plot_mid_span_comparison, plot_profiles
-from orchestration.case.study import RunConfig, baseline, cosimulate, summarise
+from orchestration.case.study import RunConfig, cosimulate, summarise
 from orchestration.interop.fmus import REPO_ROOT, ensure_built
 from turbineshell.core import DeflectionModel, preset
 from turbineshell.core.closed_loop import simulate
@@ -53,10 +54,10 @@ def fig5(out_dir: Path = DOCS) -> Path:
     """The nominal controlled cooldown through the FMUs (markers at 0, 37, 117 h)."""
     config = RunConfig()
     fmus = ensure_built()
-    base = baseline(fmus, config.dt_s, config.duration_s)
+    base = uncontrolled_baseline(config.dt_s, config.duration_s)
     result = cosimulate(fmus, config)
     params, _ = preset()
-    peak = float(base["peak_m"])
+    peak = base.peak_m
     ppk = 100.0 * float(result.peak_to_peak_m()[0]) / peak
     return plot_profiles(
         result, params.node_positions_m / params.span_m,
@@ -109,15 +110,15 @@ def fig6(out_dir: Path = DOCS) -> Path:
         "robust cascade, zones 15, 16 failed": RunConfig(faults=faults),
         "robust cascade, no faults": RunConfig(),
     }
-    base = baseline(fmus, 60.0, 300 * 3600.0)
-    peak = float(base["peak_m"])
+    base = uncontrolled_baseline(60.0, 300 * 3600.0)
+    peak = base.peak_m
     series, numbers = {}, {"inner_offset_K": offset}
     for label, config in cases.items():
         result = cosimulate(fmus, config)
         mid = result.deflection_m[:, -1, 0]
         series[label] = (result.time_s, mid)
-        numbers[label] = summarise(result, config, peak, float(base["ppk_m"]))
-    series["uncontrolled, no faults"] = (base["time_s"], base["mid_m"])
+        numbers[label] = summarise(result, config, peak, base.ppk_m)
+    series["uncontrolled, no faults"] = (base.time_s, base.mid_m)
     (Path(out_dir) / "fig6_numbers.json").write_text(json.dumps(numbers, indent=2) + "\n")
     return plot_mid_span_comparison(series, peak, Path(out_dir) / "fig6_two_failed_heaters.png",
                                     "Failed heaters 15 and 16 (lower half, mid-span)")

@@ -5,15 +5,15 @@ produce their numbers the same way.
 
 Normalisation: every deflection in a summary is a percentage of the peak
 |deflection| (all stations, all times) of the *nominal uncontrolled*
-cooldown, run through the same FMUs at the same step for at least 300 h and
-cached under ``build/cache/`` (keyed by the FMU sources, step and duration).
+cooldown at the same step, over at least 300 h
+(:func:`orchestration.case.baseline.uncontrolled_baseline`, the campaign's normaliser
+too).
 """
 
 from __future__ import annotations
 
 import contextlib
 import csv
-import hashlib
 import json
 import os
 from dataclasses import asdict, dataclass, field
@@ -21,8 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
+from orchestration.case.baseline import Baseline, uncontrolled_baseline
 from orchestration.cosim.master import SimulationError, run_cosimulation
-from orchestration.interop.fmus import CACHE_DIR, REPO_ROOT, ensure_built, fmu_dir
+from orchestration.interop.fmus import REPO_ROOT, ensure_built, fmu_dir
 from orchestration.process import Interrupted
 from turbineshell.core.closed_loop import Trajectory, summary_of
 from turbineshell.core.controller import (
@@ -33,10 +34,10 @@ from turbineshell.core.controller import (
 )
 from turbineshell.core.validation import steps_of
 from turbineshell.faults import Fault
+from turbineshell.files import replaced_atomically
 
-__all__ = ["RunConfig", "SimulationError", "baseline", "run_case", "summarise"]
+__all__ = ["RunConfig", "SimulationError", "run_case", "summarise"]
 
-BASELINE_HOURS = 300.0
 GAIN_SCALE = 1e3  # K/mm -> K/m
 #: Longest run [steps] (333 h at 1 s; about 1.2 GB): every step's results are held in memory.
 MAX_STEPS = 1_200_000
@@ -196,37 +197,6 @@ def read_gain_matrix(path: Path) -> np.ndarray:
     return matrix
 
 
-def _fmu_digest(fmus: dict[str, Path]) -> str:
-    h = hashlib.sha256()
-    for name in sorted(fmus):
-        stamp = Path(str(fmus[name]) + ".sources.json")
-        h.update(json.loads(stamp.read_text())["sha256"].encode())
-    return h.hexdigest()[:16]
-
-
-def baseline(fmus: dict[str, Path], dt_s: float, duration_s: float, log=None) -> dict:
-    """The nominal uncontrolled cooldown through the FMUs, cached on disk."""
-    hours = max(BASELINE_HOURS, duration_s / 3600.0)
-    key = f"{_fmu_digest(fmus)}-{dt_s:g}s-{hours:g}h"
-    path = CACHE_DIR / f"baseline-{key}.npz"
-    if path.is_file():
-        data = np.load(path)
-        return {k: data[k] for k in data.files} | {"path": path}
-    if log:
-        log(f"running the uncontrolled baseline ({hours:g} h, cached in {path.parent}) ...")
-    config = RunConfig(mode="off", duration_s=hours * 3600.0, dt_s=dt_s)
-    result = run_cosimulation(fmus, duration_s=config.duration_s, dt_s=dt_s,
-                              controller_parameters=config.controller_fmu_parameters())
-    mid = result.deflection_m[..., 0][:, -1]
-    data = {"time_s": result.time_s, "mid_m": mid,
-            "peak_m": np.abs(result.deflection_m[..., 0]).max(),
-            "ppk_m": mid.max() - mid.min()}
-    CACHE_DIR.mkdir(parents=True, exist_ok=True)
-    with replaced_atomically(path) as tmp, open(tmp, "wb") as fh:
-        np.savez(fh, **data)  # a file object: savez would append ".npz" to a name
-    return data | {"path": path}
-
-
 def summarise(result: Trajectory, config: RunConfig, peak_m: float,
               ppk_uncontrolled_m: float) -> dict:
     """Metrics of one run (deflections in % of the uncontrolled peak): the run's
@@ -356,14 +326,13 @@ def run_case(config: RunConfig, *, progress: bool = True, plots: bool = True,
              rebuild: bool = False, log=None) -> str:
     """Build if needed, run baseline and case, write CSV/JSON/PNG; return the summary text."""
     fmus = ensure_built(force=rebuild, log=log)
-    base = baseline(fmus, config.dt_s, config.duration_s, log=log)
+    base = uncontrolled_baseline(config.dt_s, config.duration_s, log=log)
     result = cosimulate(fmus, config, progress=progress)
-    peak, ppk_unc = float(base["peak_m"]), float(base["ppk_m"])
-    metrics = summarise(result, config, peak, ppk_unc)
+    metrics = summarise(result, config, base.peak_m, base.ppk_m)
     out_dir = Path(config.out_dir or REPO_ROOT / "results" / config.slug())
     summary = {"config": config.describe(), "metrics": metrics,
                "fmus": {k: str(v) for k, v in fmus.items()}, "fmu_dir": str(fmu_dir()),
-               "baseline_cache": str(base["path"])}
+               "baseline_cache": None if base.path is None else str(base.path)}
     with results_folder(out_dir):
         write_timeseries(out_dir / "timeseries.csv", result, config.record_every)
         if plots:
@@ -400,18 +369,6 @@ def results_folder(out_dir: Path):
     marker.unlink()
 
 
-@contextlib.contextmanager
-def replaced_atomically(path: Path):
-    """Yield a temporary path beside ``path``; on success it replaces ``path`` in one
-    rename, so a reader never sees half a file."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def cosimulate(fmus, config: RunConfig, progress: bool = False) -> Trajectory:
     """The co-simulation of one case, with an optional progress bar."""
     n_steps = steps_of(config.duration_s, config.dt_s)
@@ -431,13 +388,13 @@ def cosimulate(fmus, config: RunConfig, progress: bool = False) -> Trajectory:
             bar.close()
 
 
-def draw_case(result: Trajectory, config: RunConfig, base: dict, out_dir: Path) -> None:
+def draw_case(result: Trajectory, config: RunConfig, base: Baseline, out_dir: Path) -> None:
     """The paper's Figure 5 style profiles and the mid-span history against the baseline."""
     from orchestration.case.plots import plot_mid_span_comparison, plot_profiles
     from turbineshell.core import DeflectionModel, ShellParameters
 
     params = ShellParameters()
-    peak = float(base["peak_m"])
+    peak = base.peak_m
     faults = ", ".join(f.spec for f in config.faults) or "no faults"
     marks = [h for h in (0, 37, 117) if h * 3600.0 <= result.time_s[-1]]
     plot_profiles(result, params.node_positions_m / params.span_m,
@@ -446,7 +403,7 @@ def draw_case(result: Trajectory, config: RunConfig, base: dict, out_dir: Path) 
                   f"Controlled cooldown, mode {config.mode}, {faults}")
     plot_mid_span_comparison(
         {f"mode {config.mode}, {faults}": (result.time_s, result.deflection_m[..., 0][:, -1]),
-         "uncontrolled, no faults": (base["time_s"], base["mid_m"])},
+         "uncontrolled, no faults": (base.time_s, base.mid_m)},
         peak, out_dir / "midspan.png", "Mid-span deflection")
 
 

@@ -19,7 +19,8 @@ import csv
 import sys
 from pathlib import Path
 
-from orchestration.case.study import RunConfig, baseline, cosimulate, summarise
+from orchestration.case.baseline import uncontrolled_baseline
+from orchestration.case.study import RunConfig, cosimulate, summarise
 from orchestration.cosim.master import SimulationError
 from orchestration.interop.fmus import REPO_ROOT, ensure_built
 from turbineshell.faults import parse_faults
@@ -51,8 +52,8 @@ CONTROLLERS = (("paper", "paper", True), ("robust", "robust", True),
 def run_table(log=print) -> list[dict]:
     """Co-simulate every Table 1 case through the FMUs for each controller."""
     fmus = ensure_built()
-    base = baseline(fmus, 60.0, 300 * 3600.0)
-    peak, ppk_unc = float(base["peak_m"]), float(base["ppk_m"])
+    base = uncontrolled_baseline(60.0, 300 * 3600.0)
+    peak, ppk_unc = base.peak_m, base.ppk_m
     rows = []
     for (case, specs, paper, _), (label, name, isolation) in (
             (c, k) for c in (("Nominal (no faults)", [], None, ""), *CASES)

@@ -38,7 +38,6 @@ import argparse
 import ctypes
 import gc
 import json
-import os
 import sys
 import tempfile
 import time
@@ -51,6 +50,8 @@ from pathlib import Path
 import numpy as np
 
 from orchestration.interop.fmus import FMU_SOURCES, REPO_ROOT, fmu_dir, fmu_path
+from turbineshell.core.validation import steps_of
+from turbineshell.files import replaced_atomically
 
 N = 10
 ZONES = range(1, 2 * N + 1)
@@ -174,8 +175,7 @@ def build_ssp(out_path: Path, fmus: dict[str, Path] | None = None,
         raise ValueError(f"{ssd} has components {sorted(sources)}, FMUs given for {sorted(fmus)}")
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_path.with_name(out_path.name + ".tmp")
-    with zipfile.ZipFile(tmp, "w") as zf:
+    with replaced_atomically(out_path) as tmp, zipfile.ZipFile(tmp, "w") as zf:
         zf.write(ssd, "SystemStructure.ssd", compress_type=zipfile.ZIP_DEFLATED)
         for element, source in sources.items():
             fmu = Path(fmus[element])
@@ -185,7 +185,6 @@ def build_ssp(out_path: Path, fmus: dict[str, Path] | None = None,
             if not fmu.is_file():
                 raise FileNotFoundError(f"FMU {fmu} is missing: run ./build_fmus.sh")
             zf.write(fmu, source, compress_type=zipfile.ZIP_STORED)  # an FMU is a zip already
-    os.replace(tmp, out_path)
     return out_path
 
 
@@ -593,6 +592,11 @@ def main(argv=None) -> int:
     cmp_.add_argument("--controller", choices=("robust", "paper"), default="robust",
                       help="paper: load the paper-controller scenario too (osp only)")
     args = parser.parse_args(argv)
+    dt_s = 60.0
+    n = steps_of(args.hours * 3600.0, dt_s) if args.command == "compare" else 0
+    if n is None:
+        parser.error(f"--hours {args.hours!r} is not a whole number (>= 1) of "
+                     f"{dt_s:g} s steps")
     if args.command == "scenarios":
         PAPER_CONTROLLER_SCENARIO.write_text(
             json.dumps(paper_controller_scenario(), indent=2) + "\n")
@@ -605,12 +609,10 @@ def main(argv=None) -> int:
     if args.command == "build":
         print(build_ssp(ssp_path()))
         return 0
-    from orchestration.case.study import baseline
+    from orchestration.case.baseline import uncontrolled_baseline
     from orchestration.cosim.master import run_cosimulation
     from turbineshell.faults import parse_faults
 
-    dt_s = 60.0
-    n = int(round(args.hours * 3600 / dt_s))
     if args.system == "osp":
         case = {"faults": parse_faults(["stuck_on:7@50h"])}
         scenarios = [STUCK_ON_7_SCENARIO]
@@ -626,7 +628,7 @@ def main(argv=None) -> int:
         case = {"plant_parameters": SSD_PLANT_PARAMETERS,
                 "controller_parameters": SSD_CONTROLLER_PARAMETERS}
         result = run_ssp(ensure_ssp(fmus), n, dt_s=dt_s)
-    peak = float(baseline(fmus, dt_s, n * dt_s)["peak_m"])
+    peak = uncontrolled_baseline(dt_s, n * dt_s).peak_m
     print(f"libcosim {args.system}: {n} steps in {result.wall_s:.1f} s "
           f"({1e6 * result.wall_s / n:.0f} us/step)")
     for scheme in ("jacobi", "gauss-seidel"):

@@ -43,6 +43,7 @@ import zipfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+from turbineshell.files import replaced_atomically
 from turbineshell.fmu.glue import parse_unit
 
 __all__ = [
@@ -252,16 +253,9 @@ def _read_members(fmu_path: Path) -> list[tuple[zipfile.ZipInfo, bytes]]:
 def _rewrite(fmu_path: Path, members) -> None:
     """Write ``members`` (``(ZipInfo, bytes)`` pairs) as ``fmu_path``, replacing it in
     one rename (a half-written FMU is never left under its name)."""
-    fd, tmp = tempfile.mkstemp(dir=fmu_path.parent, suffix=".fmu.tmp")
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(tmp, "w") as zout:
-            for info, data in members:
-                zout.writestr(info, data)
-        os.replace(tmp, fmu_path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    with replaced_atomically(fmu_path) as tmp, zipfile.ZipFile(tmp, "w") as zout:
+        for info, data in members:
+            zout.writestr(info, data)
 
 
 def postprocess_fmu(fmu_path: Path) -> None:
