@@ -221,19 +221,21 @@ def test_deflection_estimator_equals_core(host, unzipped, estimate_ends):
 def test_controller_commands_equal_core(host, unzipped):
     """Zone temperatures 564..640 K and a deflection estimate of -0.09..+0.09 mm held for
     3 samples: heater commands, references, relay counts and latched feedback faults equal
-    turbineshell.core.controller (the default robust parameters), with both on and off
+    turbineshell.core.controller (the default robust parameters with the thermocouple
+    check off: readings held apart from the plant contradict its observer, and
+    tests/test_sensors.py covers the check), with both on and off
     commands among the 20 zones at the first sample; the power feedback stays 0 W, so
     every zone commanded on is latched failed at the next sample and commanded off."""
     t_zone = np.array([560.0 + 4.0 * z for z in ZONES])
     y_est = np.array([2e-5 * (s - 5.5) for s in STATIONS])
     outs = ([f"heater_cmd_{z}" for z in ZONES] + [f"T_ref_{z}" for z in ZONES]
             + [f"relay_operations_{z}" for z in ZONES] + [f"heater_fault_{z}" for z in ZONES])
-    args = ["--steps", "3", "--output", ",".join(outs)]
+    args = ["--steps", "3", "--output", ",".join(outs), "--set", "sensor_check=false"]
     args += [a for z in ZONES for a in ("--set", f"T_zone_{z}={t_zone[z - 1]:.17g}")]
     args += [a for s in STATIONS for a in ("--set", f"y_est_{s}={y_est[s - 1]:.17g}")]
     _, data = _ok(_run(host, unzipped["controller"], *args))
 
-    ctrl = CascadedController(controller_preset())
+    ctrl = CascadedController(controller_preset(sensor_check=False))
     model = ThermalModel(ShellParameters())  # T_blanket starts at the hot-shutdown zones
     blanket = model.zone_temperatures(model.initial_state())
     held, ops, first = np.zeros(20, bool), np.zeros(20), None

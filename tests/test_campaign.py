@@ -58,8 +58,10 @@ TABLE_QUERY = "SELECT * FROM scenarios ORDER BY row, combo, draw"
 COLUMNS = ("row", "combo", "draw", "zones", "faults", "peak_to_peak_pct", "mid_max_pct",
            "mid_min_pct", "max_abs_deflection_pct", "max_deflection_mm", "relay_ops_total",
            "relay_ops_max_zone", "blanket_max_degC", "heater_energy_kWh", "flagged_zones",
-           "false_alarms", "first_detection_h")
-# (first_detection_h is a whole number of steps, or NULL: compared exactly)
+           "false_alarms", "first_detection_h", "tc_flagged", "tc_false_alarms", "tc_missed",
+           "tc_first_detection_h")
+# (first_detection_h and tc_first_detection_h are whole numbers of steps, or NULL:
+# compared exactly)
 FLOAT_COLUMNS = [i for i, c in enumerate(COLUMNS) if c.endswith(("_pct", "_mm", "_degC", "_kWh"))]
 NOT_FACTORS = ("n_zones", "heater_failed", "heater_stuck_on")
 FACTOR_COLUMNS = (*(f"contact_resistance_factor_{z}" for z in range(1, 21)),
@@ -880,3 +882,40 @@ def test_scenario_rows_are_built_by_column_name(tmp_path):
         scenario_row({k: v for k, v in values.items() if k != "faults"})
     with pytest.raises(ValueError, match="unknown"):
         scenario_row(values | {"bogus": 1})
+
+
+def test_a_store_written_before_the_thermocouple_columns_gets_them(tmp_path):
+    """A store whose scenarios table lacks the tc_* columns (written before them) is
+    given them, NULL in its old rows, so it stays readable and resumable."""
+    from orchestration.campaign.store import ADDED_COLUMNS, SCENARIO_COLUMNS, Store
+
+    path = tmp_path / "campaign.sqlite"
+    old = [c for c in SCENARIO_COLUMNS if c not in ADDED_COLUMNS]
+    db = sqlite3.connect(path)
+    db.execute(f"CREATE TABLE scenarios ({', '.join(old)}, PRIMARY KEY (row, combo, draw))")
+    db.execute(f"INSERT INTO scenarios VALUES ({','.join('?' * len(old))})",
+               ["r", 0, 1, "7", "failed:7"] + [1.0] * (len(old) - 5))
+    db.commit()
+    db.close()
+    Store(path).close()
+    db = sqlite3.connect(path)
+    columns = [r[1] for r in db.execute("PRAGMA table_info(scenarios)")]
+    assert set(ADDED_COLUMNS) <= set(columns)
+    assert db.execute("SELECT tc_flagged, tc_first_detection_h FROM scenarios").fetchall() \
+        == [(None, None)]
+    db.close()
+
+
+def test_thermocouple_rows_load_with_their_onset(tmp_path):
+    toml = tmp_path / "c.toml"
+    toml.write_text('[campaign]\nname = "t"\ndraws = 1\n[[row]]\nname = "b"\nkind = "tc_bias"\n'
+                    'k = 1\nfactor = -5\nonset = "5h"\n[[row]]\nname = "n"\nkind = "nominal"\n')
+    campaign = load_campaign(toml)
+    assert campaign.rows[0].onset_s == 18000.0 and campaign.rows[0].factor == -5.0
+    rows = json.loads(campaign.to_json())["rows"]
+    assert rows[0]["onset_s"] == 18000.0
+    assert "onset_s" not in rows[1]  # stores bound before rows had onsets still match
+    toml.write_text('[campaign]\nname = "t"\n[[row]]\nname = "b"\nkind = "tc_bias"\nk = 1\n'
+                    'factor = 5\nonset = 5\n')
+    with pytest.raises(CampaignError, match="onset = 5 must be a time with a unit"):
+        load_campaign(toml)

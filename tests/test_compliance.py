@@ -97,32 +97,44 @@ def test_plant_default_experiment_is_a_cooldown(results):
 def test_controller_default_experiment_follows_the_core(results, fmus):
     """With the start values held for 300 h (the zone temperatures right after a hot
     shutdown, their deflection estimate, 0 W power feedback) the last sample equals
-    turbineshell.core.controller fed the same values: the same references and commands,
-    one relay closing per commanded heater, and every commanded heater flagged as
-    contradicting its 0 W feedback."""
+    turbineshell.core.controller (the FMU's default, robust, parameters) fed the same
+    values at the same communication points (fmpy's default output interval, one
+    controller sample each, the observer predicting over every 60 s period between
+    them): the same references and commands, relay closings and latched heater faults;
+    and the thermocouple check has flagged every thermocouple by the tenth sample
+    (readings that never move: frozen, or jumping against the cooling model first)."""
     import numpy as np
     from fmpy import read_model_description
 
-    from turbineshell.core.controller import CascadedController, ControllerParameters
+    from turbineshell.core.controller import CascadedController, controller_preset
 
     start = {v.name: float(v.start) for v in read_model_description(fmus["controller"])
              .modelVariables if v.causality == "input"}
     t_zone = np.array([[start[f"T_zone_{z}"]] for z in range(1, 21)])
     y_est = np.array([[start[f"y_est_{j}"]] for j in range(1, 11)])
+    t_blanket = np.array([[start[f"T_blanket_{z}"]] for z in range(1, 21)])
     assert t_zone.min() > 550.0
     np.testing.assert_array_equal(t_zone[10:], t_zone[:10])  # d11: halves equal at shutdown
-    data = results["controller"]["simulate_fmu"].data["last"]
-    ctrl = CascadedController(ControllerParameters())
-    for _ in range(2):  # the commands are constant from the first sample on
-        cmd = ctrl.execute(t_zone, y_est)[:, 0].copy()
-    # d11's hot shutdown: every zone above its hold reference and no deflection, so the
-    # cascade commands no heater; references and commands still follow the core
+    run = results["controller"]["simulate_fmu"].data
+    data = run["last"]
+    points = run["time_s"][:-1]  # every communication point but the end time
+    ctrl = CascadedController(controller_preset())
+    held, ops = np.zeros(20, bool), np.zeros(20)
+    for t in points:
+        cmd = ctrl.execute(t_zone, y_est, drawing=np.zeros((20, 1), bool),
+                           t_blanket_K=t_blanket, time_s=t)[:, 0].copy()
+        ops += cmd > held
+        held = cmd
     zones = range(1, 21)
     np.testing.assert_allclose([data[f"T_ref_{z}"] for z in zones], ctrl.references[:, 0],
                                rtol=1e-12)
     assert [data[f"heater_cmd_{z}"] for z in zones] == cmd.astype(float).tolist()
-    assert [data[f"relay_operations_{z}"] for z in zones] == cmd.astype(float).tolist()
-    assert [data[f"heater_fault_{z}"] for z in zones] == cmd.astype(float).tolist()
+    assert [data[f"relay_operations_{z}"] for z in zones] == ops.tolist()
+    assert [data[f"heater_fault_{z}"] for z in zones] == (
+        ctrl.fault_kind[:, 0] != 0).astype(float).tolist()
+    flagged_at = ctrl.sensor_detection_time_s[:, 0]
+    assert [data[f"tc_fault_time_{z}"] for z in zones] == flagged_at.tolist()
+    assert (flagged_at <= points[10]).all()  # every one, by the flatline test at the latest
     assert not cmd.any()
 
 

@@ -140,8 +140,9 @@ def test_integral_stops_where_the_station_has_no_authority():
 def test_robust_controller_latches_a_failed_heater_and_hands_over_its_station():
     """Zone 15 commanded on for two samples draws nothing: latched failed at the second
     sample (detection time recorded), commanded off for good, and upper zone 5 then
-    carries the station's whole correction; no other zone is flagged."""
-    cp = controller_preset()
+    carries the station's whole correction; no other zone is flagged. (The thermocouple
+    check off: these held synthetic readings contradict its observer; test_sensors.py.)"""
+    cp = controller_preset(sensor_check=False)
     ctrl = CascadedController(cp)
     t = np.full((20, 1), 600.0)
     t[14] = 540.0  # zone 15 cold: its relay closes
@@ -160,7 +161,9 @@ def test_robust_controller_latches_a_failed_heater_and_hands_over_its_station():
 
 
 def test_robust_controller_isolates_a_stuck_relay_and_cuts_out_a_hot_blanket():
-    cp = controller_preset()
+    """A welded relay is latched stuck closed and isolated; a blanket at its cutout holds
+    its heater off (the thermocouple check off, as above)."""
+    cp = controller_preset(sensor_check=False)
     ctrl = CascadedController(cp)
     t = np.full((20, 1), 700.0)  # hot: every relay off
     blanket = np.full((20, 1), 700.0)

@@ -11,13 +11,14 @@ from turbineshell.faults import (
     FaultSpecError,
     InputOverride,
     ParameterOverride,
+    SensorOverride,
     grammar_help,
     onset_step,
     parse_fault,
     parse_faults,
 )
 
-PO, IO = ParameterOverride, InputOverride
+PO, IO, SO = ParameterOverride, InputOverride, SensorOverride
 
 # spec -> (kind, zones, factor, overrides)
 VALID = {
@@ -40,6 +41,11 @@ VALID = {
     "airgap:3:20@24h": ("airgap", (3,), 20.0,
                         [PO("contact_resistance_factor", 3, 20.0, 86400.0)]),
     "loss_lower:6@30min": ("loss_lower", (), 6.0, [PO("loss_lower_factor", None, 6.0, 1800.0)]),
+    "tc_open:7": ("tc_open", (7,), None, [SO(7, 1, 0.0, 0.0, 0.0)]),
+    "tc_stuck:3,4@1h": ("tc_stuck", (3, 4), None, [SO(3, 2, 0.0, 0.0, 3600.0),
+                                                   SO(4, 2, 0.0, 0.0, 3600.0)]),
+    "tc_bias:15:-5": ("tc_bias", (15,), -5.0, [SO(15, 3, -5.0, 0.0, 0.0)]),
+    "tc_drift:2:1.8@2h": ("tc_drift", (2,), 1.8, [SO(2, 3, 0.0, 0.0005, 7200.0)]),
 }
 
 

@@ -38,6 +38,7 @@ from orchestration.interop.fmus import ensure_built
 from orchestration.interop.ssp import (
     OSP_CONFIG,
     PAPER_CONTROLLER_SCENARIO,
+    SENSOR_SCENARIOS,
     STUCK_ON_7_SCENARIO,
     LibcosimError,
     check_scenario,
@@ -50,6 +51,7 @@ from orchestration.interop.ssp import (
     plant_initial_outputs,
     quiet_libcosim,
     run_osp,
+    sensor_fault_scenario,
 )
 from turbineshell.core.controller import controller_preset
 from turbineshell.faults import onset_step, parse_faults
@@ -336,3 +338,30 @@ def test_bad_temperature_input_fails_the_step_cleanly(fmus, tmp_path, capfd):
     log = "".join(capfd.readouterr())  # libcosim logs to stdout
     assert "input 'T_upper_3' = 0 is invalid: allowed range [200, 1500]" in log
     assert "input 'T_lower_5' = nan is invalid: allowed range [200, 1500]" in log
+
+
+@pytest.mark.parametrize("spec", sorted(SENSOR_SCENARIOS))
+def test_a_thermocouple_fault_scenario_equals_the_jacobi_master(fmus, spec):
+    """The shipped scenario (what `ssp scenarios` writes) modifies what the estimator and
+    the controller read, as the master does: 60 h, the fault from 50 h, every command and
+    temperature bit for bit, and the controller flags the same thermocouple at the same
+    time in both."""
+    path = SENSOR_SCENARIOS[spec]
+    assert json.loads(path.read_text()) == sensor_fault_scenario(spec)
+    zone = parse_faults([spec])[0].zones[0]
+    n = 3600
+    lc = run_osp(n, scenarios=[path], read_back=[("controller", f"tc_fault_time_{zone}")])
+    ref = run_cosimulation(fmus, duration_s=n * DT_S, dt_s=DT_S, record_every=1,
+                           faults=parse_faults([spec]), scheme="jacobi")
+    np.testing.assert_array_equal(lc.heater_command[:-1], ref.heater_command[..., 0][:-1])
+    np.testing.assert_array_equal(lc.shell_K, ref.shell_K[..., 0])
+    flagged = np.flatnonzero(ref.sensor_time_s[:, 0] >= 0) + 1
+    assert flagged.tolist() == [zone]
+    assert lc.values[("controller", f"tc_fault_time_{zone}")] == ref.sensor_time_s[zone - 1, 0]
+    assert ref.sensor_time_s[zone - 1, 0] == 180000.0
+
+
+@pytest.mark.parametrize("spec", ["tc_stuck:7@50h", "tc_drift:7:1@50h"])
+def test_thermocouple_faults_libcosim_cannot_express_are_refused(spec):
+    with pytest.raises(LibcosimError, match="not freeze or ramp"):
+        sensor_fault_scenario(spec)

@@ -194,3 +194,40 @@ def test_one_summary_rule_for_the_loop_and_the_master(fmus, controller):
     np.testing.assert_array_equal(mine.fault_kind, summary.fault_kind)
     np.testing.assert_array_equal(np.isnan(mine.detection_time_s),
                                   np.isnan(summary.detection_time_s))
+
+
+@pytest.mark.parametrize("controller", ["robust", "paper"])
+def test_cosimulation_equals_in_process_loop_for_thermocouple_faults(fmus, controller):
+    """Thermocouple faults of every kind, injected between the plant and the estimator
+    and controller FMUs by the master: the same commands, temperatures, estimates and
+    flagged thermocouples (with their detection times) as the in-process loop."""
+    specs = ["tc_open:7@2h", "tc_bias:12:6@5h", "tc_stuck:3@1h", "tc_drift:15:3@4h"]
+    result, summary, traj = _compare(fmus, specs, 12.0, controller=controller)
+    np.testing.assert_array_equal(result.heater_command[..., 0][:-1],
+                                  traj.heater_command[:-1, :, 0])
+    np.testing.assert_allclose(result.shell_K[..., 0], traj.shell_K[:, :, 0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.deflection_estimate_m[..., 0][:-1],
+                               traj.deflection_estimate_m[:-1, :, 0], rtol=0, atol=1e-15)
+    flagged = np.nan_to_num(summary.sensor_time_s[:, 0], nan=-1.0)
+    np.testing.assert_array_equal(result.sensor_time_s[..., 0], flagged)
+    if controller == "robust":  # open, bias and stuck flagged; the slow drift not
+        assert sorted(np.flatnonzero(flagged >= 0) + 1) == [3, 7, 12]
+    else:
+        assert (flagged < 0).all()
+
+
+def test_controller_fmu_refuses_a_new_observer_during_a_run(fmus):
+    """The observer is designed at initialisation: changing its noise during a run is
+    refused (fmi2Discard, the names logged) and nothing changes; the thresholds are
+    tunable and the run goes on."""
+    with FmuInstance(fmus["controller"], "controller") as ctrl:
+        ctrl.initialize()
+        ctrl.do_step(0.0, 60.0)
+        ctrl.set_values({"observer_process_noise_K": 0.1})
+        with pytest.raises(FmuCallError) as err:
+            ctrl.do_step(60.0, 60.0)
+        assert err.value.status == 2
+        assert "observer_process_noise_K cannot change during a run" in str(err.value)
+        ctrl.set_values({"observer_process_noise_K": 0.01, "tc_jump_3": 5.0})
+        ctrl.do_step(60.0, 60.0)
+        assert ctrl.get_values(["tc_fault_time_3"])["tc_fault_time_3"] == -1.0

@@ -80,9 +80,9 @@ def _run_steps(inst: FmuInstance, name: str, ks, changes=None) -> np.ndarray:
     return np.array(rows, dtype=float)
 
 
-def _started(fmus, name: str, label: str) -> FmuInstance:
+def _started(fmus, name: str, label: str, parameters=None) -> FmuInstance:
     inst = FmuInstance(fmus[name], f"{label}-{name}")
-    inst.initialize(start_time=0.0)
+    inst.initialize(0.0, None, parameters)
     return inst
 
 
@@ -149,8 +149,10 @@ def test_fmu_state_rollback_and_serialised_state_replay_exactly(fmus, name):
 
 
 def test_controller_fault_latch_is_part_of_the_state(fmus):
-    """A heater fault latched after the saved point is gone after the rollback."""
-    inst = _started(fmus, "controller", "latch")
+    """A heater fault latched after the saved point is gone after the rollback (the
+    thermocouple check off: the synthetic readings contradict its observer, which would
+    take every zone out of the allocation; the rollback test above runs with it on)."""
+    inst = _started(fmus, "controller", "latch", {"sensor_check": False})
     try:
         _run_steps(inst, "controller", range(3))
         state = inst.fmu.getFMUstate()

@@ -4,9 +4,11 @@ Inputs: the 20 zone thermocouples, the estimated deflection at the 10 zone
 stations (from the deflection FMU fed with the same thermocouples), the 20
 heater power feedbacks and the 20 blanket thermocouples (over-temperature
 cutout). Outputs: the 20 relay commands, held between samples, the 20
-isolation-contactor commands, and the latched heater faults with their
-detection times. The parameters default to the ``robust`` design; the paper's
-controller is one parameter set away (``orchestration.case.study.controller_fmu_parameters``).
+isolation-contactor commands, the latched heater faults and thermocouple faults
+with their detection times, and the zone temperatures the relays used (the
+observer's estimate in place of a suspect thermocouple). The parameters default
+to the ``robust`` design; the paper's controller is one parameter set away
+(``orchestration.case.study.controller_fmu_parameters``).
 The control law is :mod:`turbineshell.core.controller`; see
 ``fmus/controller/README.md``.
 """
@@ -29,6 +31,7 @@ from turbineshell.core.controller import (
 from turbineshell.fmu.dataclass_params import read_scalar_fields, register_scalar_fields
 from turbineshell.fmu.glue import GuardedSlave
 from turbineshell.fmu.interface import (
+    FIXED_DURING_RUN,
     N_PER_HALF,
     N_ZONES,
     STATIONS,
@@ -38,7 +41,9 @@ from turbineshell.fmu.interface import (
 )
 
 #: Parameters that are temperature differences (no degC offset in importers).
-DIFFERENCES = {"hysteresis_K", "inner_offset_K"}
+DIFFERENCES = {"hysteresis_K", "inner_offset_K", "observer_process_noise_K",
+               "observer_sensor_noise_K", "observer_disturbance_K"}
+
 
 
 def hot_shutdown_inputs() -> tuple[np.ndarray, np.ndarray]:
@@ -120,6 +125,22 @@ class CascadedShellController(GuardedSlave):
             self, self.add_output_integer, "relay_operations",
             "Relay closings commanded for {zone} since t = 0 [-]",
         )
+        self.vr_tc_fault = zone_vector(
+            self, self.add_output_boolean, "tc_fault",
+            "Latched: the thermocouple of {zone} failed the observer's residual test or "
+            "left the plausible range [-]",
+        )
+        self.vr_tc_time = zone_vector(
+            self, self.add_output_real, "tc_fault_time",
+            "Time the thermocouple fault of {zone} was latched, -1 if none [s]",
+        )
+        self.values[self.vr_tc_time] = -1.0
+        self.vr_t_used = zone_vector(
+            self, self.add_output_real, "T_used",
+            "Temperature of {zone} the relay and the outer loop used: the reading, or the "
+            "observer's estimate while the thermocouple is suspect [K]",
+        )
+        self.values[self.vr_t_used] = self.values[self.vr_t_zone]
         self.vr_mode = self.add_parameter_integer(
             "mode", "Controller mode: 0 off (heaters never on), 1 inner loop only, 2 full [-]",
             MODE_FULL, 0, 2, tunable=True,
@@ -153,11 +174,37 @@ class CascadedShellController(GuardedSlave):
         self.vr_isolation = self.add_parameter_boolean(
             "isolation", "Open a zone's isolation contactor when its relay is detected stuck "
             "closed (needs accommodation) [-]", nominal.isolation, tunable=True)
+        self.vr_threshold = zone_vector(
+            self, lambda n, d, v: self.add_parameter_real(
+                n, d, v, *ControllerParameters.THRESHOLD_RANGE_K, tunable=True),
+            "tc_threshold", "Level threshold of the residual of the thermocouple of {zone}; "
+            "1000 never acts [K, difference]", ControllerParameters.THRESHOLD_OFF_K,
+        )
+        self.values[self.vr_threshold] = nominal.residual_threshold_K
+        self.vr_jump = zone_vector(
+            self, lambda n, d, v: self.add_parameter_real(
+                n, d, v, *ControllerParameters.THRESHOLD_RANGE_K, tunable=True),
+            "tc_jump", "Jump threshold of the residual of the thermocouple of {zone} between "
+            "two samples; 1000 never acts [K, difference]", ControllerParameters.THRESHOLD_OFF_K,
+        )
+        self.values[self.vr_jump] = nominal.jump_threshold_K
+        self.vr_persistence = self.add_parameter_integer(
+            "residual_persistence", "Consecutive samples over its residual threshold that "
+            "latch a thermocouple fault [-]", nominal.residual_persistence, 1, 10_000,
+            tunable=True)
+        self.vr_flatline = self.add_parameter_integer(
+            "flatline_samples", "Samples running with a zone reading moved by at most "
+            "flatline_K that latch a thermocouple fault (frozen) [-]",
+            nominal.flatline_samples, 1, 10_000_000, tunable=True)
+        # fixed: the observer is designed (and the check started) at initialisation
+        self.vr_sensor_check = self.add_parameter_boolean(
+            "sensor_check", "Check the zone thermocouples against the observer and use its "
+            "estimate for the faulty ones (false: the paper) [-]", nominal.sensor_check)
         self.vr_heater_power = self.add_parameter_real(
             "heater_power_W", "Rated heater power, for the feedback diagnostic [W]",
             ShellParameters().heater_power_W, 1.0, 1e7,
         )
-        self.vr_tunables = slice(self.vr_mode, self.vr_isolation + 1)
+        self.vr_tunables = slice(self.vr_mode, self.vr_flatline + 1)
         self.ctrl: CascadedController | None = None
         self._tunables_dirty = False
 
@@ -183,6 +230,11 @@ class CascadedShellController(GuardedSlave):
             integral_gain_K_per_m_s=tuple(v[self.vr_integral].tolist()),
             accommodation=bool(v[self.vr_accommodation]),
             isolation=bool(v[self.vr_isolation]),
+            residual_threshold_K=tuple(v[self.vr_threshold].tolist()),
+            jump_threshold_K=tuple(v[self.vr_jump].tolist()),
+            residual_persistence=int(v[self.vr_persistence]),
+            flatline_samples=int(v[self.vr_flatline]),
+            sensor_check=bool(v[self.vr_sensor_check]),
             **read_scalar_fields(self, self.vr_scalars),
         )
 
@@ -229,15 +281,22 @@ class CascadedShellController(GuardedSlave):
             self._tunables_dirty = False
             self._seen = v[self.vr_tunables].copy()
             try:  # a tunable parameter changed: re-validate, keep the relay states
-                self.ctrl.cp = self._parameters()
+                cp = self._parameters()
             except ValueError as err:
                 self._seen[:] = np.nan  # keep refusing until corrected
                 self._tunables_dirty = True
                 self.log_error(f"doStep(t={current_time:g}) refused: {err}")
                 return False
-            if self.ctrl.cp.sample_period_s != self._period:
-                self.log_error("sample_period_s cannot change during a run")
+            fixed = [name for name in FIXED_DURING_RUN
+                     if getattr(cp, name) != getattr(self.ctrl.cp, name)]
+            if fixed:
+                self._seen[:] = np.nan
+                self._tunables_dirty = True
+                self.log_error(f"doStep(t={current_time:g}) refused: {', '.join(fixed)} "
+                               "cannot change during a run (the sample clock and the "
+                               "observer are set up at initialisation)")
                 return False
+            self.ctrl.retune(cp)
         # Sample at the first communication point at or after each sample instant;
         # integer sample counting, so no drift over long runs.
         index = math.floor(current_time / self._period + 1e-9)
@@ -249,11 +308,15 @@ class CascadedShellController(GuardedSlave):
                                drawing=drawing[:, None],
                                t_blanket_K=v[self.vr_t_blanket][:, None],
                                time_s=current_time)[:, 0]
-            v[self.vr_fault] = ctrl.out_of_allocation[:, 0]
+            heater_fault = ctrl.fault_kind[:, 0] != 0
+            v[self.vr_fault] = heater_fault
             v[self.vr_fault_kind] = ctrl.fault_kind[:, 0]
-            v[self.vr_fault_time] = np.where(ctrl.out_of_allocation[:, 0],
-                                             ctrl.detection_time_s[:, 0], -1.0)
+            v[self.vr_fault_time] = np.where(heater_fault, ctrl.detection_time_s[:, 0], -1.0)
             v[self.vr_isolate] = ctrl.isolate[:, 0]
+            v[self.vr_tc_fault] = ctrl.sensor_flagged[:, 0]
+            v[self.vr_tc_time] = np.where(ctrl.sensor_flagged[:, 0],
+                                          ctrl.sensor_detection_time_s[:, 0], -1.0)
+            v[self.vr_t_used] = ctrl.readings_used_K[:, 0]
             self._ops += cmd > self._held  # off -> on: one relay closing
             self._held = cmd.copy()  # the controller reuses its buffers
             v[self.vr_cmd] = cmd

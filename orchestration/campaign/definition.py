@@ -40,7 +40,7 @@ class Campaign:
         return json.dumps({"name": self.name, "seed": self.seed, "draws": self.draws,
                            "duration_s": self.duration_s, "dt_s": self.dt_s,
                            "controller": self.controller, "isolation": self.isolation,
-                           "rows": [asdict(r) for r in self.rows]}, sort_keys=True)
+                           "rows": [_row_json(r) for r in self.rows]}, sort_keys=True)
 
     def plant(self):
         """``(ShellParameters, HotShutdownProfile)``: the preset with this campaign's
@@ -116,7 +116,7 @@ def resolve(segments, start: int, stop: int) -> list[tuple[StudyRow, int, int]]:
 
 
 _CAMPAIGN_KEYS = {"name", "seed", "draws", "duration_h", "step_s", "controller", "isolation"}
-_ROW_KEYS = {"name", "kind", "k", "factor", "draws", "paper_pct"}
+_ROW_KEYS = {"name", "kind", "k", "factor", "draws", "paper_pct", "onset"}
 
 
 def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
@@ -153,7 +153,9 @@ def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
                 factor=_number(raw.get("factor", 1.0), f"{where}: row {i}: factor"),
                 draws=_integer(row_draws, f"{where}: row {i}: draws", 0),
                 paper_pct=None if paper is None else _number(paper, f"{where}: row {i}: "
-                                                                   "paper_pct")))
+                                                                   "paper_pct"),
+                onset_s=_onset(raw["onset"], f"{where}: row {i}: onset") if "onset" in raw
+                else 0.0))
         except KeyError as err:
             raise CampaignError(f"campaign file {path}: row {i} needs {err}") from None
         except (TypeError, ValueError) as err:
@@ -190,6 +192,27 @@ def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
     return Campaign(name=str(head.get("name", Path(path).stem)), seed=seed_value,
                     draws=n_draws, duration_s=duration_s, dt_s=dt_s, rows=tuple(parsed),
                     controller=name, isolation=isolated)
+
+
+def _row_json(row: StudyRow) -> dict:
+    """A row's fields; an onset only when it has one (so that the definitions of stores
+    written before rows had onsets still match)."""
+    fields = asdict(row)
+    if not fields["onset_s"]:
+        del fields["onset_s"]
+    return fields
+
+
+def _onset(value, what: str) -> float:
+    """A row's ``onset``: a time with its unit, as the fault grammar writes it ("5h")."""
+    from turbineshell.faults import FaultSpecError, parse_time
+
+    if not isinstance(value, str):
+        raise CampaignError(f"{what} = {value!r} must be a time with a unit, e.g. \"5h\"")
+    try:
+        return parse_time(value)
+    except FaultSpecError as err:
+        raise CampaignError(f"{what}: {str(err).splitlines()[0]}") from None
 
 
 def _integer(value, what: str, minimum: int) -> int:

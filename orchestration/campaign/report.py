@@ -23,6 +23,10 @@ TABLE_COLUMNS = ("row", "scenarios", "paper_pct", "worst_pct", "p99_pct", "p95_p
                  "median_pct", "worst_faults", "worst_draw", "max_blanket_degC",
                  "max_relay_ops_zone", "median_relay_ops", "max_relay_ops_zone_per_day",
                  "median_heater_energy_kWh", "false_alarms", "median_detection_h")
+#: Added for campaigns with thermocouple rows (kinds ``tc_*`` and ``nominal``): faulty
+#: thermocouples not flagged, healthy ones flagged, and the first detection of a faulty
+#: one after the row's onset (min and max over the row) [h].
+SENSOR_COLUMNS = ("tc_missed", "tc_false_alarms", "tc_delay_min_h", "tc_delay_max_h")
 
 
 def load(folder: Path) -> tuple[dict, dict[str, np.ndarray], list[dict]]:
@@ -54,11 +58,30 @@ def load(folder: Path) -> tuple[dict, dict[str, np.ndarray], list[dict]]:
                           "false_alarms": extra[2], "median_ops": float(np.median(ops)),
                           "median_energy": float(np.median(energy)),
                           "median_detection": float(np.nanmedian(detection))
-                          if np.isfinite(detection).any() else None})
+                          if np.isfinite(detection).any() else None,
+                          **_sensor_summary(db, name, row.get("onset_s", 0.0))})
         definition["duration_days"] = definition["duration_s"] / 86400.0
         return definition, values, worst
     finally:
         db.close()
+
+
+def _sensor_summary(db, name: str, onset_s: float) -> dict:
+    """The thermocouple columns of a row (None where the store predates them)."""
+    missed, false, first, last = db.execute(
+        "SELECT SUM(tc_missed), SUM(tc_false_alarms), MIN(tc_first_detection_h), "
+        "MAX(tc_first_detection_h) FROM scenarios WHERE row = ?", (name,)).fetchone()
+    onset_h = onset_s / 3600.0
+    return {"tc_missed": missed, "tc_false_alarms": false,
+            "tc_delay_min_h": None if first is None else first - onset_h,
+            "tc_delay_max_h": None if last is None else last - onset_h}
+
+
+def has_sensor_rows(definition: dict) -> bool:
+    """Whether a campaign has thermocouple or nominal rows (its tables then show the
+    thermocouple columns)."""
+    return any(r["kind"].startswith("tc_") or r["kind"] == "nominal"
+               for r in definition["rows"])
 
 
 def table(values: dict[str, np.ndarray], worst: list[dict], days: float = 12.5
@@ -78,6 +101,7 @@ def table(values: dict[str, np.ndarray], worst: list[dict], days: float = 12.5
             "median_heater_energy_kWh": w["median_energy"],
             "false_alarms": int(w["false_alarms"] or 0),
             "median_detection_h": w["median_detection"],
+            **{c: w.get(c) for c in SENSOR_COLUMNS},
         })
     return rows
 
@@ -120,16 +144,21 @@ def report(folder: Path) -> list[Path]:
                   "component variability")
     if fig:
         out.append(fig)
+    sensors = has_sensor_rows(definition)
+    columns = TABLE_COLUMNS + (SENSOR_COLUMNS if sensors else ())
     with open(folder / "table1.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=TABLE_COLUMNS)
+        writer = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
     out.append(folder / "table1.csv")
+    extra_head = (" thermocouples missed | thermocouple false alarms | detected after "
+                  "the onset [h] |") if sensors else ""
     lines = [f"Controller: {label}.", "",
              "| case | scenarios | paper % | worst % | 99th pct % | 95th pct % | median % "
              "| worst scenario (draw) | median relay ops | worst zone ops/day | median kWh "
-             "| hottest blanket °C | false alarms |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| hottest blanket °C | false alarms |" + extra_head,
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+             + ("---|---|---|" if sensors else "")]
     for r in rows:
         paper = "—" if r["paper_pct"] is None else f"{r['paper_pct']:g}"
         lines.append(f"| {r['row']} | {r['scenarios']} | {paper} | {r['worst_pct']:.1f} | "
@@ -137,10 +166,18 @@ def report(folder: Path) -> list[Path]:
                      f"`{r['worst_faults']}` ({r['worst_draw']}) | {r['median_relay_ops']:.0f} "
                      f"| {r['max_relay_ops_zone_per_day']:.0f} | "
                      f"{r['median_heater_energy_kWh']:.0f} | {r['max_blanket_degC']:.0f} | "
-                     f"{r['false_alarms']} |")
+                     f"{r['false_alarms']} |" + (_sensor_cells(r) if sensors else ""))
     (folder / "table1.md").write_text("\n".join(lines) + "\n")
     out.append(folder / "table1.md")
     return out
+
+
+def _sensor_cells(r: dict) -> str:
+    """The thermocouple cells of a Table 1 row: missed, false alarms, detection delay."""
+    low, high = r["tc_delay_min_h"], r["tc_delay_max_h"]
+    delay = "—" if low is None else (f"{low:.2f}" if abs(high - low) < 5e-3
+                                     else f"{low:.2f}–{high:.2f}")
+    return f" {r['tc_missed']} | {r['tc_false_alarms']} | {delay} |"
 
 
 def _controller_label(definition: dict) -> str:

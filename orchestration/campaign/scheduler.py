@@ -63,6 +63,11 @@ def run_chunk(chunk: Chunk, campaign: Campaign,
             "false_alarms": int(m["false_alarms"][i]),
             "first_detection_h": None if np.isnan(m["first_detection_s"][i]) else
             float(m["first_detection_s"][i] / 3600.0),
+            "tc_flagged": int(m["tc_flagged"][i]),
+            "tc_false_alarms": int(m["tc_false_alarms"][i]),
+            "tc_missed": int(m["tc_missed"][i]),
+            "tc_first_detection_h": None if np.isnan(m["tc_first_detection_s"][i]) else
+            float(m["tc_first_detection_s"][i] / 3600.0),
         }))
         columns = variability_columns(bases[i])
         factors.append((row.name, index, draw, *(columns[c] for c in VARIABILITY_COLUMNS)))

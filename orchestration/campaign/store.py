@@ -25,8 +25,13 @@ SCENARIO_COLUMNS = (
     "row", "combo", "draw", "zones", "faults", "peak_to_peak_pct", "mid_max_pct",
     "mid_min_pct", "max_abs_deflection_pct", "max_deflection_mm", "relay_ops_total",
     "relay_ops_max_zone", "blanket_max_degC", "heater_energy_kWh", "flagged_zones",
-    "false_alarms", "first_detection_h",
+    "false_alarms", "first_detection_h", "tc_flagged", "tc_false_alarms", "tc_missed",
+    "tc_first_detection_h",
 )
+#: Columns added after stores were first written, with their SQL types: a store that
+#: lacks them gets them (NULL in its old rows), so it stays readable and resumable.
+ADDED_COLUMNS = {"tc_flagged": "INTEGER", "tc_false_alarms": "INTEGER",
+                 "tc_missed": "INTEGER", "tc_first_detection_h": "REAL"}
 
 
 def scenario_row(values: dict) -> tuple:
@@ -57,6 +62,7 @@ CREATE TABLE IF NOT EXISTS scenarios (
     relay_ops_total INTEGER NOT NULL, relay_ops_max_zone INTEGER NOT NULL,
     blanket_max_degC REAL NOT NULL, heater_energy_kWh REAL NOT NULL,
     flagged_zones INTEGER NOT NULL, false_alarms INTEGER NOT NULL, first_detection_h REAL,
+    """ + "".join(f"{name} {kind}, " for name, kind in ADDED_COLUMNS.items()) + """
     PRIMARY KEY (row, combo, draw));
 """
 
@@ -73,6 +79,11 @@ class Store:
             if verdict != "ok":
                 raise sqlite3.DatabaseError(verdict)
             self.db.executescript(SCHEMA)
+            have = {r[1] for r in self.db.execute("PRAGMA table_info(scenarios)")}
+            with self.db:
+                for name, kind in ADDED_COLUMNS.items():
+                    if name not in have:
+                        self.db.execute(f"ALTER TABLE scenarios ADD COLUMN {name} {kind}")
         except sqlite3.DatabaseError as err:
             self.db.close()
             raise CampaignError(f"{self.path} is not a usable campaign store ({err}): move it "

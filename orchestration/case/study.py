@@ -170,8 +170,12 @@ def controller_fmu_parameters(cp: ControllerParameters) -> dict:
     from turbineshell.fmu.dataclass_params import scalar_fields
 
     n = cp.n_zones_per_half
-    params = {"mode": cp.mode, "accommodation": cp.accommodation, "isolation": cp.isolation}
+    params = {"mode": cp.mode, "accommodation": cp.accommodation, "isolation": cp.isolation,
+              "sensor_check": cp.sensor_check, "residual_persistence": cp.residual_persistence,
+              "flatline_samples": cp.flatline_samples}
     params.update(dict(scalar_fields(cp)))
+    params.update({f"tc_threshold_{z + 1}": v for z, v in enumerate(cp.residual_threshold_K)})
+    params.update({f"tc_jump_{z + 1}": v for z, v in enumerate(cp.jump_threshold_K)})
     params.update({f"natural_profile_K_{j + 1}": v for j, v in enumerate(cp.natural_profile_K)})
     params.update({f"y_desired_{j + 1}": v for j, v in enumerate(cp.desired_deflection_m)})
     params.update({f"K_{i + 1}_{j + 1}": float(cp.gain_matrix[i, j])
@@ -227,6 +231,7 @@ def summarise(result: Trajectory, config: RunConfig, peak_m: float,
         "max_blanket_temperature_degC": float(s.blanket_max_K[0] - 273.15),
         "final_mean_shell_temperature_degC": float(result.shell_K[-1, :, 0].mean() - 273.15),
         "detected_faults": detected_faults(result),
+        "detected_thermocouple_faults": detected_thermocouple_faults(result),
     }
 
 
@@ -250,6 +255,17 @@ def detected_faults(result: Trajectory) -> list[dict]:
               "detected_h": float(result.fault_time_s[..., 0][z] / 3600.0),
               "isolated": bool(result.isolate[..., 0][-1, z])}
              for z, k in enumerate(result.fault_kind[..., 0]) if k]
+    return sorted(found, key=lambda f: (f["detected_h"], f["zone"]))
+
+
+def detected_thermocouple_faults(result: Trajectory) -> list[dict]:
+    """The zone thermocouples the controller flagged: zone and detection time [h], in
+    detection order."""
+    if result.sensor_time_s is None:
+        return []
+    times = result.sensor_time_s[..., 0]
+    found = [{"zone": z + 1, "detected_h": float(t / 3600.0)}
+             for z, t in enumerate(times) if t >= 0]
     return sorted(found, key=lambda f: (f["detected_h"], f["zone"]))
 
 
@@ -317,6 +333,9 @@ def format_summary(metrics: dict, config: RunConfig, out_dir: Path) -> str:
         f"(mean {metrics['mean_heater_power_kW']:.1f} kW); hottest blanket "
         f"{metrics['max_blanket_temperature_degC']:.0f} degC",
         f"  faults detected       : {detected}",
+        "  thermocouples flagged : " + ("; ".join(
+            f"zone {f['zone']} at {f['detected_h']:.2f} h"
+            for f in metrics["detected_thermocouple_faults"]) or "none"),
         f"  results               : {_shown(out_dir)}",
     ]
     return "\n".join(lines)

@@ -15,6 +15,10 @@ loop :func:`turbineshell.core.closed_loop.simulate`:
    the controller's isolation-contactor commands go to the plant, which steps
    from ``t_k`` to ``t_k+1``.
 
+Thermocouple faults (sensor overrides) change the zone temperatures on their way
+from the plant to the estimator and the controller, by the core's rule
+(:class:`turbineshell.core.sensors.Thermocouples`), in both schemes.
+
 That is the Gauss-Seidel exchange (``scheme="gauss-seidel"``, the default).
 ``scheme="jacobi"`` reproduces libcosim's fixed-step algorithm instead (see
 ``systems/README.md``): all three FMUs step from ``t_k`` on what the others
@@ -56,8 +60,16 @@ import numpy as np
 from orchestration.cosim.fmi import FmuCallError, FmuInstance
 from turbineshell.core import DeflectionModel, ShellParameters
 from turbineshell.core.closed_loop import Trajectory
+from turbineshell.core.sensors import Thermocouples
 from turbineshell.core.validation import steps_of
-from turbineshell.faults import Fault, InputOverride, ParameterOverride, onset_step
+from turbineshell.faults import (
+    Fault,
+    InputOverride,
+    ParameterOverride,
+    SensorOverride,
+    onset_step,
+    sensor_faults,
+)
 
 N = 10
 ZONES = range(1, 2 * N + 1)
@@ -168,7 +180,7 @@ def run_cosimulation(
         raise SimulationError(
             f"duration {duration_s} s is not a whole number of {dt_s} s steps")
     param_faults: dict[int, dict] = {}
-    input_faults = []
+    input_faults, sensor_overrides = [], []
     for fault in faults:
         for ov in fault.overrides():
             step = onset_step(ov.onset_s, dt_s)
@@ -176,6 +188,10 @@ def run_cosimulation(
                 param_faults.setdefault(step, {})[ov.variable] = ov.value
             elif isinstance(ov, InputOverride):
                 input_faults.append((ov.zone - 1, ov.value, step))
+            elif isinstance(ov, SensorOverride):
+                sensor_overrides.append(ov)
+    thermocouples = (Thermocouples(sensor_faults(sensor_overrides, dt_s, 2 * N), dt_s)
+                     if sensor_overrides else None)
     initial_plant = dict(plant_parameters or {}) | param_faults.pop(0, {})
 
     instances: list[FmuInstance] = []
@@ -198,7 +214,7 @@ def run_cosimulation(
         # the evaluation beam must be the plant's, whatever the user set on it
         geometry = {k: v for k, v in initial_plant.items() if k in _BEAM_FIELDS}
         return _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_faults,
-                     progress, record_every, geometry, scheme == "jacobi")
+                     progress, record_every, geometry, scheme == "jacobi", thermocouples)
     except FmuCallError as err:
         raise SimulationError(str(err)) from None
     finally:
@@ -213,7 +229,7 @@ def _open(instances, path, name) -> FmuInstance:
 
 
 def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_faults, progress,
-          record_every, geometry, jacobi=False):
+          record_every, geometry, jacobi=False, thermocouples=None):
     pcol = _Columns(T_zone=[f"T_zone_{z}" for z in ZONES],
                     T_upper=[f"T_upper_{j}" for j in NODES],
                     T_lower=[f"T_lower_{j}" for j in NODES],
@@ -258,11 +274,13 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
             t = k * dt_s
             if k in param_faults:
                 plant.set_values(param_faults[k])
+            read = out[zone] if thermocouples is None else (
+                thermocouples.read(out[zone][:, None], k)[:, 0])
             if jacobi:
                 # every FMU steps from t_k on what the others returned after step k-1
-                est_in.values[:] = out[zone]
+                est_in.values[:] = read
                 est_in.push()
-                cin[c_zone] = out[zone]
+                cin[c_zone] = read
                 cin[c_est] = est_out.values  # the estimate of step k-1
                 cin[c_power] = out[power]
                 cin[c_blanket] = out[blanket]
@@ -278,11 +296,11 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
                 cmd = held_cmd = ctrl_cmd.pull() != 0
                 held_isolate = ctrl_isolate.pull() != 0
             else:
-                est_in.values[:] = out[zone]
+                est_in.values[:] = read
                 est_in.push()
                 estimator.do_step(t, dt_s)
                 est_out.pull()
-                cin[c_zone] = out[zone]
+                cin[c_zone] = read
                 cin[c_est] = est_out.values
                 cin[c_power] = out[power]
                 cin[c_blanket] = out[blanket]
@@ -336,5 +354,7 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
         fault_kind=run(fault_kind.astype(int)),
         fault_time_s=run(controller.port([f"fault_time_{z}" for z in ZONES]).pull().copy()),
         reference_time_s=np.arange(refs.shape[0]) * record_every * dt_s,
+        sensor_time_s=run(controller.port([f"tc_fault_time_{z}" for z in ZONES])
+                          .pull().copy()),
     )
     return result

@@ -304,7 +304,7 @@ def check_simulate(path: Path) -> CheckResult:
     bad = [n for n in names if not np.isfinite(result[n].astype(float)).all()]
     if bad:
         problems.append(f"non-finite values recorded for {', '.join(bad[:10])}")
-    data = {"rows": len(result), "t_end_s": t_end,
+    data = {"rows": len(result), "t_end_s": t_end, "time_s": result["time"].tolist(),
             "first": {n: float(result[n][0]) for n in names},
             "last": {n: float(result[n][-1]) for n in names}}
     summary = f"{len(result)} rows to {_duration(t_end)}"

@@ -44,9 +44,18 @@ import numpy as np
 from . import _products
 from .core import rules
 from .core.closed_loop import LoopSummary, OutputMap, input_masks
-from .core.controller import FAULT_FAILED, FAULT_STUCK, MODE_FULL, MODE_OFF, ControllerParameters
+from .core.controller import (
+    FAULT_FAILED,
+    FAULT_STUCK,
+    MODE_FULL,
+    MODE_OFF,
+    ControllerParameters,
+    thermocouple_check,
+)
 from .core.deflection import DeflectionModel
+from .core.observer import with_disturbances
 from .core.parameters import HotShutdownProfile, PlantConditions, ShellParameters
+from .core.sensors import TC_OPEN_READING_K, SensorFaults
 from .core.thermal import StateLayout, ThermalModel
 from .core.validation import check_range, whole_steps
 
@@ -129,8 +138,11 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
     feedback_failed, feedback_stuck = _rules["feedback_failed"], _rules["feedback_stuck"]
     can_raise_differential, integral_update = _rules["can_raise_differential"], \
         _rules["integral_update"]
+    thermocouple_reading, residual_count = _rules["thermocouple_reading"], \
+        _rules["residual_count"]
+    flatline_count, sensor_flag = _rules["flatline_count"], _rules["sensor_flag"]
 
-    def kernel(plant, layout, control, timing, results):
+    def kernel(plant, layout, control, timing, results, sensing):
         """Closed loop of every run, run by run (compiled by numba; see the module docstring).
 
         Five tuples, named by what they hold (see :func:`simulate_batch`, which packs them):
@@ -154,6 +166,22 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         half are consecutive states), ``diffs`` the same for node 0 of each half.
         ``logic = (accommodation, isolation acting)``. Arrays are run-major:
         ``(n_runs, ...)``. The control rules are :mod:`turbineshell.core.rules`.
+
+        ``sensing = (s_mode, s_onset, s_bias, s_drift, s_any, checking, ob_phi, ob_gam,
+        ob_gain, ob_c, ob_x0, n_dist, ob_mt, ob_heat, ob_gain_t, thresholds, persistence,
+        jumps, flat_tol, flat_n, read_min, read_max, est_rows, open_K, sensor_s,
+        residual_max)``: the thermocouple faults
+        per run and zone (:class:`~turbineshell.core.sensors.SensorFaults`), whether the
+        controller checks its thermocouples, the observer's matrices
+        (:func:`~turbineshell.core.observer.observer_design`, ``ob_gam``'s last column
+        the ambient input; its last ``n_dist`` states the zones' disturbances, stepped
+        by their structure, not by the dense matrix; ``ob_mt``, ``ob_heat`` and
+        ``ob_gain_t`` the same prediction and gain in the blocked layout of the plant's
+        step and output products), the test's settings, ``est_rows``
+        what a reading's change adds to the controller rows (``-[K; K_i] E``), the
+        open-circuit reading, and the outputs: when each thermocouple was flagged [s]
+        and its largest |residual| [K].
+        The order is :class:`~turbineshell.core.observer.ThermocoupleCheck.update`'s.
         """
         step_t, gam_t, group, pass_, on, x0 = plant
         zones, diffs, blanket0 = layout
@@ -162,6 +190,9 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         n_steps, sample_every, dt_s = timing
         (y_max, y_min, blanket_max, relay_operations, on_steps, fault_kind, detection_s,
          rec_t, rec_cmd) = results
+        (s_mode, s_onset, s_bias, s_drift, s_any, checking, ob_phi, ob_gam, ob_gain, ob_c,
+         ob_x0, n_dist, ob_mt, ob_heat, ob_gain_t, thresholds, persistence, jumps, flat_tol,
+         flat_n, read_min, read_max, est_rows, open_K, sensor_s, residual_max) = sensing
         n = nz // 2
         n_runs, nt = x0.shape
         n_blocks = step_t.shape[1]
@@ -191,6 +222,25 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         ymax = np.empty(n_st)
         ymin = np.empty(n_st)
         zu, zl, du, dl = zones[0], zones[1], diffs[0], diffs[1]
+        # the thermocouples: readings, what the controller uses, the observer
+        reading = np.empty(nz)
+        used = np.empty(nz)
+        frozen = np.zeros(nz)
+        no = ob_phi.shape[0]  # observer states: the temperatures, and any disturbances
+        nt_ob = no - n_dist
+        blocked_ob = checking and nt_ob == EXACT_STEP_ROWS
+        xt = np.ones(nt_ob + 1)  # the temperatures and the constant 1 of the blocked step
+        gain_out = np.zeros(ob_gain_t.shape[0] * OUT_BLOCK)
+        xh = np.empty(no)
+        prior = np.empty(no)
+        innovation = np.empty(nz)
+        last_e = np.zeros(nz)
+        over = np.zeros(nz, np.int64)
+        flat = np.zeros(nz, np.int64)
+        previous = np.empty(nz)
+        tc_flag = np.zeros(nz, np.bool_)
+        suspect = np.zeros(nz, np.bool_)
+        outa = np.zeros(nz, np.bool_)
         for r in range(n_runs):
             phi_t, gam = step_t[group[r]], gam_t[group[r]]
             x[:nt] = x0[r]
@@ -211,6 +261,15 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
             countdown = 0
             mismatch = False
             switched = True  # build the list at the first sample
+            faulty_tc = s_any[r]
+            xh[:] = ob_x0
+            started = False
+            over[:] = 0
+            flat[:] = 0
+            previous[:] = np.nan
+            last_e[:] = 0.0
+            tc_flag[:] = False
+            suspect[:] = False
             for k in range(n_steps + 1):
                 # node differentials; from them the controller rows (out[:n_control]) and
                 # the true deflection (out[n_control:]), whose extremes are the metrics
@@ -231,11 +290,78 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                         rec_t[r, k, i] = x[i]
                 if k == n_steps:
                     break
+                if faulty_tc:  # a stuck thermocouple freezes at its onset step
+                    for z in range(nz):
+                        if s_mode[r, z] == 2 and s_onset[r, z] == k:
+                            frozen[z] = x[zu + z] if z < n else x[zl + z - n]
                 if countdown == 0:  # a controller sample (a counter: no division per step)
                     countdown = sample_every
+                    for j in range(n):
+                        tz[j] = x[zu + j]
+                        tz[n + j] = x[zl + j]
+                    moved = faulty_tc
+                    for z in range(nz):
+                        reading[z] = tz[z]
+                        if faulty_tc:
+                            reading[z] = thermocouple_reading(
+                                tz[z], s_mode[r, z], (k - s_onset[r, z]) * dt_s, frozen[z],
+                                s_bias[r, z], s_drift[r, z], open_K)
+                        used[z] = reading[z]
+                    if checking:  # predict, test, update (ThermocoupleCheck.update)
+                        if started:
+                            # the temperatures' block of Phi, then the disturbances (which
+                            # stay) added at their zone elements: the augmented matrix's
+                            # structure (with_disturbances), without its zeros
+                            if blocked_ob:  # the plant's register-blocked step, same layout
+                                xt[:nt_ob] = xh[:nt_ob]
+                                _step_exact(ob_mt, ob_heat, active, n_active, xt, prior)
+                            else:
+                                for i in range(nt_ob):
+                                    acc = ob_gam[i, nz]
+                                    for q in range(nt_ob):
+                                        acc += ob_phi[i, q] * xh[q]
+                                    for a in range(n_active):
+                                        acc += ob_gam[i, active[a]]
+                                    prior[i] = acc
+                            for i in range(nt_ob, no):
+                                prior[i] = xh[i]
+                                prior[ob_c[i - nt_ob]] += xh[i]
+                        else:
+                            prior[:] = xh
+                            started = True
+                        for z in range(nz):
+                            e = reading[z] - prior[ob_c[z]]
+                            residual_max[r, z] = max(residual_max[r, z], abs(e))
+                            over[z] = residual_count(over[z], e, thresholds[z])
+                            flat[z] = flatline_count(flat[z], reading[z], previous[z], flat_tol)
+                            previous[z] = reading[z]
+                            flag = sensor_flag(tc_flag[z], over[z], persistence, e,
+                                               last_e[z], jumps[z], flat[z], flat_n,
+                                               reading[z], read_min, read_max)
+                            last_e[z] = e
+                            if flag and not tc_flag[z]:
+                                sensor_s[r, z] = k * dt_s
+                            tc_flag[z] = flag
+                            suspect[z] = flag | (over[z] > 0) | (flat[z] > 0)
+                            innovation[z] = 0.0 if suspect[z] else e
+                            moved |= suspect[z]
+                        if blocked_ob:  # xh = prior + L e, L in blocks of OUT_BLOCK rows
+                            for b in range(ob_gain_t.shape[0]):
+                                _out_product(ob_gain_t[b], innovation, gain_out[b * OUT_BLOCK:])
+                            for i in range(no):
+                                xh[i] = prior[i] + gain_out[i]
+                        else:
+                            for i in range(no):
+                                acc = prior[i]
+                                for z in range(nz):
+                                    acc += ob_gain[i, z] * innovation[z]
+                                xh[i] = acc
+                        for z in range(nz):
+                            if suspect[z]:
+                                used[z] = xh[ob_c[z]]
                     # running minimum of each station's cooler zone, floored at the hold profile
                     for j in range(n):
-                        cooled[j] = min(cooled[j], x[zu + j], x[zl + j])
+                        cooled[j] = min(cooled[j], used[j], used[n + j])
                     if mode != MODE_OFF:  # (off: cmd stays all False, as it starts)
                         # latch what the power feedback contradicts; either rule needs the
                         # feedback to differ from the command, which ``mismatch`` (set with
@@ -255,20 +381,24 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                         if mode == MODE_FULL:  # c = K (y_des - E dT) + i, K folded into the map
                             for j in range(n):
                                 corr[j] = out[j] + offset[j] + integral[j]
+                                if moved:  # the estimate from what is used, not the truth
+                                    for z in range(nz):
+                                        corr[j] += est_rows[j, z] * (used[z] - tz[z])
                         else:
                             corr[:] = inner_corr
+                        # out of the allocation: a latched heater fault, or a thermocouple
+                        # fault (a zone only estimated is not heated blind)
+                        for z in range(nz):
+                            outa[z] = flagged[z] | tc_flag[z]
                         for j in range(n):
                             base = max(cooled[j], hold[j])
                             refs[j], refs[n + j] = reference_pair(
-                                base, corr[j], flagged[j], flagged[n + j], ref_min, ref_max)
-                        for j in range(n):
-                            tz[j] = x[zu + j]
-                            tz[n + j] = x[zl + j]
+                                base, corr[j], outa[j], outa[n + j], ref_min, ref_max)
                         for z in range(nz):  # relay: on below the band, off above, else held
                             before[z] = cmd[z]
                             new = zone_command(
-                                relay(cmd[z], tz[z], refs[z], half_band),
-                                blanket_permits(x[blanket0 + z], blanket_limit), flagged[z])
+                                relay(cmd[z], used[z], refs[z], half_band),
+                                blanket_permits(x[blanket0 + z], blanket_limit), outa[z])
                             flip = new ^ cmd[z]
                             switched |= flip
                             zone_ops[z] += flip & new
@@ -276,12 +406,15 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                         if integrating and mode == MODE_FULL:
                             for j in range(n):
                                 rate = out[n + j] + offset[n + j]
+                                if moved:
+                                    for z in range(nz):
+                                        rate += est_rows[n + j, z] * (used[z] - tz[z])
                                 # only the authority in the direction of the step matters
                                 can_raise = rate > 0.0 and can_raise_differential(
-                                    refs[j], tz[n + j], refs[n + j], flagged[j], flagged[n + j],
+                                    refs[j], used[n + j], refs[n + j], outa[j], outa[n + j],
                                     ref_max, half_band)
                                 can_lower = rate < 0.0 and can_raise_differential(
-                                    refs[n + j], tz[j], refs[j], flagged[n + j], flagged[j],
+                                    refs[n + j], used[j], refs[j], outa[n + j], outa[j],
                                     ref_max, half_band)
                                 integral[j] = integral_update(
                                     integral[j], rate, period, can_raise, can_lower,
@@ -339,7 +472,8 @@ _out_exact = {rows: numba.njit(**_JIT)(getattr(_products, f"product_{rows}", lam
 #: The control rules, compiled from the very functions the controller calls on arrays.
 _rules = {name: numba.njit(**_JIT)(getattr(rules, name)) for name in (
     "relay", "reference_pair", "zone_command", "blanket_permits", "effective_heater",
-    "feedback_failed", "feedback_stuck", "can_raise_differential", "integral_update")}
+    "feedback_failed", "feedback_stuck", "can_raise_differential", "integral_update",
+    "thermocouple_reading", "residual_count", "flatline_count", "sensor_flag")}
 
 
 @functools.lru_cache(maxsize=8)
@@ -403,6 +537,7 @@ def simulate_batch(
     duration_s: float = 300 * 3600.0,
     dt_s: float = 60.0,
     input_override: np.ndarray | None = None,
+    sensor_faults: SensorFaults | None = None,
     record: bool = False,
 ) -> tuple[LoopSummary, BatchRecord | None]:
     """The closed loop of :func:`~turbineshell.core.closed_loop.simulate`, compiled.
@@ -417,6 +552,8 @@ def simulate_batch(
         Simulated time and step [s] (whole numbers of steps).
     input_override : ndarray of int, shape (n_zones, n_runs), optional
         1 = relay stuck closed, 0 = stuck open, -1 = none, from ``t = 0``.
+    sensor_faults : SensorFaults, optional
+        Thermocouple faults, shape ``(n_zones, n_runs)``, with their onsets.
     record : bool
         Keep every step's temperatures and commands (memory ~ n_steps x n_runs x 380 B).
 
@@ -448,6 +585,14 @@ def simulate_batch(
     kernel = _kernel(nz, lay.nodes_per_half, n_st, nt, outputs.n_control)
     logic = np.array([controller.accommodation,
                       controller.isolation and params.isolation_contactors])
+    faults = SensorFaults.healthy(nz, runs) if sensor_faults is None else sensor_faults
+    if faults.mode.shape != (nz, runs):
+        raise ValueError(f"sensor_faults has shape {faults.mode.shape}: expected {(nz, runs)}")
+    check = _check_operands(controller, n, nt, nz, defl)
+    sensor_s, residual_max = np.full((runs, nz), np.nan), np.zeros((runs, nz))
+    run_major = [np.ascontiguousarray(a.T) for a in (faults.mode, faults.onset_step,
+                                                      faults.bias_K, faults.drift_K_per_s)]
+    faulty = (faults.mode != 0).any(axis=0)
     for start in range(0, runs, RUNS_PER_PASS):
         part = slice(start, min(start + RUNS_PER_PASS, runs))
         model = ThermalModel(params, conditions[part], gemm_groups=0)
@@ -467,7 +612,9 @@ def simulate_batch(
         results = (y_max[part], y_min[part], blanket_max[part], relay_operations[part],
                    on_steps[part], fault_kind[part], detection_s[part], rec_t[part],
                    rec_cmd[part])
-        kernel(plant, layout, control, (n_steps, sample_every, dt_s), results)
+        sensing = (*(a[part] for a in run_major), faulty[part], *check, sensor_s[part],
+                   residual_max[part])
+        kernel(plant, layout, control, (n_steps, sample_every, dt_s), results, sensing)
         # P dt per step with the heater on [J], per run and zone
         energy[part] = np.einsum("rz,rz->r", heater_row[model.group_of_run], on_steps[part])
     summary = LoopSummary(
@@ -480,12 +627,53 @@ def simulate_batch(
         hold_time_s=np.full(runs, np.nan),
         fault_kind=fault_kind.T.copy(),
         detection_time_s=detection_s.T.copy(),
+        sensor_time_s=sensor_s.T.copy(),
+        residual_max_K=residual_max.T.copy() if controller.sensor_check else None,
     )
     rec = None
     if record:
         rec = BatchRecord(temperatures_K=rec_t.transpose(1, 2, 0),
                           heater_command=rec_cmd.transpose(1, 2, 0))
     return summary, rec
+
+
+def _check_operands(controller: ControllerParameters, n: int, nt: int, nz: int,
+                    defl: DeflectionModel) -> tuple:
+    """The kernel's thermocouple-check operands of ``controller``: whether it checks, the
+    observer's matrices and the test's settings (:func:`~turbineshell.core.controller.
+    thermocouple_check`, the same design), ``-[K; K_i] E`` and the open reading."""
+    cp = controller
+    gains = [cp.gain_matrix] + ([cp.integral_matrix] if cp.has_integral else [])
+    est_rows = np.ascontiguousarray(-np.concatenate(gains) @ defl.zone_estimate_map(n))
+    n_dist = 0
+    if cp.sensor_check:
+        d = thermocouple_check(cp).design
+        phi, gam, gain, c, x0 = d.phi, d.gamma, d.gain, d.c, d.initial
+        n_dist = d.n_states - nt
+        if n_dist:  # the kernel steps the disturbances by this structure
+            expected, _, _ = with_disturbances(phi[:nt, :nt], gam[:nt], c)
+            if not np.array_equal(phi, expected) or gam[nt:].any():
+                raise ValueError("the observer's disturbance states are not "
+                                 "with_disturbances' structure")
+    else:  # unused: shapes only
+        phi, gam, gain = np.zeros((nt, nt)), np.zeros((nt, nz + 1)), np.zeros((nt, nz))
+        c, x0 = np.zeros(nz, np.int64), np.zeros(nt)
+    n_t = phi.shape[0] - n_dist
+    # the blocked layouts: [Phi_T | gamma_ambient] by columns, the heater rows, and the
+    # gain's transpose in blocks of OUT_BLOCK rows (zero rows pad the last block)
+    mt = np.concatenate([phi[:n_t, :n_t].T, gam[None, :n_t, nz]], axis=0)
+    heat = np.ascontiguousarray(gam[:n_t, :nz].T)
+    n_gb = -(-phi.shape[0] // OUT_BLOCK)
+    padded = np.zeros((n_gb * OUT_BLOCK, nz))
+    padded[:phi.shape[0]] = gain
+    gain_t = np.ascontiguousarray(padded.reshape(n_gb, OUT_BLOCK, nz).transpose(0, 2, 1))
+    return (bool(cp.sensor_check), np.ascontiguousarray(phi), np.ascontiguousarray(gam),
+            np.ascontiguousarray(gain), np.asarray(c, np.int64), np.ascontiguousarray(x0),
+            int(n_dist), np.ascontiguousarray(mt), heat, gain_t,
+            np.asarray(cp.residual_threshold_K, float), int(cp.residual_persistence),
+            np.asarray(cp.jump_threshold_K, float), float(cp.flatline_K),
+            int(cp.flatline_samples), float(cp.reading_min_K),
+            float(cp.reading_max_K), est_rows, TC_OPEN_READING_K)
 
 
 def _step_blocks(model: ThermalModel, dt_s: float):

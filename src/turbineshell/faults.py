@@ -11,12 +11,21 @@ Grammar (one fault per ``--fault``, several allowed)::
                         x FACTOR (default 20)                       contact_resistance_factor_Z
     loss_lower:FACTOR   heat losses of the lower half x FACTOR    plant parameter loss_lower_factor
     loss_upper:FACTOR   heat losses of the upper half x FACTOR    plant parameter loss_upper_factor
+    tc_open:Z           thermocouple Z open circuit: reads        sensor override of T_zone_Z
+                        up-scale, 1200 degC (burnout detection)    (controller and estimator)
+    tc_stuck:Z          thermocouple Z frozen at its reading at   sensor override
+                        the onset
+    tc_bias:Z:KELVIN    thermocouple Z reads KELVIN too high      sensor override
+    tc_drift:Z:K_PER_H  thermocouple Z error grows by K_PER_H     sensor override
+                        kelvin per hour from the onset
 
 ``Z`` is a zone 1..20 (1-10 upper half from the turbine end, 11-20 lower half,
 17 under 7) or a comma list (``failed:15,16``). ``ONSET`` is a time with unit
 ``s``, ``min``, ``h`` or ``d`` (``stuck_on:7@50h``); without it the fault is
 present from t = 0. Input overrides act on the plant's input only: the
-controller still sees its own command and is not told.
+controller still sees its own command and is not told. Sensor overrides act on
+what is read (the zone temperature the controller and the deflection estimator
+get), not on the plant (:mod:`turbineshell.core.sensors`).
 
 This module is the project's one fault model. For each kind, :class:`FaultKind`
 says how it parses, how it acts on a plant's :class:`~turbineshell.core.PlantConditions`
@@ -37,6 +46,14 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from turbineshell.core.controller import FAULT_FAILED, FAULT_STUCK
+from turbineshell.core.sensors import (
+    BIAS_RANGE_K,
+    DRIFT_RANGE_K_PER_S,
+    TC_OFFSET,
+    TC_OPEN,
+    TC_OPEN_READING_K,
+    TC_STUCK,
+)
 
 N_ZONES = 20
 AIRGAP_DEFAULT = 20.0
@@ -90,6 +107,26 @@ class InputOverride:
 
 
 @dataclass(frozen=True)
+class SensorOverride:
+    """Change what the zone thermocouple of ``zone`` reads from ``onset_s`` on (its
+    reading as the controller and the deflection estimator get it; the plant is not
+    changed): ``mode`` is a :mod:`turbineshell.core.sensors` code (``TC_OPEN``,
+    ``TC_STUCK``, ``TC_OFFSET`` with ``bias_K`` [K] and ``drift_K_per_s`` [K/s])."""
+
+    zone: int
+    mode: int
+    bias_K: float = 0.0
+    drift_K_per_s: float = 0.0
+    onset_s: float = 0.0
+
+    @property
+    def variable(self) -> str:
+        """The controller FMU input it overrides, ``T_zone_<zone>`` (the estimator's
+        input of the same thermocouple gets the same reading)."""
+        return f"T_zone_{self.zone}"
+
+
+@dataclass(frozen=True)
 class Fault:
     """One parsed fault: its text, kind, zones, factor and onset."""
 
@@ -99,7 +136,8 @@ class Fault:
     factor: float | None
     onset_s: float
 
-    def overrides(self, base=None) -> list[ParameterOverride | InputOverride]:
+    def overrides(self, base=None
+                  ) -> list[ParameterOverride | InputOverride | SensorOverride]:
         """The plant parameter and input overrides that realise this fault (values from
         :meth:`apply` on ``base``, by default the nominal plant)."""
         return FAULT_KINDS[self.kind].overrides(self, base)
@@ -134,6 +172,9 @@ class FaultKind:
     latch : int
         The heater fault the controller should latch on the kind's zones
         (``controller.FAULT_FAILED`` / ``FAULT_STUCK``; 0 for none).
+    sensor_mode : int or None
+        Sensor kinds: the thermocouple mode (``core.sensors.TC_*``) of the kind's zones;
+        the factor, if any, is the bias [K] or the drift [K/h].
     """
 
     name: str
@@ -145,6 +186,7 @@ class FaultKind:
     field: str
     forced_input: bool | None = None
     latch: int = 0
+    sensor_mode: int | None = None
 
     def value(self, conditions, fault: Fault, zone: int | None = None):
         """The value ``fault`` gives this kind's field in ``conditions`` (at ``zone``): the
@@ -155,8 +197,8 @@ class FaultKind:
         return True if self.factor_range is None else current * fault.factor
 
     def apply(self, conditions, fault: Fault):
-        """``conditions`` with ``fault`` (input kinds: unchanged)."""
-        if self.forced_input is not None:
+        """``conditions`` with ``fault`` (input and sensor kinds: unchanged)."""
+        if self.forced_input is not None or self.sensor_mode is not None:
             return conditions
         if not self.takes_zones:
             return replace(conditions, **{self.field: self.value(conditions, fault)})
@@ -170,6 +212,11 @@ class FaultKind:
         here: the FMU checks every value it is given)."""
         if self.forced_input is not None:
             return [InputOverride(z, self.forced_input, fault.onset_s) for z in fault.zones]
+        if self.sensor_mode is not None:
+            bias = fault.factor if self.field == "tc_bias" else 0.0
+            drift = fault.factor / 3600.0 if self.field == "tc_drift" else 0.0
+            return [SensorOverride(z, self.sensor_mode, bias, drift, fault.onset_s)
+                    for z in fault.zones]
         base = _nominal() if base is None else base
         if not self.takes_zones:
             return [ParameterOverride(self.field, None, self.value(base, fault), fault.onset_s)]
@@ -202,8 +249,22 @@ FAULT_KINDS: dict[str, FaultKind] = {
                   "(paper: 6, 7)", False, None, FACTOR_RANGE, "loss_lower_factor"),
         FaultKind("loss_upper", "loss_upper:FACTOR", "heat losses of the upper half x FACTOR",
                   False, None, FACTOR_RANGE, "loss_upper_factor"),
+        FaultKind("tc_open", "tc_open:Z", "thermocouple Z open circuit: reads up-scale "
+                  f"({TC_OPEN_READING_K - 273.15:g} degC)", True, None, None, "tc_open",
+                  sensor_mode=TC_OPEN),
+        FaultKind("tc_stuck", "tc_stuck:Z", "thermocouple Z frozen at its reading at the onset",
+                  True, None, None, "tc_stuck", sensor_mode=TC_STUCK),
+        FaultKind("tc_bias", "tc_bias:Z:KELVIN", "thermocouple Z reads KELVIN too high "
+                  "(negative: too low)", True, None, BIAS_RANGE_K, "tc_bias",
+                  sensor_mode=TC_OFFSET),
+        FaultKind("tc_drift", "tc_drift:Z:K_PER_H", "thermocouple Z error grows by K_PER_H "
+                  "kelvin per hour from the onset", True, None,
+                  tuple(3600.0 * v for v in DRIFT_RANGE_K_PER_S), "tc_drift",
+                  sensor_mode=TC_OFFSET),
     )
 }
+#: The fault kinds that act on the thermocouples (what is read), not on the plant.
+SENSOR_KINDS = tuple(k for k, v in FAULT_KINDS.items() if v.sensor_mode is not None)
 
 
 def make_fault(kind: str, zones: tuple[int, ...] = (), factor: float | None = None,
@@ -230,19 +291,26 @@ def format_fault(fault: Fault) -> str:
 #: row's factor: the faults of one scenario. ``stuck_mixed`` is the other reading of the
 #: paper's "two heaters stuck": the first zone's relay stuck closed, the second's open.
 STUDY_KINDS = {
-    "failed": lambda combo, factor: (make_fault("failed", combo),),
-    "stuck_on": lambda combo, factor: (make_fault("stuck_on", combo),),
-    "stuck_mixed": lambda combo, factor: (make_fault("stuck_on", combo[:1]),
-                                          make_fault("stuck_off", combo[1:])),
-    "airgap": lambda combo, factor: (make_fault("airgap", combo, factor),),
-    "loss_lower": lambda combo, factor: (make_fault("loss_lower", (), factor),),
-    "loss_upper": lambda combo, factor: (make_fault("loss_upper", (), factor),),
+    "failed": lambda combo, factor, at: (make_fault("failed", combo, onset_s=at),),
+    "stuck_on": lambda combo, factor, at: (make_fault("stuck_on", combo, onset_s=at),),
+    "stuck_mixed": lambda combo, factor, at: (make_fault("stuck_on", combo[:1], onset_s=at),
+                                              make_fault("stuck_off", combo[1:], onset_s=at)),
+    "airgap": lambda combo, factor, at: (make_fault("airgap", combo, factor, at),),
+    "loss_lower": lambda combo, factor, at: (make_fault("loss_lower", (), factor, at),),
+    "loss_upper": lambda combo, factor, at: (make_fault("loss_upper", (), factor, at),),
+    "nominal": lambda combo, factor, at: (),
+    "tc_open": lambda combo, factor, at: (make_fault("tc_open", combo, onset_s=at),),
+    "tc_stuck": lambda combo, factor, at: (make_fault("tc_stuck", combo, onset_s=at),),
+    "tc_bias": lambda combo, factor, at: (make_fault("tc_bias", combo, factor, at),),
+    "tc_drift": lambda combo, factor, at: (make_fault("tc_drift", combo, factor, at),),
 }
 
 
-def study_faults(kind: str, combo: tuple[int, ...], factor: float) -> tuple[Fault, ...]:
-    """The faults of one campaign scenario: a row of ``kind`` at zones ``combo``."""
-    return STUDY_KINDS[kind](tuple(combo), factor)
+def study_faults(kind: str, combo: tuple[int, ...], factor: float, onset_s: float = 0.0
+                 ) -> tuple[Fault, ...]:
+    """The faults of one campaign scenario: a row of ``kind`` at zones ``combo``, from
+    ``onset_s`` [s]."""
+    return STUDY_KINDS[kind](tuple(combo), factor, onset_s)
 
 
 def apply_faults(conditions, faults):
@@ -281,7 +349,9 @@ def grammar_help() -> str:
         "  Z: zone 1..20 (1-10 upper half from the turbine end, 11-20 lower; 17 under 7),",
         "     or a comma list such as 15,16",
         "  ONSET: time with unit s, min, h or d, e.g. @50h (default: from t = 0)",
+        "  KELVIN, K_PER_H: signed numbers, e.g. tc_bias:7:-5 reads 5 K low",
         "  examples: stuck_on:7   failed:15,16   airgap:3:20@24h   loss_lower:6",
+        "            tc_open:7@50h   tc_drift:5:0.5@10h",
     ]
     return "\n".join(lines)
 
@@ -351,6 +421,8 @@ def parse_fault(spec: str) -> Fault:
             _fail(spec, f"too many ':' fields: {kind.usage}")
         if rest:
             factor = _parse_factor(rest[0], kind, spec)
+        elif kind.factor_range is not None and kind.default_factor is None:
+            _fail(spec, f"{kind.name} needs its value: {kind.usage}")
     else:
         if len(parts) != 1:
             _fail(spec, f"too many ':' fields: {kind.usage}")
@@ -394,12 +466,15 @@ def to_core(faults, dt_s: float, n_zones: int = N_ZONES) -> dict:
     override = [[-1] for _ in range(n_zones)]
     override_step = [[0] for _ in range(n_zones)]
     by_step: dict[int, list[ParameterOverride]] = {}
+    sensors = []
     for fault in faults:
         for ov in fault.overrides():
             step = onset_step(ov.onset_s, dt_s)
             if isinstance(ov, InputOverride):
                 override[ov.zone - 1] = [int(ov.value)]
                 override_step[ov.zone - 1] = [step]
+            elif isinstance(ov, SensorOverride):
+                sensors.append(ov)
             else:
                 by_step.setdefault(step, []).append(ov)
     conditions = PlantConditions(n_zones=n_zones)
@@ -416,7 +491,23 @@ def to_core(faults, dt_s: float, n_zones: int = N_ZONES) -> dict:
         "changes": tuple(changes),
         "input_override": override,
         "input_override_step": override_step,
+        "sensor_faults": sensor_faults(sensors, dt_s, n_zones) if sensors else None,
     }
+
+
+def sensor_faults(overrides, dt_s: float, n_zones: int = N_ZONES, runs: int = 1):
+    """:class:`~turbineshell.core.sensors.SensorFaults` of one run (``runs`` copies)
+    from :class:`SensorOverride` entries, their onsets in whole steps of ``dt_s``."""
+    from turbineshell.core.sensors import SensorFaults
+
+    faults = SensorFaults.healthy(n_zones, 1)
+    mode, step = faults.mode.copy(), faults.onset_step.copy()
+    bias, drift = faults.bias_K.copy(), faults.drift_K_per_s.copy()
+    for ov in overrides:
+        i = ov.zone - 1
+        mode[i], step[i] = ov.mode, onset_step(ov.onset_s, dt_s)
+        bias[i], drift[i] = ov.bias_K, ov.drift_K_per_s
+    return SensorFaults(*(np.repeat(a, runs, axis=1) for a in (mode, step, bias, drift)))
 
 
 def plant_fmu_parameters(conditions) -> dict:

@@ -31,22 +31,33 @@ import numpy as np
 from turbineshell.core.closed_loop import LoopSummary, simulate
 from turbineshell.core.controller import ControllerParameters
 from turbineshell.core.parameters import HotShutdownProfile, PlantConditions, ShellParameters
+from turbineshell.core.sensors import SensorFaults
 from turbineshell.core.validation import check_int_range, check_range
 from turbineshell.faults import (
+    FAULT_KINDS,
     apply_faults,
     expected_latches,
     forced_inputs,
     format_fault,
+    sensor_faults,
     study_faults,
 )
 
-ZONE_KINDS = ("failed", "stuck_on", "airgap", "stuck_mixed")
+#: Thermocouple kinds: k zones whose readings fail (the factor of tc_bias is its bias
+#: [K], of tc_drift its drift [K/h]).
+SENSOR_ROW_KINDS = ("tc_open", "tc_stuck", "tc_bias", "tc_drift")
+ZONE_KINDS = ("failed", "stuck_on", "airgap", "stuck_mixed") + SENSOR_ROW_KINDS
 FACTOR_KINDS = ("loss_lower", "loss_upper")
+#: No fault at all: the nominal cooldown under variability (false alarms, thresholds).
+NOMINAL_KIND = "nominal"
 #: Zone kinds that only change heater inputs (no factor).
 INPUT_KINDS = ("failed", "stuck_on", "stuck_mixed")
+#: Kinds without a factor (keyed at 1.0 whatever the row says).
+_NO_FACTOR = INPUT_KINDS + ("tc_open", "tc_stuck", NOMINAL_KIND)
 #: Kind numbers of the scenario keys (appended to, never reordered: a key names its
 #: faults in every campaign ever run).
-KEY_KINDS = ("failed", "stuck_on", "airgap", "loss_lower", "loss_upper", "stuck_mixed")
+KEY_KINDS = ("failed", "stuck_on", "airgap", "loss_lower", "loss_upper", "stuck_mixed",
+             NOMINAL_KIND) + SENSOR_ROW_KINDS
 HTC_SPREAD, CONTACT_SPREAD = 0.25, 0.50
 #: Batches are padded to a multiple of this many runs (see run_batch).
 BATCH_PAD = 32
@@ -77,6 +88,8 @@ class StudyRow:
         Variability draws per combination (0: nominal parameters only).
     paper_pct : float or None
         The paper's Table 1 peak-to-peak for comparison [%].
+    onset_s : float
+        Onset of the row's faults [s] (0: present from the start).
     """
 
     name: str
@@ -85,18 +98,29 @@ class StudyRow:
     factor: float = 1.0
     draws: int = 1
     paper_pct: float | None = None
+    onset_s: float = 0.0
 
     def __post_init__(self):
-        if self.kind not in ZONE_KINDS + FACTOR_KINDS:
+        valid = ZONE_KINDS + FACTOR_KINDS + (NOMINAL_KIND,)
+        if self.kind not in valid:
             raise ValueError(f"row {self.name!r}: kind = {self.kind!r} is unknown: valid kinds "
-                             f"are {', '.join(ZONE_KINDS + FACTOR_KINDS)}")
+                             f"are {', '.join(valid)}")
         if self.kind in ZONE_KINDS:
             check_int_range(f"row {self.name!r}: k", self.k, 1, 20)
         if self.kind == "stuck_mixed" and self.k != 2:
             raise ValueError(f"row {self.name!r}: k = {self.k!r}: stuck_mixed needs k = 2 (one "
                              "relay stuck closed, one stuck open)")
-        check_range(f"row {self.name!r}: factor", self.factor, 1e-3, 1e4)
+        if self.kind in ("tc_bias", "tc_drift"):
+            lo, hi = FAULT_KINDS[self.kind].factor_range
+            check_range(f"row {self.name!r}: factor", self.factor, lo, hi)
+        else:
+            check_range(f"row {self.name!r}: factor", self.factor, 1e-3, 1e4)
         check_int_range(f"row {self.name!r}: draws", self.draws, 0, 100000)
+        check_range(f"row {self.name!r}: onset_s", self.onset_s, 0.0, 1e9)
+        if self.onset_s and self.kind not in SENSOR_ROW_KINDS:
+            raise ValueError(f"row {self.name!r}: onset_s = {self.onset_s!r}: only thermocouple "
+                             f"rows ({', '.join(SENSOR_ROW_KINDS)}) take an onset; heater and "
+                             "plant faults of a campaign start at t = 0 (run.py takes any)")
 
     @property
     def n_combinations(self) -> int:
@@ -122,11 +146,15 @@ class StudyRow:
 
     def faults(self, combo: tuple[int, ...]):
         """The faults of this row at zones ``combo`` (:data:`turbineshell.faults.STUDY_KINDS`)."""
-        return study_faults(self.kind, combo, self.factor)
+        return study_faults(self.kind, combo, self.factor, self.onset_s)
 
     def fault_specs(self, combo: tuple[int, ...]) -> list[str]:
         """The same scenario in run.py's fault grammar (for reports and cross-checks)."""
         return [format_fault(f) for f in self.faults(combo)]
+
+
+#: The nominal study's row: its scenario key seeds the nominal variability draws.
+NOMINAL_ROW = StudyRow("nominal", NOMINAL_KIND, draws=200)
 
 
 def _unrank_combination(index: int, n: int, k: int) -> tuple[int, ...]:
@@ -183,9 +211,10 @@ def scenario_key(row: StudyRow, index: int) -> tuple[int, ...]:
     # Fields a kind ignores are keyed at their defaults: the key names the
     # faults, not how a campaign file happened to spell them.
     k = row.k if row.kind in ZONE_KINDS else 0
-    factor = row.factor if row.kind not in INPUT_KINDS else 1.0
+    factor = row.factor if row.kind not in _NO_FACTOR else 1.0
     bits = int(np.float64(factor).view(np.uint64))
-    return (KEY_KINDS.index(row.kind), int(k), bits, int(index))
+    onset = (int(np.float64(row.onset_s).view(np.uint64)),) if row.onset_s else ()
+    return (KEY_KINDS.index(row.kind), int(k), bits, int(index), *onset)
 
 
 def variability(seed: int, draw: int, n_zones: int = 20, key: tuple[int, ...] = ()
@@ -332,11 +361,12 @@ def run_batch(
     elif len(combos) != n_real:
         raise ValueError(f"combos has {len(combos)} entries: exactly one per scenario "
                          f"({n_real}) is required")
-    conds, overrides = [], []
+    conds, overrides, sensor_columns = [], [], []
     for (row, _, _), combo, base in zip(scenarios, combos, bases, strict=True):
         cond, ov = scenario(row, combo, base)
         conds.append(cond)
         overrides.append(ov)
+        sensor_columns.append(_sensor_column(row, combo, dt_s, params.n_zones))
     if engine is None:
         # Pad the batch to a whole number of BLAS tiles with copies of its last
         # scenario: every column then goes through the same kernel path, so a
@@ -344,21 +374,23 @@ def run_batch(
         pad = -n_real % BATCH_PAD
         conds += [conds[-1]] * pad
         overrides += [overrides[-1]] * pad
+        sensor_columns += [sensor_columns[-1]] * pad
     overrides = np.array(overrides).T
+    sensors = _stacked(sensor_columns, params.n_zones)
     parts = []
     if engine is not None:
         summary, _ = engine(params, profile, controller, conds, duration_s=duration_s,
-                            dt_s=dt_s, input_override=overrides)
+                            dt_s=dt_s, input_override=overrides, sensor_faults=sensors)
         parts.append(summary)
     for part in _balanced_parts(len(conds), sub_batch) if engine is None else ():
         summary, _ = simulate(params, profile, controller, conds[part], duration_s=duration_s,
                               dt_s=dt_s, input_override=overrides[:, part], track_hold=False,
-                              gemm_groups=1)
+                              gemm_groups=1, sensor_faults=sensors.columns(part))
         parts.append(summary)
     summary = LoopSummary(**{
         name: np.concatenate([getattr(p, name) for p in parts], axis=-1)
         for name in ("mid_max_m", "mid_min_m", "abs_max_m", "relay_operations", "blanket_max_K",
-                     "heater_energy_J", "fault_kind", "detection_time_s")
+                     "heater_energy_J", "fault_kind", "detection_time_s", "sensor_time_s")
     })
     expected = np.array([scenario_faults(row, combo)
                          for (row, _, _), combo in zip(scenarios, combos, strict=True)]).T
@@ -378,7 +410,38 @@ def run_batch(
     out["false_alarms"] = (flagged & (summary.fault_kind[:, :n_real] != expected)).sum(axis=0)
     first = np.where(flagged, summary.detection_time_s[:, :n_real], np.inf).min(axis=0)
     out["first_detection_s"] = np.where(np.isfinite(first), first, np.nan)
+    # thermocouples: flagged, flagged without a fault (false alarms), faulty and missed,
+    # and the first detection of a faulty one
+    tc_flagged = ~np.isnan(summary.sensor_time_s[:, :n_real])
+    tc_faulty = sensors.mode[:, :n_real] != 0
+    out["tc_flagged"] = tc_flagged.sum(axis=0)
+    out["tc_false_alarms"] = (tc_flagged & ~tc_faulty).sum(axis=0)
+    out["tc_missed"] = (tc_faulty & ~tc_flagged).sum(axis=0)
+    first = np.where(tc_flagged & tc_faulty, summary.sensor_time_s[:, :n_real],
+                     np.inf).min(axis=0)
+    out["tc_first_detection_s"] = np.where(np.isfinite(first), first, np.nan)
     return out
+
+
+def _sensor_column(row: StudyRow, combo, dt_s: float, n_zones: int):
+    """The thermocouple faults of one scenario (None: healthy)."""
+    if row.kind not in SENSOR_ROW_KINDS:
+        return None
+    overrides = [ov for f in row.faults(combo) for ov in f.overrides()]
+    return sensor_faults(overrides, dt_s, n_zones)
+
+
+def _stacked(columns, n_zones: int) -> SensorFaults:
+    """One :class:`SensorFaults` of a batch from its scenarios' (None: healthy)."""
+    out = SensorFaults.healthy(n_zones, len(columns))
+    arrays = [out.mode.copy(), out.onset_step.copy(), out.bias_K.copy(),
+              out.drift_K_per_s.copy()]
+    for i, col in enumerate(columns):
+        if col is not None:
+            for a, name in zip(arrays, ("mode", "onset_step", "bias_K", "drift_K_per_s"),
+                               strict=True):
+                a[:, i] = getattr(col, name)[:, 0]
+    return SensorFaults(*arrays)
 
 
 def scenario_faults(row: StudyRow, combo: tuple[int, ...], n_zones: int = 20) -> np.ndarray:

@@ -30,6 +30,7 @@ from .controller import MODE_FULL, MODE_OFF, CascadedController, ControllerParam
 from .counting import ByteCounts
 from .deflection import DeflectionModel
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
+from .sensors import SensorFaults, Thermocouples
 from .thermal import FusedStepper, ThermalModel
 from .validation import check_int_range, check_range, whole_steps
 
@@ -87,6 +88,8 @@ class Trajectory:
     fault_time_s : ndarray, shape (2 n, n_runs), optional
         When it was latched [s], -1 where none.
     reference_time_s : ndarray, shape (n_ref,), optional
+    sensor_time_s : ndarray, shape (2 n, n_runs), optional
+        When the controller flagged each zone thermocouple [s], -1 where never.
     """
 
     time_s: np.ndarray
@@ -107,6 +110,7 @@ class Trajectory:
     fault_kind: np.ndarray | None = None
     fault_time_s: np.ndarray | None = None
     reference_time_s: np.ndarray | None = None
+    sensor_time_s: np.ndarray | None = None
 
     @property
     def zone_K(self) -> np.ndarray:
@@ -139,6 +143,12 @@ class LoopSummary:
     fault_kind: np.ndarray = field(default=None, repr=False)
     #: (2 n, n_runs) time the controller latched it [s] (NaN: none)
     detection_time_s: np.ndarray = field(default=None, repr=False)
+    #: (2 n, n_runs) time the controller flagged each thermocouple [s] (NaN: never)
+    sensor_time_s: np.ndarray = field(default=None, repr=False)
+    #: (2 n, n_runs) largest |residual| of each thermocouple [K] (None without the check)
+    residual_max_K: np.ndarray = field(default=None, repr=False)
+    #: (2 n, n_runs) largest change of each residual between samples [K] (idem)
+    jump_max_K: np.ndarray = field(default=None, repr=False)
 
     def peak_to_peak(self, normaliser_m: float) -> np.ndarray:
         """Mid-span peak-to-peak deflection as a fraction of ``normaliser_m``."""
@@ -183,6 +193,8 @@ def summary_of(trajectory: Trajectory, controller: ControllerParameters | None =
         fault_kind=trajectory.fault_kind,
         detection_time_s=None if trajectory.fault_time_s is None else
         np.where(trajectory.fault_time_s >= 0, trajectory.fault_time_s, np.nan),
+        sensor_time_s=None if trajectory.sensor_time_s is None else
+        np.where(trajectory.sensor_time_s >= 0, trajectory.sensor_time_s, np.nan),
     )
 
 
@@ -198,6 +210,7 @@ def simulate(
     input_override: np.ndarray | None = None,
     input_override_step: np.ndarray | None = None,
     changes: tuple[ConditionsChange, ...] = (),
+    sensor_faults: SensorFaults | None = None,
     record_every: int = 0,
     track_hold: bool = True,
     gemm_groups: int | None = None,
@@ -224,6 +237,9 @@ def simulate(
         First step of each override (default 0).
     changes : tuple of ConditionsChange
         Plant-parameter faults with an onset after ``t = 0``.
+    sensor_faults : SensorFaults, optional
+        Thermocouple faults: what the controller and its deflection estimate read
+        (:mod:`turbineshell.core.sensors`); the plant is not changed.
     record_every : int
         Record every this many steps (0: no trajectory, summary only).
     track_hold : bool
@@ -268,6 +284,16 @@ def simulate(
     full = controller.mode == MODE_FULL
     isolating = params.isolation_contactors and controller.isolation
     isolated = no_override
+    thermocouples = None
+    if sensor_faults is not None and sensor_faults.any:
+        if sensor_faults.mode.shape[0] != 2 * n:
+            raise ValueError(f"sensor_faults has {sensor_faults.mode.shape[0]} zones: "
+                             f"expected {2 * n}")
+        thermocouples = Thermocouples(sensor_faults, dt_s)
+        # what a reading's error adds to the control rows: -[K; K_i] E per zone [K/K]
+        gains = [controller.gain_matrix] + ([controller.integral_matrix]
+                                            if controller.has_integral else [])
+        sensor_rows = -np.concatenate(gains) @ estimate_map
     for k in range(n_steps + 1):
         while pending and pending[0].step == k:
             model = _switch_conditions(model, params, pending.pop(0), runs)
@@ -279,6 +305,9 @@ def simulate(
         sample = k < n_steps and k % sample_every == 0
         zone = plant.zone
         y_true, control = outputs.evaluate(plant, with_correction=sample and full)
+        reading = zone if thermocouples is None else thermocouples.read(zone, k)
+        if thermocouples is not None and sample and full:
+            control = control + sensor_rows @ (reading - zone)
         stats.update(y_true, plant.blankets)
         if track_hold:
             hold_time[np.isnan(hold_time) & hold_reached(controller, zone)] = k * dt_s
@@ -286,10 +315,10 @@ def simulate(
             break
         if sample:
             if record_every and controller.mode != MODE_OFF:
-                y_est = estimate_map @ zone  # only recorded: the loop uses the correction
+                y_est = estimate_map @ reading  # only recorded: the loop uses the correction
             previous = cmd
             correction, rate = (control[:n], control[n:]) if full else (None, None)
-            cmd = ctrl.execute(zone, correction_K=correction,
+            cmd = ctrl.execute(reading, correction_K=correction,
                                integral_rate_K_per_s=rate if controller.has_integral else None,
                                drawing=effective, t_blanket_K=plant.blankets,
                                time_s=k * dt_s)
@@ -315,7 +344,14 @@ def simulate(
     summary = stats.summary(final[lay.heater_energy], hold_time)
     summary.fault_kind = ctrl.fault_kind.copy()
     summary.detection_time_s = ctrl.detection_time_s.copy()
-    trajectory = Trajectory(**rec) if record_every else None
+    summary.sensor_time_s = ctrl.sensor_detection_time_s.copy()
+    if ctrl.check is not None:
+        summary.residual_max_K = ctrl.check.residual_max_K.copy()
+        summary.jump_max_K = ctrl.check.jump_max_K.copy()
+    trajectory = None
+    if record_every:
+        trajectory = Trajectory(**rec, sensor_time_s=np.nan_to_num(
+            ctrl.sensor_detection_time_s, nan=-1.0))
     return summary, trajectory
 
 

@@ -83,6 +83,7 @@ import numpy as np
 
 from . import rules
 from .deflection import DeflectionModel
+from .observer import ThermocoupleCheck, observer_design
 from .parameters import HotShutdownProfile, ShellParameters
 from .validation import check_fields, check_int_range, check_range, check_vector
 
@@ -149,6 +150,34 @@ class ControllerParameters:
         Blanket over-temperature cutout: a heater is held off while its blanket
         thermocouple reads at or above this [K]; the default 1e4 K never acts (the
         paper has no cutout).
+    sensor_check : bool
+        Check the zone thermocouples against the observer (:mod:`turbineshell.core.observer`),
+        latch the faulty ones and use the observer's estimate in their place (false: the
+        paper, which trusts every reading).
+    observer_process_noise_K : float
+        Observer design: process noise per sample on every temperature state [K].
+    observer_sensor_noise_K : float
+        Observer design: noise of each thermocouple [K].
+    observer_disturbance_K : float
+        Observer design: process noise of one disturbance state per zone [K per sample]
+        (0: no disturbance states).
+    residual_threshold_K : tuple of float
+        Level threshold of each zone thermocouple's residual [K] (``2 n`` values; the
+        default 1000 K never acts).
+    residual_persistence : int
+        Consecutive samples over the level threshold that flag a thermocouple [-].
+    jump_threshold_K : tuple of float
+        Jump threshold of each zone thermocouple [K] (``2 n`` values): a residual that
+        changes by more between two samples is flagged (the default 1000 K never acts).
+    reading_min_K, reading_max_K : float
+        Plausible range of a zone reading [K]; outside (an open circuit reads up-scale,
+        1473 K) the thermocouple is flagged at once. The top, 1400 K, is above what a
+        shell reaches short of a relay welded closed with no contactor to open (the
+        paper's controller then takes an element past 1300 K).
+    flatline_K : float
+        A zone reading that moves by no more than this between samples [K] ...
+    flatline_samples : int
+        ... for this many samples running is frozen, and flagged [-].
     """
 
     n_zones_per_half: int = 10
@@ -169,6 +198,17 @@ class ControllerParameters:
     isolation: bool = False
     feedback_fraction: float = 0.5
     blanket_limit_K: float = BLANKET_LIMIT_OFF_K
+    sensor_check: bool = False
+    observer_process_noise_K: float = 0.01
+    observer_sensor_noise_K: float = 0.5
+    observer_disturbance_K: float = 0.0
+    residual_threshold_K: tuple[float, ...] = None
+    residual_persistence: int = 3
+    jump_threshold_K: tuple[float, ...] = None
+    reading_min_K: float = 250.0
+    reading_max_K: float = 1400.0
+    flatline_K: float = 0.0
+    flatline_samples: int = 10
 
     DEFAULT_GAIN_K_PER_M = 50.0e3
     #: Allowed closed range of every scalar field (also the FMU parameter ranges);
@@ -184,7 +224,16 @@ class ControllerParameters:
         "integral_limit_K": (0.0, 2000.0),
         "feedback_fraction": (0.01, 0.99),
         "blanket_limit_K": (300.0, BLANKET_LIMIT_OFF_K),
+        "observer_process_noise_K": (1e-4, 100.0),
+        "observer_sensor_noise_K": (1e-3, 100.0),
+        "observer_disturbance_K": (0.0, 100.0),
+        "reading_min_K": (0.0, 2000.0),
+        "reading_max_K": (0.0, 2000.0),
+        "flatline_K": (0.0, 100.0),
     }
+    #: Allowed range of each residual threshold [K]; the largest never acts.
+    THRESHOLD_RANGE_K = (0.0, 1000.0)
+    THRESHOLD_OFF_K = THRESHOLD_RANGE_K[1]
 
     def __post_init__(self):
         n = check_int_range("n_zones_per_half", self.n_zones_per_half, 1, 1000)
@@ -224,7 +273,15 @@ class ControllerParameters:
             check_vector("integral_gain_K_per_m_s", self.integral_gain_K_per_m_s, n * n,
                          -1e9, 1e9),
         )
-        for name in ("accommodation", "isolation"):
+        for name in ("residual_threshold_K", "jump_threshold_K"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, (self.THRESHOLD_OFF_K,) * (2 * n))
+            object.__setattr__(self, name, check_vector(name, getattr(self, name), 2 * n,
+                                                        *self.THRESHOLD_RANGE_K))
+        check_int_range("residual_persistence", self.residual_persistence, 1, 10_000)
+        check_int_range("flatline_samples", self.flatline_samples, 1, 10_000_000)
+        check_range("reading_max_K", self.reading_max_K, self.reading_min_K, 2000.0)
+        for name in ("accommodation", "isolation", "sensor_check"):
             value = getattr(self, name)
             if value not in (0, 1, True, False):
                 raise ValueError(f"{name} = {value!r} must be a bool (0 or 1)")
@@ -386,11 +443,28 @@ class CascadedController:
         self.fault_kind = np.zeros((2 * n, n_runs), dtype=np.int8)
         self.detection_time_s = np.full((2 * n, n_runs), np.nan)
         self.isolate = np.zeros((2 * n, n_runs), dtype=bool)
+        #: the thermocouple check (``sensor_check``), else None
+        self.check = thermocouple_check(cp, n_runs) if cp.sensor_check else None
+        #: the readings the relays and the outer loop used at the last sample [K]
+        self.readings_used_K = np.zeros((2 * n, n_runs))
+
+    def retune(self, cp: ControllerParameters) -> None:
+        """Take new tunable parameters during a run, keeping every state (the relays,
+        the integrals, the latched faults, the observer); the thermocouple check takes
+        the new thresholds and persistence. The sample period and the observer's design
+        must not change (the FMU refuses that)."""
+        self.cp = cp
+        if self.check is not None:
+            self.check.retune(cp.residual_threshold_K, cp.residual_persistence,
+                              cp.reading_min_K, cp.reading_max_K, cp.flatline_K,
+                              cp.flatline_samples, cp.jump_threshold_K)
 
     @property
     def out_of_allocation(self) -> np.ndarray:
-        """Zones with a latched fault (bool, ``(2 n, n_runs)``)."""
-        return self.fault_kind != FAULT_NONE
+        """Zones with a latched heater fault or thermocouple fault (bool,
+        ``(2 n, n_runs)``): a zone whose temperature is only estimated is not heated
+        blind (its heater off, the station's other zone carries the differential)."""
+        return (self.fault_kind != FAULT_NONE) | self.sensor_flagged
 
     def execute(self, t_zone: np.ndarray, y_est_m: np.ndarray | None = None, *,
                 correction_K: np.ndarray | None = None,
@@ -418,6 +492,10 @@ class CascadedController:
             Time of this sample [s], recorded as the detection time of a new fault.
         """
         cp, n = self.cp, self.cp.n_zones_per_half
+        if self.check is not None:
+            t_zone, y_est_m, correction_K, integral_rate_K_per_s = self._validated(
+                t_zone, y_est_m, correction_K, integral_rate_K_per_s, drawing, time_s)
+        self.readings_used_K = t_zone
         # running minimum of each station's cooler zone, floored at the hold profile
         # (kept apart: the hold profile is tunable, the running minimum must survive it)
         self.cooled_to = np.minimum(self.cooled_to, np.minimum(t_zone[:n], t_zone[n:]))
@@ -452,6 +530,44 @@ class CascadedController:
                 cp.integral_limit_K)
         return self.heater_on
 
+    def _validated(self, t_zone, y_est_m, correction_K, integral_rate_K_per_s, drawing,
+                   time_s):
+        """The thermocouple check: the readings with the flagged ones replaced by the
+        observer's estimate, and the deflection estimate (or the corrections made from
+        it) moved by what the replacement changes (the estimate is linear in them)."""
+        drawing = self.heater_on if drawing is None else drawing
+        validated = self.check.update(t_zone, drawing, time_s)
+        if not self.check.suspect.any():
+            return t_zone, y_est_m, correction_K, integral_rate_K_per_s
+        moved = self._estimate_map @ (validated - t_zone)  # [m] at the zone stations
+        if y_est_m is not None:
+            y_est_m = y_est_m + moved
+        if correction_K is not None:
+            correction_K = correction_K - self.cp.gain_matrix @ moved
+        if integral_rate_K_per_s is not None:
+            integral_rate_K_per_s = integral_rate_K_per_s - self.cp.integral_matrix @ moved
+        return validated, y_est_m, correction_K, integral_rate_K_per_s
+
+    @cached_property
+    def _estimate_map(self) -> np.ndarray:
+        n = self.cp.n_zones_per_half
+        return DeflectionModel(ShellParameters(n_zones_per_half=n)).zone_estimate_map(n)
+
+    @property
+    def sensor_flagged(self) -> np.ndarray:
+        """Latched thermocouple faults (bool, ``(2 n, n_runs)``; all false without the
+        check)."""
+        if self.check is None:
+            return np.zeros_like(self.heater_on)
+        return self.check.flagged
+
+    @property
+    def sensor_detection_time_s(self) -> np.ndarray:
+        """Time each thermocouple was flagged [s] (NaN: never), ``(2 n, n_runs)``."""
+        if self.check is None:
+            return np.full(self.heater_on.shape, np.nan)
+        return self.check.detection_time_s
+
     def _correction(self, y_est_m, correction_K, integral_rate_K_per_s):
         """``(c, K_i e)``: what the references add to (upper) and subtract from (lower)
         the base [K] (:func:`_correction` plus the integral), and the integral's rate
@@ -474,6 +590,18 @@ class CascadedController:
         self.detection_time_s[failed | stuck] = time_s
         if self.cp.isolation:
             self.isolate = self.fault_kind == FAULT_STUCK
+
+
+def thermocouple_check(cp: ControllerParameters, n_runs: int = 1) -> ThermocoupleCheck:
+    """The observer and residual test of ``cp`` (``sensor_check``), on the controller's
+    model of the plant: the nominal ``d11`` plant and its hot shutdown."""
+    params = ShellParameters(n_zones_per_half=cp.n_zones_per_half)
+    design = observer_design(params, HotShutdownProfile(), cp.sample_period_s,
+                             cp.observer_process_noise_K, cp.observer_sensor_noise_K,
+                             cp.observer_disturbance_K)
+    return ThermocoupleCheck(design, cp.residual_threshold_K, cp.residual_persistence,
+                             cp.reading_min_K, cp.reading_max_K, n_runs, cp.flatline_K,
+                             cp.flatline_samples, cp.jump_threshold_K, cp.sample_period_s)
 
 
 def hold_reached(cp: ControllerParameters, t_zone: np.ndarray) -> np.ndarray:
@@ -606,8 +734,26 @@ class RobustDesign:
             accommodation=True,
             isolation=True,
             blanket_limit_K=ROBUST_BLANKET_LIMIT_K,
+            sensor_check=True,
+            observer_disturbance_K=ROBUST_OBSERVER_DISTURBANCE_K,
+            jump_threshold_K=ROBUST_JUMP_THRESHOLDS_K,
         )
         return ControllerParameters(**(fields | overrides))
+
+
+#: Process noise of the robust controller's observer disturbances [K per sample]
+#: (``python -m orchestration.analysis.sensors observer`` compares 0, 0.001 and 0.003
+#: on the thermocouple rows of campaigns/sensors.toml; docs/sensors.md).
+ROBUST_OBSERVER_DISTURBANCE_K = 0.001
+#: Jump thresholds of the robust controller's thermocouple check, zone 1 first [K]:
+#: 1.5 x the largest change of a thermocouple's residual between two samples, over its
+#: half, in the nominal study under component variability and the heater and plant
+#: fault rows of the campaign (one failed heater, one stuck relay, two air gaps, lower
+#: losses x6 and x7), rounded up to 0.1 K (``python -m orchestration.analysis.sensors
+#: thresholds``, which also checks these numbers). Its level test is off: plant faults
+#: (air gaps, lost insulation) move the residuals as far as a drifting thermocouple
+#: does (docs/sensors.md).
+ROBUST_JUMP_THRESHOLDS_K = (1.3,) * 10 + (0.8,) * 10
 
 
 def _plant_fields(params: ShellParameters) -> dict:

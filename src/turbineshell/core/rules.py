@@ -100,3 +100,40 @@ def integral_update(integral_K, rate_K_per_s, period_s, can_raise, can_lower, li
     step = rate_K_per_s * period_s
     allowed = ((step > 0.0) & can_raise) | ((step < 0.0) & can_lower)
     return np.minimum(np.maximum(integral_K + step * allowed, -limit_K), limit_K)
+
+
+def thermocouple_reading(true_K, mode, elapsed_s, frozen_K, bias_K, drift_K_per_s,
+                         open_K):
+    """What a zone thermocouple reads [K] (the shape of ``true_K``).
+
+    ``mode`` (:mod:`turbineshell.core.sensors`): 0 healthy, 1 open circuit (reads
+    ``open_K``, up-scale burnout), 2 stuck (reads ``frozen_K``, its reading at the
+    onset), 3 offset (reads ``true + bias + drift * elapsed``). The fault acts from
+    its onset on (``elapsed_s >= 0``, the time since the onset [s]).
+    """
+    fault = ((mode == 1) * (open_K - true_K) + (mode == 2) * (frozen_K - true_K)
+             + (mode == 3) * (bias_K + drift_K_per_s * elapsed_s))
+    return true_K + (elapsed_s >= 0.0) * fault
+
+
+def residual_count(count, residual_K, threshold_K):
+    """Consecutive samples a thermocouple's residual has been over its threshold."""
+    return (count + 1) * (np.abs(residual_K) > threshold_K)
+
+
+def flatline_count(count, reading_K, previous_K, tolerance_K):
+    """Consecutive samples a thermocouple's reading has moved by no more than
+    ``tolerance_K`` from the sample before (a live signal always moves a little)."""
+    return (count + 1) * (np.abs(reading_K - previous_K) <= tolerance_K)
+
+
+def sensor_flag(flagged, count, persistence, residual_K, previous_residual_K, jump_K,
+                flat_count, flat_samples, reading_K, reading_min_K, reading_max_K):
+    """A thermocouple's latched fault flag after one sample: already flagged, over its
+    residual threshold ``persistence`` samples running, its residual jumped by more
+    than ``jump_K`` since the last sample, frozen for ``flat_samples`` samples running,
+    or reading outside the plausible range."""
+    return (flagged | (count >= persistence)
+            | (np.abs(residual_K - previous_residual_K) > jump_K)
+            | (flat_count >= flat_samples)
+            | (reading_K < reading_min_K) | (reading_K > reading_max_K))

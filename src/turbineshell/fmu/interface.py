@@ -15,6 +15,10 @@ T_RANGE_K = (200.0, 1500.0)
 #: blanket behind an air gap whose heater is never cut out (the paper's controller)
 #: reaches about 2300 K in this model; outside is a sensor or wiring fault.
 T_BLANKET_RANGE_K = (200.0, 4000.0)
+#: Controller parameters registered tunable that may not change once a run has started
+#: (the sample clock and the observer are set up at initialisation).
+FIXED_DURING_RUN = ("sample_period_s", "observer_process_noise_K", "observer_sensor_noise_K",
+                    "observer_disturbance_K")
 
 
 def zone_label(z: int) -> str:

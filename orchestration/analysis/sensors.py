@@ -1,0 +1,214 @@
+"""The thermocouple check's jump thresholds, and its false alarms, from the studies.
+
+``python -m orchestration.analysis.sensors thresholds [--draws 200] [--check]``
+    runs, with the ``robust`` controller and its check measuring but flagging nothing
+    (thresholds out of reach), the nominal cooldown under the campaign's component
+    variability (``--draws`` draws of the nominal row) and every heater and plant
+    fault row of ``campaigns/paper.toml`` that a single zone or pair can carry (one
+    failed heater, one relay stuck closed, two air gaps, lower losses x6 and x7, under
+    variability draw 1); takes each thermocouple's largest change of its residual
+    between two samples over all of them, and gives ``MARGIN`` times it, rounded up to
+    0.1 K, as its jump threshold. ``--check`` exits 1 if
+    :data:`turbineshell.core.controller.ROBUST_JUMP_THRESHOLDS_K` differs.
+
+``python -m orchestration.analysis.sensors false-alarms [--draws 1000] [--seed S]``
+    counts the thermocouples the robust controller flags in nominal cooldowns under
+    variability draws it was *not* tuned on (another seed): the false-alarm rate.
+
+``python -m orchestration.analysis.sensors observer [--q 0 0.001 0.003]``
+    runs the rows of ``campaigns/sensors.toml`` through the compiled kernel with the
+    robust controller's observer at several disturbance noises, for the choice of
+    :data:`turbineshell.core.controller.ROBUST_OBSERVER_DISTURBANCE_K`.
+
+Both use the in-process loop (:func:`turbineshell.core.closed_loop.simulate`), the
+same code the controller FMU runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+import numpy as np
+
+from turbineshell.core import preset
+from turbineshell.core.closed_loop import simulate
+from turbineshell.core.controller import ROBUST_JUMP_THRESHOLDS_K, controller_preset
+from turbineshell.scenarios import (
+    NOMINAL_ROW,
+    StudyRow,
+    all_combinations,
+    scenario,
+    scenario_key,
+    variability,
+)
+
+#: Threshold = MARGIN x the largest residual jump seen (rounded up to 0.1 K).
+MARGIN = 1.5
+#: The campaign's seed (campaigns/paper.toml).
+SEED = 20160101
+#: Another seed, for draws the thresholds were not chosen on.
+HELD_OUT_SEED = 20261215
+BATCH = 100
+#: The fault rows whose residuals the thresholds must also clear (paper.toml's).
+FAULT_ROWS = (StudyRow("1 failed", "failed", k=1), StudyRow("1 stuck on", "stuck_on", k=1),
+              StudyRow("2 air gaps", "airgap", k=2, factor=20.0),
+              StudyRow("lower losses x6", "loss_lower", factor=6.0),
+              StudyRow("lower losses x7", "loss_lower", factor=7.0))
+
+
+def _measuring():
+    """The robust controller with its check measuring and flagging nothing."""
+    off = (1000.0,) * 20
+    return controller_preset("robust", residual_threshold_K=off, jump_threshold_K=off)
+
+
+def nominal_runs(draws: int, seed: int = SEED, controller=None):
+    """The summaries of nominal cooldowns under variability draws ``1..draws`` of the
+    nominal row of a study seeded ``seed``, in batches."""
+    params, profile = preset()
+    cp = controller or controller_preset("robust")
+    key = scenario_key(NOMINAL_ROW, 0)
+    for start in range(1, draws + 1, BATCH):
+        conditions = [variability(seed, d, params.n_zones, key=key)
+                      for d in range(start, min(start + BATCH, draws + 1))]
+        yield simulate(params, profile, cp, conditions)[0]
+
+
+def fault_runs(controller):
+    """``(row, summary)`` of every combination of :data:`FAULT_ROWS` under draw 1."""
+    params, profile = preset()
+    for row in FAULT_ROWS:
+        combos = all_combinations(row)
+        conds, overrides = zip(*(scenario(row, c, variability(
+            SEED, 1, params.n_zones, key=scenario_key(row, i))) for i, c in enumerate(combos)),
+            strict=True)
+        summary, _ = simulate(params, profile, controller, list(conds),
+                              input_override=np.array(overrides).T)
+        yield row, summary
+
+
+def thresholds_from(jump_max_K: np.ndarray, margin: float = MARGIN) -> tuple[float, ...]:
+    """Per-zone thresholds [K]: ``margin`` x the largest jump of any zone of the same
+    half, rounded up to 0.1 K. Per half, because what makes the largest jumps (a heater
+    switching against an air gap the model does not know) can happen at any zone of a
+    half; the studies saw it at some zones only (zones 1 and 10 reach 0.25 K, their
+    neighbours 0.9 K)."""
+    worst = jump_max_K.max(axis=1)
+    n = len(worst) // 2
+    halves = np.repeat([worst[:n].max(), worst[n:].max()], n)
+    return tuple(math.ceil(round(margin * w * 10.0, 6)) / 10.0 for w in halves)
+
+
+def _thresholds(args) -> int:
+    start = time.perf_counter()
+    cp = _measuring()
+    runs = list(nominal_runs(args.draws, controller=cp))
+    jumps = [s.jump_max_K for s in runs]
+    nominal = np.concatenate(jumps, axis=1).max(axis=1)
+    levels = {"nominal": np.concatenate([s.residual_max_K for s in runs], axis=1).max()}
+    print(f"nominal study: {args.draws} variability draws (seed {SEED})")
+    by_row = {}
+    for row, summary in fault_runs(cp):
+        by_row[row.name] = summary.jump_max_K.max(axis=1)
+        levels[row.name] = summary.residual_max_K.max()
+        jumps.append(summary.jump_max_K)
+    found = thresholds_from(np.concatenate(jumps, axis=1))
+    print(f"and the fault rows {', '.join(by_row)} (draw 1): "
+          f"{time.perf_counter() - start:.1f} s")
+    names = ["nominal"] + list(by_row)
+    print("largest residual jump between two samples [K], per zone:")
+    print("zone " + " ".join(f"{n[:14]:>14s}" for n in names) + "  threshold  in the design")
+    for z in range(20):
+        cells = [nominal[z]] + [by_row[n][z] for n in by_row]
+        print(f"{z + 1:4d} " + " ".join(f"{c:14.3f}" for c in cells)
+              + f"  {found[z]:9.1f}  {ROBUST_JUMP_THRESHOLDS_K[z]:13.1f}")
+    print("largest |residual| of any thermocouple [K] (what a level test would face): "
+          + ", ".join(f"{name} {value:.2f}" for name, value in levels.items()))
+    print(f"ROBUST_JUMP_THRESHOLDS_K = {found!r}")
+    if args.check and tuple(found) != tuple(ROBUST_JUMP_THRESHOLDS_K):
+        print("the robust design's jump thresholds differ from the study's", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _false_alarms(args) -> int:
+    start = time.perf_counter()
+    summaries = list(nominal_runs(args.draws, seed=args.seed))
+    flagged = ~np.isnan(np.concatenate([s.sensor_time_s for s in summaries], axis=1))
+    jump_max = np.concatenate([s.jump_max_K for s in summaries], axis=1)
+    margin = (np.asarray(ROBUST_JUMP_THRESHOLDS_K)[:, None] - jump_max).min()
+    print(f"held-out nominal study: {args.draws} variability draws (seed {args.seed}), "
+          f"{time.perf_counter() - start:.1f} s")
+    print(f"false alarms: {int(flagged.sum())} thermocouples in "
+          f"{int(flagged.any(axis=0).sum())} of {args.draws} runs; smallest margin "
+          f"threshold - largest jump = {margin:.3f} K")
+    return 0
+
+
+def _observer(args) -> int:
+    """The thermocouple rows of a campaign file through the compiled kernel, for several
+    disturbance noises of the robust controller's observer: worst and median %."""
+    from orchestration.campaign.definition import groups, load_campaign, resolve
+    from orchestration.case.baseline import uncontrolled_baseline
+    from turbineshell.batch import simulate_batch
+    from turbineshell.scenarios import run_batch
+
+    campaign = load_campaign(args.campaign)
+    params, profile = campaign.plant()
+    peak = uncontrolled_baseline(campaign.dt_s, campaign.duration_s).peak_m
+    scenarios = [s for segments in groups(campaign).values()
+                 for s in resolve(segments, 0, sum(r.n_combinations * max(len(d), 1)
+                                                   for r, d in segments))]
+    rows = list(dict.fromkeys(row.name for row, _, _ in scenarios))
+    print(f"{args.campaign}: {len(scenarios)} scenarios; peak-to-peak worst / median [%]")
+    print("row".ljust(22) + "".join(f"  q_d = {q:<12g}" for q in args.q))
+    table = {}
+    for q in args.q:
+        start = time.perf_counter()
+        cp = controller_preset("robust", params, observer_disturbance_K=q)
+        m = run_batch(params, profile, cp, scenarios, campaign.seed, campaign.duration_s,
+                      campaign.dt_s, engine=simulate_batch)
+        ppk = 100.0 * (m["mid_max_m"] - m["mid_min_m"]) / peak
+        for name in rows:
+            mine = ppk[[row.name == name for row, _, _ in scenarios]]
+            table.setdefault(name, []).append(f"{mine.max():7.1f} / {np.median(mine):5.1f}")
+        print(f"  (q_d = {q:g}: {time.perf_counter() - start:.0f} s, "
+              f"{int(m['tc_false_alarms'].sum())} false alarms)", file=sys.stderr)
+    for name in rows:
+        print(name.ljust(22) + "".join(f"  {cell:<17s}" for cell in table[name]))
+    return 0
+
+
+def main(argv=None) -> int:
+    """The command line (see the module docstring)."""
+    parser = argparse.ArgumentParser(prog="python -m orchestration.analysis.sensors",
+                                     description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    th = sub.add_parser("thresholds", help="the residual thresholds from the nominal study")
+    th.add_argument("--draws", type=int, default=200, help="variability draws (default 200)")
+    th.add_argument("--check", action="store_true",
+                    help="exit 1 if the robust design's thresholds differ")
+    fa = sub.add_parser("false-alarms", help="false alarms on held-out variability draws")
+    fa.add_argument("--draws", type=int, default=1000, help="draws (default 1000)")
+    fa.add_argument("--seed", type=int, default=HELD_OUT_SEED,
+                    help=f"seed of the draws (default {HELD_OUT_SEED})")
+    ob = sub.add_parser("observer", help="the thermocouple rows for several observer "
+                                         "disturbance noises")
+    ob.add_argument("--campaign", default="campaigns/sensors.toml")
+    ob.add_argument("--q", type=float, nargs="+", default=[0.0, 0.001, 0.003],
+                    help="disturbance noises [K per sample] (default 0 0.001 0.003)")
+    args = parser.parse_args(argv)
+    if args.command == "observer":
+        if any(not 0.0 <= q <= 100.0 for q in args.q):
+            parser.error(f"--q {args.q}: each must be in [0, 100] K per sample")
+        return _observer(args)
+    if args.draws < 1:
+        parser.error(f"--draws {args.draws} must be >= 1")
+    return _thresholds(args) if args.command == "thresholds" else _false_alarms(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,285 @@
+r"""Model-based observer of the shell temperatures, and the thermocouple check built on it.
+
+The controller's model of the plant is the core's own thermal network
+(:mod:`turbineshell.core.thermal`) for the nominal plant, its 45 temperature states
+(24 shell nodes, 20 blankets, the rotor) discretised exactly over the controller's
+sample period ``T``:
+
+.. math::
+
+    x_{k} = \Phi x_{k-1} + \Gamma [P u_{k-1}; 1], \qquad y_k = C x_k + v_k
+
+optionally augmented with one constant disturbance per zone (``d_z`` [K per
+sample] into the element under zone ``z``: what the nominal model gets wrong there,
+e.g. the zone's own contact and loss variability), which the filter learns while the
+thermocouple is healthy and keeps once it is flagged, so that the estimate that
+replaces a lost thermocouple carries what was learned of its zone.
+``u`` is whether each heater drew power over the last step (the power feedback, so a
+failed heater or a stuck relay does not mislead it), ``y`` the 20 zone thermocouples
+(``C`` picks the element under each zone). The observer is the steady-state Kalman
+filter of that model: process noise ``q`` [K] per sample on every temperature (it
+stands for what the nominal model gets wrong: component variability), sensor noise
+``r`` [K] per thermocouple. At each sample:
+
+1. predict ``x^- = \Phi x + \Gamma [P u; 1]`` (at the first sample: the nominal
+   hot-shutdown state, which the controller knows);
+2. the residual of every thermocouple is its innovation ``e = y - C x^-`` [K];
+3. update ``x = x^- + L (m \circ e)``, with ``m`` zero for the *suspect*
+   thermocouples: flagged, over their level threshold or unmoved since the last
+   sample (innovation gating). A suspect reading does not move the estimate, and the controller uses
+   the estimate ``C x`` in its place.
+
+A thermocouple is flagged (latched) when its reading leaves the plausible range
+``[reading_min_K, reading_max_K]`` (an open circuit reads up-scale), when its
+residual jumps by more than its jump threshold from one sample to the next (a step
+fault: no plant fault moves a zone that fast against the model), when ``|e|``
+exceeds its level threshold at ``persistence`` consecutive samples, or when the reading
+has not moved by more than ``flatline_K`` for ``flatline_samples`` samples running
+(a frozen transmitter; a live signal always moves, by its noise at least: with
+``flatline_K = 0`` this presumes a resolution finer than the signal's motion over
+a sample, so a quantised transmitter needs ``flatline_K`` at its resolution). The
+thresholds come from the residuals of the nominal study under component variability
+(``python -m orchestration.analysis.sensors thresholds``), so the nominal study has
+no false alarm by construction of the margin, and the campaign counts them.
+
+Each rule is written once: the array functions here are used by the controller FMU
+and the in-process loop, and the campaign kernel runs the same matrices
+(:func:`observer_design`) with the same update order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from . import rules
+from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
+from .thermal import StateLayout, ThermalModel, continuous_system, discretise
+
+
+@dataclass(frozen=True)
+class ObserverDesign:
+    """The steady-state Kalman filter of the nominal thermal model at one sample period.
+
+    Attributes
+    ----------
+    phi : ndarray, shape (nT, nT)
+        State transition over one sample [-].
+    gamma : ndarray, shape (nT, 2 n + 1)
+        Input matrix over one sample: heater on/off (rated power included) [K] and the
+        constant ambient input [K].
+    c : ndarray of int, shape (2 n,)
+        State index of the shell element under each zone thermocouple.
+    gain : ndarray, shape (nT, 2 n)
+        Kalman gain L [-] (posterior update from the innovations).
+    initial : ndarray, shape (nT,)
+        Nominal hot-shutdown temperatures [K]: the first prediction.
+    prior_covariance : ndarray, shape (nT, nT)
+        Steady-state prior error covariance [K^2] (from the DARE).
+    """
+
+    phi: np.ndarray
+    gamma: np.ndarray
+    c: np.ndarray
+    gain: np.ndarray
+    initial: np.ndarray
+    prior_covariance: np.ndarray
+
+    @property
+    def n_states(self) -> int:
+        """Temperature states of the model."""
+        return self.phi.shape[0]
+
+
+def nominal_model(params: ShellParameters, sample_period_s: float):
+    """``(Phi, Gamma, zone_nodes)`` of the nominal plant's temperatures over one sample
+    (the energy accumulators dropped)."""
+    lay = StateLayout(params.n_zones_per_half)
+    nT = lay.n_temperatures
+    A, B = continuous_system(params, PlantConditions(n_zones=lay.n_zones))
+    phi, gamma = discretise(A[:nT, :nT], B[:nT], sample_period_s)
+    return phi, gamma, lay.zone_nodes
+
+
+def kalman_gain(phi: np.ndarray, c_rows: np.ndarray, q_K, r_K: float):
+    """``(L, P)``: the steady-state Kalman gain [-] and prior covariance [K^2] of
+    ``x+ = Phi x + w``, ``y = x[c_rows] + v`` with ``w ~ N(0, diag(q^2))`` (``q`` a
+    scalar or one value per state [K]) and ``v ~ N(0, r^2 I)``."""
+    nT, m = phi.shape[0], len(c_rows)
+    C = np.zeros((m, nT))
+    C[np.arange(m), c_rows] = 1.0
+    q = np.broadcast_to(np.asarray(q_K, float), (nT,))
+    P = solve_discrete_are(phi.T, C.T, np.diag(q**2), r_K**2 * np.eye(m))
+    S = C @ P @ C.T + r_K**2 * np.eye(m)
+    return np.linalg.solve(S, C @ P).T, P
+
+
+def with_disturbances(phi: np.ndarray, gamma: np.ndarray, c: np.ndarray):
+    """``(Phi, Gamma, c)`` of the model augmented with one constant disturbance per
+    zone thermocouple: ``d_z`` [K per sample] added to the element under zone ``z`` at
+    every sample, ``d+ = d`` (a random walk in the filter)."""
+    nT, m = phi.shape[0], len(c)
+    phi_a = np.zeros((nT + m, nT + m))
+    phi_a[:nT, :nT] = phi
+    phi_a[nT:, nT:] = np.eye(m)
+    phi_a[c, nT + np.arange(m)] = 1.0
+    gamma_a = np.zeros((nT + m, gamma.shape[1]))
+    gamma_a[:nT] = gamma
+    return phi_a, gamma_a, c
+
+
+@lru_cache(maxsize=16)
+def observer_design(params: ShellParameters, profile: HotShutdownProfile,
+                    sample_period_s: float, q_K: float, r_K: float,
+                    q_disturbance_K: float = 0.0) -> ObserverDesign:
+    """The observer of :mod:`this module <turbineshell.core.observer>` (cached: one
+    design per parameter set); with ``q_disturbance_K > 0`` the model carries a
+    disturbance per zone (:func:`with_disturbances`) with that process noise [K per
+    sample], learned while the zone's thermocouple is healthy and kept once it is
+    flagged."""
+    phi, gamma, c = nominal_model(params, sample_period_s)
+    nT = phi.shape[0]
+    initial = ThermalModel(params).initial_state(profile)[:nT, 0]
+    q = np.full(nT, q_K)
+    if q_disturbance_K > 0.0:
+        phi, gamma, c = with_disturbances(phi, gamma, c)
+        q = np.concatenate([q, np.full(len(c), q_disturbance_K)])
+        initial = np.concatenate([initial, np.zeros(len(c))])
+    gain, P = kalman_gain(phi, c, q, r_K)
+    for a in (phi, gamma, gain, initial, P):
+        a.setflags(write=False)
+    return ObserverDesign(phi, gamma, c, gain, initial, P)
+
+
+class ThermocoupleCheck:
+    """The observer and the per-thermocouple residual test of a batch of runs.
+
+    Parameters
+    ----------
+    design : ObserverDesign
+    thresholds_K : ndarray, shape (2 n,)
+        Residual threshold of each thermocouple [K].
+    persistence : int
+        Consecutive samples over the threshold that flag a thermocouple [-].
+    reading_min_K, reading_max_K : float
+        Plausible range of a reading [K]; outside, it is flagged at once.
+    n_runs : int
+    flatline_K : float
+        A reading that moves by no more than this from one sample to the next [K] ...
+    flatline_samples : int
+        ... for this many samples running is frozen, and flagged [-].
+    jumps_K : ndarray, shape (2 n,)
+        A residual that changes by more than this from one sample to the next is
+        flagged at once (a step fault) [K].
+    sample_period_s : float
+        The period the design is discretised at [s]: :meth:`update` predicts once per
+        period elapsed since the last sample (its ``time_s``).
+
+    Attributes
+    ----------
+    estimate_K : ndarray, shape (nT, n_runs)
+        Posterior state estimate of the last sample [K].
+    residual_K : ndarray, shape (2 n, n_runs)
+        Innovations of the last sample [K].
+    residual_max_K : ndarray, shape (2 n, n_runs)
+        Largest ``|residual|`` so far [K] (how close the run came to a level flag).
+    jump_max_K : ndarray, shape (2 n, n_runs)
+        Largest change of the residual between samples so far [K] (the residual
+        before the first sample counts as 0).
+    flagged : ndarray of bool, shape (2 n, n_runs)
+        Latched thermocouple faults.
+    suspect : ndarray of bool, shape (2 n, n_runs)
+        Flagged, or over the threshold at the last sample: replaced by the estimate.
+    detection_time_s : ndarray, shape (2 n, n_runs)
+        Time of the sample that flagged each thermocouple [s] (NaN: none).
+    """
+
+    def __init__(self, design: ObserverDesign, thresholds_K, persistence: int,
+                 reading_min_K: float, reading_max_K: float, n_runs: int = 1,
+                 flatline_K: float = 0.0, flatline_samples: int = 10, jumps_K=1000.0,
+                 sample_period_s: float = 60.0):
+        self.design = design
+        self.sample_period_s = sample_period_s
+        m = len(design.c)
+        self.retune(thresholds_K, persistence, reading_min_K, reading_max_K, flatline_K,
+                    flatline_samples, jumps_K)
+        self.estimate_K = np.repeat(design.initial[:, None], n_runs, axis=1)
+        self.residual_K = np.zeros((m, n_runs))
+        self.residual_max_K = np.zeros((m, n_runs))
+        self.jump_max_K = np.zeros((m, n_runs))
+        self.over = np.zeros((m, n_runs), np.int64)
+        self.flat = np.zeros((m, n_runs), np.int64)
+        self.previous_K = np.full((m, n_runs), np.nan)  # no sample yet: nothing is flat
+        self.flagged = np.zeros((m, n_runs), bool)
+        self.suspect = np.zeros((m, n_runs), bool)
+        self.detection_time_s = np.full((m, n_runs), np.nan)
+        self._started = False
+        self._last_time_s = np.nan
+
+    def _periods_since(self, time_s: float) -> int:
+        """Whole sample periods from the last sample to ``time_s`` (1 if either time is
+        unknown, as in a caller that samples every period)."""
+        if not (np.isfinite(time_s) and np.isfinite(self._last_time_s)):
+            return 1
+        return max(1, int(round((time_s - self._last_time_s) / self.sample_period_s)))
+
+    def retune(self, thresholds_K, persistence: int, reading_min_K: float,
+               reading_max_K: float, flatline_K: float = 0.0,
+               flatline_samples: int = 10, jumps_K=1000.0) -> None:
+        """New thresholds [K], persistence, plausible range [K], flatline and jump tests;
+        the estimate and the latched flags are kept."""
+        m = len(self.design.c)
+        self.thresholds_K = np.broadcast_to(np.asarray(thresholds_K, float), (m,))[:, None]
+        self.jumps_K = np.broadcast_to(np.asarray(jumps_K, float), (m,))[:, None]
+        self.persistence = int(persistence)
+        self.reading_min_K, self.reading_max_K = reading_min_K, reading_max_K
+        self.flatline_K, self.flatline_samples = flatline_K, int(flatline_samples)
+
+    def update(self, readings_K: np.ndarray, drawing: np.ndarray, time_s: float
+               ) -> np.ndarray:
+        """One sample: predict, test, update; return the readings with every suspect
+        thermocouple (flagged, or over its threshold at this sample) replaced by the
+        observer's estimate [K], shape ``(2 n, n_runs)``."""
+        d = self.design
+        if self._started:
+            u = np.concatenate([drawing.astype(float),
+                                np.ones((1, drawing.shape[1]))])
+            prior = self.estimate_K
+            # one prediction per sample period since the last sample: a host whose
+            # communication step is longer than the period samples less often, and the
+            # model must still cover the time (the power feedback held over it)
+            for _ in range(self._periods_since(time_s)):
+                prior = d.phi @ prior + d.gamma @ u
+        else:
+            prior = self.estimate_K
+            self._started = True
+        self._last_time_s = time_s
+        previous_residual = self.residual_K
+        self.residual_K = readings_K - prior[d.c]
+        np.maximum(self.residual_max_K, np.abs(self.residual_K), out=self.residual_max_K)
+        np.maximum(self.jump_max_K, np.abs(self.residual_K - previous_residual),
+                   out=self.jump_max_K)
+        self.over = rules.residual_count(self.over, self.residual_K, self.thresholds_K)
+        self.flat = rules.flatline_count(self.flat, readings_K, self.previous_K,
+                                         self.flatline_K)
+        self.previous_K = readings_K.copy()
+        flagged = rules.sensor_flag(self.flagged, self.over, self.persistence,
+                                    self.residual_K, previous_residual, self.jumps_K,
+                                    self.flat, self.flatline_samples, readings_K,
+                                    self.reading_min_K, self.reading_max_K)
+        self.detection_time_s[flagged & (self.flagged ^ True)] = time_s
+        self.flagged = flagged
+        # innovation gating: a reading over its level threshold, or unmoved since the last
+        # sample, is suspect even before it is flagged: it does not move the estimate, and
+        # the estimate stands in for it, so the samples that flag a fault corrupt neither
+        # the estimate (its disturbances above all) nor the control
+        self.suspect = flagged | (self.over > 0) | (self.flat > 0)
+        self.estimate_K = prior + d.gain @ (self.residual_K * (self.suspect ^ True))
+        return np.where(self.suspect, self.estimate_K[d.c], readings_K)
+
+
+__all__ = ["ObserverDesign", "ThermocoupleCheck", "kalman_gain", "nominal_model",
+           "observer_design"]

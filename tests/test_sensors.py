@@ -1,0 +1,251 @@
+"""Thermocouple faults and the robust controller's thermocouple check.
+
+Oracles: the fault rules by hand; the observer against the exact model it is built on
+(zero residual) and against python-control's own Kalman gain; the loop against the
+compiled kernel and the FMU co-simulation (the same decisions, bit for bit where the
+decisions are booleans); the plant faults of the campaign (no false alarm).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from orchestration.case.baseline import uncontrolled_baseline
+from turbineshell.core import preset
+from turbineshell.core.closed_loop import simulate
+from turbineshell.core.controller import (
+    ROBUST_JUMP_THRESHOLDS_K,
+    ControllerParameters,
+    controller_preset,
+)
+from turbineshell.core.observer import kalman_gain, nominal_model, observer_design
+from turbineshell.core.rules import thermocouple_reading
+from turbineshell.core.sensors import (
+    TC_OFFSET,
+    TC_OPEN,
+    TC_OPEN_READING_K,
+    TC_STUCK,
+    SensorFaults,
+    Thermocouples,
+)
+from turbineshell.faults import (
+    FaultSpecError,
+    SensorOverride,
+    format_fault,
+    parse_fault,
+    parse_faults,
+    sensor_faults,
+    to_core,
+)
+from turbineshell.scenarios import StudyRow, run_batch, scenario_key, variability
+
+PARAMS, PROFILE = preset()
+
+
+def _ppk(summary) -> np.ndarray:
+    peak = uncontrolled_baseline(60.0, 300 * 3600.0).peak_m
+    return 100.0 * (summary.mid_max_m - summary.mid_min_m) / peak
+
+
+def _run(specs, hours=300.0, controller="robust", conditions=None):
+    core = to_core(parse_faults(specs), 60.0)
+    if conditions is not None:
+        core["conditions"] = conditions
+    summary, _ = simulate(PARAMS, PROFILE, controller_preset(controller),
+                          duration_s=hours * 3600.0, **core)
+    return summary
+
+
+# --------------------------------------------------------------------------- the fault model
+
+@pytest.mark.parametrize("spec, mode, bias, drift, onset", [
+    ("tc_open:7", TC_OPEN, 0.0, 0.0, 0.0),
+    ("tc_stuck:17@2h", TC_STUCK, 0.0, 0.0, 7200.0),
+    ("tc_bias:3:-5@10min", TC_OFFSET, -5.0, 0.0, 600.0),
+    ("tc_drift:20:0.5@1d", TC_OFFSET, 0.0, 0.5 / 3600.0, 86400.0),
+])
+def test_sensor_faults_parse_into_overrides_of_what_is_read(spec, mode, bias, drift, onset):
+    fault = parse_fault(spec)
+    (ov,) = fault.overrides()
+    assert ov == SensorOverride(int(spec.split(":")[1].split("@")[0]), mode, bias, drift, onset)
+    assert ov.variable == f"T_zone_{ov.zone}"
+    assert fault.apply(object()) is not None  # the plant is not changed: conditions pass
+    assert parse_fault(format_fault(fault)).overrides() == fault.overrides()
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("tc_bias:7", "tc_bias needs its value: tc_bias:Z:KELVIN"),
+    ("tc_bias:7:600", r"outside the allowed range \[-500, 500\]"),
+    ("tc_drift:7:-101", r"outside the allowed range \[-100, 100\]"),
+    ("tc_open:7:3", "takes no factor"),
+    ("tc_open:21", "outside 1..20"),
+])
+def test_bad_sensor_faults_name_the_value_and_list_the_forms(spec, message):
+    with pytest.raises(FaultSpecError, match=message) as err:
+        parse_faults([spec])
+    assert "tc_drift:Z:K_PER_H" in str(err.value)  # the grammar comes with the error
+
+
+def test_the_reading_rule_by_hand():
+    true = np.array([700.0, 700.0, 700.0, 700.0, 700.0])
+    mode = np.array([0, TC_OPEN, TC_STUCK, TC_OFFSET, TC_OFFSET])
+    frozen = np.array([0.0, 0.0, 690.0, 0.0, 0.0])
+    bias = np.array([0.0, 0.0, 0.0, 5.0, -2.0])
+    drift = np.array([0.0, 0.0, 0.0, 0.0, 1.0 / 3600.0])
+    after = thermocouple_reading(true, mode, 7200.0, frozen, bias, drift, TC_OPEN_READING_K)
+    np.testing.assert_allclose(after, [700.0, TC_OPEN_READING_K, 690.0, 705.0, 700.0],
+                               rtol=0, atol=1e-12)
+    before = thermocouple_reading(true, mode, -60.0, frozen, bias, drift, TC_OPEN_READING_K)
+    np.testing.assert_array_equal(before, true)
+
+
+def test_a_stuck_thermocouple_freezes_at_its_onset_step():
+    faults = sensor_faults([SensorOverride(2, TC_STUCK, onset_s=120.0)], 60.0, n_zones=4)
+    tc = Thermocouples(faults, 60.0)
+    readings = [tc.read(np.full((4, 1), 700.0 - k), k)[1, 0] for k in range(5)]
+    assert readings == [700.0, 699.0, 698.0, 698.0, 698.0]
+
+
+def test_sensor_faults_refuse_bad_arrays():
+    with pytest.raises(ValueError, match="mode = 7 is not a thermocouple mode"):
+        SensorFaults(np.full((2, 1), 7), np.zeros((2, 1), int), np.zeros((2, 1)),
+                     np.zeros((2, 1)))
+    with pytest.raises(ValueError, match=r"onset_step has shape \(3, 1\)"):
+        SensorFaults(np.zeros((2, 1), int), np.zeros((3, 1), int), np.zeros((2, 1)),
+                     np.zeros((2, 1)))
+
+
+# --------------------------------------------------------------------------- the observer
+
+def test_the_kalman_gain_is_python_controls():
+    control = pytest.importorskip("control")
+    phi, _, c = nominal_model(PARAMS, 60.0)
+    gain, P = kalman_gain(phi, c, 0.01, 0.5)
+    C = np.zeros((len(c), phi.shape[0]))
+    C[np.arange(len(c)), c] = 1.0
+    # python-control's dlqe: the predictor gain A P C^T (C P C^T + R)^-1 and the same P
+    L_pred, P_ctrl, _ = control.dlqe(phi, np.eye(phi.shape[0]), C, 0.01**2 * np.eye(phi.shape[0]),
+                                     0.5**2 * np.eye(len(c)))
+    np.testing.assert_allclose(P_ctrl, P, rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(L_pred, phi @ gain, rtol=1e-6, atol=1e-12)
+
+
+def test_the_observer_of_the_exact_plant_has_no_residual():
+    """On the nominal plant (the observer's own model, its own initial state) every
+    residual is rounding only, and nothing is flagged."""
+    summary = _run([], hours=50.0)
+    assert summary.residual_max_K.max() < 1e-9
+    assert np.isnan(summary.sensor_time_s).all()
+
+
+def test_the_disturbance_states_are_constant_and_enter_at_the_zone_element():
+    design = observer_design(PARAMS, PROFILE, 60.0, 0.01, 0.5, 0.001)
+    nT = design.n_states - len(design.c)
+    np.testing.assert_array_equal(design.phi[nT:, nT:], np.eye(len(design.c)))
+    np.testing.assert_array_equal(design.phi[design.c, nT + np.arange(len(design.c))], 1.0)
+    assert not design.phi[nT:, :nT].any() and not design.gamma[nT:].any()
+
+
+# --------------------------------------------------------------------------- detection
+
+@pytest.mark.parametrize("spec, delay_s", [
+    ("tc_open:7@5h", 0.0),          # out of the plausible range at once
+    ("tc_bias:15:5@5h", 0.0),       # the residual jumps at the onset sample
+    ("tc_bias:4:-20@100h", 0.0),
+    ("tc_stuck:12@5h", 600.0),      # frozen for flatline_samples = 10 samples
+])
+def test_abrupt_thermocouple_faults_are_flagged_and_only_those(spec, delay_s):
+    fault = parse_fault(spec)
+    summary = _run([spec], hours=fault.onset_s / 3600.0 + 2.0)
+    flagged = np.flatnonzero(~np.isnan(summary.sensor_time_s[:, 0])) + 1
+    assert flagged.tolist() == [fault.zones[0]]
+    assert summary.sensor_time_s[fault.zones[0] - 1, 0] == fault.onset_s + delay_s
+
+
+def test_a_flagged_thermocouple_costs_little_on_the_nominal_plant():
+    """The observer's estimate stands in for the lost reading; the zone is not heated
+    blind. On the nominal plant (exact model) the peak-to-peak moves by < 1 point;
+    the paper's controller, which trusts the reading, goes far out."""
+    nominal = _ppk(_run([]))[0]
+    for spec in ("tc_open:7@5h", "tc_bias:15:-5@5h", "tc_stuck:16@100h"):
+        robust = _ppk(_run([spec]))[0]
+        assert robust < nominal + 1.0, (spec, robust, nominal)
+    assert _ppk(_run(["tc_open:7@5h"], controller="paper"))[0] > 500.0
+
+
+@pytest.mark.parametrize("specs", [["airgap:3"], ["airgap:15,16"], ["loss_lower:7"],
+                                   ["failed:14,15,16,17"], ["stuck_on:5"]])
+def test_plant_faults_raise_no_thermocouple_alarm(specs):
+    """The jump thresholds clear what the campaign's plant faults do to the residuals
+    (they move as far as a drift would: the level test stays off)."""
+    summary = _run(specs)
+    assert np.isnan(summary.sensor_time_s).all()
+
+
+def test_a_slow_drift_is_not_detected():
+    """The documented limit: the observer's disturbance states absorb a drift (the
+    residual stays near 0.2 K), as they absorb a plant fault; nothing is flagged."""
+    summary = _run(["tc_drift:7:1@5h"], hours=50.0)
+    assert np.isnan(summary.sensor_time_s).all()
+    assert summary.residual_max_K[6, 0] < 0.5
+
+
+def test_the_robust_design_thresholds_are_the_studys_shape():
+    """Per half, upper above lower (what an air gap does to the jumps, per half)."""
+    upper, lower = ROBUST_JUMP_THRESHOLDS_K[:10], ROBUST_JUMP_THRESHOLDS_K[10:]
+    assert len(set(upper)) == 1 and len(set(lower)) == 1 and upper[0] > lower[0]
+    cp = controller_preset("robust")
+    assert cp.sensor_check and cp.residual_threshold_K == (1000.0,) * 20
+
+
+def test_controller_parameters_name_bad_thermocouple_settings():
+    with pytest.raises(ValueError, match="jump_threshold_K has 3 entries"):
+        ControllerParameters(jump_threshold_K=(1.0,) * 3)
+    with pytest.raises(ValueError, match="residual_persistence"):
+        ControllerParameters(residual_persistence=0)
+    with pytest.raises(ValueError, match="reading_max_K"):
+        ControllerParameters(reading_min_K=900.0, reading_max_K=800.0)
+
+
+# ------------------------------------------------------------------- one rule, three engines
+
+def _sensor_scenarios():
+    rows = [StudyRow("open", "tc_open", k=1, onset_s=3 * 3600.0),
+            StudyRow("bias", "tc_bias", k=1, factor=-6.0, onset_s=2 * 3600.0),
+            StudyRow("stuck", "tc_stuck", k=1, onset_s=3600.0),
+            StudyRow("drift", "tc_drift", k=1, factor=3.0, onset_s=3600.0),
+            StudyRow("pair", "tc_open", k=2, onset_s=3 * 3600.0),
+            StudyRow("nominal", "nominal")]
+    return [(rows[0], 6, 1), (rows[1], 14, 2), (rows[2], 2, 1), (rows[3], 9, 1),
+            (rows[4], 40, 1), (rows[5], 0, 3)]
+
+
+@pytest.mark.parametrize("controller", ["robust", "paper"])
+def test_the_kernel_equals_the_loop_for_sensor_faults(controller):
+    from turbineshell.batch import simulate_batch
+
+    cp = controller_preset(controller)
+    scenarios = _sensor_scenarios()
+    loop = run_batch(PARAMS, PROFILE, cp, scenarios, 7, duration_s=12 * 3600.0)
+    kernel = run_batch(PARAMS, PROFILE, cp, scenarios, 7, duration_s=12 * 3600.0,
+                       engine=simulate_batch)
+    for key in ("relay_operations_total", "tc_flagged", "tc_false_alarms", "tc_missed"):
+        np.testing.assert_array_equal(kernel[key], loop[key], err_msg=key)
+    np.testing.assert_array_equal(np.nan_to_num(kernel["tc_first_detection_s"], nan=-1),
+                                  np.nan_to_num(loop["tc_first_detection_s"], nan=-1))
+    np.testing.assert_allclose(kernel["mid_max_m"], loop["mid_max_m"], rtol=0, atol=1e-12)
+    if controller == "robust":  # every faulty thermocouple but the drift's flagged
+        np.testing.assert_array_equal(loop["tc_flagged"], [1, 1, 1, 0, 2, 0])
+    else:
+        assert not loop["tc_flagged"].any()
+
+
+def test_sensor_rows_key_their_onset_and_keep_old_keys():
+    row = StudyRow("b", "tc_bias", k=1, factor=-5.0, onset_s=18000.0)
+    assert len(scenario_key(row, 0)) == 5
+    assert scenario_key(StudyRow("f", "failed", k=1), 3) == (0, 1, 4607182418800017408, 3)
+    with pytest.raises(ValueError, match="only thermocouple rows"):
+        StudyRow("f", "failed", k=1, onset_s=3600.0)
+    assert variability(1, 1, 20, key=scenario_key(row, 0)) != variability(
+        1, 1, 20, key=scenario_key(StudyRow("b", "tc_bias", k=1, factor=-5.0), 0))
