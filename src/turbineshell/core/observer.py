@@ -49,6 +49,7 @@ and the in-process loop, and the campaign kernel runs the same matrices
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -218,11 +219,13 @@ class ThermocoupleCheck:
         self.detection_time_s = np.full((m, n_runs), np.nan)
         self._started = False
         self._last_time_s = np.nan
+        self._gamma_heat = np.ascontiguousarray(design.gamma[:, :m])
+        self._gamma_ambient = np.ascontiguousarray(design.gamma[:, m:])
 
     def _periods_since(self, time_s: float) -> int:
         """Whole sample periods from the last sample to ``time_s`` (1 if either time is
         unknown, as in a caller that samples every period)."""
-        if not (np.isfinite(time_s) and np.isfinite(self._last_time_s)):
+        if not (math.isfinite(time_s) and math.isfinite(self._last_time_s)):
             return 1
         return max(1, int(round((time_s - self._last_time_s) / self.sample_period_s)))
 
@@ -245,14 +248,14 @@ class ThermocoupleCheck:
         observer's estimate [K], shape ``(2 n, n_runs)``."""
         d = self.design
         if self._started:
-            u = np.concatenate([drawing.astype(float),
-                                np.ones((1, drawing.shape[1]))])
+            # the heaters' part of the input (the power feedback), then the ambient's
+            inputs = self._gamma_heat @ drawing + self._gamma_ambient
             prior = self.estimate_K
             # one prediction per sample period since the last sample: a host whose
             # communication step is longer than the period samples less often, and the
             # model must still cover the time (the power feedback held over it)
             for _ in range(self._periods_since(time_s)):
-                prior = d.phi @ prior + d.gamma @ u
+                prior = d.phi @ prior + inputs
         else:
             prior = self.estimate_K
             self._started = True
@@ -270,7 +273,9 @@ class ThermocoupleCheck:
                                     self.residual_K, previous_residual, self.jumps_K,
                                     self.flat, self.flatline_samples, readings_K,
                                     self.reading_min_K, self.reading_max_K)
-        self.detection_time_s[flagged & (self.flagged ^ True)] = time_s
+        fresh = flagged & (self.flagged ^ True)
+        if fresh.any():
+            self.detection_time_s[fresh] = time_s
         self.flagged = flagged
         # innovation gating: a reading over its level threshold, or unmoved since the last
         # sample, is suspect even before it is flagged: it does not move the estimate, and
