@@ -3,10 +3,10 @@
 ``python -m orchestration.analysis.sensors thresholds [--draws 200] [--check]``
     runs, with the ``robust`` controller and its check measuring but flagging nothing
     (thresholds out of reach), the nominal cooldown under the campaign's component
-    variability (``--draws`` draws of the nominal row) and every heater and plant
-    fault row of ``campaigns/paper.toml`` that a single zone or pair can carry (one
-    failed heater, one relay stuck closed, two air gaps, lower losses x6 and x7, under
-    variability draw 1); takes each thermocouple's largest change of its residual
+    variability (``--draws`` draws of the nominal row) and the heater and plant fault
+    rows of ``campaigns/paper.toml`` that a single zone or pair can carry (one failed
+    heater, one relay stuck closed, two air gaps, lower losses x6 and x7, read from
+    that file, under variability draw 1); takes each thermocouple's largest change of its residual
     between two samples over all of them, and gives ``MARGIN`` times it, rounded up to
     0.1 K, as its jump threshold. ``--check`` exits 1 if
     :data:`turbineshell.core.controller.ROBUST_JUMP_THRESHOLDS_K` differs.
@@ -33,12 +33,13 @@ import time
 
 import numpy as np
 
+from orchestration.campaign.definition import load_campaign
+from orchestration.interop.fmus import REPO_ROOT
 from turbineshell.core import preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import ROBUST_JUMP_THRESHOLDS_K, controller_preset
 from turbineshell.scenarios import (
     NOMINAL_ROW,
-    StudyRow,
     all_combinations,
     scenario,
     scenario_key,
@@ -52,11 +53,9 @@ SEED = 20160101
 #: Another seed, for draws the thresholds were not chosen on.
 HELD_OUT_SEED = 20261215
 BATCH = 100
-#: The fault rows whose residuals the thresholds must also clear (paper.toml's).
-FAULT_ROWS = (StudyRow("1 failed", "failed", k=1), StudyRow("1 stuck on", "stuck_on", k=1),
-              StudyRow("2 air gaps", "airgap", k=2, factor=20.0),
-              StudyRow("lower losses x6", "loss_lower", factor=6.0),
-              StudyRow("lower losses x7", "loss_lower", factor=7.0))
+#: The campaign whose plant-fault rows the thresholds must also clear, and those rows.
+PAPER_CAMPAIGN = REPO_ROOT / "campaigns" / "paper.toml"
+FAULT_ROWS = ("1 failed", "1 stuck on", "2 air gaps", "lower losses x6", "lower losses x7")
 
 
 def _measuring():
@@ -78,9 +77,10 @@ def nominal_runs(draws: int, seed: int = SEED, controller=None):
 
 
 def fault_runs(controller):
-    """``(row, summary)`` of every combination of :data:`FAULT_ROWS` under draw 1."""
+    """``(row, summary)`` of every combination of the :data:`FAULT_ROWS` of
+    :data:`PAPER_CAMPAIGN` under draw 1."""
     params, profile = preset()
-    for row in FAULT_ROWS:
+    for row in load_campaign(PAPER_CAMPAIGN, rows=list(FAULT_ROWS)).rows:
         combos = all_combinations(row)
         conds, overrides = zip(*(scenario(row, c, variability(
             SEED, 1, params.n_zones, key=scenario_key(row, i))) for i, c in enumerate(combos)),
@@ -151,7 +151,7 @@ def _false_alarms(args) -> int:
 def _observer(args) -> int:
     """The thermocouple rows of a campaign file through the compiled kernel, for several
     disturbance noises of the robust controller's observer: worst and median %."""
-    from orchestration.campaign.definition import groups, load_campaign, resolve
+    from orchestration.campaign.definition import groups, plan, resolve
     from orchestration.case.baseline import uncontrolled_baseline
     from turbineshell.batch import simulate_batch
     from turbineshell.scenarios import run_batch
@@ -159,9 +159,9 @@ def _observer(args) -> int:
     campaign = load_campaign(args.campaign)
     params, profile = campaign.plant()
     peak = uncontrolled_baseline(campaign.dt_s, campaign.duration_s).peak_m
-    scenarios = [s for segments in groups(campaign).values()
-                 for s in resolve(segments, 0, sum(r.n_combinations * max(len(d), 1)
-                                                   for r, d in segments))]
+    segments = groups(campaign)
+    scenarios = [s for chunk in plan(campaign, campaign.n_scenarios)  # one chunk a group
+                 for s in resolve(segments[chunk.group], chunk.start, chunk.stop)]
     rows = list(dict.fromkeys(row.name for row, _, _ in scenarios))
     print(f"{args.campaign}: {len(scenarios)} scenarios; peak-to-peak worst / median [%]")
     print("row".ljust(22) + "".join(f"  q_d = {q:<12g}" for q in args.q))

@@ -80,8 +80,9 @@ def _sensor_summary(db, name: str, onset_s: float) -> dict:
 def has_sensor_rows(definition: dict) -> bool:
     """Whether a campaign has thermocouple or nominal rows (its tables then show the
     thermocouple columns)."""
-    return any(r["kind"].startswith("tc_") or r["kind"] == "nominal"
-               for r in definition["rows"])
+    from turbineshell.scenarios import NOMINAL_KIND, SENSOR_ROW_KINDS
+
+    return any(r["kind"] in (*SENSOR_ROW_KINDS, NOMINAL_KIND) for r in definition["rows"])
 
 
 def table(values: dict[str, np.ndarray], worst: list[dict], days: float = 12.5

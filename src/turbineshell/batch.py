@@ -588,7 +588,7 @@ def simulate_batch(
     faults = SensorFaults.healthy(nz, runs) if sensor_faults is None else sensor_faults
     if faults.mode.shape != (nz, runs):
         raise ValueError(f"sensor_faults has shape {faults.mode.shape}: expected {(nz, runs)}")
-    check = _check_operands(controller, n, nt, nz, defl)
+    check = _check_operands(controller, nt, nz, outputs)
     sensor_s, residual_max = np.full((runs, nz), np.nan), np.zeros((runs, nz))
     run_major = [np.ascontiguousarray(a.T) for a in (faults.mode, faults.onset_step,
                                                       faults.bias_K, faults.drift_K_per_s)]
@@ -637,14 +637,14 @@ def simulate_batch(
     return summary, rec
 
 
-def _check_operands(controller: ControllerParameters, n: int, nt: int, nz: int,
-                    defl: DeflectionModel) -> tuple:
+def _check_operands(controller: ControllerParameters, nt: int, nz: int,
+                    outputs: OutputMap) -> tuple:
     """The kernel's thermocouple-check operands of ``controller``: whether it checks, the
     observer's matrices and the test's settings (:func:`~turbineshell.core.controller.
-    thermocouple_check`, the same design), ``-[K; K_i] E`` and the open reading."""
+    thermocouple_check`, the same design), ``-[K; K_i] E`` (the output map's
+    ``reading_rows``) and the open reading."""
     cp = controller
-    gains = [cp.gain_matrix] + ([cp.integral_matrix] if cp.has_integral else [])
-    est_rows = np.ascontiguousarray(-np.concatenate(gains) @ defl.zone_estimate_map(n))
+    est_rows = np.ascontiguousarray(outputs.reading_rows)
     n_dist = 0
     if cp.sensor_check:
         d = thermocouple_check(cp).design

@@ -35,6 +35,7 @@ from turbineshell.core.sensors import SensorFaults
 from turbineshell.core.validation import check_int_range, check_range
 from turbineshell.faults import (
     FAULT_KINDS,
+    SENSOR_KINDS,
     apply_faults,
     expected_latches,
     forced_inputs,
@@ -291,7 +292,11 @@ def variability_columns(cond: PlantConditions) -> dict[str, float]:
 def scenario(row: StudyRow, combo: tuple[int, ...], base: PlantConditions):
     """Plant conditions and input override (one column) of one scenario: the row's faults
     (:meth:`StudyRow.faults`) applied to ``base`` by the fault model."""
-    faults = row.faults(combo)
+    return _realised(row.faults(combo), base)
+
+
+def _realised(faults, base: PlantConditions):
+    """``(conditions, input override column)`` of a scenario's faults on ``base``."""
     return apply_faults(base, faults), forced_inputs(faults, base.n_zones)
 
 
@@ -344,7 +349,7 @@ def run_batch(
     Returns per-scenario metrics: mid-span max/min and max |y| over all
     stations [m], relay closings (total and worst zone), hottest blanket [K],
     heater energy [J], the zones the controller flagged, its false alarms
-    (:func:`scenario_faults`) and its first detection time [s] (NaN: none).
+    (:func:`turbineshell.faults.expected_latches`) and its first detection time [s] (NaN: none).
     """
     if not scenarios:
         raise ValueError("scenarios is empty: run_batch needs at least one scenario")
@@ -361,12 +366,14 @@ def run_batch(
     elif len(combos) != n_real:
         raise ValueError(f"combos has {len(combos)} entries: exactly one per scenario "
                          f"({n_real}) is required")
-    conds, overrides, sensor_columns = [], [], []
+    conds, overrides, sensor_columns, expected = [], [], [], []
     for (row, _, _), combo, base in zip(scenarios, combos, bases, strict=True):
-        cond, ov = scenario(row, combo, base)
+        faults = row.faults(combo)  # once: the plant, its inputs, the sensors, the latches
+        cond, ov = _realised(faults, base)
         conds.append(cond)
         overrides.append(ov)
-        sensor_columns.append(_sensor_column(row, combo, dt_s, params.n_zones))
+        sensor_columns.append(_sensor_column(faults, dt_s, params.n_zones))
+        expected.append(expected_latches(faults, params.n_zones))
     if engine is None:
         # Pad the batch to a whole number of BLAS tiles with copies of its last
         # scenario: every column then goes through the same kernel path, so a
@@ -392,8 +399,7 @@ def run_batch(
         for name in ("mid_max_m", "mid_min_m", "abs_max_m", "relay_operations", "blanket_max_K",
                      "heater_energy_J", "fault_kind", "detection_time_s", "sensor_time_s")
     })
-    expected = np.array([scenario_faults(row, combo)
-                         for (row, _, _), combo in zip(scenarios, combos, strict=True)]).T
+    expected = np.array(expected).T
     flagged = summary.fault_kind[:, :n_real] != 0
     out = {
         "mid_max_m": summary.mid_max_m,
@@ -423,12 +429,10 @@ def run_batch(
     return out
 
 
-def _sensor_column(row: StudyRow, combo, dt_s: float, n_zones: int):
-    """The thermocouple faults of one scenario (None: healthy)."""
-    if row.kind not in SENSOR_ROW_KINDS:
-        return None
-    overrides = [ov for f in row.faults(combo) for ov in f.overrides()]
-    return sensor_faults(overrides, dt_s, n_zones)
+def _sensor_column(faults, dt_s: float, n_zones: int):
+    """The thermocouple faults of one scenario's ``faults`` (None: healthy)."""
+    overrides = [ov for f in faults if f.kind in SENSOR_KINDS for ov in f.overrides()]
+    return sensor_faults(overrides, dt_s, n_zones) if overrides else None
 
 
 def _stacked(columns, n_zones: int) -> SensorFaults:
@@ -442,10 +446,3 @@ def _stacked(columns, n_zones: int) -> SensorFaults:
                                strict=True):
                 a[:, i] = getattr(col, name)[:, 0]
     return SensorFaults(*arrays)
-
-
-def scenario_faults(row: StudyRow, combo: tuple[int, ...], n_zones: int = 20) -> np.ndarray:
-    """The heater fault the controller should latch on each zone of a scenario
-    (``controller.FAULT_*``): failed heaters and relays stuck open read as failed,
-    relays stuck closed as stuck; the other kinds none (``FaultKind.latch``)."""
-    return expected_latches(row.faults(combo), n_zones)

@@ -290,10 +290,6 @@ def simulate(
             raise ValueError(f"sensor_faults has {sensor_faults.mode.shape[0]} zones: "
                              f"expected {2 * n}")
         thermocouples = Thermocouples(sensor_faults, dt_s)
-        # what a reading's error adds to the control rows: -[K; K_i] E per zone [K/K]
-        gains = [controller.gain_matrix] + ([controller.integral_matrix]
-                                            if controller.has_integral else [])
-        sensor_rows = -np.concatenate(gains) @ estimate_map
     for k in range(n_steps + 1):
         while pending and pending[0].step == k:
             model = _switch_conditions(model, params, pending.pop(0), runs)
@@ -307,7 +303,7 @@ def simulate(
         y_true, control = outputs.evaluate(plant, with_correction=sample and full)
         reading = zone if thermocouples is None else thermocouples.read(zone, k)
         if thermocouples is not None and sample and full:
-            control = control + sensor_rows @ (reading - zone)
+            control = control + outputs.reading_rows @ (reading - zone)
         stats.update(y_true, plant.blankets)
         if track_hold:
             hold_time[np.isnan(hold_time) & hold_reached(controller, zone)] = k * dt_s
@@ -477,6 +473,9 @@ class OutputMap:
         # controller rows: K (y_des - E dT), then (with integral action) K_i (y_des - E dT)
         gains = [cp.gain_matrix] + ([cp.integral_matrix] if cp.has_integral else [])
         self.n_control = len(gains) * n
+        #: what a zone reading's error adds to the controller rows, -[K; K_i] E
+        #: (n_control, 2 n) [K/K and K/(K s)]: thermocouple faults and their replacement
+        self.reading_rows = -np.concatenate(gains) @ estimate_map
         control = np.zeros((self.n_control, n + 2))
         control[:, :n] = -np.concatenate(gains) @ estimate_map[:, :n]
         self.n = n
