@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from orchestration.case.baseline import uncontrolled_baseline
-from turbineshell.core import preset
+from turbineshell.core import PlantConditions, preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import (
     ROBUST_JUMP_THRESHOLDS_K,
@@ -70,7 +70,8 @@ def test_sensor_faults_parse_into_overrides_of_what_is_read(spec, mode, bias, dr
     (ov,) = fault.overrides()
     assert ov == SensorOverride(int(spec.split(":")[1].split("@")[0]), mode, bias, drift, onset)
     assert ov.variable == f"T_zone_{ov.zone}"
-    assert fault.apply(object()) is not None  # the plant is not changed: conditions pass
+    plant = PlantConditions()
+    assert fault.apply(plant) is plant  # the plant is not changed: what is read is
     assert parse_fault(format_fault(fault)).overrides() == fault.overrides()
 
 

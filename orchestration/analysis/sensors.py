@@ -33,7 +33,7 @@ import time
 
 import numpy as np
 
-from orchestration.campaign.definition import load_campaign
+from orchestration.campaign.definition import CampaignError, load_campaign
 from orchestration.interop.fmus import REPO_ROOT
 from turbineshell.core import preset
 from turbineshell.core.closed_loop import simulate
@@ -204,7 +204,10 @@ def main(argv=None) -> int:
     if args.command == "observer":
         if any(not 0.0 <= q <= 100.0 for q in args.q):
             parser.error(f"--q {args.q}: each must be in [0, 100] K per sample")
-        return _observer(args)
+        try:
+            return _observer(args)
+        except CampaignError as err:
+            parser.error(str(err))
     if args.draws < 1:
         parser.error(f"--draws {args.draws} must be >= 1")
     return _thresholds(args) if args.command == "thresholds" else _false_alarms(args)

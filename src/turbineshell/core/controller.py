@@ -172,8 +172,9 @@ class ControllerParameters:
     reading_min_K, reading_max_K : float
         Plausible range of a zone reading [K]; outside (an open circuit reads up-scale,
         1473 K) the thermocouple is flagged at once. The top, 1400 K, is above what a
-        shell reaches short of a relay welded closed with no contactor to open (the
-        paper's controller then takes an element past 1300 K).
+        shell reaches short of relays welded closed with no contactor to open (then the
+        paper's controller takes an element to the FMUs' 1500 K input limit,
+        docs/table1.md).
     flatline_K : float
         A zone reading that moves by no more than this between samples [K] ...
     flatline_samples : int
