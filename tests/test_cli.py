@@ -304,3 +304,25 @@ def test_out_that_is_a_file_exits_non_zero_without_traceback(tmp_path):
     assert proc.returncode != 0
     assert_no_traceback(proc)
     assert str(target) in proc.stderr
+
+
+def test_figures_command_draws_every_figure_by_default_and_names_a_bad_one(
+        monkeypatch, tmp_path, capsys):
+    """`python -m orchestration.case.figures` with no name draws all three (the
+    documented default; Python 3.11's argparse refused it with `choices`), a name
+    draws that one, and an unknown name is a usage error listing the valid ones."""
+    from orchestration.case import figures
+
+    drawn = []
+    monkeypatch.setattr(figures, "FIGURES", {
+        name: (lambda out, name=name: drawn.append((name, out)) or out / f"{name}.png")
+        for name in figures.FIGURES})
+    assert figures.main(["--out", str(tmp_path)]) == 0
+    assert drawn == [(name, tmp_path) for name in ("fig2", "fig5", "fig6")]
+    drawn.clear()
+    assert figures.main(["fig6", "--out", str(tmp_path)]) == 0
+    assert drawn == [("fig6", tmp_path)]
+    with pytest.raises(SystemExit) as err:
+        figures.main(["fig9"])
+    assert err.value.code == 2
+    assert "unknown figure 'fig9': valid figures are fig2, fig5, fig6" in capsys.readouterr().err

@@ -131,10 +131,15 @@ def main(argv=None) -> int:
     """Command-line entry point: draw the named figures into docs/."""
     parser = argparse.ArgumentParser(prog="python -m orchestration.case.figures",
                                      description=__doc__.splitlines()[0])
-    parser.add_argument("names", nargs="*", choices=list(FIGURES),
+    # no argparse `choices` here: Python 3.11 checks an empty `nargs="*"` list against
+    # them and refuses the documented default (all figures)
+    parser.add_argument("names", nargs="*", metavar="{" + ",".join(FIGURES) + "}",
                         help="figures to draw (default: all)")
     parser.add_argument("--out", type=Path, default=DOCS, help="output folder")
     args = parser.parse_args(argv)
+    unknown = [n for n in args.names if n not in FIGURES]
+    if unknown:
+        parser.error(f"unknown figure {unknown[0]!r}: valid figures are {', '.join(FIGURES)}")
     for name in args.names or FIGURES:
         print(FIGURES[name](args.out))
     return 0
