@@ -9,24 +9,46 @@ faults, :mod:`orchestration.interop.fmus` builds the FMUs if missing or stale,
 :mod:`orchestration.cosim.master` runs the co-simulation and
 :mod:`orchestration.case.study` turns it into files and a summary.
 
-Exit status: 0 done; 2 bad arguments or fault specification; 3 the FMUs could
-not be built or validated; 4 the co-simulation failed (an FMU reported an
-error); 130 interrupted by Ctrl-C (SIGINT), 143 by SIGTERM. An interrupted run
-writes nothing, or, if it was writing its results, leaves its folder marked
-incomplete (an ``INCOMPLETE`` file, no ``summary.json``).
+Exit status: 0 done; 2 bad arguments or fault specification, or an output folder
+that cannot be written or that another run is writing; 3 the FMUs could not be built
+or validated; 4 the co-simulation failed (an FMU reported an error); 130 interrupted
+by Ctrl-C (SIGINT), 143 by SIGTERM. Every argument and the output folder are checked
+before any simulation work. An interrupted run writes nothing, or, if it was writing
+its results, leaves its folder marked incomplete (an ``INCOMPLETE`` file, no
+``summary.json``).
+
+One run writes a results folder at a time: it holds the folder's lock (``.lock``, with
+its pid and command) from the start to the end, and a second run on the same folder
+is refused at once. The default folder, ``results/<controller>_<mode>_<faults>``, also
+names every setting that differs from its default (``_duration-48h_gain-30``), so
+runs of different cases never share one
+(:meth:`orchestration.case.study.RunConfig.slug`).
 """
 
 from __future__ import annotations
 
 import argparse
 import re
+import shlex
 import sys
 from pathlib import Path
 
 import numpy as np
 
 EXIT_OK, EXIT_USAGE, EXIT_BUILD, EXIT_SIMULATION = 0, 2, 3, 4
-_TEMPERATURE = re.compile(r"^\s*([-+]?[0-9]*\.?[0-9]+)\s*(C|K|degC)\s*$")
+_TEMPERATURE = re.compile(r"^\s*([-+]?[0-9]*\.?[0-9]+)\s*(C|K|degC)\s*$", re.ASCII)
+#: A number in ASCII digits (``float`` also takes other scripts' digits and ``_``), or
+#: inf or nan, which are then refused by name.
+_NUMBER = re.compile(r"\s*[-+]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
+                     r"|(?i:inf|infinity|nan))\s*", re.ASCII)
+#: Most digits of --record-every that are read (any count of steps has fewer).
+_MAX_INT_DIGITS = 30
+
+
+def _shown(text: str) -> str:
+    from turbineshell.faults import excerpt
+
+    return excerpt(text)
 
 
 def positive_time(text: str) -> float:
@@ -35,11 +57,12 @@ def positive_time(text: str) -> float:
 
     try:
         value = parse_time(text)
-    except FaultSpecError:
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is not a time with unit s, min, h or d (e.g. 300h, 60s)") from None
+    except FaultSpecError as err:
+        why = ("is too large" if "not finite" in str(err).splitlines()[0] else
+               "is not a time with unit s, min, h or d (e.g. 300h, 60s)")
+        raise argparse.ArgumentTypeError(f"{_shown(text)} {why}") from None
     if value <= 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be positive")
+        raise argparse.ArgumentTypeError(f"{_shown(text)} must be positive")
     return value
 
 
@@ -47,19 +70,28 @@ def _temperature(text: str) -> float:
     m = _TEMPERATURE.match(text)
     if not m:
         raise argparse.ArgumentTypeError(
-            f"{text!r} is not a temperature with unit C or K (e.g. 300C, 573.15K)")
+            f"{_shown(text)} is not a temperature with unit C or K (e.g. 300C, 573.15K)")
     value = float(m.group(1))
     return value + 273.15 if m.group(2) in ("C", "degC") else value
 
 
 def _finite(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not _NUMBER.fullmatch(text):
+        raise argparse.ArgumentTypeError(f"{_shown(text)} is not a number (ASCII digits)")
+    value = float(text)
     if not np.isfinite(value):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+        raise argparse.ArgumentTypeError(f"{_shown(text)} is not a finite number")
     return value
+
+
+def _out_folder(text: str) -> Path:
+    if not text.strip():
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is empty: give a folder (e.g. results/case1; '.' for this one)"
+            if not text else f"{_shown(text)} is blank: give a folder (e.g. results/case1)")
+    if "\0" in text:
+        raise argparse.ArgumentTypeError(f"{_shown(text)} contains a NUL character")
+    return Path(text)
 
 
 #: Options whose value may start with '-' (argparse would read "-5h" as an option).
@@ -81,9 +113,15 @@ def _join_signed_values(argv: list[str]) -> list[str]:
 
 
 def _positive_int(text: str) -> int:
-    if not text.isdigit() or int(text) < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 1")
-    return int(text)
+    digits = text.strip()
+    significant = digits.lstrip("0")
+    if not re.fullmatch(r"[0-9]+", digits, re.ASCII) or not significant:
+        raise argparse.ArgumentTypeError(
+            f"{_shown(text)} is not a whole number >= 1 (ASCII digits)")
+    if len(significant) > _MAX_INT_DIGITS:  # int() refuses over 4300 digits
+        raise argparse.ArgumentTypeError(
+            f"{_shown(text)} is too large: at most the number of steps of the run")
+    return int(significant)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -95,8 +133,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Closed-loop cooldown of a steam-turbine shell after a hot shutdown, "
                     "co-simulated through the plant, deflection-estimator and controller FMUs, "
                     "with faults injected as FMU parameter and input overrides.",
-        epilog=grammar_help() + "\n\nexit status: 0 done, 2 bad arguments, 3 FMU build "
-               "failed, 4 co-simulation failed, 130 interrupted",
+        epilog=grammar_help() + "\n\nexit status: 0 done, 2 bad arguments or output folder "
+               "(unwritable, or in use by another run), 3 FMU build failed, 4 co-simulation "
+               "failed, 130 interrupted",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
@@ -124,10 +163,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help="fixed upper-minus-lower reference offset of --mode inner [K]")
     parser.add_argument("--hold", type=_temperature, default=None, metavar="TEMP",
                         help="minimum hold temperature, e.g. 300C (default 300C)")
-    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
-                        help="output folder (default results/<controller>_<mode>_<faults>)")
-    parser.add_argument("--record-every", type=_positive_int, default=10, metavar="N",
-                        help="write every N-th step to the CSV (default 10)")
+    parser.add_argument("--out", type=_out_folder, default=None, metavar="DIR",
+                        help="output folder (default results/<controller>_<mode>_<faults>, "
+                             "then each changed setting, e.g. _duration-48h_gain-30); one "
+                             "run at a time writes a folder")
+    parser.add_argument("--record-every", type=_positive_int, default=None, metavar="N",
+                        help="write every N-th step to the CSV, N at most the number of "
+                             "steps (default 10)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--rebuild", action="store_true", help="rebuild the FMUs first")
@@ -137,23 +179,30 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Parse, delegate, report; returns the exit status."""
     parser = build_parser()
-    args = parser.parse_args(_join_signed_values(sys.argv[1:] if argv is None else list(argv)))
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parser.parse_args(_join_signed_values(argv))
     from orchestration.case import study
     from orchestration.process import Interrupted, stop_on_signals
     from turbineshell.faults import FaultSpecError, parse_faults
     from turbineshell.fmu.build import BuildError
 
+    def usage_error(err) -> int:
+        parser.print_usage(sys.stderr)
+        print(f"run.py: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+
     try:
         faults = parse_faults(args.fault)
         config = study.RunConfig.from_cli(args, faults)
     except (FaultSpecError, ValueError) as err:
-        parser.print_usage(sys.stderr)
-        print(f"run.py: error: {err}", file=sys.stderr)
-        return EXIT_USAGE
+        return usage_error(err)
     try:
         with stop_on_signals():
             report = study.run_case(config, progress=not args.no_progress,
-                                    plots=not args.no_plots, rebuild=args.rebuild, log=print)
+                                    plots=not args.no_plots, rebuild=args.rebuild, log=print,
+                                    command=shlex.join(["run.py", *argv]))
+    except study.FolderError as err:
+        return usage_error(err)
     except Interrupted as stop:
         where = (f"{stop.incomplete} is marked incomplete" if getattr(stop, "incomplete", None)
                  else "nothing was written")

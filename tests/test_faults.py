@@ -122,8 +122,8 @@ INVALID = {
     "airgap:3:1e5": ["1e5", "allowed range"],
     "airgap:3:abc": ["'abc'", "not a number"],
     "airgap:3:": ["factor ''", "not a number"],
-    "loss_lower:-1": ["-1", "allowed range [0, 1000]"],
-    "loss_lower:2000": ["2000", "allowed range [0, 1000]"],
+    "loss_lower:-1": ["-1", "allowed range (0, 1000]"],
+    "loss_lower:2000": ["2000", "allowed range (0, 1000]"],
     "loss_lower:NaN": ["NaN", "allowed range"],
     "loss_upper:-inf": ["-inf", "allowed range"],
     "loss_upper:big": ["'big'", "not a number"],
@@ -288,3 +288,108 @@ def test_campaign_rows_enumerate_faults_of_the_registry(kind, combo, factor, spe
             assert override[z - 1] == {"stuck_on": 1, "stuck_off": 0}.get(f.kind, -1)
             assert latches[z - 1] == FAULT_KINDS[f.kind].latch
     assert set(STUDY_KINDS) >= {"failed", "stuck_on", "stuck_mixed", "airgap", "loss_lower"}
+
+
+# --------------------------------------------------------------------------- hardening
+@pytest.mark.parametrize("spec, part", [
+    ("failed:\uff17", "zone '\uff17'"),              # full-width 7
+    ("stuck_on:\u0667", "zone '\u0667'"),            # Arabic-Indic 7
+    ("failed:1\u0665", "zone '1\u0665'"),            # 1 then Arabic-Indic 5
+    ("failed:7,\u0968", "zone '\u0968'"),            # Devanagari 2 in a list
+    ("loss_lower:\u0666", "factor '\u0666'"),
+    ("airgap:3:\uff12", "factor '\uff12'"),
+    ("tc_bias:7:\u0665", "factor '\u0665'"),
+    ("airgap:3:1_0", "factor '1_0'"),                # float() reads it as 10
+    ("failed:7@\u0665h", "onset '\u0665h'"),
+])
+def test_numbers_in_other_digits_than_ascii_are_refused(spec, part):
+    with pytest.raises(FaultSpecError) as info:
+        parse_fault(spec)
+    first = str(info.value).splitlines()[0]
+    assert part in first, first
+    assert repr(spec) in first
+
+
+@pytest.mark.parametrize("specs, device, zone", [
+    (["failed:7", "stuck_on:7"], "heater", 7),
+    (["stuck_on:7@5h", "failed:7"], "heater", 7),
+    (["failed:7", "stuck_off:7@50h"], "heater", 7),
+    (["stuck_off:3", "failed:2,3"], "heater", 3),
+    (["failed:15,16", "stuck_on:16@2h"], "heater", 16),
+])
+def test_a_zone_takes_at_most_one_heater_fault_and_the_message_names_both(specs, device, zone):
+    with pytest.raises(FaultSpecError) as info:
+        parse_faults(specs)
+    message = str(info.value)
+    assert len(message.splitlines()) == 1
+    assert all(repr(s) in message for s in specs)
+    assert f"the {device} of zone {zone}" in message
+    assert "failed, stuck_on, stuck_off" in message
+
+
+@pytest.mark.parametrize("specs, variable", [
+    (["tc_open:7", "tc_stuck:7@5h"], "T_zone_7"),
+    (["tc_bias:7:5", "tc_drift:7:1@2h"], "T_zone_7"),
+    (["airgap:4", "airgap:4:2@10h"], "contact_resistance_factor_4"),
+])
+def test_one_thermocouple_and_one_air_gap_fault_per_zone(specs, variable):
+    with pytest.raises(FaultSpecError, match=variable) as info:
+        parse_faults(specs)
+    assert all(repr(s) in str(info.value) for s in specs)
+
+
+@pytest.mark.parametrize("specs", [
+    ["failed:7", "tc_open:7"],
+    ["stuck_on:7", "airgap:7"],
+    ["stuck_off:7", "tc_bias:7:5", "airgap:7:3"],
+    ["failed:7", "stuck_on:8"],
+    ["tc_stuck:3@1h", "tc_drift:4:0.5"],
+    ["loss_lower:6", "loss_upper:2", "failed:15"],
+])
+def test_faults_of_different_devices_or_zones_combine(specs):
+    assert [f.spec for f in parse_faults(specs)] == specs
+
+
+@pytest.mark.parametrize("spec", ["loss_lower:0", "loss_upper:0", "loss_lower:0.0",
+                                  "loss_lower:-0", "loss_upper:0e5", "loss_lower:-1e-9"])
+def test_a_loss_factor_of_zero_or_below_is_refused(spec):
+    with pytest.raises(FaultSpecError, match=r"outside the allowed range \(0, 1000\]"):
+        parse_fault(spec)
+
+
+def test_the_factor_ranges_are_the_plant_conditions_and_their_ends_are_accepted():
+    from turbineshell.core import PlantConditions
+
+    assert FAULT_KINDS["loss_lower"].factor_range == PlantConditions.FACTOR_RANGE
+    assert FAULT_KINDS["loss_upper"].factor_range == PlantConditions.FACTOR_RANGE
+    assert FAULT_KINDS["airgap"].factor_range == PlantConditions.CONTACT_RANGE
+    lo, hi = PlantConditions.FACTOR_RANGE
+    assert parse_fault(f"loss_lower:{hi:g}").factor == hi
+    assert parse_fault("loss_lower:1e-3").factor == 1e-3
+    c_lo, c_hi = PlantConditions.CONTACT_RANGE
+    assert parse_fault(f"airgap:3:{c_lo:g}").factor == c_lo
+    assert parse_fault(f"airgap:3:{c_hi:g}").factor == c_hi
+
+
+def test_excerpt_repeats_a_short_text_and_cuts_a_long_one():
+    from turbineshell.faults import EXCERPT_CHARS, excerpt
+
+    assert excerpt("a" * EXCERPT_CHARS) == repr("a" * EXCERPT_CHARS)
+    long = "b" * (EXCERPT_CHARS + 1)
+    assert excerpt(long) == f"{'b' * (EXCERPT_CHARS - 3)!r}... ({EXCERPT_CHARS + 1} characters)"
+
+
+@pytest.mark.parametrize("spec", [
+    "failed:" + "7" * 100_000,            # int() would refuse over 4300 digits
+    "x" * 100_000,
+    "loss_lower:" + "9" * 100_000,
+    "stuck_on:7@" + "5" * 100_000 + "h",
+    "airgap:3:" + "a" * 100_000,
+])
+def test_a_long_specification_is_echoed_as_a_short_excerpt(spec):
+    with pytest.raises(FaultSpecError) as info:
+        parse_fault(spec)
+    first = str(info.value).splitlines()[0]
+    assert len(first) < 400, len(first)
+    assert f"... ({len(spec)} characters)" in first
+    assert str(info.value).endswith(grammar_help())

@@ -28,6 +28,7 @@ from turbineshell.core.controller import (
     controller_preset,
     zone_references,
 )
+from turbineshell.core.observer import ThermocoupleCheck
 from turbineshell.fmu.dataclass_params import read_scalar_fields, register_scalar_fields
 from turbineshell.fmu.glue import GuardedSlave
 from turbineshell.fmu.interface import (
@@ -39,6 +40,10 @@ from turbineshell.fmu.interface import (
     T_RANGE_K,
     zone_vector,
 )
+
+#: The most controller sample periods one communication step may span (the observer
+#: predicts once per period: this bounds the work of one doStep to well under a second).
+MAX_SAMPLES_PER_STEP = 20_000
 
 #: Parameters that are temperature differences (no degC offset in importers).
 DIFFERENCES = {"hysteresis_K", "inner_offset_K", "observer_process_noise_K",
@@ -70,6 +75,18 @@ class CascadedShellController(GuardedSlave):
     version = "0.1.0"
     default_stop_time = 300 * 3600.0
     default_step_size = 60.0
+    # FMU state: what changes during a run; the controller is rebuilt from the values
+    # with the tunable parameters last applied (``_applied``).
+    state_built = "ctrl"
+    state_leaves = (
+        "_seen", "_applied", "_tunables_dirty", "_next_sample", "_held", "_ops",
+        *(f"ctrl.{f}" for f in CascadedController.STATE_FIELDS),
+        *(f"ctrl.check.{f}" for f in ThermocoupleCheck.STATE_FIELDS),
+    )
+    state_nonfinite = frozenset({
+        "_seen", "ctrl.cooled_to", "ctrl.base", "ctrl.detection_time_s",
+        "ctrl.check.previous_K", "ctrl.check.detection_time_s", "ctrl.check._last_time_s",
+    })
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -208,6 +225,13 @@ class CascadedShellController(GuardedSlave):
         self.ctrl: CascadedController | None = None
         self._tunables_dirty = False
 
+    def _state_initialize_values(self, state):
+        values = state.arrays["values"].copy()
+        applied = state.arrays.get("_applied")
+        if applied is not None and applied.shape == values[self.vr_tunables].shape:
+            values[self.vr_tunables] = applied
+        return values
+
     def _station_matrix(self, prefix: str, template: str, start) -> slice:
         """Tunable row-major ``n x n`` parameters ``<prefix>_<i>_<j>`` (station i's row,
         station j's column), described by ``template`` with ``{i}`` and ``{j}``."""
@@ -242,6 +266,7 @@ class CascadedShellController(GuardedSlave):
         cp = self._parameters()
         self.ctrl = CascadedController(cp)
         self._seen = self.values[self.vr_tunables].copy()
+        self._applied = self._seen.copy()  # the tunables self.ctrl runs with
         self._tunables_dirty = False
         self._period = cp.sample_period_s
         self._next_sample = 0
@@ -297,6 +322,17 @@ class CascadedShellController(GuardedSlave):
                                "observer are set up at initialisation)")
                 return False
             self.ctrl.retune(cp)
+            self._applied = self._seen.copy()
+        # bounded work per call: the observer predicts once per sample period since its
+        # last sample (a restored state may put that far back)
+        check = self.ctrl.check
+        last = check._last_time_s if check is not None else math.nan
+        span = max(step_size, current_time - last if math.isfinite(last) else 0.0)
+        if span > MAX_SAMPLES_PER_STEP * self._period:
+            self.log_error(f"doStep(t={current_time:g}) refused: it would cover {span:g} s "
+                           f"(step {step_size:g} s), more than {MAX_SAMPLES_PER_STEP} sample "
+                           f"periods of {self._period:g} s")
+            return False
         # Sample at the first communication point at or after each sample instant;
         # integer sample counting, so no drift over long runs.
         index = math.floor(current_time / self._period + 1e-9)

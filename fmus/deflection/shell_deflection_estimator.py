@@ -30,6 +30,7 @@ class ShellDeflectionEstimator(GuardedSlave):
     version = "0.1.0"
     default_stop_time = 3600.0
     default_step_size = 60.0
+    state_built = "_map"  # algebraic: a state is its values; the map follows from them
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -73,6 +74,7 @@ class ShellDeflectionEstimator(GuardedSlave):
             "thermal_expansion_per_K", "Linear thermal expansion coefficient gamma [1/K]",
             p.thermal_expansion_per_K, 0.0, 1e-4,
         )
+        self._map: np.ndarray | None = None
 
     def initialize(self):
         v = self.values

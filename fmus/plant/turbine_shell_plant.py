@@ -33,6 +33,10 @@ class TurbineShellPlant(GuardedSlave):
     version = "0.1.0"
     default_stop_time = 300 * 3600.0
     default_step_size = 60.0
+    # FMU state: what changes during a run; the model is rebuilt from the values
+    # with the conditions last applied (``_conditions_seen``).
+    state_built = "model"
+    state_leaves = ("x", "_power", "_t_blanket_max", "_conditions_dirty", "_conditions_seen")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -173,10 +177,19 @@ class TurbineShellPlant(GuardedSlave):
         self._t_blanket_max = float(self.x[self._blanket_slice].max())
         self._write_outputs()
 
+    def _state_initialize_values(self, state):
+        values = state.arrays["values"].copy()
+        seen = state.arrays.get("_conditions_seen")
+        if seen is not None and seen.shape == values[self.vr_conditions].shape:
+            values[self.vr_conditions] = seen
+        return values
+
     def _rebuild(self):
         self._conditions_dirty = False
-        self._conditions_seen = self.values[self.vr_conditions].copy()
+        seen = self.values[self.vr_conditions].copy()
+        # the model first: conditions it refuses are not marked as applied
         self.model = ThermalModel(self.params, self._conditions())
+        self._conditions_seen = seen
         lay = self.model.layout
         self._working = ~self.model.failed[:, 0]
         self._stuck = self.model.stuck_on[:, 0]

@@ -24,24 +24,68 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from dataclasses import asdict, replace
 from pathlib import Path
 
+from turbineshell.files import (
+    make_folders,
+    probe_folder,
+    remove_created_folders,
+    replaced_atomically,
+    temporary_path,
+)
+
 EXIT_OK, EXIT_MISSED, EXIT_USAGE = 0, 1, 2
+
+
+#: A bound of ``--free``: a number in ASCII digits (inf and nan are read to be refused).
+_NUMBER = re.compile(r"\s*[-+]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
+                     r"|(?i:inf|infinity|nan))\s*", re.ASCII)
+#: A preset name: a plain file-name stem (it names ``<out>/<name>.json``).
+_STEM = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99}", re.ASCII)
+_FREE_FORM = ("NAME:LOWER:UPPER with finite numbers LOWER < UPPER in the field's SI unit "
+              "(e.g. blanket_loss_upper_W_per_K:1:6)")
 
 
 def _free(text: str):
     from turbineshell.core.calibration import FreeParameter
+    from turbineshell.faults import excerpt
 
     parts = text.split(":")
     if len(parts) != 3:
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is not NAME:LOWER:UPPER (e.g. blanket_loss_upper_W_per_K:1:6)")
+        raise argparse.ArgumentTypeError(f"{excerpt(text)} is not {_FREE_FORM}")
+    bounds = []
+    for which, part in zip(("lower", "upper"), parts[1:], strict=True):
+        value = float(part) if _NUMBER.fullmatch(part) else None
+        if value is None or not math.isfinite(value):
+            raise argparse.ArgumentTypeError(
+                f"{excerpt(text)}: the {which} bound {excerpt(part)} is not a finite number: "
+                f"give {_FREE_FORM}")
+        bounds.append(value)
     try:
-        return FreeParameter(parts[0], float(parts[1]), float(parts[2]))
+        return FreeParameter(parts[0], *bounds)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _stem(text: str) -> str:
+    from turbineshell.faults import excerpt
+
+    if not _STEM.fullmatch(text):
+        raise argparse.ArgumentTypeError(
+            f"{excerpt(text)} is not a plain file-name stem: 1 to 100 ASCII letters, digits, "
+            "'_', '-', '+' or '.', not starting with '.' or '-', no '/' (e.g. d11; it names "
+            "<out>/<name>.json)")
+    return text
+
+
+def _folder(text: str) -> Path:
+    if not text.strip():
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is empty: give a folder (e.g. results/calibration)")
+    return Path(text)
 
 
 def _cooldown_time(text: str) -> float:
@@ -88,8 +132,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="time to a 150 degC mean shell temperature (default 7d)")
     parser.add_argument("--no-heater", action="store_true",
                         help="skip the heater sizing (closed-loop runs, ~15 s)")
-    parser.add_argument("--name", default="d11", help="preset name in the JSON (default d11)")
-    parser.add_argument("--out", type=Path, default=Path("results/calibration"),
+    parser.add_argument("--name", type=_stem, default="d11",
+                        help="preset name in the JSON and its file name, a plain file-name "
+                             "stem (default d11)")
+    parser.add_argument("--out", type=_folder, default=Path("results/calibration"),
                         help="folder for <name>.json (default results/calibration)")
     return parser
 
@@ -200,8 +246,9 @@ def run(args, log=print) -> int:
                                                               sizing.not_held_factor)]
         print_sizing(sizing, *checks, log=log)
     path = args.out / f"{args.name}.json"
-    path.write_text(json.dumps(preset_record(args.name, result, sizing, params, profile),
-                               indent=2) + "\n")
+    with replaced_atomically(path) as tmp:  # an interrupt leaves no half-written preset
+        tmp.write_text(json.dumps(preset_record(args.name, result, sizing, params, profile),
+                                  indent=2) + "\n")
     log(f"preset written: {path}")
     return EXIT_OK if result.success else EXIT_MISSED
 
@@ -210,10 +257,16 @@ def main(argv=None) -> int:
     """Command-line entry point; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        args.out.mkdir(parents=True, exist_ok=True)
+    try:  # before the fit: the folder exists and takes <name>.json's temporary file
+        created = make_folders(args.out)
+        try:
+            probe_folder(args.out, temporary_path(args.out / f"{args.name}.json").name)
+        except OSError:
+            remove_created_folders(created)
+            raise
     except OSError as exc:
-        print(f"turbineshell-calibrate: --out {args.out}: {exc.strerror}", file=sys.stderr)
+        print(f"turbineshell-calibrate: --out {args.out}: {exc.strerror or exc}",
+              file=sys.stderr)
         return EXIT_USAGE
     from orchestration.process import Interrupted, stop_on_signals
 

@@ -33,13 +33,33 @@ Scale-out: ``--scheduler local`` starts a Dask distributed local cluster
 (``--workers`` processes, one thread and one BLAS thread each),
 ``--scheduler tcp://HOST:8786`` uses an existing cluster (start its workers
 with ``OPENBLAS_NUM_THREADS=1`` and one thread per core), ``--scheduler none``
-(default) runs in this process.
+(default) runs in this process. A remote scheduler is contacted before anything
+else: a malformed address, or one where no Dask scheduler answers within
+``SCHEDULER_TIMEOUT_S`` (5 s), is refused with one line (exit 2).
 
-Exit status: 0 done, 2 bad arguments or campaign file, 130 interrupted by Ctrl-C
-(SIGINT), 143 by SIGTERM (resumable: a chunk is stored whole or not at all).
+Limits (:mod:`orchestration.campaign.definition`, checked when the file is loaded,
+from counts, before anything is enumerated): ``MAX_SCENARIOS`` (1,000,000) per
+campaign, ``MAX_ROW_SCENARIOS`` (250,000) per row, ``MAX_DURATION_H`` (3,000 h),
+``MAX_STEPS`` (1,200,000 steps of a run, the normaliser's >= 300 h cooldown
+included) and ``MAX_CHUNK_SIZE`` (50,000, ``--chunk-size``).
+
+``report`` (and ``run``'s own report) of an incomplete store, a campaign killed
+or still running, writes the tables and figure from the scenarios stored, marks
+every row that lacks some (``10 of 190 (partial)``), warns in one line naming
+them and exits 5. Report files are written atomically.
+
+Exit status: 0 done, 2 bad arguments, campaign file or limit, damaged store, output
+folder that cannot be created, malformed or unreachable scheduler, 5 report written
+from an incomplete store, 130 interrupted by Ctrl-C (SIGINT), 143 by SIGTERM
+(resumable: a chunk is stored whole or not at all).
 """
 
 from orchestration.campaign.definition import (
+    MAX_CHUNK_SIZE,
+    MAX_DURATION_H,
+    MAX_ROW_SCENARIOS,
+    MAX_SCENARIOS,
+    MAX_STEPS,
     Campaign,
     CampaignError,
     Chunk,
@@ -52,6 +72,7 @@ from orchestration.campaign.scheduler import execute, nominal_uncontrolled_peak_
 from orchestration.campaign.store import VARIABILITY_COLUMNS, Store, stored_chunks
 
 __all__ = [
+    "MAX_CHUNK_SIZE", "MAX_DURATION_H", "MAX_ROW_SCENARIOS", "MAX_SCENARIOS", "MAX_STEPS",
     "Campaign", "CampaignError", "Chunk", "Store", "VARIABILITY_COLUMNS", "execute", "groups",
     "load_campaign", "nominal_uncontrolled_peak_m", "plan", "resolve", "run_chunk",
     "stored_chunks",

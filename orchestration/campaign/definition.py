@@ -10,7 +10,36 @@ from pathlib import Path
 
 from turbineshell.scenarios import INPUT_KINDS, StudyRow
 
-__all__ = ["Campaign", "CampaignError", "Chunk", "groups", "load_campaign", "plan", "resolve"]
+__all__ = ["MAX_CHUNK_SIZE", "MAX_DURATION_H", "MAX_ROW_SCENARIOS", "MAX_SCENARIOS", "MAX_STEPS",
+           "Campaign", "CampaignError", "Chunk", "groups", "load_campaign", "plan", "resolve"]
+
+# The limits of a campaign, all in one place. They are checked when the definition is
+# loaded (:func:`load_campaign`; the chunk size by the command line), from counts
+# (``math.comb``) and never by enumerating, so a request over a limit is refused before
+# anything is planned, allocated or simulated. Every shipped campaign is well inside:
+# campaigns/paper.toml has 22,879 scenarios (its largest row, 5 failed, 15,504), 300 h
+# at 60 s (18,000 steps); k1-4.toml 6,195 and sensors.toml 1,790 scenarios, the same
+# duration and step.
+
+#: Scenarios of a campaign, all rows [-]: 44 times the paper's study, about 3.6 h of
+#: the robust kernel on two cores (78 cooldowns/s, docs/campaign.md) and ~1 GB of store.
+MAX_SCENARIOS = 1_000_000
+#: Scenarios of one row (combinations x draws) [-]: room for the largest combination
+#: row with one draw (10 of 20 zones, 184,756 combinations), 16 times the paper's
+#: largest row.
+MAX_ROW_SCENARIOS = 250_000
+#: Simulated duration of every scenario [h]: ten times the paper's 300 h cooldown.
+MAX_DURATION_H = 3_000.0
+#: Steps of one simulated run [-], the same limit as run.py's
+#: (:data:`orchestration.case.study.MAX_STEPS`): the normaliser's uncontrolled cooldown
+#: (``max(300 h, duration_h)`` at ``step_s``) keeps every step, about 0.8 GB at 1.08
+#: million steps (300 h at 1 s).
+MAX_STEPS = 1_200_000
+#: Scenarios of one chunk (``--chunk-size``) [-]: a chunk is one batch in memory (about
+#: 10 kB per scenario with its rows), so 50,000 is ~0.5 GB; more than the paper's
+#: largest batch group (22,289 heater-input scenarios of draw 1), so one chunk a group
+#: stays possible.
+MAX_CHUNK_SIZE = 50_000
 
 
 class CampaignError(ValueError):
@@ -138,44 +167,33 @@ def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
                             f"valid keys are {sorted(_CAMPAIGN_KEYS)}")
     where = f"campaign file {path}"
     n_draws = _integer(head.get("draws", 1) if draws is None else draws, f"{where}: draws", 0)
-    parsed = []
-    for i, raw in enumerate(data.get("row", []), start=1):
-        unknown = set(raw) - _ROW_KEYS
-        if unknown:
-            raise CampaignError(f"campaign file {path}: row {i}: unknown keys "
-                                f"{sorted(unknown)}; valid keys are {sorted(_ROW_KEYS)}")
-        try:
-            row_draws = n_draws if draws is not None else raw.get("draws", n_draws)
-            paper = raw.get("paper_pct")
-            parsed.append(StudyRow(
-                name=str(raw["name"]), kind=str(raw["kind"]),
-                k=_integer(raw.get("k", 0), f"{where}: row {i}: k", 0),
-                factor=_number(raw.get("factor", 1.0), f"{where}: row {i}: factor"),
-                draws=_integer(row_draws, f"{where}: row {i}: draws", 0),
-                paper_pct=None if paper is None else _number(paper, f"{where}: row {i}: "
-                                                                   "paper_pct"),
-                onset_s=_onset(raw["onset"], f"{where}: row {i}: onset") if "onset" in raw
-                else 0.0))
-        except KeyError as err:
-            raise CampaignError(f"campaign file {path}: row {i} needs {err}") from None
-        except (TypeError, ValueError) as err:
-            raise CampaignError(f"campaign file {path}: row {i}: {err}") from None
+    entries = _parse_rows(data.get("row", []), n_draws, draws is not None, where)
     if rows:
-        known = {r.name for r in parsed}
+        known = {row.name for _, _, row in entries}
         missing = [r for r in rows if r not in known]
         if missing:
             raise CampaignError(f"--rows {missing} not in {path}: rows are {sorted(known)}")
-        parsed = [r for r in parsed if r.name in rows]
-    if not parsed:
+        entries = [e for e in entries if e[2].name in rows]
+    if not entries:
         raise CampaignError(f"campaign file {path}: no [[row]] entries")
+    parsed = [row for _, _, row in entries]
     names = [r.name for r in parsed]
     if len(set(names)) != len(names):
         raise CampaignError(f"campaign file {path}: row names must be unique, got {names}")
+    for index, draws_key, row in entries:
+        _check_row_size(row, index, draws_key, where)
+    total = sum(r.n_scenarios for r in parsed)
+    if total > MAX_SCENARIOS:
+        sizes = ", ".join(f"{r.name!r} {r.n_scenarios:,}" for r in parsed)
+        raise CampaignError(f"{where}: {total:,} scenarios in all ({sizes}): at most "
+                            f"{MAX_SCENARIOS:,} per campaign (MAX_SCENARIOS); lower draws or "
+                            "run fewer rows (--rows)")
     hours = _number(head.get("duration_h", 300), f"{where}: duration_h")
     dt_s = _number(head.get("step_s", 60), f"{where}: step_s")
     if hours <= 0 or dt_s <= 0:
         raise CampaignError(f"{where}: duration_h = {hours:g} and step_s = {dt_s:g} must both "
                             "be positive")
+    _check_duration(hours, dt_s, where)
     duration_s = hours * 3600.0
     steps = duration_s / dt_s
     if steps < 1 or abs(steps - round(steps)) > 1e-9 * steps:
@@ -192,6 +210,71 @@ def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
     return Campaign(name=str(head.get("name", Path(path).stem)), seed=seed_value,
                     draws=n_draws, duration_s=duration_s, dt_s=dt_s, rows=tuple(parsed),
                     controller=name, isolation=isolated)
+
+
+def _parse_rows(raws, n_draws: int, overridden: bool,
+                where: str) -> list[tuple[int, str, StudyRow]]:
+    """The ``[[row]]`` tables as ``(index, draws key, row)``: the 1-based index in the file
+    and where the row's draws came from (``--draws``, its own ``draws``, the campaign's)."""
+    if not isinstance(raws, list) or not all(isinstance(r, dict) for r in raws):
+        raise CampaignError(f"{where}: row = {str(raws)[:60]} must be [[row]] tables")
+    entries = []
+    for i, raw in enumerate(raws, start=1):
+        unknown = set(raw) - _ROW_KEYS
+        if unknown:
+            raise CampaignError(f"{where}: row {i}: unknown keys {sorted(unknown)}; valid "
+                                f"keys are {sorted(_ROW_KEYS)}")
+        try:
+            row_draws = n_draws if overridden else raw.get("draws", n_draws)
+            paper = raw.get("paper_pct")
+            row = StudyRow(
+                name=str(raw["name"]), kind=str(raw["kind"]),
+                k=_integer(raw.get("k", 0), f"{where}: row {i}: k", 0),
+                factor=_number(raw.get("factor", 1.0), f"{where}: row {i}: factor"),
+                draws=_integer(row_draws, f"{where}: row {i}: draws", 0),
+                paper_pct=None if paper is None else _number(paper, f"{where}: row {i}: "
+                                                                   "paper_pct"),
+                onset_s=_onset(raw["onset"], f"{where}: row {i}: onset") if "onset" in raw
+                else 0.0)
+        except KeyError as err:
+            raise CampaignError(f"{where}: row {i} needs {err}") from None
+        except (TypeError, ValueError) as err:
+            raise CampaignError(f"{where}: row {i}: {err}") from None
+        key = "--draws" if overridden else ("draws" if "draws" in raw else "[campaign] draws")
+        entries.append((i, key, row))
+    return entries
+
+
+def _check_row_size(row: StudyRow, index: int, draws_key: str, where: str) -> None:
+    """Refuse a row of more than :data:`MAX_ROW_SCENARIOS` scenarios (counted, not
+    enumerated), naming its k, its draws (and where they came from) and the limit."""
+    if row.n_scenarios <= MAX_ROW_SCENARIOS:
+        return
+    draws = f"{draws_key} {row.draws}" if draws_key.startswith("--") else \
+        f"{draws_key} = {row.draws}"
+    what = f"k = {row.k}, {draws}" if row.n_combinations > 1 else draws
+    raise CampaignError(
+        f"{where}: row {index} {row.name!r}: {what} make {row.n_scenarios:,} scenarios "
+        f"({row.n_combinations:,} combinations x {max(row.draws, 1):,} draws): at most "
+        f"{MAX_ROW_SCENARIOS:,} per row (MAX_ROW_SCENARIOS)")
+
+
+def _check_duration(hours: float, dt_s: float, where: str) -> None:
+    """Refuse a duration over :data:`MAX_DURATION_H`, or a step that makes a run (the
+    normaliser's cooldown, at least 300 h, included) over :data:`MAX_STEPS` steps."""
+    from orchestration.case.baseline import BASELINE_HOURS
+
+    if hours > MAX_DURATION_H:
+        raise CampaignError(f"{where}: duration_h = {hours:g} h is too long: at most "
+                            f"{MAX_DURATION_H:g} h (MAX_DURATION_H)")
+    longest = max(hours, BASELINE_HOURS)
+    steps = longest * 3600.0 / dt_s
+    if steps > MAX_STEPS * (1 + 1e-9):  # (1 + 1e-9): 300 h at 0.9 s is exactly the limit
+        why = "" if hours >= BASELINE_HOURS else \
+            f" (the normaliser's uncontrolled cooldown runs {BASELINE_HOURS:g} h)"
+        raise CampaignError(f"{where}: step_s = {dt_s:g} s makes {steps:,.0f} steps over "
+                            f"{longest:g} h{why}: at most {MAX_STEPS:,} steps (MAX_STEPS); "
+                            f"use step_s >= {longest * 3600.0 / MAX_STEPS:g}")
 
 
 def _row_json(row: StudyRow) -> dict:

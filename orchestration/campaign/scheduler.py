@@ -13,13 +13,32 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestration.campaign.definition import Campaign, Chunk, groups, plan, resolve
-from orchestration.campaign.store import VARIABILITY_COLUMNS, Store, folder_lock, scenario_row
+from orchestration.campaign.definition import (
+    Campaign,
+    CampaignError,
+    Chunk,
+    groups,
+    plan,
+    resolve,
+)
+from orchestration.campaign.store import (
+    VARIABILITY_COLUMNS,
+    Store,
+    folder_lock,
+    make_folder,
+    scenario_row,
+)
 from orchestration.case.baseline import uncontrolled_baseline
 from orchestration.process import Interrupted
 from turbineshell.scenarios import variability_columns
 
-__all__ = ["execute", "nominal_uncontrolled_peak_m", "run_chunk"]
+__all__ = ["SCHEDULER_TIMEOUT_S", "check_scheduler", "connect_scheduler", "execute",
+           "nominal_uncontrolled_peak_m", "run_chunk"]
+
+#: How long a remote Dask scheduler (``--scheduler tcp://HOST:PORT``) has to answer [s],
+#: for each of: the TCP connection, its identity, the client's handshake.
+SCHEDULER_TIMEOUT_S = 5.0
+_SCHEDULER_FORMS = "none, local or tcp://HOST:PORT (a port 1-65535, e.g. tcp://10.0.0.5:8786)"
 
 
 def run_chunk(chunk: Chunk, campaign: Campaign,
@@ -81,16 +100,94 @@ def nominal_uncontrolled_peak_m(duration_s: float, dt_s: float) -> float:
     return uncontrolled_baseline(dt_s, duration_s).peak_m
 
 
+def check_scheduler(scheduler: str) -> None:
+    """Refuse a ``--scheduler`` that is not ``none``, ``local`` or ``tcp://HOST:PORT``
+    (:class:`CampaignError` naming it and the allowed forms); nothing is contacted."""
+    if scheduler not in ("none", "local"):
+        _host_port(scheduler)
+
+
+def _host_port(address: str) -> tuple[str, int]:
+    rest = address[len("tcp://"):] if address.startswith("tcp://") else None
+    host, sep, port = (rest or "").rpartition(":")
+    if host.startswith("[") and host.endswith("]"):  # tcp://[::1]:8786
+        host = host[1:-1]
+    if rest is None or not sep or not host or any(c in host for c in "/[]@?# ") or not (
+            port.isascii() and port.isdigit() and 1 <= int(port) <= 65535):
+        raise CampaignError(f"--scheduler {address!r} is malformed: use {_SCHEDULER_FORMS}")
+    return host, int(port)
+
+
+def connect_scheduler(address: str, timeout_s: float = SCHEDULER_TIMEOUT_S):
+    """A Dask client of the scheduler at ``address`` (``tcp://HOST:PORT``), or a
+    :class:`CampaignError` naming the address and why, within a few ``timeout_s``: no
+    connection (refused, unknown host, no answer), or an answer that is not a Dask
+    scheduler's."""
+    import socket
+
+    host, port = _host_port(address)
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as err:
+        reason = err.strerror or str(err) or type(err).__name__
+        raise CampaignError(f"--scheduler {address}: cannot connect ({reason}, timeout "
+                            f"{timeout_s:g} s): is a Dask scheduler running there?") from None
+    kind = _identity(address, timeout_s)
+    if kind != "Scheduler":
+        raise CampaignError(f"--scheduler {address} answered as a Dask {kind}, not a "
+                            "scheduler: give the scheduler's address")
+    from dask.distributed import Client
+
+    try:
+        return Client(address, timeout=timeout_s)
+    except Exception as err:  # noqa: BLE001 - any failure of the handshake is one line
+        raise CampaignError(f"--scheduler {address}: the Dask client could not connect "
+                            f"({type(err).__name__}: {err})") from None
+
+
+def _identity(address: str, timeout_s: float) -> str:
+    """The ``type`` a Dask server at ``address`` gives (``Scheduler``, ``Worker``, ...),
+    or a :class:`CampaignError` if it does not answer like one within ``timeout_s``."""
+    import asyncio
+
+    from distributed.core import rpc
+
+    async def ask():
+        async with rpc(address, timeout=timeout_s) as remote:
+            return await asyncio.wait_for(remote.identity(), timeout_s)
+
+    try:
+        identity = asyncio.run(ask())
+    except Exception as err:  # noqa: BLE001 - garbage answers raise anything, even MemoryError
+        reason = f"no answer within {timeout_s:g} s" if isinstance(err, TimeoutError) else \
+            f"{type(err).__name__} reading its answer"
+        raise CampaignError(f"--scheduler {address} accepted the connection but did not "
+                            f"answer as a Dask scheduler ({reason})") from None
+    return str(identity.get("type", "server")) if isinstance(identity, dict) else "server"
+
+
 def execute(campaign: Campaign, out_dir: Path, *, chunk_size: int = 2000,
             scheduler: str = "none", workers: int = 2, progress: bool = True,
             log=print) -> Path:
-    """Run (or resume) a campaign into ``out_dir``; returns the SQLite path."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with folder_lock(out_dir):
-        return _execute(campaign, out_dir, chunk_size, scheduler, workers, progress, log)
+    """Run (or resume) a campaign into ``out_dir``; returns the SQLite path.
+
+    A remote scheduler is contacted first (:func:`connect_scheduler`), so an unreachable
+    one is refused before the folder is created or anything computed."""
+    check_scheduler(scheduler)
+    client = connect_scheduler(scheduler) if scheduler.startswith("tcp://") else None
+    try:
+        make_folder(out_dir)
+        with folder_lock(out_dir):
+            return _execute(campaign, out_dir, chunk_size, scheduler, workers, progress, log,
+                            client)
+    finally:
+        if client is not None:  # a remote cluster's workers are not ours to stop
+            with contextlib.suppress(Exception):
+                client.close(timeout=1)
 
 
-def _execute(campaign, out_dir, chunk_size, scheduler, workers, progress, log) -> Path:
+def _execute(campaign, out_dir, chunk_size, scheduler, workers, progress, log,
+             client) -> Path:
     store = Store(out_dir / "campaign.sqlite")
     try:
         stored = store.meta("normaliser_m")
@@ -114,7 +211,7 @@ def _execute(campaign, out_dir, chunk_size, scheduler, workers, progress, log) -
                     store.write(chunk, rows, factors, seconds)
                     bar.update(chunk.size)
             else:
-                _run_dask(todo, args, store, bar, scheduler, workers)
+                _run_dask(todo, args, store, bar, workers, client)
         finally:
             bar.close()
         return store.path
@@ -180,36 +277,15 @@ _QUIET_WORKERS = {
 }
 
 
-def _run_dask(todo, args, store, bar, scheduler, workers):
-    from dask import config as dask_config
-    from dask.distributed import Client, LocalCluster, as_completed
+def _run_dask(todo, args, store, bar, workers, client=None):
+    """The chunks on ``client``'s cluster (a remote one, left running), or on a local
+    cluster of ``workers`` processes started and stopped here."""
+    from dask.distributed import Client, as_completed
 
     cluster = None
-    one_thread = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    if scheduler == "local":
-        # One BLAS thread per worker process: the workers inherit this environment
-        # (set before they start); oversubscribed OpenBLAS threads spin and run
-        # several times slower.
-        saved = {k: os.environ.get(k) for k in one_thread}
-        os.environ.update(one_thread)
-        try:
-            with dask_config.set({"distributed.nanny.pre-spawn-environ": one_thread,
-                                  **_QUIET_WORKERS}):
-                # memory_limit=0: no memory monitor polling the workers (a chunk's
-                # memory is bounded: ~0.26 GB per worker for 3,000 scenarios). Each
-                # worker loads the compiled kernel from numba's cache at its first
-                # chunk (on a machine's first campaign both compile it, side by side).
-                cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                       processes=True, dashboard_address=None, memory_limit=0)
-        finally:
-            for key, value in saved.items():
-                if value is None:
-                    os.environ.pop(key, None)
-                else:
-                    os.environ[key] = value
+    if client is None:
+        cluster = _local_cluster(workers)
         client = Client(cluster)
-    else:
-        client = Client(scheduler)
     try:
         started = {}
         futures = []
@@ -225,13 +301,41 @@ def _run_dask(todo, args, store, bar, scheduler, workers):
     except Interrupted:
         if cluster is not None:
             _kill_worker_processes()  # no clean shutdown: it waits for running chunks
-        else:
-            client.close(timeout=1)  # a remote cluster's workers are not ours to kill
-        raise
+        raise  # a remote client is closed by execute
     except BaseException:
-        _close_dask(client, cluster)
+        if cluster is not None:
+            _close_dask(client, cluster)
         raise
-    _close_dask(client, cluster)
+    if cluster is not None:
+        _close_dask(client, cluster)
+
+
+def _local_cluster(workers: int):
+    """A Dask local cluster of ``workers`` processes, one thread and one BLAS thread each."""
+    from dask import config as dask_config
+    from dask.distributed import LocalCluster
+
+    one_thread = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    # One BLAS thread per worker process: the workers inherit this environment (set
+    # before they start); oversubscribed OpenBLAS threads spin and run several times
+    # slower.
+    saved = {k: os.environ.get(k) for k in one_thread}
+    os.environ.update(one_thread)
+    try:
+        with dask_config.set({"distributed.nanny.pre-spawn-environ": one_thread,
+                              **_QUIET_WORKERS}):
+            # memory_limit=0: no memory monitor polling the workers (a chunk's memory
+            # is bounded: ~0.26 GB per worker for 3,000 scenarios). Each worker loads
+            # the compiled kernel from numba's cache at its first chunk (on a
+            # machine's first campaign both compile it, side by side).
+            return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                dashboard_address=None, memory_limit=0)
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
 def _close_dask(client, cluster) -> None:

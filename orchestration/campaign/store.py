@@ -4,17 +4,18 @@ and the folder lock that keeps a second campaign out while one runs."""
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import os
 import sqlite3
+import sys
 from pathlib import Path
 
 from orchestration.campaign.definition import Campaign, CampaignError, Chunk
 from turbineshell.core.parameters import PlantConditions
+from turbineshell.files import FolderInUse, FolderLock
 from turbineshell.scenarios import variability_columns
 
-__all__ = ["SCENARIO_COLUMNS", "SCHEMA", "Store", "VARIABILITY_COLUMNS", "folder_lock",
-           "scenario_row", "stored_chunks"]
+__all__ = ["SCENARIO_COLUMNS", "SCHEMA", "Store", "VARIABILITY_COLUMNS", "check_folder",
+           "folder_lock", "make_folder", "scenario_row", "stored_chunks"]
 
 #: The variability table's factor columns (every study plant has 20 zones).
 VARIABILITY_COLUMNS = tuple(variability_columns(PlantConditions(n_zones=20)))
@@ -143,25 +144,48 @@ def stored_chunks(db_path: Path) -> list[tuple[str, int, int, float]]:
         return []
 
 
+def check_folder(path: Path, what: str = "--out") -> None:
+    """Refuse (:class:`CampaignError`, one line naming ``what`` and the folder) a results
+    folder that is a file or that cannot be created or written, without creating it."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise CampaignError(f"{what} {path} exists and is not a folder")
+    existing = path
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
+        raise CampaignError(f"{what} {path}: {existing} is not a writable folder, so the "
+                            "results folder cannot be created there")
+
+
+def make_folder(path: Path, what: str = "--out") -> None:
+    """Create the results folder (and its parents), or raise :class:`CampaignError`
+    naming it and why."""
+    check_folder(path, what)
+    try:
+        Path(path).mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise CampaignError(f"{what} {path}: the folder cannot be created "
+                            f"({err.strerror or err})") from None
+
+
 @contextlib.contextmanager
 def folder_lock(out_dir: Path):
     """Hold ``campaign.lock`` in ``out_dir`` for the run: a second campaign on the same
     folder is refused at once instead of racing the first one's chunks (released by the
-    OS if the process dies, so a killed campaign still resumes)."""
+    OS if the process dies, so a killed campaign still resumes; removed at the end)."""
     path = out_dir / "campaign.lock"
-    handle = open(path, "a+")
+    lock = FolderLock(path, "campaign.py " + " ".join(sys.argv[1:])[:200])
     try:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.seek(0)
-            owner = handle.read().strip() or "another process"
-            raise CampaignError(f"{out_dir} is in use by another campaign ({owner}): wait for "
-                                "it or use another --out folder") from None
-        handle.seek(0)
-        handle.truncate()
-        handle.write(f"pid {os.getpid()}")
-        handle.flush()
+        lock.acquire()
+    except FolderInUse as held:
+        owner = f"pid {held.pid}" if held.pid is not None else "another process"
+        raise CampaignError(f"{out_dir} is in use by another campaign ({owner}): wait for "
+                            "it or use another --out folder") from None
+    except OSError as err:
+        raise CampaignError(f"{path} cannot be opened ({err.strerror or err}): is {out_dir} "
+                            "writable?") from None
+    try:
         yield
     finally:
-        handle.close()
+        lock.release()

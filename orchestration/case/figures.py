@@ -26,8 +26,18 @@ from turbineshell.core import DeflectionModel, preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import MODE_INNER, MODE_OFF, ControllerParameters
 from turbineshell.faults import parse_faults
+from turbineshell.files import (
+    make_folders,
+    probe_folder,
+    remove_created_folders,
+    replaced_atomically,
+)
 
 DOCS = REPO_ROOT / "docs"
+#: The files each figure writes into the output folder.
+FILES = {"fig2": ("fig2_uncontrolled_cooldown.png",),
+         "fig5": ("fig5_controlled_cooldown.png",),
+         "fig6": ("fig6_two_failed_heaters.png", "fig6_numbers.json")}
 
 
 def station_positions(params) -> np.ndarray:
@@ -44,7 +54,7 @@ def fig2(out_dir: Path = DOCS) -> Path:
     ppk = 100.0 * summary.peak_to_peak(peak)[0]
     return plot_profiles(
         traj, params.node_positions_m / params.span_m, station_positions(params), peak,
-        (0, 37, 117, 298), Path(out_dir) / "fig2_uncontrolled_cooldown.png",
+        (0, 37, 117, 298), Path(out_dir) / FILES["fig2"][0],
         f"Uncontrolled cooldown (heaters off): peak {peak * 1e3:.3f} mm, "
         f"mid-span peak-to-peak {ppk:.1f} %",
     )
@@ -62,7 +72,7 @@ def fig5(out_dir: Path = DOCS) -> Path:
     return plot_profiles(
         result, params.node_positions_m / params.span_m,
         station_positions(params), peak, (0, 37, 117),
-        Path(out_dir) / "fig5_controlled_cooldown.png",
+        Path(out_dir) / FILES["fig5"][0],
         f"Controlled cooldown (robust controller, hold 300 °C): mid-span peak-to-peak "
         f"{ppk:.1f} %",
     )
@@ -119,12 +129,19 @@ def fig6(out_dir: Path = DOCS) -> Path:
         series[label] = (result.time_s, mid)
         numbers[label] = summarise(result, config, peak, base.ppk_m)
     series["uncontrolled, no faults"] = (base.time_s, base.mid_m)
-    (Path(out_dir) / "fig6_numbers.json").write_text(json.dumps(numbers, indent=2) + "\n")
-    return plot_mid_span_comparison(series, peak, Path(out_dir) / "fig6_two_failed_heaters.png",
+    with replaced_atomically(Path(out_dir) / FILES["fig6"][1]) as tmp:
+        tmp.write_text(json.dumps(numbers, indent=2) + "\n")
+    return plot_mid_span_comparison(series, peak, Path(out_dir) / FILES["fig6"][0],
                                     "Failed heaters 15 and 16 (lower half, mid-span)")
 
 
 FIGURES = {"fig2": fig2, "fig5": fig5, "fig6": fig6}
+
+
+def _folder(text: str) -> Path:
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"{text!r} is empty: give a folder (e.g. docs)")
+    return Path(text)
 
 
 def main(argv=None) -> int:
@@ -135,11 +152,20 @@ def main(argv=None) -> int:
     # them and refuses the documented default (all figures)
     parser.add_argument("names", nargs="*", metavar="{" + ",".join(FIGURES) + "}",
                         help="figures to draw (default: all)")
-    parser.add_argument("--out", type=Path, default=DOCS, help="output folder")
+    parser.add_argument("--out", type=_folder, default=DOCS, help="output folder")
     args = parser.parse_args(argv)
     unknown = [n for n in args.names if n not in FIGURES]
     if unknown:
         parser.error(f"unknown figure {unknown[0]!r}: valid figures are {', '.join(FIGURES)}")
+    try:  # before any figure is computed (Figures 5 and 6 take minutes)
+        created = make_folders(args.out)
+        try:
+            probe_folder(args.out, max((n for f in FILES.values() for n in f), key=len))
+        except OSError:
+            remove_created_folders(created)
+            raise
+    except OSError as err:
+        parser.error(f"--out {args.out}: cannot write there: {err.strerror or err}")
     for name in args.names or FIGURES:
         print(FIGURES[name](args.out))
     return 0

@@ -14,8 +14,11 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import hashlib
 import json
 import os
+import re
+import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -34,26 +37,67 @@ from turbineshell.core.controller import (
 )
 from turbineshell.core.validation import steps_of
 from turbineshell.faults import Fault
-from turbineshell.files import replaced_atomically
+from turbineshell.files import (
+    FolderInUse,
+    FolderLock,
+    make_folders,
+    probe_folder,
+    remove_created_folders,
+    remove_stale_temporaries,
+    replaced_atomically,
+    temporary_path,
+)
+from turbineshell.fmu.glue import MAX_STEP_S
 
-__all__ = ["RunConfig", "SimulationError", "run_case", "summarise"]
+__all__ = ["RunConfig", "SimulationError", "FolderError", "run_case", "summarise",
+           "claimed_folder"]
 
 GAIN_SCALE = 1e3  # K/mm -> K/m
 #: Longest run [steps] (333 h at 1 s; about 1.2 GB): every step's results are held in memory.
 MAX_STEPS = 1_200_000
+#: Every N-th step goes to timeseries.csv unless ``--record-every`` says otherwise.
+RECORD_EVERY_DEFAULT = 10
+#: Longest default results folder name [characters]; a longer one keeps its beginning
+#: and ends with a hash of the whole (a folder name may have 255 bytes).
+MAX_SLUG_CHARS = 160
+#: The lock file of a results folder (:func:`claimed_folder`).
+LOCK_NAME = ".lock"
+#: Left in a run folder while its results are written: a folder is complete when it
+#: has summary.json (written last) and no such file.
+INCOMPLETE = "INCOMPLETE"
+#: Every file a run writes into its folder (each through a temporary file beside it).
+RESULT_FILES = ("timeseries.csv", "summary.json", "profiles.png", "midspan.png", INCOMPLETE)
+#: Longest path of a message that repeats it whole [characters].
+_SHOWN_PATH_CHARS = 200
+
+
+class FolderError(ValueError):
+    """The results folder cannot be used: it cannot be created or written, or another
+    run is writing it (a usage error: ``run.py`` exits 2)."""
 
 
 def check_writable_folder(path: Path) -> None:
     """Refuse an output folder that exists as a file, or cannot be created or written,
     before any simulation runs (``ValueError`` naming it and why)."""
     path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise ValueError(f"--out {path} exists and is not a folder")
-    existing = path
-    while not existing.exists():
-        existing = existing.parent
+    try:
+        if path.exists() and not path.is_dir():
+            raise ValueError(f"--out {_clip(path)} exists and is not a folder")
+        existing = path
+        while not existing.exists():
+            existing = existing.parent
+    except OSError as err:  # a name too long, ...
+        raise ValueError(f"--out {_clip(path)}: {err.strerror}") from None
     if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
-        raise ValueError(f"--out {path}: {existing} is not a writable folder")
+        raise ValueError(f"--out {_clip(path)}: {existing} is not a writable folder")
+
+
+def _clip(path) -> str:
+    """``path`` as a message repeats it: whole, or its beginning and its length."""
+    text = str(path)
+    if len(text) <= _SHOWN_PATH_CHARS:
+        return text
+    return f"{text[:_SHOWN_PATH_CHARS - 3]}... ({len(text)} characters)"
 
 
 @dataclass
@@ -68,7 +112,7 @@ class RunConfig:
     inner_offset_K: float | None = None
     hold_min_K: float | None = None
     out_dir: Path | None = None
-    record_every: int = 10
+    record_every: int = RECORD_EVERY_DEFAULT
     controller_name: str = DEFAULT_CONTROLLER
     isolation: bool = True
 
@@ -82,22 +126,38 @@ class RunConfig:
             gain = tuple((args.gain * GAIN_SCALE * np.eye(10)).ravel())
         if args.gain_matrix is not None:
             gain = tuple((read_gain_matrix(args.gain_matrix) * GAIN_SCALE).ravel())
+        record_every = RECORD_EVERY_DEFAULT if args.record_every is None else args.record_every
         config = cls(faults=faults, mode=args.mode, duration_s=args.duration, dt_s=args.step,
                      gain_K_per_m=gain, inner_offset_K=args.inner_offset,
-                     hold_min_K=args.hold, out_dir=args.out, record_every=args.record_every,
+                     hold_min_K=args.hold, out_dir=args.out, record_every=record_every,
                      controller_name=args.controller, isolation=not args.no_isolation)
+        if config.dt_s > MAX_STEP_S:
+            raise ValueError(f"--step {config.dt_s:g} s is longer than the FMUs' longest "
+                             f"communication step, {MAX_STEP_S:g} s")
+        steps = config.duration_s / config.dt_s
+        if steps > MAX_STEPS:
+            raise ValueError(f"--duration {config.duration_s:g} s at --step {config.dt_s:g} s is "
+                             f"{steps:.3g} steps: at most {MAX_STEPS} (the results of every step "
+                             f"are kept in memory, ~1 KB per step)")
         try:
             period = config.controller().sample_period_s  # validates every setting now
         except ValueError as err:
             option = next((opt for name, opt in _OPTION_OF.items() if str(err).startswith(name)),
                           "controller setting")
             raise ValueError(f"{option}: {err}") from None
-        if steps_of(config.duration_s, config.dt_s) is None:
+        n_steps = steps_of(config.duration_s, config.dt_s)
+        if n_steps is None:
             raise ValueError(f"--duration {config.duration_s:g} s is not a whole number of "
                              f"--step {config.dt_s:g} s")
         if steps_of(period, config.dt_s) is None:
             raise ValueError(f"--step {config.dt_s:g} s must divide the controller sample "
                              f"period {period:g} s")
+        if args.record_every is not None and args.record_every > n_steps:
+            shown = str(args.record_every)
+            shown = shown if len(shown) <= 30 else f"{shown[:27]}... ({len(shown)} digits)"
+            raise ValueError(f"--record-every {shown} is more than the {n_steps} steps of the "
+                             f"run (--duration {config.duration_s:g} s at --step "
+                             f"{config.dt_s:g} s): allowed 1..{n_steps}")
         for fault in faults:
             if fault.onset_s >= config.duration_s:
                 raise ValueError(f"fault {fault.spec!r} starts at {fault.onset_s / 3600:g} h, "
@@ -105,11 +165,6 @@ class RunConfig:
         if args.gain is not None and args.gain < 0:
             raise ValueError(f"--gain {args.gain:g} K/mm is negative: the outer-loop gain must "
                              "be >= 0 (a negative gain bends the shell the wrong way)")
-        steps = config.duration_s / config.dt_s
-        if steps > MAX_STEPS:
-            raise ValueError(f"--duration {config.duration_s:g} s at --step {config.dt_s:g} s is "
-                             f"{steps:.3g} steps: at most {MAX_STEPS} (the results of every step "
-                             f"are kept in memory, ~1 KB per step)")
         if config.out_dir is not None:
             check_writable_folder(config.out_dir)
         return config
@@ -134,11 +189,54 @@ class RunConfig:
         return {"isolation_contactors": self.isolation}
 
     def slug(self) -> str:
-        """Folder name of the case's results, e.g. ``robust_full_stuck_on-7``."""
-        faults = "+".join(f.spec.replace(":", "-").replace(",", "_").replace("@", "at")
-                          for f in self.faults) or "nominal"
+        """Folder name of the case's results: ``<controller>_<mode>_<faults>``, e.g.
+        ``robust_full_stuck_on-7``, then each setting that changes the results and
+        differs from its default, e.g. ``robust_full_nominal_duration-48h_gain-30``.
+
+        Two cases with the same name give the same results, so two runs of different
+        cases never share a default folder. A name longer than
+        :data:`MAX_SLUG_CHARS` keeps its beginning and ends with a hash of the whole.
+        """
+        faults = "+".join(re.sub(r"\s+", "", f.spec).replace(":", "-").replace(",", "_")
+                          .replace("@", "at") for f in self.faults) or "nominal"
         hardware = "" if self.isolation else "-no-isolation"
-        return f"{self.controller_name}{hardware}_{self.mode}_{faults}"
+        name = "_".join([f"{self.controller_name}{hardware}_{self.mode}_{faults}",
+                         *self._changed_settings()])
+        if len(name) > MAX_SLUG_CHARS:
+            digest = hashlib.sha256(name.encode()).hexdigest()[:16]
+            name = f"{name[:MAX_SLUG_CHARS - 17]}_{digest}"
+        return name
+
+    def _changed_settings(self) -> list[str]:
+        """``name-value`` of each setting that changes the results and differs from the
+        default of this controller and mode, in a fixed order."""
+        default = RunConfig(mode=self.mode, controller_name=self.controller_name)
+        cp, cp0 = self.controller(), default.controller()
+        out = []
+        if self.duration_s != default.duration_s:
+            out.append(f"duration-{_time_name(self.duration_s)}")
+        if self.dt_s != default.dt_s:
+            out.append(f"step-{_time_name(self.dt_s)}")
+        gain, gain0 = cp.gain_matrix / GAIN_SCALE, cp0.gain_matrix / GAIN_SCALE
+        if not np.array_equal(gain, gain0):
+            diagonal = np.diag(gain)
+            if np.array_equal(gain, np.diag(diagonal)) and np.all(diagonal == diagonal[0]):
+                out.append(f"gain-{_number_name(diagonal[0])}")
+            else:
+                digest = hashlib.sha256(np.ascontiguousarray(gain, float).tobytes())
+                out.append(f"gain-matrix-{digest.hexdigest()[:12]}")
+        if cp.inner_offset_K != cp0.inner_offset_K:
+            out.append(f"inner-offset-{_number_name(cp.inner_offset_K)}K")
+        if cp.hold_min_K != cp0.hold_min_K:
+            out.append(f"hold-{_number_name(cp.hold_min_K - 273.15)}C")
+        if self.record_every != default.record_every:
+            out.append(f"record-every-{self.record_every}")
+        return out
+
+    def results_dir(self) -> Path:
+        """The folder of the results: ``out_dir``, or ``results/<slug>`` in the checkout."""
+        return Path(self.out_dir) if self.out_dir is not None else (
+            REPO_ROOT / "results" / self.slug())
 
     def describe(self) -> dict:
         """The case as a JSON-ready dict (for summary.json)."""
@@ -235,15 +333,28 @@ def summarise(result: Trajectory, config: RunConfig, peak_m: float,
     }
 
 
+def _number_name(value: float) -> str:
+    """A number as a folder name shows it: ``30``, ``0.5``, ``-2.5`` (12 digits)."""
+    return f"{float(value):.12g}"
+
+
+def _time_name(seconds: float) -> str:
+    """A time as a folder name shows it: in h, else min, else s (``48h``, ``30s``)."""
+    for unit, size in (("h", 3600.0), ("min", 60.0)):
+        if seconds >= size and (seconds / size).is_integer():
+            return f"{_number_name(seconds / size)}{unit}"
+    return f"{_number_name(seconds)}s"
+
+
 _FAULT_NAMES = {1: "failed", 2: "stuck closed"}
 
 
 def _shown(path: Path) -> str:
     """``path`` relative to the working directory when it is below it (as typed)."""
     try:
-        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(path)
+        return _clip(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except (ValueError, RuntimeError, OSError):  # not below it; a symlink loop; ...
+        return _clip(path)
 
 
 def detected_faults(result: Trajectory) -> list[dict]:
@@ -342,28 +453,97 @@ def format_summary(metrics: dict, config: RunConfig, out_dir: Path) -> str:
 
 
 def run_case(config: RunConfig, *, progress: bool = True, plots: bool = True,
-             rebuild: bool = False, log=None) -> str:
-    """Build if needed, run baseline and case, write CSV/JSON/PNG; return the summary text."""
-    fmus = ensure_built(force=rebuild, log=log)
-    base = uncontrolled_baseline(config.dt_s, config.duration_s, log=log)
-    result = cosimulate(fmus, config, progress=progress)
-    metrics = summarise(result, config, base.peak_m, base.ppk_m)
-    out_dir = Path(config.out_dir or REPO_ROOT / "results" / config.slug())
-    summary = {"config": config.describe(), "metrics": metrics,
-               "fmus": {k: str(v) for k, v in fmus.items()}, "fmu_dir": str(fmu_dir()),
-               "baseline_cache": None if base.path is None else str(base.path)}
-    with results_folder(out_dir):
-        write_timeseries(out_dir / "timeseries.csv", result, config.record_every)
-        if plots:
-            draw_case(result, config, base, out_dir)
-        with replaced_atomically(out_dir / "summary.json") as tmp:
-            tmp.write_text(json.dumps(summary, indent=2, default=_json) + "\n")
+             rebuild: bool = False, log=None, command: str | None = None) -> str:
+    """Claim the results folder, build if needed, run baseline and case, write
+    CSV/JSON/PNG; return the summary text.
+
+    The folder (:meth:`RunConfig.results_dir`) is claimed first
+    (:func:`claimed_folder`), so a folder that cannot be written or that another run
+    is writing is refused (:class:`FolderError`) before any long work, and no other run
+    writes there until this one has finished.
+    """
+    out_dir = config.results_dir()
+    label = f"--out {_clip(out_dir)}" if config.out_dir is not None else (
+        f"the results folder {_shown(out_dir)}")
+    with claimed_folder(out_dir, label, " ".join(sys.argv) if command is None else command):
+        fmus = ensure_built(force=rebuild, log=log)
+        base = uncontrolled_baseline(config.dt_s, config.duration_s, log=log)
+        result = cosimulate(fmus, config, progress=progress)
+        metrics = summarise(result, config, base.peak_m, base.ppk_m)
+        summary = {"config": config.describe(), "metrics": metrics,
+                   "fmus": {k: str(v) for k, v in fmus.items()}, "fmu_dir": str(fmu_dir()),
+                   "baseline_cache": None if base.path is None else str(base.path)}
+        with results_folder(out_dir):
+            write_timeseries(out_dir / "timeseries.csv", result, config.record_every)
+            if plots:
+                draw_case(result, config, base, out_dir)
+            with replaced_atomically(out_dir / "summary.json") as tmp:
+                tmp.write_text(json.dumps(summary, indent=2, default=_json) + "\n")
     return format_summary(metrics, config, out_dir)
 
 
-#: Left in a run folder while its results are written: a folder is complete when it
-#: has summary.json (written last) and no such file.
-INCOMPLETE = "INCOMPLETE"
+@contextlib.contextmanager
+def claimed_folder(out_dir: Path, label: str, command: str = ""):
+    """Hold ``out_dir`` as the one writer of its results for the block.
+
+    Creates the folder (``mkdir -p``), takes its lock (:class:`~turbineshell.files.
+    FolderLock` on ``<out_dir>/.lock``, naming this process and ``command``), checks
+    that a file as long-named as the longest the run writes can be created there, and
+    removes the temporary files of writers that are no longer alive
+    (:func:`~turbineshell.files.remove_stale_temporaries`). Afterwards the lock file
+    goes, and so do the folders it created if nothing was written into them (an
+    interrupted or failed run leaves no empty folder behind).
+
+    Parameters
+    ----------
+    out_dir : Path
+        The results folder.
+    label : str
+        How messages name it, e.g. ``"--out /tmp/x"``.
+    command : str
+        The command line written into the lock file for a refused second run.
+
+    Raises
+    ------
+    FolderError
+        One line naming the folder and the operating system's reason, or the pid of the
+        run that holds it.
+    """
+    try:
+        created = make_folders(out_dir)
+    except OSError as err:
+        where = err.filename if err.filename not in (None, str(out_dir)) else None
+        raise FolderError(f"{label}: cannot create the folder"
+                          + (f" {_clip(where)}" if where else "")
+                          + f": {err.strerror or err}") from None
+    lock = FolderLock(Path(out_dir) / LOCK_NAME, command)
+    try:
+        try:
+            lock.acquire()
+        except FolderInUse as busy:
+            by = f"pid {busy.pid}" if busy.pid is not None else "a process starting up"
+            what = f", {busy.command[:57]}..." if len(busy.command) > 60 else (
+                f", {busy.command}" if busy.command else "")
+            raise FolderError(f"{label} is in use by another run ({by}{what}): wait for it "
+                              "to finish or give another --out folder") from None
+        except OSError as err:
+            raise FolderError(f"{label}: cannot lock {LOCK_NAME} there: "
+                              f"{err.strerror or err}") from None
+        try:
+            longest = max((temporary_path(Path(out_dir) / n).name for n in RESULT_FILES),
+                          key=len)
+            try:
+                probe_folder(out_dir, longest)
+            except OSError as err:
+                raise FolderError(f"{label}: cannot create files there: "
+                                  f"{err.strerror or err}") from None
+            with contextlib.suppress(OSError):
+                remove_stale_temporaries(out_dir)
+            yield Path(out_dir)
+        finally:
+            lock.release()
+    finally:
+        remove_created_folders(created)
 
 
 @contextlib.contextmanager

@@ -152,23 +152,31 @@ class FmuInstance:
         self.messages: list[str] = []
         self.md = read_model_description(str(self.path))
         self.variables = {v.name: v for v in self.md.modelVariables}
+        self._instantiated = self._initialised = self._sink_registered = False
         self._own_dir = unzip_dir is None
-        self.unzip_dir = Path(extract(str(self.path), tempfile.mkdtemp(prefix="fmu_"))
-                              if unzip_dir is None else unzip_dir)
-        self.fmu = FMU2Slave(
-            guid=self.md.guid,
-            unzipDirectory=str(self.unzip_dir),
-            modelIdentifier=self.md.coSimulation.modelIdentifier,
-            instanceName=instance_name,
-        )
-        self._instantiated = False
-        self._initialised = False
-        self._callbacks = self._make_callbacks()
+        if unzip_dir is None:
+            self.unzip_dir = Path(tempfile.mkdtemp(prefix="fmu_"))
+        else:
+            self.unzip_dir = Path(unzip_dir)
+        # from here on, any failure (a bad zip, a library that does not load, a refused
+        # instantiation, an interrupt) removes the folder made above
         try:
-            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
-        except Exception as exc:  # fmpy raises a bare Exception on NULL
+            if self._own_dir:
+                extract(str(self.path), str(self.unzip_dir))
+            self.fmu = FMU2Slave(
+                guid=self.md.guid,
+                unzipDirectory=str(self.unzip_dir),
+                modelIdentifier=self.md.coSimulation.modelIdentifier,
+                instanceName=instance_name,
+            )
+            self._callbacks = self._make_callbacks()
+            try:
+                self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+            except Exception as exc:  # fmpy raises a bare Exception on NULL
+                raise FmuCallError(self.name, "fmi2Instantiate", None, self.messages) from exc
+        except BaseException:
             self.close()
-            raise FmuCallError(self.name, "fmi2Instantiate", None, self.messages) from exc
+            raise
         self._instantiated = True
         self._do_step = self.raw("fmi2DoStep")
 

@@ -20,9 +20,14 @@ Grammar (one fault per ``--fault``, several allowed)::
                         kelvin per hour from the onset
 
 ``Z`` is a zone 1..20 (1-10 upper half from the turbine end, 11-20 lower half,
-17 under 7) or a comma list (``failed:15,16``). ``ONSET`` is a time with unit
+17 under 7) or a comma list (``failed:15,16``), written in ASCII digits (as every
+number of the grammar). ``ONSET`` is a time with unit
 ``s``, ``min``, ``h`` or ``d`` (``stuck_on:7@50h``); without it the fault is
-present from t = 0. Input overrides act on the plant's input only: the
+present from t = 0. A zone takes at most one fault of each device: one heater fault
+(``failed``, ``stuck_on`` or ``stuck_off``: an element failed open and a relay stuck
+closed or open cannot both describe its power), one thermocouple fault and one air gap
+(:func:`parse_faults`). Faults of different devices of a zone combine (a failed heater
+beside an open thermocouple). Input overrides act on the plant's input only: the
 controller still sees its own command and is not told. Sensor overrides act on
 what is read (the zone temperature the controller and the deflection estimator
 get), not on the plant (:mod:`turbineshell.core.sensors`).
@@ -41,11 +46,13 @@ from __future__ import annotations
 
 import math
 import re
+import textwrap
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from turbineshell.core.controller import FAULT_FAILED, FAULT_STUCK
+from turbineshell.core.parameters import PlantConditions
 from turbineshell.core.sensors import (
     BIAS_RANGE_K,
     DRIFT_RANGE_K_PER_S,
@@ -57,8 +64,13 @@ from turbineshell.core.sensors import (
 
 N_ZONES = 20
 AIRGAP_DEFAULT = 20.0
-FACTOR_RANGE = (0.0, 1000.0)
-CONTACT_RANGE = (1e-3, 1e4)
+#: Allowed loss factors [-]: the plant's multiplier range, without its lower end (no heat
+#: loss at all is no fault a plant can have).
+FACTOR_RANGE = PlantConditions.FACTOR_RANGE
+#: Allowed contact resistance factors of an air gap [-], the plant's.
+CONTACT_RANGE = PlantConditions.CONTACT_RANGE
+#: Longest excerpt of a user's text that an error message repeats [characters].
+EXCERPT_CHARS = 60
 _TIME_UNITS = {"s": 1.0, "min": 60.0, "h": 3600.0, "d": 86400.0}
 
 
@@ -175,6 +187,13 @@ class FaultKind:
     sensor_mode : int or None
         Sensor kinds: the thermocouple mode (``core.sensors.TC_*``) of the kind's zones;
         the factor, if any, is the bias [K] or the drift [K/h].
+    device : str
+        The device of a zone the kind describes (``"heater"``: the element and its relay;
+        ``"thermocouple"``; ``"blanket"``), of which a zone takes at most one fault;
+        empty for half-wide kinds.
+    factor_above_lower : bool
+        The factor must be above the lower end of ``factor_range``, not equal to it (a
+        loss factor of 0, no heat loss at all, is not a plant).
     """
 
     name: str
@@ -187,6 +206,13 @@ class FaultKind:
     forced_input: bool | None = None
     latch: int = 0
     sensor_mode: int | None = None
+    device: str = ""
+    factor_above_lower: bool = False
+
+    def range_text(self) -> str:
+        """The allowed factor range, ``[lo, hi]`` or ``(lo, hi]``."""
+        lo, hi = self.factor_range
+        return f"{'(' if self.factor_above_lower else '['}{lo:g}, {hi:g}]"
 
     def value(self, conditions, fault: Fault, zone: int | None = None):
         """The value ``fault`` gives this kind's field in ``conditions`` (at ``zone``): the
@@ -235,32 +261,33 @@ FAULT_KINDS: dict[str, FaultKind] = {
     k.name: k
     for k in (
         FaultKind("failed", "failed:Z", "heater Z failed open: no power whatever the command",
-                  True, None, None, "heater_failed", latch=FAULT_FAILED),
+                  True, None, None, "heater_failed", latch=FAULT_FAILED, device="heater"),
         FaultKind("stuck_on", "stuck_on:Z", "relay Z stuck closed: full power, controller "
                   "not told", True, None, None, INPUT_FIELD, forced_input=True,
-                  latch=FAULT_STUCK),
+                  latch=FAULT_STUCK, device="heater"),
         FaultKind("stuck_off", "stuck_off:Z", "relay Z stuck open: no power, controller "
                   "not told", True, None, None, INPUT_FIELD, forced_input=False,
-                  latch=FAULT_FAILED),
+                  latch=FAULT_FAILED, device="heater"),
         FaultKind("airgap", "airgap:Z[:FACTOR]", "out-of-spec air gap: contact resistance of "
                   f"blanket Z x FACTOR (default {AIRGAP_DEFAULT:g})", True, AIRGAP_DEFAULT,
-                  CONTACT_RANGE, "contact_resistance_factor"),
+                  CONTACT_RANGE, "contact_resistance_factor", device="blanket"),
         FaultKind("loss_lower", "loss_lower:FACTOR", "heat losses of the lower half x FACTOR "
-                  "(paper: 6, 7)", False, None, FACTOR_RANGE, "loss_lower_factor"),
+                  "(paper: 6, 7)", False, None, FACTOR_RANGE, "loss_lower_factor",
+                  factor_above_lower=True),
         FaultKind("loss_upper", "loss_upper:FACTOR", "heat losses of the upper half x FACTOR",
-                  False, None, FACTOR_RANGE, "loss_upper_factor"),
+                  False, None, FACTOR_RANGE, "loss_upper_factor", factor_above_lower=True),
         FaultKind("tc_open", "tc_open:Z", "thermocouple Z open circuit: reads up-scale "
                   f"({TC_OPEN_READING_K - 273.15:g} degC)", True, None, None, "tc_open",
-                  sensor_mode=TC_OPEN),
+                  sensor_mode=TC_OPEN, device="thermocouple"),
         FaultKind("tc_stuck", "tc_stuck:Z", "thermocouple Z frozen at its reading at the onset",
-                  True, None, None, "tc_stuck", sensor_mode=TC_STUCK),
+                  True, None, None, "tc_stuck", sensor_mode=TC_STUCK, device="thermocouple"),
         FaultKind("tc_bias", "tc_bias:Z:KELVIN", "thermocouple Z reads KELVIN too high "
                   "(negative: too low)", True, None, BIAS_RANGE_K, "tc_bias",
-                  sensor_mode=TC_OFFSET),
+                  sensor_mode=TC_OFFSET, device="thermocouple"),
         FaultKind("tc_drift", "tc_drift:Z:K_PER_H", "thermocouple Z error grows by K_PER_H "
                   "kelvin per hour from the onset", True, None,
                   tuple(3600.0 * v for v in DRIFT_RANGE_K_PER_S), "tc_drift",
-                  sensor_mode=TC_OFFSET),
+                  sensor_mode=TC_OFFSET, device="thermocouple"),
     )
 }
 #: The fault kinds that act on the thermocouples (what is read), not on the plant.
@@ -347,36 +374,83 @@ def grammar_help() -> str:
         lines.append(f"  {kind.usage + '[@ONSET]':28s} {kind.help}")
     lines += [
         "  Z: zone 1..20 (1-10 upper half from the turbine end, 11-20 lower; 17 under 7),",
-        "     or a comma list such as 15,16",
+        "     or a comma list such as 15,16; a zone takes at most one heater fault",
+        "     (failed, stuck_on, stuck_off), one thermocouple fault and one air gap",
         "  ONSET: time with unit s, min, h or d, e.g. @50h (default: from t = 0)",
+        *textwrap.wrap("allowed values: " + ", ".join(
+            f"{k.name} {k.range_text()}" for k in FAULT_KINDS.values() if k.factor_range),
+            width=86, initial_indent="  ", subsequent_indent="     "),
         "  KELVIN, K_PER_H: signed numbers, e.g. tc_bias:7:-5 reads 5 K low",
+        "  zones, values and onsets are written in ASCII digits",
         "  examples: stuck_on:7   failed:15,16   airgap:3:20@24h   loss_lower:6",
         "            tc_open:7@50h   tc_drift:5:0.5@10h",
     ]
     return "\n".join(lines)
 
 
+def excerpt(text: str, limit: int = EXCERPT_CHARS) -> str:
+    """``repr(text)``, or for a text longer than ``limit`` characters the repr of its
+    beginning, an ellipsis and its length: what an error message may repeat of what a
+    user typed.
+
+    Parameters
+    ----------
+    text : str
+        The user's text.
+    limit : int
+        Longest text repeated whole [characters].
+
+    Returns
+    -------
+    str
+        ``'stuck_on:7'`` or ``'failed:7777777...'... (100004 characters)``.
+    """
+    text = str(text)
+    if len(text) <= limit:
+        return repr(text)
+    return f"{text[:limit - 3]!r}... ({len(text)} characters)"
+
+
+def _bare(text: str) -> str:
+    """``text`` as a message shows a number or zone: whole if short, else an excerpt."""
+    text = str(text)
+    return text if len(text) <= EXCERPT_CHARS else excerpt(text)
+
+
 def _fail(spec: str, why: str):
-    raise FaultSpecError(f"invalid fault {spec!r}: {why}\n{grammar_help()}")
+    raise FaultSpecError(f"invalid fault {excerpt(spec)}: {why}\n{grammar_help()}")
+
+
+#: A number of the grammar: ASCII digits only (``float`` and ``int`` also take other
+#: scripts' digits and ``_`` separators, which would reach folder names), and the words
+#: inf and nan, so that the message can say why they are refused.
+_NUMBER = re.compile(r"\s*[-+]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
+                     r"|(?i:inf|infinity|nan))\s*", re.ASCII)
+_ZONE = re.compile(r"\s*[0-9]+\s*", re.ASCII)
 
 
 def parse_time(text: str, spec: str = "") -> float:
     """``'50h'`` -> 180000.0 [s]; the unit is required."""
-    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*([a-z]+)\s*", text)
+    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*([a-z]+)\s*", text, re.ASCII)
     if not m or m.group(2) not in _TIME_UNITS:
-        _fail(spec or text, f"onset {text!r} is not a time with unit s, min, h or d (e.g. 50h)")
+        _fail(spec or text,
+              f"onset {excerpt(text)} is not a time with unit s, min, h or d (e.g. 50h)")
     value = float(m.group(1)) * _TIME_UNITS[m.group(2)]
     if not math.isfinite(value):
-        _fail(spec or text, f"onset {text!r} is not finite")
+        _fail(spec or text, f"onset {excerpt(text)} is not finite")
     return value
 
 
 def _parse_zones(text: str, spec: str) -> tuple[int, ...]:
     zones = []
     for part in text.split(","):
-        if not re.fullmatch(r"\s*\d+\s*", part):
-            _fail(spec, f"zone {part.strip()!r} is not an integer 1..{N_ZONES}")
-        z = int(part)
+        if not _ZONE.fullmatch(part):
+            _fail(spec, f"zone {excerpt(part.strip())} is not an integer 1..{N_ZONES} "
+                        "(ASCII digits)")
+        digits = part.strip().lstrip("0") or "0"
+        if len(digits) > len(str(N_ZONES)):  # int() refuses over 4300 digits: never call it
+            _fail(spec, f"zone {_bare(part.strip())} is outside 1..{N_ZONES}")
+        z = int(digits)
         if not 1 <= z <= N_ZONES:
             _fail(spec, f"zone {z} is outside 1..{N_ZONES}")
         if z in zones:
@@ -386,18 +460,36 @@ def _parse_zones(text: str, spec: str) -> tuple[int, ...]:
 
 
 def _parse_factor(text: str, kind: FaultKind, spec: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        _fail(spec, f"factor {text!r} is not a number")
+    if not _NUMBER.fullmatch(text):
+        _fail(spec, f"factor {excerpt(text)} is not a number (ASCII digits, e.g. 6 or 0.5)")
+    value = float(text)
     lo, hi = kind.factor_range
-    if not math.isfinite(value) or not lo <= value <= hi:
-        _fail(spec, f"factor {text} is outside the allowed range [{lo:g}, {hi:g}]")
+    low_ok = value > lo if kind.factor_above_lower else value >= lo
+    if not (math.isfinite(value) and low_ok and value <= hi):
+        _fail(spec, f"factor {_bare(text.strip())} is outside the allowed range "
+                    f"{kind.range_text()}")
     return value
 
 
 def parse_fault(spec: str) -> Fault:
-    """Parse one ``KIND:ARGS[@ONSET]`` specification (see the module docstring)."""
+    """Parse one ``KIND:ARGS[@ONSET]`` specification (see the module docstring).
+
+    Parameters
+    ----------
+    spec : str
+        The specification, e.g. ``"stuck_on:7@50h"``.
+
+    Returns
+    -------
+    Fault
+        The parsed fault.
+
+    Raises
+    ------
+    FaultSpecError
+        Naming the bad part (an excerpt of at most :data:`EXCERPT_CHARS` characters of
+        the specification) and listing the valid forms.
+    """
     text = spec.strip()
     body, at, onset_text = text.partition("@")
     if at and not onset_text.strip():
@@ -406,7 +498,7 @@ def parse_fault(spec: str) -> Fault:
     kind_name, sep, args = body.partition(":")
     kind = FAULT_KINDS.get(kind_name.strip())
     if kind is None:
-        _fail(spec, f"unknown kind {kind_name.strip()!r}: valid kinds are "
+        _fail(spec, f"unknown kind {excerpt(kind_name.strip())}: valid kinds are "
                     f"{', '.join(FAULT_KINDS)}")
     if not sep or not args.strip():
         _fail(spec, f"{kind.name} needs arguments: {kind.usage}")
@@ -431,18 +523,54 @@ def parse_fault(spec: str) -> Fault:
 
 
 def parse_faults(specs) -> list[Fault]:
-    """Parse several specifications and reject contradictory combinations."""
+    """Parse several specifications and reject contradictory combinations.
+
+    Two faults contradict each other when they set the same FMU variable (``failed:7``
+    and ``failed:7@10h``; ``tc_open:7`` and ``tc_bias:7:5``) or describe the same device
+    of one zone twice, whatever their onsets: a heater is failed open, or its relay is
+    stuck closed, or stuck open (``failed:7`` with ``stuck_on:7`` would be no power and
+    full power at once; ``failed:7`` with ``stuck_off:7`` two causes of one effect, the
+    second never seen). Faults of different devices of a zone combine.
+
+    Parameters
+    ----------
+    specs : iterable of str
+        The specifications.
+
+    Returns
+    -------
+    list of Fault
+        In the given order.
+
+    Raises
+    ------
+    FaultSpecError
+        For a specification that does not parse, or naming both specifications of a
+        contradictory pair.
+    """
     faults = [parse_fault(s) for s in specs]
     targets: dict[str, str] = {}
+    devices: dict[tuple[str, int], str] = {}
     for fault in faults:
         for override in fault.overrides():
             other = targets.get(override.variable)
             if other is not None:
                 raise FaultSpecError(
-                    f"faults {other!r} and {fault.spec!r} both set {override.variable}: "
-                    "give each zone and factor at most one fault"
+                    f"faults {excerpt(other)} and {excerpt(fault.spec)} both set "
+                    f"{override.variable}: give each zone and factor at most one fault"
                 )
             targets[override.variable] = fault.spec
+        device = FAULT_KINDS[fault.kind].device
+        for zone in fault.zones if device else ():
+            other = devices.get((device, zone))
+            if other is not None:
+                kinds = ", ".join(k.name for k in FAULT_KINDS.values() if k.device == device)
+                raise FaultSpecError(
+                    f"faults {excerpt(other)} and {excerpt(fault.spec)} both describe the "
+                    f"{device} of zone {zone}: a zone takes at most one {device} fault "
+                    f"({kinds})"
+                )
+            devices[(device, zone)] = fault.spec
     return faults
 
 

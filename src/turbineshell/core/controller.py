@@ -428,6 +428,12 @@ class CascadedController:
         Isolation contactor commanded open.
     """
 
+    #: The attributes that change from sample to sample (what an FMU state must hold;
+    #: everything else follows from ``cp``).
+    STATE_FIELDS = ("heater_on", "heater_on_before", "references", "cooled_to", "base",
+                    "integral_K", "fault_kind", "detection_time_s", "isolate",
+                    "readings_used_K")
+
     def __init__(self, cp: ControllerParameters, n_runs: int = 1):
         self.cp = cp
         self.n_runs = n_runs

@@ -198,6 +198,12 @@ class ThermocoupleCheck:
         Time of the sample that flagged each thermocouple [s] (NaN: none).
     """
 
+    #: The attributes that change from sample to sample (what an FMU state must hold;
+    #: the thresholds and tests follow from the parameters, the matrices from the design).
+    STATE_FIELDS = ("estimate_K", "residual_K", "residual_max_K", "jump_max_K", "over",
+                    "flat", "previous_K", "flagged", "suspect", "detection_time_s",
+                    "_started", "_last_time_s")
+
     def __init__(self, design: ObserverDesign, thresholds_K, persistence: int,
                  reading_min_K: float, reading_max_K: float, n_runs: int = 1,
                  flatline_K: float = 0.0, flatline_samples: int = 10, jumps_K=1000.0,

@@ -20,7 +20,10 @@ machine's C compiler (``$CC``, else ``cc`` or ``gcc``) and becomes
 ``binaries/linux64/<id>.so``, the library hosts load; pythonfmu's binary moves to
 ``<id>.pythonfmu.so`` beside it. The guard enforces the FMI 2.0 co-simulation state
 machine and the communication time, and answers misuse with fmi2Error (which pythonfmu
-cannot). Without a C compiler the FMU keeps pythonfmu's binary alone, with a warning.
+cannot). It also writes ``resources/guard.txt`` (:func:`guard_settings`): the GUID the
+guard accepts at ``fmi2Instantiate``, the longest communication step
+(:data:`turbineshell.fmu.glue.MAX_STEP_S`) and the entries of ``resources/`` that must be
+there. Without a C compiler the FMU keeps pythonfmu's binary alone, with a warning.
 
 A ``<name>.fmu.sources.json`` file next to the FMU records a hash of the sources; see
 :func:`is_stale`.
@@ -44,17 +47,19 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 from turbineshell.files import replaced_atomically
-from turbineshell.fmu.glue import parse_unit
+from turbineshell.fmu.glue import MAX_STEP_S, parse_unit
 
 __all__ = [
-    "BuildError", "build_fmu", "postprocess_fmu", "install_guard", "has_guard", "validate",
-    "is_stale", "sources_hash", "fmu_sources", "main",
+    "BuildError", "build_fmu", "postprocess_fmu", "install_guard", "has_guard", "guard_settings",
+    "validate", "is_stale", "sources_hash", "fmu_sources", "main",
 ]
 
 MODEL_DESCRIPTION = "modelDescription.xml"
 GUARD_SOURCE = Path(__file__).with_name("guard") / "fmi2_guard.c"
 GUARDED_BINARY_DIR = "binaries/linux64/"
 INNER_SUFFIX = ".pythonfmu.so"
+#: The guard's settings inside the FMU (read by fmi2Instantiate).
+GUARD_SETTINGS = "resources/guard.txt"
 #: pythonfmu build options: the FMU states are implemented by GuardedSlave.
 PYTHONFMU_OPTIONS = ("--handle-state", "--serialize-state")
 
@@ -306,7 +311,8 @@ def _compiled_guard(source_digest: str, cc: str | None) -> bytes | None:
 
 
 def install_guard(fmu_path: Path, log=None) -> bool:
-    """Put the compiled FMI guard in front of pythonfmu's Linux binary (idempotent).
+    """Put the compiled FMI guard in front of pythonfmu's Linux binary and write its
+    settings, ``resources/guard.txt`` (:func:`guard_settings`), into the FMU (idempotent).
 
     Returns False, after a warning through ``log`` (default: stderr), if no C compiler
     was found; the FMU is then left with pythonfmu's binary alone.
@@ -335,8 +341,39 @@ def install_guard(fmu_path: Path, log=None) -> bool:
     info.compress_type = zipfile.ZIP_DEFLATED
     info.external_attr = 0o755 << 16
     members[name] = (info, guard)
+    settings = zipfile.ZipInfo(GUARD_SETTINGS, date_time=members[inner][0].date_time)
+    settings.compress_type = zipfile.ZIP_DEFLATED
+    settings.external_attr = 0o644 << 16
+    members[GUARD_SETTINGS] = (settings, guard_settings(members).encode())
     _rewrite(fmu_path, list(members.values()))
     return True
+
+
+def guard_settings(members) -> str:
+    """The text of ``resources/guard.txt`` for an FMU whose members are ``members`` (a
+    mapping of names to ``(ZipInfo, bytes)``): ``guid=`` the model description's GUID,
+    ``max_step_s=`` :data:`~turbineshell.fmu.glue.MAX_STEP_S` and one ``require=`` per
+    top-level entry of ``resources/`` (``name/`` for a folder), which the guard checks
+    before pythonfmu reads them."""
+    if MODEL_DESCRIPTION not in members:
+        raise BuildError(f"no {MODEL_DESCRIPTION}")
+    guid = ET.fromstring(members[MODEL_DESCRIPTION][1]).get("guid")
+    if not guid or any(c in guid for c in "\r\n") or len(guid.encode()) > 255:
+        raise BuildError(f"{MODEL_DESCRIPTION} has no usable guid ({guid!r}: the guard "
+                         "takes one line of at most 255 bytes)")
+    max_step = float(MAX_STEP_S)
+    if not (0.0 < max_step < float("inf")):
+        raise BuildError(f"MAX_STEP_S = {MAX_STEP_S!r} is not a finite number > 0")
+    entries = set()
+    for name in members:
+        if name.startswith("resources/") and name != GUARD_SETTINGS:
+            first, sep, _ = name[len("resources/"):].partition("/")
+            if first:
+                entries.add(first + sep)
+    lines = ["# FMI guard settings, written by turbineshell.fmu.build.install_guard",
+             f"guid={guid}", f"max_step_s={max_step!r}"]
+    lines += [f"require={entry}" for entry in sorted(entries)]
+    return "\n".join(lines) + "\n"
 
 
 def has_guard(fmu_path: Path) -> bool:
