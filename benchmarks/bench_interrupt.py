@@ -5,12 +5,16 @@ co-simulation; ``campaign.py``: its first chunk stored, the second one running),
 SIGINT or SIGTERM and times the process's end; it also checks the exit status (130 or
 143) and that stderr is one line.
 
-    python benchmarks/bench_interrupt.py [--tries 5]
+    python benchmarks/bench_interrupt.py [--tries 5] [--json docs/benchmarks/interrupt.json]
+
+``--json`` keeps the figures (the pages quote them from that file:
+``python -m orchestration.case.docs_numbers``).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import subprocess
 import sys
@@ -54,7 +58,10 @@ def one_try(command, signum, ready) -> tuple[float, int, list[str]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tries", type=int, default=5)
+    parser.add_argument("--json", type=Path, default=None, metavar="FILE",
+                        help="also write the figures to FILE")
     args = parser.parse_args()
+    figures: dict[str, dict] = {}
     ensure_built()
     with tempfile.TemporaryDirectory() as tmp:
         toml = Path(tmp) / "c.toml"
@@ -77,9 +84,17 @@ def main() -> None:
                 seconds = np.array([t[0] for t in tries])
                 statuses = sorted({t[1] for t in tries})
                 one_line = all(len(t[2]) == 1 for t in tries)
+                figures.setdefault(name, {})[signal.Signals(signum).name] = {
+                    "tries": len(tries), "median_s": float(np.median(seconds)),
+                    "max_s": float(seconds.max()), "exit_statuses": statuses,
+                    "one_line_on_stderr": one_line}
                 print(f"{name:12s} {signal.Signals(signum).name}: {len(tries)} tries, "
                       f"median {np.median(seconds):.3f} s, max {seconds.max():.3f} s, "
                       f"exit {statuses}, one line on stderr: {one_line}")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        figures["command"] = f"python benchmarks/bench_interrupt.py --tries {args.tries}"
+        args.json.write_text(json.dumps(figures, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from turbineshell.core.units import COOLDOWN_S, celsius_to_kelvin
+
 EXIT_OK, EXIT_USAGE, EXIT_BUILD, EXIT_SIMULATION = 0, 2, 3, 4
 _TEMPERATURE = re.compile(r"^\s*([-+]?[0-9]*\.?[0-9]+)\s*(C|K|degC)\s*$", re.ASCII)
 #: A number in ASCII digits (``float`` also takes other scripts' digits and ``_``), or
@@ -72,7 +74,7 @@ def _temperature(text: str) -> float:
         raise argparse.ArgumentTypeError(
             f"{_shown(text)} is not a temperature with unit C or K (e.g. 300C, 573.15K)")
     value = float(m.group(1))
-    return value + 273.15 if m.group(2) in ("C", "degC") else value
+    return celsius_to_kelvin(value) if m.group(2) in ("C", "degC") else value
 
 
 def _finite(text: str) -> float:
@@ -147,7 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-isolation", action="store_true",
                         help="plant without the per-zone isolation contactors (the paper's "
                              "hardware; with --controller paper they are never opened anyway)")
-    parser.add_argument("--duration", type=positive_time, default=300 * 3600.0, metavar="TIME",
+    parser.add_argument("--duration", type=positive_time, default=COOLDOWN_S, metavar="TIME",
                         help="simulated time after shutdown (default 300h)")
     parser.add_argument("--step", type=positive_time, default=60.0, metavar="TIME",
                         help="communication step (default 60s)")

@@ -29,6 +29,7 @@ def _scenarios():
     return list(conds), np.array(overrides).T
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode, offset", [(MODE_FULL, 0.0), (MODE_INNER, -6.0), (MODE_OFF, 0.0)])
 def test_compiled_loop_equals_the_numpy_loop(mode, offset):
     """Identical heater switching, temperatures within 1e-9 K, the same metrics."""
@@ -79,6 +80,7 @@ def test_a_run_does_not_depend_on_its_batch(monkeypatch):
         np.testing.assert_array_equal(getattr(passes, name), getattr(whole, name))
 
 
+@pytest.mark.slow
 def test_another_layout_steps_in_whole_blocks():
     """6 zones per half (29 temperatures): the kernel's general path (whole padded
     blocks, the identity row that keeps the constant), against the numpy loop."""

@@ -21,6 +21,9 @@ import pytest
 from orchestration.interop.fmus import ensure_built
 from turbineshell.fmu.glue import MAX_STEP_S
 
+#: Every test here builds and loads the FMUs.
+pytestmark = pytest.mark.slow
+
 REPO = Path(__file__).resolve().parents[1]
 ERROR, DISCARD = 3, 2
 

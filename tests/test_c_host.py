@@ -31,6 +31,10 @@ from turbineshell.core.controller import (
     CascadedController,
     controller_preset,
 )
+from turbineshell.fmu.build import GUARD_HEADERS
+
+#: The C host: compiled with gcc and run on the built FMUs.
+pytestmark = pytest.mark.slow
 
 HEATER_W = ShellParameters().heater_power_W  # rated power of the default preset [W]
 
@@ -64,7 +68,7 @@ def build(tmp_path_factory):
     if gcc is None:
         _unavailable("gcc not found: the C host cannot be compiled")
     exe = tmp_path_factory.mktemp("c_host") / "fmi2_host"
-    cmd = [gcc, *GCC_FLAGS, f"-I{HOST_DIR / 'include'}", "-o", str(exe),
+    cmd = [gcc, *GCC_FLAGS, f"-I{GUARD_HEADERS}", "-o", str(exe),
            str(HOST_DIR / "fmi2_host.c"), "-ldl", "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, f"{shlex.join(cmd)} failed:\n{proc.stderr}"

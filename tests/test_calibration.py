@@ -14,10 +14,7 @@ import pytest
 
 from orchestration.analysis.calibrate import load_preset
 from orchestration.analysis.calibrate import main as calibrate_main
-from orchestration.cosim.fmi import FmuInstance
-from orchestration.interop.fmus import ensure_built
-from turbineshell.core import PRESETS, HotShutdownProfile, ShellParameters, preset
-from turbineshell.core.calibration import (
+from orchestration.analysis.calibration import (
     DEFAULT_FREE,
     CooldownTargets,
     FreeParameter,
@@ -27,6 +24,9 @@ from turbineshell.core.calibration import (
     uncontrolled_metrics,
     value_of,
 )
+from orchestration.cosim.fmi import FmuInstance
+from orchestration.interop.fmus import ensure_built
+from turbineshell.core import PRESETS, HotShutdownProfile, ShellParameters, preset
 from turbineshell.core.thermal import heat_capacities
 
 REPO = Path(__file__).resolve().parents[1]
@@ -66,6 +66,7 @@ def test_symmetric_start_has_no_deflection_and_the_u_comes_from_the_dynamics():
     assert m.sag_min < -0.28 and m.sag_time_s > 3600.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scale", [(1.05, 0.93), (0.96, 1.06)])
 def test_calibration_recovers_perturbed_parameters(scale):
     """Perturb the free parameters of a known preset, regenerate its targets from its
@@ -92,6 +93,7 @@ def test_calibration_rejects_bad_free_parameters():
         calibrate(params, profile, free=[FreeParameter("blanket_loss_upper_W_per_K", 1.0, 2.0)])
 
 
+@pytest.mark.slow
 def test_heaters_hold_lower_losses_x6_and_not_x7():
     """The paper's cliff on d11 with the paper's controller: at x6 every lower zone keeps
     its reference with its heater cycling; at x7 the inlet zones (15, 16) are on for the
@@ -124,6 +126,7 @@ def fmus():
     return ensure_built()
 
 
+@pytest.mark.slow
 def test_uncontrolled_cooldown_through_the_built_fmus_meets_every_target(fmus):
     """Plant FMU with heaters off, its 24 true node temperatures fed to the deflection
     FMU (estimate_end_nodes = false) at every 60 s step for 300 h: every target holds,
@@ -158,6 +161,7 @@ def test_uncontrolled_cooldown_through_the_built_fmus_meets_every_target(fmus):
     assert m.peak_to_peak == pytest.approx(core.peak_to_peak, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_calibrate_command_writes_a_preset_that_loads_back(tmp_path, capsys):
     """The command on d11 without heater sizing: exit 0, every target met, and the JSON
     preset loads back to the calibrated plant."""

@@ -516,6 +516,7 @@ def test_dask_local_cluster_gives_the_same_table(baseline, tmp_path):
 # --------------------------------------------------------------------------- 5. mixing
 
 
+@pytest.mark.slow
 def test_refuses_to_mix_definitions(baseline, tmp_path):
     folder = tmp_path / "mixed"
     shutil.copytree(baseline.folder, folder)
@@ -542,6 +543,7 @@ def test_refuses_to_mix_definitions(baseline, tmp_path):
 # --------------------------------------------------------------------------- 6. validation
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", ["garbage", "truncated", "page"])
 def test_a_damaged_store_is_refused_with_one_line(baseline, tmp_path, damage):
     """A garbage, truncated or page-corrupted campaign.sqlite: `run` and `report` exit 2
@@ -565,6 +567,7 @@ def test_a_damaged_store_is_refused_with_one_line(baseline, tmp_path, damage):
         assert_usage_error(proc, str(db), "not a usable campaign store")
 
 
+@pytest.mark.slow
 def test_a_second_campaign_on_a_folder_in_use_is_refused(baseline, tmp_path):
     """While one campaign holds its folder, another `run` there exits 2 naming the holder;
     once it is released the folder resumes normally (issue 13)."""
@@ -656,6 +659,7 @@ def test_load_campaign_applies_defaults_and_overrides(tmp_path):
     assert c.seed == 4 and [(r.name, r.draws, r.n_scenarios) for r in c.rows] == [("b", 0, 1)]
 
 
+@pytest.mark.slow
 def test_cli_bad_campaign_file_exits_2(tmp_path):
     toml = write_toml(tmp_path / "bad.toml", HEAD, [{**BASE_ROW, "kind": "melted"}])
     proc = run_cli(["run", toml, "--out", tmp_path / "out", "--no-progress"], tmp_path)
@@ -667,6 +671,7 @@ def test_cli_bad_campaign_file_exits_2(tmp_path):
                        str(broken))
 
 
+@pytest.mark.slow
 def test_cli_report_without_sqlite_and_bogus_scheduler_exit_2(tmp_path):
     assert_usage_error(run_cli(["report", tmp_path], tmp_path), "no campaign.sqlite")
     toml = write_toml(tmp_path / "ok.toml", {**HEAD, "duration_h": 2}, [BASE_ROW])
@@ -678,11 +683,13 @@ def test_cli_report_without_sqlite_and_bogus_scheduler_exit_2(tmp_path):
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_cli_zero_step_exits_2(tmp_path):
     toml = write_toml(tmp_path / "z.toml", {**HEAD, "step_s": 0}, [BASE_ROW])
     assert_usage_error(run_cli(["run", toml, "--out", tmp_path / "out"], tmp_path), "step_s")
 
 
+@pytest.mark.slow
 def test_cli_report_of_unbound_store_exits_2(tmp_path):
     Store(tmp_path / "campaign.sqlite").close()  # what execute() leaves before bind()
     assert_usage_error(run_cli(["report", tmp_path], tmp_path), str(tmp_path))
@@ -691,6 +698,7 @@ def test_cli_report_of_unbound_store_exits_2(tmp_path):
 # --------------------------------------------------------------------------- 7. report
 
 
+@pytest.mark.slow
 def test_report_writes_figure_and_tables(baseline, tmp_path):
     folder = tmp_path / "rep"
     shutil.copytree(baseline.folder, folder)
@@ -825,6 +833,7 @@ def test_stored_variability_is_the_plant_each_scenario_ran(baseline):
             int(m["relay_operations_total"][i])), f[:3]
 
 
+@pytest.mark.slow
 def test_normaliser_cache_returns_the_computed_value_bit_for_bit(tmp_path, monkeypatch):
     """The cached normaliser is the uncontrolled cooldown's peak itself, and a changed
     core (another digest) does not read it."""

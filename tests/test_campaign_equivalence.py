@@ -15,6 +15,9 @@ from turbineshell.core.controller import controller_preset
 from turbineshell.faults import plant_fmu_parameters
 from turbineshell.scenarios import StudyRow, run_batch, scenario, scenario_key, variability
 
+#: Co-simulates campaign scenarios through the built FMUs.
+pytestmark = pytest.mark.slow
+
 HOURS = 12.0
 
 

@@ -121,6 +121,7 @@ LIMIT_CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("head, rows, options, needles", LIMIT_CASES)
 def test_a_campaign_over_a_limit_exits_2_naming_the_key_value_and_limit(
         tmp_path, head, rows, options, needles):
@@ -244,6 +245,7 @@ def test_well_formed_scheduler_addresses_pass_the_check(address):
     assert scheduler_mod.check_scheduler(address) is None
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_exits_2_in_one_line_within_seconds(tmp_path):
     """Nothing listens on port 1: refused, one line naming the address, before the
     results folder is created (it took 30 s and 60 lines of traceback)."""
@@ -258,6 +260,7 @@ def test_an_unreachable_scheduler_exits_2_in_one_line_within_seconds(tmp_path):
     assert proc.stdout == ""  # nothing planned, nothing run
 
 
+@pytest.mark.slow
 def test_a_malformed_scheduler_address_exits_2_before_the_campaign_is_read(tmp_path):
     proc = run_cli(["run", tmp_path / "missing.toml", "--scheduler", "tcp://host",
                     "--out", tmp_path / "out"], tmp_path, timeout=60)
@@ -366,6 +369,7 @@ def _cells(line: str) -> list[str]:
     return [c.strip() for c in line.strip().strip("|").split("|")]
 
 
+@pytest.mark.slow
 def test_report_of_a_partial_store_marks_the_rows_warns_and_exits_5(partial, tmp_path):
     _, stored = partial
     folder = tmp_path / "rep"
@@ -435,6 +439,7 @@ def resumed(partial, tmp_path_factory):
     return proc, folder
 
 
+@pytest.mark.slow
 def test_resuming_the_partial_campaign_completes_its_report(resumed):
     proc, folder = resumed
     assert proc.returncode == 0, proc.stderr
@@ -446,6 +451,7 @@ def test_resuming_the_partial_campaign_completes_its_report(resumed):
     assert "partial" not in (folder / "table1.md").read_text()
 
 
+@pytest.mark.slow
 def test_compare_with_a_partial_store_marks_its_cells_and_exits_5(partial, resumed, tmp_path):
     _, stored = partial
     _, complete = resumed
@@ -521,6 +527,7 @@ def test_a_successful_report_replaces_the_files_and_leaves_no_temporary(partial,
 # --------------------------------------------------------------------------- 5. folders, help
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["under-a-file", "a-file"])
 def test_an_output_folder_that_cannot_be_created_exits_2_in_one_line(tmp_path, where):
     toml = write_toml(tmp_path / "ok.toml", HEAD, [ROW])
@@ -536,6 +543,7 @@ def test_an_output_folder_that_cannot_be_created_exits_2_in_one_line(tmp_path, w
     assert blocker.read_text() == "a file, not a folder"
 
 
+@pytest.mark.slow
 def test_compare_into_a_folder_that_cannot_be_created_exits_2(partial, tmp_path):
     _, stored = partial
     blocker = tmp_path / "blocker"
@@ -561,6 +569,7 @@ def test_a_folder_the_os_refuses_is_one_line_naming_it(tmp_path, monkeypatch):
         store_mod.make_folder(tmp_path / "c")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", [[], ["run"], ["report"], ["compare"]],
                          ids=["main", "run", "report", "compare"])
 def test_help_lists_the_exit_statuses(tmp_path, command):

@@ -168,6 +168,7 @@ def _wait_for_lock(lock: Path, pid: int, proc: subprocess.Popen, seconds: float 
     pytest.fail(f"{lock} never named pid {pid}")
 
 
+@pytest.mark.slow
 def test_a_second_run_on_a_folder_in_use_is_refused_and_sigint_releases_it(tmp_path):
     """The first run holds the folder from its start; the second is refused at once with
     exit 2 naming the first's pid; the first runs on, and its SIGINT releases the lock
@@ -200,6 +201,7 @@ def test_a_second_run_on_a_folder_in_use_is_refused_and_sigint_releases_it(tmp_p
     FolderLock(out / ".lock").acquire().release()  # free
 
 
+@pytest.mark.slow
 def test_a_finished_run_releases_its_folder_and_clears_dead_writers_temporaries(tmp_path):
     """Temporary files of a writer that is gone (a killed run) are removed when the next
     run takes the folder; a live process's and other files are kept; at the end the
@@ -325,6 +327,7 @@ def test_run_py_uses_the_default_folder_of_its_settings(tmp_path):
 # --------------------------------------------------------------------------- other commands
 
 
+@pytest.mark.slow
 def test_figures_refuse_an_out_that_is_not_a_folder_before_drawing(tmp_path):
     proc = run([sys.executable, "-m", "orchestration.case.figures", "--out", "/dev/null"],
                tmp_path)
@@ -333,6 +336,7 @@ def test_figures_refuse_an_out_that_is_not_a_folder_before_drawing(tmp_path):
                          f"{os.strerror(errno.ENOTDIR)}"), line
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, parts", [
     (["--free", "blanket_loss_upper_W_per_K:0:inf"],
      ["'blanket_loss_upper_W_per_K:0:inf'", "upper bound 'inf' is not a finite number",
@@ -354,6 +358,7 @@ def test_calibrate_refuses_bad_bounds_and_names_with_one_line(args, parts, tmp_p
     assert sorted(p.name for p in tmp_path.iterdir()) == []  # nothing written, not even out
 
 
+@pytest.mark.slow
 def test_calibrate_refuses_an_out_it_cannot_write(tmp_path):
     proc = run([sys.executable, "-m", "orchestration.analysis.calibrate", "--no-heater",
                 "--out", "/dev/null"], tmp_path)

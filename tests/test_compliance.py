@@ -13,6 +13,9 @@ import pytest
 from orchestration.interop import compliance
 from orchestration.interop.fmus import ensure_built
 
+#: Every test here builds the FMUs and runs the compliance checks on them.
+pytestmark = pytest.mark.slow
+
 REPO = Path(__file__).resolve().parents[1]
 NAMES = ["plant", "deflection", "controller"]
 HOUR = 3600.0  # [s]

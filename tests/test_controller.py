@@ -217,6 +217,7 @@ def test_closed_loop_batch_equals_runs_one_by_one():
         assert batch.heater_energy_J[r] == pytest.approx(alone.heater_energy_J[0], rel=1e-12)
 
 
+@pytest.mark.slow
 def test_controlled_cooldown_reduces_deflection_and_holds():
     """Nominal full control: hog far below the uncontrolled peak; the shell is held warm."""
     p, profile = preset()

@@ -1,6 +1,8 @@
-"""Conventions enforced, as python-control does: every public module, class, function and
-method of the package and the orchestration has a docstring; every FMU variable has a
-description, and every Real a unit (or is declared dimensionless with ``[-]``)."""
+"""Conventions enforced: every public module, class, function and method of the package
+and the orchestration has a docstring; every FMU variable has a description, and every
+Real a unit (or is declared dimensionless with ``[-]``; this one reads the built FMUs:
+slow). What the docstrings of the core and the fault model say about their parameters
+is checked against the signatures, as python-control does, in ``test_docstrings.py``."""
 
 from __future__ import annotations
 
@@ -40,6 +42,7 @@ def test_every_public_definition_has_a_docstring(path):
     assert missing == [], f"{path.relative_to(ROOT)}: no docstring for {missing}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["plant", "deflection", "controller"])
 def test_every_fmu_variable_has_a_description_and_reals_a_unit(name):
     md = read_model_description(str(ensure_built()[name]))

@@ -52,7 +52,7 @@ def test_every_structure_integrates_the_dominant_mode_at_the_design_rate(structu
 
 def test_midspan_weighting_of_zero_is_the_plain_regularised_inverse():
     """W = I (exponent 0) gives the Tikhonov structure of the same weight."""
-    from turbineshell.core.controller import _midspan_weighted, _tikhonov
+    from turbineshell.core.controller.designs import _midspan_weighted, _tikhonov
 
     s = DeflectionModel(ShellParameters()).station_sensitivity(10)
     np.testing.assert_allclose(_midspan_weighted(0.0)(1.0, s), _tikhonov(0.2)(1.0, s),

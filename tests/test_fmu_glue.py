@@ -21,6 +21,9 @@ from fmpy.validation import validate_fmu  # noqa: E402
 from orchestration.cosim import fmi  # noqa: E402
 from turbineshell.fmu import build  # noqa: E402
 
+#: Every test here builds a toy FMU with pythonfmu (or tries to) and loads it.
+pytestmark = pytest.mark.slow
+
 SCRIPT = ROOT / "tests" / "fmu_toy" / "toy_slave.py"
 PACKAGE = ROOT / "src" / "turbineshell"
 OK, DISCARD, FATAL = 0, 2, 4

@@ -21,6 +21,9 @@ from turbineshell.core import (
 )
 from turbineshell.fmu.build import validate
 
+#: Every test here builds and loads the FMUs.
+pytestmark = pytest.mark.slow
+
 HEATER_W = ShellParameters().heater_power_W  # rated power of the default preset [W]
 
 ZONES = range(1, 21)

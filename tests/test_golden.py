@@ -17,6 +17,7 @@ def fmus():
     return ensure_built()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(golden.CASES))
 def test_cooldown_equals_its_golden_file(fmus, case):
     expected = golden.read(golden.GOLDEN_DIR / f"{case}_ref.csv")

@@ -33,6 +33,9 @@ from orchestration.interop.fmus import ensure_built
 from turbineshell.fmu import build
 from turbineshell.fmu.glue import MAX_STEP_S
 
+#: The FMI guard: built FMUs under fmpy, FMUs built with pythonfmu, the guard built by gcc.
+pytestmark = pytest.mark.slow
+
 REPO = Path(__file__).resolve().parents[1]
 H = 60.0
 OK, ERROR = 0, 3

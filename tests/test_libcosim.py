@@ -66,6 +66,7 @@ def fmus():
     return ensure_built()
 
 
+@pytest.mark.slow
 def test_osp_config_wires_the_loop_like_the_master():
     """Every VariableConnection of the shipped configuration is one of the master's, in order.
 
@@ -105,6 +106,7 @@ def test_scenario_is_the_masters_stuck_on_7_at_50h():
     assert scenario["end"] >= N_STEPS * DT_S
 
 
+@pytest.mark.slow
 def test_libcosim_loads_the_config_and_checks_scenarios(fmus, tmp_path):
     """libcosim resolves the relative sources and loads the scenario; bad scenarios are refused.
 
@@ -166,6 +168,7 @@ def test_libcosim_loads_the_config_and_checks_scenarios(fmus, tmp_path):
     assert CosimExecution.from_osp_config_file(str(copy)).num_slaves() == 3
 
 
+@pytest.mark.slow
 def test_plant_reports_its_initial_state_in_initialization_mode(fmus):
     """The plant's zone temperatures in Initialization Mode are its initial state.
 
@@ -186,6 +189,7 @@ def stuck_on_7(fmus):
     return run_osp(N_STEPS, scenarios=[STUCK_ON_7_SCENARIO])
 
 
+@pytest.mark.slow
 def test_libcosim_300h_stuck_on_7_equals_the_jacobi_master(fmus, stuck_on_7):
     """Same switching at every step and identical temperatures (tolerance 0 K, measured 0 K).
 
@@ -205,6 +209,7 @@ def test_libcosim_300h_stuck_on_7_equals_the_jacobi_master(fmus, stuck_on_7):
     assert not lc.heater_command[3000:-1, ZONE_7].all()
 
 
+@pytest.mark.slow
 def test_libcosim_against_the_gauss_seidel_master_is_the_one_step_delay(fmus, stuck_on_7):
     """libcosim's plant steps on the controller's previous command; measured bounds hold.
 
@@ -244,6 +249,7 @@ def test_libcosim_against_the_gauss_seidel_master_is_the_one_step_delay(fmus, st
     assert np.abs(lc.zone_K - gs.zone_K[..., 0]).max() <= 120.0
 
 
+@pytest.mark.slow
 def test_paper_controller_scenario_is_generated_and_selects_the_paper(fmus, stuck_on_7):
     """systems/osp/scenarios/paper_controller.json is what paper_controller_scenario()
     writes; loaded with the stuck-relay scenario, libcosim runs the paper's controller:
@@ -271,6 +277,7 @@ def test_paper_controller_scenario_is_generated_and_selects_the_paper(fmus, stuc
     assert not np.array_equal(robust.heater_command, lc.heater_command)
 
 
+@pytest.mark.slow
 def test_jacobi_master_delays_the_controller_and_the_plant_by_one_step(fmus):
     """The master's ``scheme="jacobi"``: the exchange libcosim makes, checked without libcosim.
 
@@ -299,6 +306,7 @@ def test_jacobi_master_delays_the_controller_and_the_plant_by_one_step(fmus):
         run_cosimulation(fmus, scheme="seidel", **run)
 
 
+@pytest.mark.slow
 def test_bad_temperature_input_fails_the_step_cleanly(fmus, tmp_path, capfd):
     """0 K (scenario) or NaN (override) into the estimator: step() False, process intact.
 
@@ -340,6 +348,7 @@ def test_bad_temperature_input_fails_the_step_cleanly(fmus, tmp_path, capfd):
     assert "input 'T_lower_5' = nan is invalid: allowed range [200, 1500]" in log
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spec", sorted(SENSOR_SCENARIOS))
 def test_a_thermocouple_fault_scenario_equals_the_jacobi_master(fmus, spec):
     """The shipped scenario (what `ssp scenarios` writes) modifies what the estimator and

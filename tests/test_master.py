@@ -15,6 +15,9 @@ from turbineshell.core.controller import MODE_FULL, MODE_INNER, controller_prese
 from turbineshell.faults import parse_faults, to_core
 from turbineshell.fmu.build import validate
 
+#: Every test here co-simulates through the built FMUs.
+pytestmark = pytest.mark.slow
+
 HEATER_W = ShellParameters().heater_power_W  # rated power of the default preset [W]
 
 
@@ -175,7 +178,7 @@ def test_one_summary_rule_for_the_loop_and_the_master(fmus, controller):
     and latched faults. The recorded energy rows equal the plant FMU's E_heater: with
     a mid-run onset they used to read one step ahead (the fused stepper counts a step's
     energy when its inputs are set; the loop recorded after setting them)."""
-    from turbineshell.core.closed_loop import summary_of
+    from turbineshell.core.results import summary_of
 
     result, summary, traj = _compare(fmus, ["failed:15", "stuck_on:7@5h"], 24.0, MODE_FULL,
                                      offset=-1.0, controller=controller)

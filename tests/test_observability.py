@@ -128,6 +128,7 @@ def test_layouts_keep_the_authority_they_should(setup):
 
 
 # ------------------------------------------------------------------ sensor sets
+@pytest.mark.slow
 def test_dropping_a_thermocouple_never_lowers_the_covariance_error(setup):
     _, _, plant = setup
     crit = ob.covariance_criterion(plant, ob.Q_K, ob.R_K)
@@ -149,6 +150,7 @@ def test_no_sensor_is_the_open_loop_predictor(setup):
                   ).max() < 1e-12
 
 
+@pytest.mark.slow
 def test_the_minimal_set_meets_the_bound_and_one_fewer_breaks_it(setup):
     _, _, plant = setup
     q, bound = 0.1, 2.0  # a q at which the bound binds (at the default q it does not)

@@ -95,6 +95,7 @@ def _status(fn, *args) -> int:
 
 
 # ---------------------------------------------------------------------- FMU state
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["plant", "controller", "deflection"])
 def test_model_description_advertises_states_and_the_guard_is_installed(fmus, name):
     with FmuInstance(fmus[name], "caps") as inst:
@@ -111,6 +112,7 @@ CHANGES = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["plant", "controller", "deflection"])
 def test_fmu_state_rollback_and_serialised_state_replay_exactly(fmus, name):
     """Save after 5 steps, go on 10 steps with a fault injected, restore, replay: the
@@ -148,6 +150,7 @@ def test_fmu_state_rollback_and_serialised_state_replay_exactly(fmus, name):
         fresh.close()
 
 
+@pytest.mark.slow
 def test_controller_fault_latch_is_part_of_the_state(fmus):
     """A heater fault latched after the saved point is gone after the rollback (the
     thermocouple check off: the synthetic readings contradict its observer, which would
@@ -166,6 +169,7 @@ def test_controller_fault_latch_is_part_of_the_state(fmus):
         inst.close()
 
 
+@pytest.mark.slow
 def test_foreign_and_damaged_states_are_refused_with_fmi2error(fmus):
     plant = _started(fmus, "plant", "foreign-p")
     defl = _started(fmus, "deflection", "foreign-d")
@@ -191,6 +195,7 @@ def test_foreign_and_damaged_states_are_refused_with_fmi2error(fmus):
 
 
 # ---------------------------------------------------------------------- state machine
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["plant", "controller", "deflection"])
 def test_bad_step_sizes_and_communication_points_are_refused(fmus, name):
     inst = _started(fmus, name, "time")
@@ -216,6 +221,7 @@ def test_bad_step_sizes_and_communication_points_are_refused(fmus, name):
         inst.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["plant", "controller", "deflection"])
 def test_calls_out_of_the_state_machine_are_refused(fmus, name):
     """Each call outside the FMI 2.0 co-simulation state table answers fmi2Error with a
@@ -263,6 +269,7 @@ def test_calls_out_of_the_state_machine_are_refused(fmus, name):
         inst.close()
 
 
+@pytest.mark.slow
 def test_double_free_and_calls_on_a_freed_instance_are_harmless(fmus, tmp_path):
     """In a fresh process (a crash must not take pytest down): freeInstance twice, then a
     doStep and a getReal on the freed handle answer fmi2Error; the process exits 0."""
@@ -373,6 +380,7 @@ os._exit(0)
 """
 
 
+@pytest.mark.slow
 def test_sigint_in_a_python_host_never_becomes_an_fmi_error(fmus, tmp_path):
     """An fmpy host under 200 SIGINTs, 0-2 ms apart: every one reaches the host's own
     code as KeyboardInterrupt, some after being held back while the FMU's Python code

@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from orchestration.analysis import sensitivity as sens
+from orchestration.analysis.calibration import uncontrolled_metrics
 from turbineshell.core import PlantConditions, preset
-from turbineshell.core.calibration import uncontrolled_metrics
 from turbineshell.scenarios import CONTACT_SPREAD, HTC_SPREAD, variability
 
 REPO = Path(__file__).resolve().parents[1]
@@ -113,6 +113,7 @@ def test_physics_reading_is_withdrawn_when_a_direction_fails(plant, rows):
     assert "no longer matches" in sens.physics_reading(flipped, plant[0])
 
 
+@pytest.mark.slow
 def test_cli_writes_the_three_files(tmp_path, capsys):
     assert sens.main(["--out", str(tmp_path)]) == 0
     with open(tmp_path / sens.CSV_NAME, newline="") as fh:
@@ -128,6 +129,7 @@ def test_cli_writes_the_three_files(tmp_path, capsys):
     assert printed in page and printed.startswith("| coefficient |")
 
 
+@pytest.mark.slow
 def test_cli_rejects_a_bad_preset_without_traceback(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "orchestration.analysis.sensitivity", "--preset",
                            "nope", "--out", str(tmp_path)], cwd=REPO, capture_output=True,
@@ -140,6 +142,7 @@ def test_cli_rejects_a_bad_preset_without_traceback(tmp_path):
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.slow
 def test_cli_rejects_an_unusable_output_folder_without_traceback(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")

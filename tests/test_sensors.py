@@ -132,6 +132,7 @@ def test_the_kalman_gain_is_python_controls():
     np.testing.assert_allclose(L_pred, phi @ gain, rtol=1e-6, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_the_observer_of_the_exact_plant_has_no_residual():
     """On the nominal plant (the observer's own model, its own initial state) every
     residual is rounding only, and nothing is flagged."""
@@ -164,6 +165,7 @@ def test_abrupt_thermocouple_faults_are_flagged_and_only_those(spec, delay_s):
     assert summary.sensor_time_s[fault.zones[0] - 1, 0] == fault.onset_s + delay_s
 
 
+@pytest.mark.slow
 def test_a_flagged_thermocouple_costs_little_on_the_nominal_plant():
     """The observer's estimate stands in for the lost reading; the zone is not heated
     blind. On the nominal plant (exact model) the peak-to-peak moves by < 1 point;
@@ -175,6 +177,7 @@ def test_a_flagged_thermocouple_costs_little_on_the_nominal_plant():
     assert _ppk(_run(["tc_open:7@5h"], controller="paper"))[0] > 500.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("specs", [["airgap:3"], ["airgap:15,16"], ["loss_lower:7"],
                                    ["failed:14,15,16,17"], ["stuck_on:5"]])
 def test_plant_faults_raise_no_thermocouple_alarm(specs):

@@ -38,6 +38,9 @@ from orchestration.interop.ssp import (
 )
 from turbineshell.core import ShellParameters
 
+#: Every test here builds the FMUs and packages them (libcosim, simulate_ssp).
+pytestmark = pytest.mark.slow
+
 DT_S = 60.0
 N_STEPS = 18000  # 300 h
 ZONE_15 = 14

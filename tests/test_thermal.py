@@ -541,7 +541,7 @@ def test_adiabatic_unheated_network_conserves_energy():
 def test_uncontrolled_cooldown_matches_paper_targets():
     """Oracle: paper Fig. 2 targets: near-zero start, U then reverse-U, 133 % peak-to-peak,
     and a 150 degC mean shell within the 5-9 days of natural cooldown of large HP/IP units
-    (stepped here with ThermalModel.step, apart from turbineshell.core.calibration)."""
+    (stepped here with ThermalModel.step, apart from orchestration.analysis.calibration)."""
     p, prof = preset()
     model = ThermalModel(p)
     lay = model.layout

@@ -29,16 +29,16 @@ from turbineshell.core.controller import (
     zone_references,
 )
 from turbineshell.core.observer import ThermocoupleCheck
+from turbineshell.core.units import COOLDOWN_S
 from turbineshell.fmu.dataclass_params import read_scalar_fields, register_scalar_fields
 from turbineshell.fmu.glue import GuardedSlave
 from turbineshell.fmu.interface import (
+    CONTROLLER,
     FIXED_DURING_RUN,
     N_PER_HALF,
     N_ZONES,
-    STATIONS,
-    T_BLANKET_RANGE_K,
-    T_RANGE_K,
-    zone_vector,
+    register,
+    register_all,
 )
 
 #: The most controller sample periods one communication step may span (the observer
@@ -73,7 +73,7 @@ class CascadedShellController(GuardedSlave):
     )
     author = "turbineshell"
     version = "0.1.0"
-    default_stop_time = 300 * 3600.0
+    default_stop_time = COOLDOWN_S
     default_step_size = 60.0
     # FMU state: what changes during a run; the controller is rebuilt from the values
     # with the tunable parameters last applied (``_applied``).
@@ -91,72 +91,20 @@ class CascadedShellController(GuardedSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         nominal = controller_preset()
-        lo, hi = T_RANGE_K
-        self.vr_t_zone = zone_vector(
-            self, self.add_input_real, "T_zone",
-            "Measured temperature of {zone} [K]", 600.0, lo, hi,
-        )
-        self.vr_y_est = self.add_vector(
-            self.add_input_real, [f"y_est_{j}" for j in STATIONS],
-            [f"Estimated deflection at zone station {j}, positive upward [m]" for j in STATIONS],
-            0.0, -0.1, 0.1,
-        )
+        # inputs and outputs as turbineshell.fmu.interface declares them (inputs first:
+        # they have the lowest value references, see _mark_if_tunable)
+        vr = register_all(self, CONTROLLER.of("input") + CONTROLLER.of("output"))
+        self.vr_t_zone, self.vr_y_est = vr["T_zone"], vr["y_est"]
+        self.vr_power, self.vr_t_blanket = vr["P_heater"], vr["T_blanket"]
+        self.vr_cmd, self.vr_isolate, self.vr_ref = vr["heater_cmd"], vr["isolate"], vr["T_ref"]
+        self.vr_fault, self.vr_fault_kind = vr["heater_fault"], vr["fault_kind"]
+        self.vr_fault_time, self.vr_ops = vr["fault_time"], vr["relay_operations"]
+        self.vr_tc_fault, self.vr_tc_time = vr["tc_fault"], vr["tc_fault_time"]
+        self.vr_t_used = vr["T_used"]
         self.values[self.vr_t_zone], self.values[self.vr_y_est] = hot_shutdown_inputs()
-        self.vr_power = zone_vector(
-            self, self.add_input_real, "P_heater",
-            "Heater power feedback of {zone} [W]", 0.0, 0.0, 1e7,
-        )
-        self.vr_t_blanket = zone_vector(
-            self, self.add_input_real, "T_blanket",
-            "Blanket thermocouple of {zone}, for the over-temperature cutout [K]", 600.0,
-            *T_BLANKET_RANGE_K,
-        )
         self.values[self.vr_t_blanket] = self.values[self.vr_t_zone]
-        self.vr_cmd = zone_vector(
-            self, self.add_output_boolean, "heater_cmd",
-            "Relay command of {zone}, true = on [-]",
-        )
-        self.vr_isolate = zone_vector(
-            self, self.add_output_boolean, "isolate",
-            "Isolation contactor of {zone} commanded open (its relay is stuck closed) [-]",
-        )
-        self.vr_ref = zone_vector(
-            self, self.add_output_real, "T_ref",
-            "Temperature reference of {zone} [K]",
-        )
-        self.vr_fault = zone_vector(
-            self, self.add_output_boolean, "heater_fault",
-            "Latched: the power feedback of {zone} contradicted its command [-]",
-        )
-        self.vr_fault_kind = zone_vector(
-            self, self.add_output_integer, "fault_kind",
-            "Latched heater fault of {zone}: 0 none, 1 failed (on, no power), 2 relay stuck "
-            "closed (off, power) [-]",
-        )
-        self.vr_fault_time = zone_vector(
-            self, self.add_output_real, "fault_time",
-            "Time the fault of {zone} was latched, -1 if none [s]",
-        )
         self.values[self.vr_fault_time] = -1.0
-        self.vr_ops = zone_vector(
-            self, self.add_output_integer, "relay_operations",
-            "Relay closings commanded for {zone} since t = 0 [-]",
-        )
-        self.vr_tc_fault = zone_vector(
-            self, self.add_output_boolean, "tc_fault",
-            "Latched: the thermocouple of {zone} failed the observer's residual test or "
-            "left the plausible range [-]",
-        )
-        self.vr_tc_time = zone_vector(
-            self, self.add_output_real, "tc_fault_time",
-            "Time the thermocouple fault of {zone} was latched, -1 if none [s]",
-        )
         self.values[self.vr_tc_time] = -1.0
-        self.vr_t_used = zone_vector(
-            self, self.add_output_real, "T_used",
-            "Temperature of {zone} the relay and the outer loop used: the reading, or the "
-            "observer's estimate while the thermocouple is suspect [K]",
-        )
         self.values[self.vr_t_used] = self.values[self.vr_t_zone]
         self.vr_mode = self.add_parameter_integer(
             "mode", "Controller mode: 0 off (heaters never on), 1 inner loop only, 2 full [-]",
@@ -164,26 +112,13 @@ class CascadedShellController(GuardedSlave):
         )
         self.vr_scalars = register_scalar_fields(self, nominal, tunable=True,
                                                  differences=DIFFERENCES)
-        self.vr_natural = self.add_vector(
-            lambda n, d, v: self.add_parameter_real(n, d, v, 200.0, 1500.0, tunable=True),
-            [f"natural_profile_K_{j}" for j in STATIONS],
-            [f"Natural axial shell temperature profile at station {j} [K]" for j in STATIONS],
-            600.0,
-        )
+        self.vr_natural = register(self, CONTROLLER["natural_profile"])
         self.values[self.vr_natural] = nominal.natural_profile_K
-        self.vr_desired = self.add_vector(
-            lambda n, d, v: self.add_parameter_real(n, d, v, -0.1, 0.1, tunable=True),
-            [f"y_desired_{j}" for j in STATIONS],
-            [f"Desired deflection at zone station {j} [m]" for j in STATIONS], 0.0,
-        )
-        self.vr_gain = self._station_matrix(
-            "K", "Outer-loop gain from the deflection error at station {j} to the references "
-            "of station {i} (paper: 50 K/mm = 5e4 K/m on the diagonal) [K/m]",
-            nominal.gain_K_per_m)
-        self.vr_integral = self._station_matrix(
-            "Ki", "Integral gain from the deflection error at station {j} to the integral of "
-            "station {i} (0 everywhere: the paper's proportional loop) [K/(m.s)]",
-            nominal.integral_gain_K_per_m_s)
+        self.vr_desired = register(self, CONTROLLER["y_desired"])
+        self.vr_gain = register(self, CONTROLLER["gain"])
+        self.values[self.vr_gain] = nominal.gain_K_per_m
+        self.vr_integral = register(self, CONTROLLER["integral_gain"])
+        self.values[self.vr_integral] = nominal.integral_gain_K_per_m_s
         # tunable too, so that a scenario can select the paper's controller at t = 0
         self.vr_accommodation = self.add_parameter_boolean(
             "accommodation", "Latch heater faults from the power feedback and re-allocate "
@@ -191,19 +126,9 @@ class CascadedShellController(GuardedSlave):
         self.vr_isolation = self.add_parameter_boolean(
             "isolation", "Open a zone's isolation contactor when its relay is detected stuck "
             "closed (needs accommodation) [-]", nominal.isolation, tunable=True)
-        self.vr_threshold = zone_vector(
-            self, lambda n, d, v: self.add_parameter_real(
-                n, d, v, *ControllerParameters.THRESHOLD_RANGE_K, tunable=True),
-            "tc_threshold", "Level threshold of the residual of the thermocouple of {zone}; "
-            "1000 never acts [K, difference]", ControllerParameters.THRESHOLD_OFF_K,
-        )
+        self.vr_threshold = register(self, CONTROLLER["tc_threshold"])
         self.values[self.vr_threshold] = nominal.residual_threshold_K
-        self.vr_jump = zone_vector(
-            self, lambda n, d, v: self.add_parameter_real(
-                n, d, v, *ControllerParameters.THRESHOLD_RANGE_K, tunable=True),
-            "tc_jump", "Jump threshold of the residual of the thermocouple of {zone} between "
-            "two samples; 1000 never acts [K, difference]", ControllerParameters.THRESHOLD_OFF_K,
-        )
+        self.vr_jump = register(self, CONTROLLER["tc_jump"])
         self.values[self.vr_jump] = nominal.jump_threshold_K
         self.vr_persistence = self.add_parameter_integer(
             "residual_persistence", "Consecutive samples over its residual threshold that "
@@ -231,17 +156,6 @@ class CascadedShellController(GuardedSlave):
         if applied is not None and applied.shape == values[self.vr_tunables].shape:
             values[self.vr_tunables] = applied
         return values
-
-    def _station_matrix(self, prefix: str, template: str, start) -> slice:
-        """Tunable row-major ``n x n`` parameters ``<prefix>_<i>_<j>`` (station i's row,
-        station j's column), described by ``template`` with ``{i}`` and ``{j}``."""
-        vrs = self.add_vector(
-            lambda n, d, v: self.add_parameter_real(n, d, v, -1e9, 1e9, tunable=True),
-            [f"{prefix}_{i}_{j}" for i in STATIONS for j in STATIONS],
-            [template.format(i=i, j=j) for i in STATIONS for j in STATIONS], 0.0,
-        )
-        self.values[vrs] = start
-        return vrs
 
     def _parameters(self) -> ControllerParameters:
         v = self.values

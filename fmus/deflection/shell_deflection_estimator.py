@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from turbineshell.core import BeamGeometry, DeflectionModel, ShellParameters
+from turbineshell.core import DeflectionModel, ShellParameters
 from turbineshell.fmu.glue import GuardedSlave
-from turbineshell.fmu.interface import N_PER_HALF, NODES, STATIONS, T_RANGE_K
-
-N_ELEMENTS = BeamGeometry().n_elements
+from turbineshell.fmu.interface import ESTIMATOR, N_PER_HALF, register_all
 
 
 class ShellDeflectionEstimator(GuardedSlave):
@@ -35,30 +33,11 @@ class ShellDeflectionEstimator(GuardedSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         p = ShellParameters()
-        lo, hi = T_RANGE_K
-        self.vr_upper = self.add_vector(
-            self.add_input_real, [f"T_upper_{j}" for j in NODES],
-            [f"Upper shell node {j} temperature (1-10 = zones 1-10; 0, 11 = end cells) [K]"
-             for j in NODES], 600.0, lo, hi,
-        )
-        self.vr_lower = self.add_vector(
-            self.add_input_real, [f"T_lower_{j}" for j in NODES],
-            [f"Lower shell node {j} temperature (1-10 = zones 11-20; 0, 11 = end cells) [K]"
-             for j in NODES], 600.0, lo, hi,
-        )
-        self.vr_y_station = self.add_vector(
-            self.add_output_real, [f"y_station_{j}" for j in STATIONS],
-            [f"Vertical deflection at zone station {j} (x = {j}/11 L), positive upward [m]"
-             for j in STATIONS],
-        )
-        self.vr_y_mid = self.add_output_real(
-            "y_mid", "Vertical deflection at mid-span, positive upward [m]"
-        )
-        self.vr_dt_element = self.add_vector(
-            self.add_output_real, [f"dT_element_{e}" for e in range(1, N_ELEMENTS + 1)],
-            [f"Top-minus-bottom temperature differential of beam element {e} [K, difference]"
-             for e in range(1, N_ELEMENTS + 1)],
-        )
+        # inputs and outputs as turbineshell.fmu.interface declares them
+        vr = register_all(self, ESTIMATOR)
+        self.vr_upper, self.vr_lower = vr["T_upper"], vr["T_lower"]
+        self.vr_y_station, self.vr_y_mid = vr["y_station"], vr["y_mid"]
+        self.vr_dt_element = vr["dT_element"]
         self.vr_estimate_ends = self.add_parameter_boolean(
             "estimate_end_nodes",
             "Ignore inputs T_*_0 and T_*_11 and estimate the end cells from zones 1, 10, 11, 20",

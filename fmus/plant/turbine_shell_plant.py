@@ -17,9 +17,10 @@ from turbineshell.core import (
     ThermalModel,
     rules,
 )
+from turbineshell.core.units import COOLDOWN_S
 from turbineshell.fmu.dataclass_params import read_scalar_fields, register_scalar_fields
 from turbineshell.fmu.glue import GuardedSlave
-from turbineshell.fmu.interface import N_PER_HALF, N_ZONES, NODES, zone_vector
+from turbineshell.fmu.interface import N_PER_HALF, N_ZONES, PLANT, register_all
 
 
 class TurbineShellPlant(GuardedSlave):
@@ -31,7 +32,7 @@ class TurbineShellPlant(GuardedSlave):
     )
     author = "turbineshell"
     version = "0.1.0"
-    default_stop_time = 300 * 3600.0
+    default_stop_time = COOLDOWN_S
     default_step_size = 60.0
     # FMU state: what changes during a run; the model is rebuilt from the values
     # with the conditions last applied (``_conditions_seen``).
@@ -41,92 +42,33 @@ class TurbineShellPlant(GuardedSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         add = self
-        self.vr_cmd = zone_vector(
-            self, add.add_input_boolean, "heater_cmd",
-            "Heater relay command of {zone}, true = on [-]", False,
-        )
-        self.vr_isolate = zone_vector(
-            self, add.add_input_boolean, "isolate",
-            "Isolation contactor of {zone} commanded open, true = heater de-energised "
-            "whatever its relay (acts only with isolation_contactors) [-]", False,
-        )
-        # Outputs copied straight from the state vector come first and contiguous,
-        # so one gather per step fills them all (see _rebuild's _state_index).
-        self.vr_t_zone = zone_vector(
-            self, add.add_output_real, "T_zone",
-            "Thermocouple (shell element) temperature of {zone} [K]",
-        )
-        self.vr_t_blanket = zone_vector(
-            self, add.add_output_real, "T_blanket",
-            "Blanket temperature of {zone} [K]",
-        )
-        self.vr_t_upper = add.add_vector(
-            add.add_output_real, [f"T_upper_{j}" for j in NODES],
-            [f"Upper shell node {j} temperature (0 and 11: unheated end half-cells) [K]"
-             for j in NODES],
-        )
-        self.vr_t_lower = add.add_vector(
-            add.add_output_real, [f"T_lower_{j}" for j in NODES],
-            [f"Lower shell node {j} temperature (0 and 11: unheated end half-cells) [K]"
-             for j in NODES],
-        )
-        self.vr_t_rotor = add.add_output_real("T_rotor", "Lumped rotor temperature [K]")
-        self.vr_energy = add.add_vector(
-            add.add_output_real, ["E_heater", "E_loss"],
-            ["Heater energy delivered since t = 0 [J]", "Heat lost to ambient since t = 0 [J]"],
-        )
+        # Inputs, outputs and the conditions' parameters, as turbineshell.fmu.interface
+        # declares them (in that order: heater commands first, see set_boolean; the
+        # outputs copied straight from the state vector first and contiguous, so one
+        # gather per step fills them all, see _rebuild's _state_index).
+        vr = register_all(self, PLANT)
+        self.vr_cmd, self.vr_isolate = vr["heater_cmd"], vr["isolate"]
+        self.vr_t_zone, self.vr_t_blanket = vr["T_zone"], vr["T_blanket"]
+        self.vr_t_upper, self.vr_t_lower = vr["T_upper"], vr["T_lower"]
+        self.vr_t_rotor = vr["T_rotor"]
+        self.vr_energy = slice(vr["E_heater"], vr["E_loss"] + 1)
         self.vr_state_outputs = slice(self.vr_t_zone.start, self.vr_energy.stop)
-        self.vr_power = zone_vector(
-            self, add.add_output_real, "P_heater",
-            "Heater power feedback of {zone} over the last step [W]",
-        )
-        self.vr_stored = add.add_output_real(
-            "E_stored", "Sensible heat of shell, blankets and rotor relative to 0 K [J]"
-        )
-        self.vr_t_blanket_max = add.add_output_real(
-            "T_blanket_max", "Highest blanket temperature reached since t = 0 [K]"
-        )
-
+        self.vr_power, self.vr_stored = vr["P_heater"], vr["E_stored"]
+        self.vr_t_blanket_max = vr["blanket_max"]
         # Fault and variability parameters: tunable, so a master can apply them mid-run.
-        def flag(n, d):
-            return add.add_parameter_boolean(n, d, False, tunable=True)
-
-        def factor(lo, hi):
-            return lambda n, d: add.add_parameter_real(n, d, 1.0, lo, hi, tunable=True)
-
-        self.vr_failed = zone_vector(
-            self, flag, "heater_failed",
-            "Heater of {zone} failed open: no power whatever the command [-]",
-        )
-        self.vr_stuck = zone_vector(
-            self, flag, "heater_stuck_on",
-            "Relay of {zone} stuck closed: full power whatever the command [-]",
-        )
-        self.vr_contact = zone_vector(
-            self, factor(*PlantConditions.CONTACT_RANGE), "contact_resistance_factor",
-            "Contact-resistance multiplier of {zone}, 20 = out-of-spec air gap [-]",
-        )
-        lo, hi = PlantConditions.FACTOR_RANGE
-        self.vr_amb_loss = zone_vector(
-            self, factor(lo, hi), "ambient_loss_factor",
-            "Multiplier of the blanket loss conductance of {zone} [-]",
-        )
-        self.vr_scalar_factors = add.add_vector(
-            lambda n, d: add.add_parameter_real(n, d, 1.0, lo, hi, tunable=True),
-            list(PlantConditions.scalar_factor_names()),
-            ["Multiplier of all heat losses of the lower half (paper: x6, x7) [-]",
-             "Multiplier of all heat losses of the upper half [-]",
-             "Multiplier of the shell-to-rotor conductances [-]",
-             "Multiplier of the upper-to-lower conductances [-]",
-             "Multiplier of the axial conduction of both halves [-]"],
-        )
+        self.vr_failed, self.vr_stuck = vr["heater_failed"], vr["heater_stuck_on"]
+        self.vr_contact, self.vr_amb_loss = (vr["contact_resistance_factor"],
+                                             vr["ambient_loss_factor"])
+        factors = [vr[name] for name in PlantConditions.scalar_factor_names()]
+        self.vr_scalar_factors = slice(factors[0], factors[-1] + 1)
         self.vr_conditions = slice(self.vr_failed.start, self.vr_scalar_factors.stop)
 
         # Nominal physics and initial state: fixed, validated by the core dataclasses.
         self.vr_shell = register_scalar_fields(self, ShellParameters())
         self.vr_contactors = add.add_parameter_boolean(
             "isolation_contactors", "One isolation contactor in series with each zone's "
-            "relay, opened by the isolate_Z inputs; false: the paper's hardware [-]",
+            f"relay, opened by the {PLANT['isolate'].family} inputs; false: the paper's "
+            "hardware [-]",
             ShellParameters().isolation_contactors)
         self.vr_lower_profile = add.add_vector(
             lambda n, d, v: add.add_parameter_real(n, d, v, 0.0, 1e3),

@@ -3,8 +3,11 @@ CC = gcc
 CFLAGS = -std=c99 -Wall -Wextra -Wpedantic -O2
 LDLIBS = -ldl -lm
 
-fmi2_host: fmi2_host.c include/fmi2Functions.h include/fmi2FunctionTypes.h include/fmi2TypesPlatform.h
-	$(CC) $(CFLAGS) -Iinclude -o $@ fmi2_host.c $(LDLIBS)
+# the FMI 2.0 headers: one vendored copy, shared with the FMI guard
+FMI2 = ../../src/turbineshell/fmu/guard/fmi2
+
+fmi2_host: fmi2_host.c $(FMI2)/fmi2Functions.h $(FMI2)/fmi2FunctionTypes.h $(FMI2)/fmi2TypesPlatform.h
+	$(CC) $(CFLAGS) -I$(FMI2) -o $@ fmi2_host.c $(LDLIBS)
 
 clean:
 	rm -f fmi2_host

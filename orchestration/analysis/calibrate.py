@@ -4,7 +4,7 @@
     python -m orchestration.analysis.calibrate --free blanket_loss_upper_W_per_K:1:6 \\
         --free rotor_heat_capacity_J_per_K:11e6:25e6 --cooldown 8d
 
-The command parses and delegates to :mod:`turbineshell.core.calibration`: it
+The command parses and delegates to :mod:`orchestration.analysis.calibration`: it
 fits the free parameters (default: the lower half's mass per metre and the
 insulation loss of an upper zone), each within its plausible bounds, to the
 uncontrolled-cooldown targets (mid-span peak-to-peak 133 % of the peak, 7 days
@@ -29,6 +29,7 @@ import sys
 from dataclasses import asdict, replace
 from pathlib import Path
 
+from turbineshell.core.units import kelvin_to_celsius
 from turbineshell.files import (
     make_folders,
     probe_folder,
@@ -50,7 +51,7 @@ _FREE_FORM = ("NAME:LOWER:UPPER with finite numbers LOWER < UPPER in the field's
 
 
 def _free(text: str):
-    from turbineshell.core.calibration import FreeParameter
+    from orchestration.analysis.calibration import FreeParameter
     from turbineshell.faults import excerpt
 
     parts = text.split(":")
@@ -206,8 +207,9 @@ def print_fit(result, targets, log=print) -> None:
     for name, value, accepted, residual in rows:
         mark = "met" if result.met[name] else "MISSED"
         log(f"  {name:34s} {value:44s} accepted {accepted:14s} {mark:6s} {residual}")
-    log(f"  peak deflection {1e3 * m.peak_m:.3f} mm; mean shell {m.mean_shell_start_K - 273.15:.1f}"
-        f" -> {m.mean_shell_end_K - 273.15:.1f} degC; {result.evaluations} cooldowns simulated")
+    start, end = kelvin_to_celsius(m.mean_shell_start_K), kelvin_to_celsius(m.mean_shell_end_K)
+    log(f"  peak deflection {1e3 * m.peak_m:.3f} mm; mean shell {start:.1f} -> {end:.1f} degC; "
+        f"{result.evaluations} cooldowns simulated")
 
 
 def print_sizing(sizing, held, not_held, log=print) -> None:
@@ -224,14 +226,14 @@ def print_sizing(sizing, held, not_held, log=print) -> None:
 
 def run(args, log=print) -> int:
     """Calibrate, size the heaters and write the preset record; returns the exit status."""
-    from turbineshell.core import preset
-    from turbineshell.core.calibration import (
+    from orchestration.analysis.calibration import (
         DEFAULT_FREE,
         CooldownTargets,
         calibrate,
         hold_capacity,
         size_heater,
     )
+    from turbineshell.core import preset
 
     params, profile = preset(args.start)
     targets = CooldownTargets(peak_to_peak=args.peak_to_peak, cooldown_time_s=args.cooldown)

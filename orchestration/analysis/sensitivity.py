@@ -12,7 +12,7 @@ shell-to-rotor, upper-to-lower) and the blanket contact resistance within
 ``1 +- CONTACT_SPREAD``. Here each is moved alone to the two ends of its band,
 uniformly over all zones for the per-zone factors, and the heaters-off cooldown
 (300 h at 60 s steps) is measured with
-:func:`turbineshell.core.calibration.uncontrolled_metrics`: the mid-span
+:func:`orchestration.analysis.calibration.uncontrolled_metrics`: the mid-span
 peak-to-peak in % of the run's own peak, the peak deflection and the time of
 the largest mid-span hog (reverse-U).
 """
@@ -31,13 +31,14 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from orchestration.analysis.calibration import CooldownMetrics, uncontrolled_metrics  # noqa: E402
 from orchestration.interop.fmus import REPO_ROOT  # noqa: E402
 from turbineshell.core import PlantConditions, preset  # noqa: E402
-from turbineshell.core.calibration import CooldownMetrics, uncontrolled_metrics  # noqa: E402
+from turbineshell.core.units import COOLDOWN_S
 from turbineshell.scenarios import CONTACT_SPREAD, HTC_SPREAD  # noqa: E402
 
 DOCS = REPO_ROOT / "docs"
-DURATION_S, DT_S = 300 * 3600.0, 60.0
+DURATION_S, DT_S = COOLDOWN_S, 60.0
 CSV_NAME, MD_NAME, FIG_NAME = "sensitivity.csv", "sensitivity.md", "fig_sensitivity_tornado.png"
 NOMINAL = "nominal (all factors 1)"
 LOW_COLOUR, HIGH_COLOUR = "0.35", "0.75"

@@ -30,6 +30,7 @@ from orchestration.campaign.store import (
 )
 from orchestration.case.baseline import uncontrolled_baseline
 from orchestration.process import Interrupted
+from turbineshell.core.units import kelvin_to_celsius
 from turbineshell.scenarios import variability_columns
 
 __all__ = ["SCHEDULER_TIMEOUT_S", "check_scheduler", "connect_scheduler", "execute",
@@ -76,7 +77,7 @@ def run_chunk(chunk: Chunk, campaign: Campaign,
             "max_deflection_mm": float(m["abs_max_m"][i] * 1e3),
             "relay_ops_total": int(m["relay_operations_total"][i]),
             "relay_ops_max_zone": int(m["relay_operations_max_zone"][i]),
-            "blanket_max_degC": float(m["blanket_max_K"][i] - 273.15),
+            "blanket_max_degC": float(kelvin_to_celsius(m["blanket_max_K"][i])),
             "heater_energy_kWh": float(m["heater_energy_J"][i] / 3.6e6),
             "flagged_zones": int(m["flagged_zones"][i]),
             "false_alarms": int(m["false_alarms"][i]),

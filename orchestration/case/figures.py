@@ -25,6 +25,7 @@ from orchestration.interop.fmus import REPO_ROOT, ensure_built
 from turbineshell.core import DeflectionModel, preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import MODE_INNER, MODE_OFF, ControllerParameters
+from turbineshell.core.units import COOLDOWN_S
 from turbineshell.faults import parse_faults
 from turbineshell.files import (
     make_folders,
@@ -49,7 +50,7 @@ def fig2(out_dir: Path = DOCS) -> Path:
     """The uncontrolled cooldown after a hot shutdown, 300 h at 60 s steps."""
     params, profile = preset()
     summary, traj = simulate(params, profile, ControllerParameters(mode=MODE_OFF),
-                             duration_s=300 * 3600.0, dt_s=60.0, record_every=10)
+                             duration_s=COOLDOWN_S, dt_s=60.0, record_every=10)
     peak = float(summary.abs_max_m[0])
     ppk = 100.0 * summary.peak_to_peak(peak)[0]
     return plot_profiles(
@@ -120,7 +121,7 @@ def fig6(out_dir: Path = DOCS) -> Path:
         "robust cascade, zones 15, 16 failed": RunConfig(faults=faults),
         "robust cascade, no faults": RunConfig(),
     }
-    base = uncontrolled_baseline(60.0, 300 * 3600.0)
+    base = uncontrolled_baseline(60.0, COOLDOWN_S)
     peak = base.peak_m
     series, numbers = {}, {"inner_offset_K": offset}
     for label, config in cases.items():

@@ -30,8 +30,9 @@ import numpy as np
 
 from orchestration.case.study import RunConfig, cosimulate
 from orchestration.interop.fmus import REPO_ROOT, ensure_built
-from turbineshell.core.closed_loop import relay_closings
+from turbineshell.core.results import relay_closings
 from turbineshell.faults import parse_faults
+from turbineshell.fmu.interface import CONTROLLER, ESTIMATOR, PLANT
 
 GOLDEN_DIR = REPO_ROOT / "tests" / "golden"
 HOURS, STEP_S, EVERY = 300.0, 60.0, 60  # record every 60 steps = 1 h
@@ -51,11 +52,11 @@ def columns(result) -> dict[str, np.ndarray]:
     rows = np.arange(0, result.time_s.size, EVERY)
     cols = {"time_s": result.time_s[rows]}
     for z in range(20):
-        cols[f"T_zone_{z + 1}_K"] = result.zone_K[..., 0][rows, z]
-    cols["T_rotor_K"] = result.rotor_K[..., 0][rows]
-    cols["y_mid_m"] = result.deflection_m[..., 0][rows, -1]
-    cols["y_est_mid_m"] = result.deflection_estimate_m[..., 0][rows, -1]
-    cols["E_heater_J"] = result.heater_energy_J[..., 0][rows]
+        cols[PLANT["T_zone"].column(z + 1)] = result.zone_K[..., 0][rows, z]
+    cols[PLANT["T_rotor"].column()] = result.rotor_K[..., 0][rows]
+    cols[ESTIMATOR["y_mid"].column()] = result.deflection_m[..., 0][rows, -1]
+    cols[CONTROLLER["y_est"].column("mid")] = result.deflection_estimate_m[..., 0][rows, -1]
+    cols[PLANT["E_heater"].column()] = result.heater_energy_J[..., 0][rows]
     closed = relay_closings(result.heater_command[..., 0])
     cols["relay_operations"] = np.cumsum(closed.sum(axis=1))[rows]
     return cols

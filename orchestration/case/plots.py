@@ -17,6 +17,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from turbineshell.core.units import kelvin_to_celsius
+
 MARKERS = ("+", "o", "x", "s")
 DARK, LIGHT = "0.1", "0.65"
 
@@ -55,7 +57,7 @@ def plot_profiles(
     ax_t, ax_dt, ax_y, ax_hist = axes
     for hours, marker in zip(marker_hours, MARKERS, strict=False):
         i = _record_index(traj.time_s, hours)
-        shell = traj.shell_K[i, :, run] - 273.15
+        shell = kelvin_to_celsius(traj.shell_K[i, :, run])
         label = f"t = {traj.time_s[i] / 3600:.0f} h"
         ax_t.plot(node_xi, shell[:nn], color=DARK, marker=marker, label=f"upper, {label}")
         ax_t.plot(node_xi, shell[nn:], color=LIGHT, marker=marker, label=f"lower, {label}")

@@ -28,13 +28,14 @@ from orchestration.case.baseline import Baseline, uncontrolled_baseline
 from orchestration.cosim.master import SimulationError, run_cosimulation
 from orchestration.interop.fmus import REPO_ROOT, ensure_built, fmu_dir
 from orchestration.process import Interrupted
-from turbineshell.core.closed_loop import Trajectory, summary_of
 from turbineshell.core.controller import (
     DEFAULT_CONTROLLER,
     MODE_NAMES,
     ControllerParameters,
     controller_preset,
 )
+from turbineshell.core.results import Trajectory, summary_of
+from turbineshell.core.units import COOLDOWN_S, kelvin_to_celsius
 from turbineshell.core.validation import steps_of
 from turbineshell.faults import Fault
 from turbineshell.files import (
@@ -48,6 +49,7 @@ from turbineshell.files import (
     temporary_path,
 )
 from turbineshell.fmu.glue import MAX_STEP_S
+from turbineshell.fmu.interface import CONTROLLER, ESTIMATOR, PLANT
 
 __all__ = ["RunConfig", "SimulationError", "FolderError", "run_case", "summarise",
            "claimed_folder"]
@@ -106,7 +108,7 @@ class RunConfig:
 
     faults: list[Fault] = field(default_factory=list)
     mode: str = "full"
-    duration_s: float = 300 * 3600.0
+    duration_s: float = COOLDOWN_S
     dt_s: float = 60.0
     gain_K_per_m: tuple[float, ...] | None = None
     inner_offset_K: float | None = None
@@ -228,7 +230,7 @@ class RunConfig:
         if cp.inner_offset_K != cp0.inner_offset_K:
             out.append(f"inner-offset-{_number_name(cp.inner_offset_K)}K")
         if cp.hold_min_K != cp0.hold_min_K:
-            out.append(f"hold-{_number_name(cp.hold_min_K - 273.15)}C")
+            out.append(f"hold-{_number_name(kelvin_to_celsius(cp.hold_min_K))}C")
         if self.record_every != default.record_every:
             out.append(f"record-every-{self.record_every}")
         return out
@@ -247,12 +249,12 @@ class RunConfig:
             "integral_diagonal_K_per_mm_h": list(np.diag(cp.integral_matrix) * 3600.0
                                                  / GAIN_SCALE),
             "accommodation": cp.accommodation,
-            "blanket_limit_degC": cp.blanket_limit_K - 273.15,
+            "blanket_limit_degC": kelvin_to_celsius(cp.blanket_limit_K),
             "faults": [f.spec for f in self.faults],
             "mode": self.mode,
             "duration_h": self.duration_s / 3600.0,
             "step_s": self.dt_s,
-            "hold_min_degC": cp.hold_min_K - 273.15,
+            "hold_min_degC": kelvin_to_celsius(cp.hold_min_K),
             "gain_diagonal_K_per_mm": list(np.diag(cp.gain_matrix) / GAIN_SCALE),
             "gain_is_diagonal": bool(np.count_nonzero(cp.gain_matrix - np.diag(
                 np.diag(cp.gain_matrix))) == 0),
@@ -272,14 +274,15 @@ def controller_fmu_parameters(cp: ControllerParameters) -> dict:
               "sensor_check": cp.sensor_check, "residual_persistence": cp.residual_persistence,
               "flatline_samples": cp.flatline_samples}
     params.update(dict(scalar_fields(cp)))
-    params.update({f"tc_threshold_{z + 1}": v for z, v in enumerate(cp.residual_threshold_K)})
-    params.update({f"tc_jump_{z + 1}": v for z, v in enumerate(cp.jump_threshold_K)})
-    params.update({f"natural_profile_K_{j + 1}": v for j, v in enumerate(cp.natural_profile_K)})
-    params.update({f"y_desired_{j + 1}": v for j, v in enumerate(cp.desired_deflection_m)})
-    params.update({f"K_{i + 1}_{j + 1}": float(cp.gain_matrix[i, j])
-                   for i in range(n) for j in range(n)})
-    params.update({f"Ki_{i + 1}_{j + 1}": float(cp.integral_matrix[i, j])
-                   for i in range(n) for j in range(n)})
+    C = CONTROLLER
+    for key, values in (("tc_threshold", cp.residual_threshold_K),
+                        ("tc_jump", cp.jump_threshold_K),
+                        ("natural_profile", cp.natural_profile_K),
+                        ("y_desired", cp.desired_deflection_m)):
+        params.update({C[key].name(k + 1): v for k, v in enumerate(values)})
+    for key, matrix in (("gain", cp.gain_matrix), ("integral_gain", cp.integral_matrix)):
+        params.update({C[key].name((i + 1, j + 1)): float(matrix[i, j])
+                       for i in range(n) for j in range(n)})
     return params
 
 
@@ -303,7 +306,7 @@ def summarise(result: Trajectory, config: RunConfig, peak_m: float,
               ppk_uncontrolled_m: float) -> dict:
     """Metrics of one run (deflections in % of the uncontrolled peak): the run's
     :class:`~turbineshell.core.closed_loop.LoopSummary`, by the rules the campaign's
-    summaries use (:func:`~turbineshell.core.closed_loop.summary_of`), in the units of
+    summaries use (:func:`~turbineshell.core.results.summary_of`), in the units of
     ``summary.json``."""
     s = summary_of(result, config.controller())
     ppk = float(s.mid_max_m[0] - s.mid_min_m[0])
@@ -326,8 +329,9 @@ def summarise(result: Trajectory, config: RunConfig, peak_m: float,
         "relay_operations_by_zone": ops.tolist(),
         "heater_energy_kWh": float(s.heater_energy_J[0] / 3.6e6),
         "mean_heater_power_kW": float(s.heater_energy_J[0] / result.time_s[-1] / 1e3),
-        "max_blanket_temperature_degC": float(s.blanket_max_K[0] - 273.15),
-        "final_mean_shell_temperature_degC": float(result.shell_K[-1, :, 0].mean() - 273.15),
+        "max_blanket_temperature_degC": float(kelvin_to_celsius(s.blanket_max_K[0])),
+        "final_mean_shell_temperature_degC": float(
+            kelvin_to_celsius(result.shell_K[-1, :, 0].mean())),
         "detected_faults": detected_faults(result),
         "detected_thermocouple_faults": detected_thermocouple_faults(result),
     }
@@ -388,27 +392,29 @@ def write_timeseries(path: Path, result: Trajectory, every: int) -> None:
     # references exist every `every` steps; the final row repeats the last one
     ref_rows = np.minimum(rows // every, result.references_K[..., 0].shape[0] - 1)
     columns = {"time_s": result.time_s[rows], "time_h": result.time_s[rows] / 3600.0}
+    P, E, C = PLANT, ESTIMATOR, CONTROLLER
+    # columns named after the FMU variables (and their unit, see PortGroup.column)
     for z in range(20):
-        columns[f"T_zone_{z + 1}_K"] = result.zone_K[..., 0][rows, z]
+        columns[P["T_zone"].column(z + 1)] = result.zone_K[..., 0][rows, z]
     for z in range(20):
-        columns[f"T_ref_{z + 1}_K"] = result.references_K[..., 0][ref_rows, z]
+        columns[C["T_ref"].column(z + 1)] = result.references_K[..., 0][ref_rows, z]
     for z in range(20):
-        columns[f"heater_cmd_{z + 1}"] = result.heater_command[..., 0][rows, z].astype(int)
+        columns[C["heater_cmd"].column(z + 1)] = result.heater_command[..., 0][rows, z].astype(int)
     for z in range(20):
         columns[f"heater_input_{z + 1}"] = result.heater_on[..., 0][rows, z].astype(int)
     for z in range(20):
-        columns[f"isolate_{z + 1}"] = result.isolate[..., 0][rows, z].astype(int)
+        columns[C["isolate"].column(z + 1)] = result.isolate[..., 0][rows, z].astype(int)
     for z in range(20):
-        columns[f"P_heater_{z + 1}_W"] = result.power_W[..., 0][rows, z]
+        columns[P["P_heater"].column(z + 1)] = result.power_W[..., 0][rows, z]
     for j in range(10):
-        columns[f"y_station_{j + 1}_m"] = result.deflection_m[..., 0][rows, j]
-    columns["y_mid_m"] = result.deflection_m[..., 0][rows, -1]
+        columns[E["y_station"].column(j + 1)] = result.deflection_m[..., 0][rows, j]
+    columns[E["y_mid"].column()] = result.deflection_m[..., 0][rows, -1]
     for j in range(10):
-        columns[f"y_est_{j + 1}_m"] = result.deflection_estimate_m[..., 0][rows, j]
-    columns["T_rotor_K"] = result.rotor_K[..., 0][rows]
-    columns["T_blanket_max_K"] = result.blanket_K[..., 0][rows].max(axis=1)
-    columns["E_heater_J"] = result.heater_energy_J[..., 0][rows]
-    columns["E_loss_J"] = result.loss_energy_J[..., 0][rows]
+        columns[C["y_est"].column(j + 1)] = result.deflection_estimate_m[..., 0][rows, j]
+    columns[P["T_rotor"].column()] = result.rotor_K[..., 0][rows]
+    columns[P["blanket_max"].column()] = result.blanket_K[..., 0][rows].max(axis=1)
+    columns[P["E_heater"].column()] = result.heater_energy_J[..., 0][rows]
+    columns[P["E_loss"].column()] = result.loss_energy_J[..., 0][rows]
     with replaced_atomically(path) as tmp, open(tmp, "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(columns)

@@ -23,6 +23,7 @@ from orchestration.case.baseline import uncontrolled_baseline
 from orchestration.case.study import RunConfig, cosimulate, summarise
 from orchestration.cosim.master import SimulationError
 from orchestration.interop.fmus import REPO_ROOT, ensure_built
+from turbineshell.core.units import COOLDOWN_S
 from turbineshell.faults import parse_faults
 
 #: (paper's case, faults here, the paper's peak-to-peak [%], the paper's mitigation)
@@ -52,7 +53,7 @@ CONTROLLERS = (("paper", "paper", True), ("robust", "robust", True),
 def run_table(log=print) -> list[dict]:
     """Co-simulate every Table 1 case through the FMUs for each controller."""
     fmus = ensure_built()
-    base = uncontrolled_baseline(60.0, 300 * 3600.0)
+    base = uncontrolled_baseline(60.0, COOLDOWN_S)
     peak, ppk_unc = base.peak_m, base.ppk_m
     rows = []
     for (case, specs, paper, _), (label, name, isolation) in (

@@ -59,7 +59,7 @@ import numpy as np
 
 from orchestration.cosim.fmi import FmuCallError, FmuInstance
 from turbineshell.core import DeflectionModel, ShellParameters
-from turbineshell.core.closed_loop import Trajectory
+from turbineshell.core.results import Trajectory
 from turbineshell.core.sensors import Thermocouples
 from turbineshell.core.validation import steps_of
 from turbineshell.faults import (
@@ -70,10 +70,9 @@ from turbineshell.faults import (
     onset_step,
     sensor_faults,
 )
+from turbineshell.fmu.interface import CONTROLLER, ELEMENTS, ESTIMATOR, N_PER_HALF, PLANT, links
 
-N = 10
-ZONES = range(1, 2 * N + 1)
-NODES = range(N + 2)
+N = N_PER_HALF
 
 
 #: Plant parameters that also define the beam of the true-deflection evaluation.
@@ -205,10 +204,9 @@ def run_cosimulation(
             # libcosim passes the plant's initial outputs to the estimator while both
             # are in initialisation, so the estimate the controller gets in step 0 is
             # that of the initial state
-            t0 = plant.get_values([f"T_zone_{z}" for z in ZONES])
-            estimator_inputs = {f"T_{half}_{j}": t0[f"T_zone_{j + offset}"]
-                                for half, offset in (("upper", 0), ("lower", N))
-                                for j in range(1, N + 1)}
+            zone_inputs = _zone_inputs()
+            t0 = plant.get_values(list(zone_inputs))
+            estimator_inputs = {b: t0[a] for a, b in zone_inputs.items()}
         estimator.initialize(0.0, duration_s, estimator_inputs)
         controller.initialize(0.0, duration_s, controller_parameters or {})
         # the evaluation beam must be the plant's, whatever the user set on it
@@ -228,29 +226,50 @@ def _open(instances, path, name) -> FmuInstance:
     return inst
 
 
+def _zone_inputs() -> dict[str, str]:
+    """Plant zone-temperature output -> estimator input, zones 1..20 in order (the
+    declared links: upper zones to the upper nodes 1..10, lower zones to the lower)."""
+    return dict(pair for link in links("plant", "T_zone", "estimator") for pair in link.pairs())
+
+
+def _link_names(start: str, start_group: str, end: str, end_group: str) -> list[str]:
+    """The inputs ``end_group`` of ``end`` fed by ``start_group`` of ``start``, as the
+    declared link orders them (checked: the whole output group feeds the whole input
+    group in their own orders, so the loop copies between buffers slice to slice)."""
+    (link,) = [k for k in links(start, start_group, end) if k.end_group == end_group]
+    sources, targets = zip(*link.pairs(), strict=True)
+    if (list(sources) != ELEMENTS[start][start_group].names()
+            or list(targets) != ELEMENTS[end][end_group].names()):
+        raise SimulationError(f"the declared link {start}.{start_group} -> {end}.{end_group} "
+                              "does not feed the whole group in order")
+    return list(targets)
+
+
+def _port(inst, group):
+    return inst.port(group.names(), group.type)
+
+
 def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_faults, progress,
           record_every, geometry, jacobi=False, thermocouples=None):
-    pcol = _Columns(T_zone=[f"T_zone_{z}" for z in ZONES],
-                    T_upper=[f"T_upper_{j}" for j in NODES],
-                    T_lower=[f"T_lower_{j}" for j in NODES],
-                    T_blanket=[f"T_blanket_{z}" for z in ZONES], T_rotor=["T_rotor"],
-                    P_heater=[f"P_heater_{z}" for z in ZONES], E_heater=["E_heater"],
-                    E_loss=["E_loss"], E_stored=["E_stored"])
+    P, C = PLANT, CONTROLLER
+    pcol = _Columns(**{key: P[key].names() for key in (
+        "T_zone", "T_upper", "T_lower", "T_blanket", "T_rotor", "P_heater", "E_heater",
+        "E_loss", "E_stored")})
     plant_out = plant.port(pcol.names)
-    plant_cmd = plant.port([f"heater_cmd_{z}" for z in ZONES], "Boolean")
-    plant_isolate = plant.port([f"isolate_{z}" for z in ZONES], "Boolean")
-    est_in = estimator.port([f"T_upper_{j}" for j in range(1, N + 1)]
-                            + [f"T_lower_{j}" for j in range(1, N + 1)])
-    est_out = estimator.port([f"y_station_{j}" for j in range(1, N + 1)])
-    ccol = _Columns(T_zone=[f"T_zone_{z}" for z in ZONES],
-                    y_est=[f"y_est_{j}" for j in range(1, N + 1)],
-                    P_heater=[f"P_heater_{z}" for z in ZONES],
-                    T_blanket=[f"T_blanket_{z}" for z in ZONES])
+    plant_cmd, plant_isolate = _port(plant, P["heater_cmd"]), _port(plant, P["isolate"])
+    est_in = estimator.port(list(_zone_inputs().values()))
+    est_out = _port(estimator, ESTIMATOR["y_station"])
+    # the controller's inputs, each fed as the declared links say
+    ccol = _Columns(T_zone=_link_names("plant", "T_zone", "controller", "T_zone"),
+                    y_est=_link_names("estimator", "y_station", "controller", "y_est"),
+                    P_heater=_link_names("plant", "P_heater", "controller", "P_heater"),
+                    T_blanket=_link_names("plant", "T_blanket", "controller", "T_blanket"))
     ctrl_in = controller.port(ccol.names)
-    ctrl_cmd = controller.port([f"heater_cmd_{z}" for z in ZONES], "Boolean")
-    ctrl_isolate = controller.port([f"isolate_{z}" for z in ZONES], "Boolean")
-    ctrl_ref = controller.port([f"T_ref_{z}" for z in ZONES])
-    ctrl_ops = controller.port([f"relay_operations_{z}" for z in ZONES], "Integer")
+    ctrl_cmd, ctrl_isolate = _port(controller, C["heater_cmd"]), _port(controller, C["isolate"])
+    _link_names("controller", "heater_cmd", "plant", "heater_cmd")  # the whole group, in order
+    _link_names("controller", "isolate", "plant", "isolate")
+    ctrl_ref = _port(controller, C["T_ref"])
+    ctrl_ops = _port(controller, C["relay_operations"])
 
     rows = np.zeros((n_steps + 1, len(pcol.names)))
     y_est = np.zeros((n_steps + 1, N))
@@ -330,7 +349,7 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
     nn = N + 2
     shell = rows[:, pcol.span("T_upper", "T_lower")]
     model = DeflectionModel(ShellParameters(**geometry))
-    fault_kind = controller.port([f"fault_kind_{z}" for z in ZONES], "Integer").pull()
+    fault_kind = _port(controller, CONTROLLER["fault_kind"]).pull()
 
     def run(a):  # one run: the trailing runs axis of a Trajectory
         return np.asarray(a)[..., None]
@@ -352,9 +371,8 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
         isolate=run(isolated),
         relay_operations=run(ctrl_ops.pull().astype(int)),
         fault_kind=run(fault_kind.astype(int)),
-        fault_time_s=run(controller.port([f"fault_time_{z}" for z in ZONES]).pull().copy()),
+        fault_time_s=run(_port(controller, CONTROLLER["fault_time"]).pull().copy()),
         reference_time_s=np.arange(refs.shape[0]) * record_every * dt_s,
-        sensor_time_s=run(controller.port([f"tc_fault_time_{z}" for z in ZONES])
-                          .pull().copy()),
+        sensor_time_s=run(_port(controller, CONTROLLER["tc_fault_time"]).pull().copy()),
     )
     return result

@@ -1,14 +1,20 @@
-"""Interface tables of the FMUs, generated from their model descriptions.
+"""Interface tables of the FMUs and the closed loop's system files, all generated.
 
-    python -m orchestration.interop.interface_tables          # rewrite the tables
+    python -m orchestration.interop.interface_tables          # rewrite them
     python -m orchestration.interop.interface_tables --check  # exit 1 if one is out of date
 
-Numbered families (``T_zone_1`` .. ``T_zone_20``) are folded into one row.
-The tables sit in each component README between the markers
-``<!-- interface:begin -->`` and ``<!-- interface:end -->``, and all three in
-``docs/fmus.md`` (*Using the FMUs in your simulator*), between
+From the FMUs' model descriptions (built from the declaration of their ports,
+:mod:`turbineshell.fmu.interface`): the interface tables. Numbered families
+(``name_1`` .. ``name_20``) are folded into one row. The tables sit in each component
+README between the markers ``<!-- interface:begin -->`` and ``<!-- interface:end -->``,
+and all three in ``docs/fmus.md`` (*Using the FMUs in your simulator*), between
 ``<!-- interface:NAME:begin -->`` and ``<!-- interface:NAME:end -->``. The top-level
 README links to them and holds none.
+
+From the declaration itself (:func:`declared_files`, no FMU needed): the wiring table
+of ``docs/fmus.md`` (between ``<!-- wiring:begin -->`` and ``<!-- wiring:end -->``),
+``systems/osp/OspSystemStructure.xml`` and ``systems/ssp/SystemStructure.ssd``
+(:func:`orchestration.interop.ssp.generated_systems`).
 """
 
 from __future__ import annotations
@@ -21,8 +27,11 @@ from pathlib import Path
 from fmpy import read_model_description
 
 from orchestration.interop.fmus import FMU_SOURCES, REPO_ROOT, ensure_built
+from turbineshell.fmu import interface
 
 BEGIN, END = "<!-- interface:begin -->", "<!-- interface:end -->"
+WIRING = "wiring"
+FMUS_DOC = REPO_ROOT / "docs" / "fmus.md"
 _FAMILY = re.compile(r"^(.*?)(\d+)$")
 
 
@@ -90,7 +99,42 @@ def markers(name: str | None = None) -> tuple[str, str]:
     """Begin and end markers, plain (component README) or named (docs/fmus.md)."""
     if name is None:
         return BEGIN, END
+    if name == WIRING:
+        return "<!-- wiring:begin -->", "<!-- wiring:end -->"
     return f"<!-- interface:{name}:begin -->", f"<!-- interface:{name}:end -->"
+
+
+def _span(group, indices) -> str:
+    """```T_zone_1..10``` for a run of consecutive indices of a group."""
+    first, last = indices[0], indices[-1]
+    if group.scalar:
+        return f"`{group.name()}`"
+    if len(indices) == 1:
+        return f"`{group.name(first)}`"
+    assert list(indices) == list(range(first, last + 1)), indices
+    return f"`{group.pattern.format(**{group.index: f'{first}..{last}'})}`"
+
+
+def wiring_table() -> str:
+    """Markdown table of the closed loop's links (:data:`turbineshell.fmu.interface.LINKS`)."""
+    lines = ["Generated from `turbineshell.fmu.interface.LINKS` "
+             "(`python -m orchestration.interop.interface_tables`).", "",
+             "| from (output) | to (input) | what |", "|---|---|---|"]
+    for link in interface.LINKS:
+        kind = f" ({link.type})" if link.type != "Real" else ""
+        lines.append(f"| {link.start} {_span(link.source(), link.start_indices)}{kind} "
+                     f"| {link.end} {_span(link.target(), link.end_indices)} | {link.note} |")
+    return "\n".join(lines)
+
+
+def declared_files() -> dict[Path, str]:
+    """Every file (its whole new text) generated from the declaration alone: the wiring
+    table in docs/fmus.md, the OSP-IS configuration and the SSD."""
+    from orchestration.interop.ssp import generated_systems
+
+    files = {FMUS_DOC: render(FMUS_DOC.read_text(), wiring_table(), WIRING)}
+    files.update(generated_systems())
+    return files
 
 
 def render(text: str, body: str, name: str | None = None) -> str:
@@ -115,8 +159,13 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m orchestration.interop.interface_tables")
     parser.add_argument("--check", action="store_true", help="only check, exit 1 if stale")
     args = parser.parse_args(argv)
-    fmus = ensure_built()
     stale = []
+    for path, new in declared_files().items():
+        if not path.is_file() or path.read_text() != new:
+            stale.append(f"{path.relative_to(REPO_ROOT)}")
+            if not args.check:
+                path.write_text(new)
+    fmus = ensure_built()
     for path, name, fmu in targets(fmus):
         old = path.read_text()
         new = render(old, table(fmu), name)
@@ -125,7 +174,7 @@ def main(argv=None) -> int:
             if not args.check:
                 path.write_text(new)
     if args.check and stale:
-        print("interface tables out of date: " + ", ".join(map(str, stale)), file=sys.stderr)
+        print("generated files out of date: " + ", ".join(map(str, stale)), file=sys.stderr)
         return 1
     return 0
 

@@ -9,6 +9,11 @@ Sources, in the repository:
 - ``systems/ssp/SystemStructure.ssd``: the same system as an SSP 1.0 system
   structure, with inline ParameterBindings (see the file's header comment).
 
+Both system files are generated (:func:`osp_text`, :func:`ssd_text`) from the
+declaration of the FMUs' ports and of the closed loop's links,
+:mod:`turbineshell.fmu.interface`, by ``python -m orchestration.interop.interface_tables``
+(``--check`` to compare); ``tests/test_ports.py`` fails when a committed file differs.
+
 :func:`build_ssp` packages the SSD and the three built FMUs (``resources/*.fmu``)
 into ``TurbineShellClosedLoop.ssp``; :func:`ensure_ssp` does so when the
 package is missing or older than the SSD or an FMU, and is called at the end of
@@ -52,10 +57,10 @@ import numpy as np
 from orchestration.interop.fmus import FMU_SOURCES, REPO_ROOT, fmu_dir, fmu_path
 from turbineshell.core.validation import steps_of
 from turbineshell.files import replaced_atomically
+from turbineshell.fmu import interface
+from turbineshell.fmu.interface import CONTROLLER, N_PER_HALF, PLANT, STATIONS
 
-N = 10
-ZONES = range(1, 2 * N + 1)
-STATIONS = range(1, N + 1)
+N = N_PER_HALF
 
 SYSTEMS_DIR = REPO_ROOT / "systems"
 OSP_CONFIG = SYSTEMS_DIR / "osp" / "OspSystemStructure.xml"
@@ -73,9 +78,9 @@ SSP_NAME = "TurbineShellClosedLoop.ssp"
 #: (the element names are the master's FMU instance names).
 ELEMENTS = {"plant": "plant", "estimator": "deflection", "controller": "controller"}
 
-#: The parameters the SSD binds (keep in step with systems/ssp/SystemStructure.ssd).
-SSD_PLANT_PARAMETERS = {"heater_failed_15": True}
-SSD_CONTROLLER_PARAMETERS = {"mode": 2} | {f"K_{j}_{j}": 1e5 for j in STATIONS}
+#: The parameters the SSD binds (systems/ssp/SystemStructure.ssd is generated with them).
+SSD_PLANT_PARAMETERS = {PLANT["heater_failed"].name(15): True}
+SSD_CONTROLLER_PARAMETERS = {"mode": 2} | {CONTROLLER["gain"].name((j, j)): 1e5 for j in STATIONS}
 
 _OSP_NS = {"osp": "http://opensimulationplatform.com/MSMI/OSPSystemStructure"}
 _SSD_NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -95,19 +100,9 @@ class Connection:
 
 
 def closed_loop_connections() -> tuple[Connection, ...]:
-    """The master's wiring (:func:`orchestration.cosim.master._loop`), one entry per scalar."""
-    c = Connection
-    return tuple(
-        [c("plant", f"T_zone_{j}", "estimator", f"T_upper_{j}") for j in STATIONS]
-        + [c("plant", f"T_zone_{j + N}", "estimator", f"T_lower_{j}") for j in STATIONS]
-        + [c("estimator", f"y_station_{j}", "controller", f"y_est_{j}") for j in STATIONS]
-        + [c("plant", f"T_zone_{z}", "controller", f"T_zone_{z}") for z in ZONES]
-        + [c("plant", f"P_heater_{z}", "controller", f"P_heater_{z}") for z in ZONES]
-        + [c("controller", f"heater_cmd_{z}", "plant", f"heater_cmd_{z}", "Boolean")
-           for z in ZONES]
-        + [c("plant", f"T_blanket_{z}", "controller", f"T_blanket_{z}") for z in ZONES]
-        + [c("controller", f"isolate_{z}", "plant", f"isolate_{z}", "Boolean")
-           for z in ZONES])
+    """The declared wiring (:data:`turbineshell.fmu.interface.LINKS`, which the master's
+    :func:`orchestration.cosim.master._loop` exchanges), one entry per scalar."""
+    return tuple(Connection(*c) for c in interface.connections())
 
 
 def default_fmus() -> dict[str, Path]:
@@ -424,9 +419,8 @@ def sensor_fault_scenario(spec: str, end_s: float = 1080000.0) -> dict:
         else:
             raise LibcosimError(f"{spec}: a libcosim scenario can override or bias an input, "
                                 "not freeze or ramp it; use the fmpy master")
-        half, station = ("upper", ov.zone) if ov.zone <= N else ("lower", ov.zone - N)
-        for model, variable in (("controller", f"T_zone_{ov.zone}"),
-                                ("estimator", f"T_{half}_{station}")):
+        # every input the plant's thermocouple output feeds reads the faulty value
+        for model, variable in interface.readers("plant", PLANT["T_zone"].name(ov.zone)):
             events.append({"time": ov.onset_s, "model": model, "variable": variable,
                            "action": action, "value": value})
     return {
@@ -442,10 +436,12 @@ def sensor_fault_scenario(spec: str, end_s: float = 1080000.0) -> dict:
 
 def _log_config(path: Path) -> Path:
     """A file-observer configuration: the heater commands at the plant and the controller."""
-    names = "".join(f'    <variable name="heater_cmd_{z}"/>\n' for z in ZONES)
+    def names(ports):
+        return "".join(f'    <variable name="{n}"/>\n' for n in ports["heater_cmd"].names())
+
     path.write_text('<simulators timeStampedFileNames="false">\n' + "".join(
-        f'  <simulator name="{sim}" decimationFactor="1">\n{names}  </simulator>\n'
-        for sim in ("plant", "controller")) + "</simulators>\n")
+        f'  <simulator name="{sim}" decimationFactor="1">\n{names(ports)}  </simulator>\n'
+        for sim, ports in (("plant", PLANT), ("controller", CONTROLLER))) + "</simulators>\n")
     return path
 
 
@@ -488,8 +484,8 @@ def _run(create, n_steps, dt_s, scenarios, read_back, tmp: Path) -> LibcosimResu
     # (the unbuffered one keeps only the last 10 000 samples in libcosimc 0.11)
     series = CosimObserver.CosimObserver.create_time_series(buffer_size=n_steps + 1)
     execution.add_observer(series)
-    nodes = [f"T_upper_{j}" for j in range(N + 2)] + [f"T_lower_{j}" for j in range(N + 2)]
-    powers = [f"P_heater_{z}" for z in ZONES]
+    nodes = PLANT["T_upper"].names() + PLANT["T_lower"].names()
+    powers = PLANT["P_heater"].names()
     for name in nodes + powers:
         if not series.start_time_series(index["plant"], variables["plant"][name].reference,
                                         CosimVariableType.REAL):
@@ -591,7 +587,7 @@ def plant_initial_outputs(plant_fmu: Path | None = None) -> np.ndarray:
     """
     from orchestration.cosim.fmi import FmuInstance
 
-    names = [f"T_zone_{z}" for z in ZONES]
+    names = PLANT["T_zone"].names()
     with FmuInstance(plant_fmu or fmu_path("plant"), "plant-initialisation-probe") as inst:
         fmu = inst.fmu
         inst.call("fmi2SetupExperiment", fmu.fmi2SetupExperiment, fmu.component,
@@ -600,6 +596,179 @@ def plant_initial_outputs(plant_fmu: Path | None = None) -> np.ndarray:
                   fmu.component)
         values = inst.get_values(names)
     return np.array([values[n] for n in names])
+
+
+# ---------------------------------------------------------------------- generated sources
+_OSP_HEADER = """\
+<?xml version="1.0" encoding="utf-8"?>
+<!--
+  turbineshell closed loop for libcosim (OSP-IS system structure).
+
+  Generated from the declared wiring (turbineshell.fmu.interface.LINKS, which
+  orchestration/cosim/master.py exchanges) by
+  python -m orchestration.interop.interface_tables: do not edit. Every
+  connection is output (first Variable) -> input (second Variable). Sources
+  are relative to this file: build them with ./build_fmus.sh first.
+  Base step 60 s (OSP-IS times are in seconds; libcosimpy's API uses ns).
+  libcosim's fixedStep algorithm is Jacobi: every FMU steps from t_k with the
+  outputs of the other FMUs after step k-1; orchestration.cosim.master's
+  scheme="jacobi" reproduces it. libcosim initialises the loop only because
+  the plant reports its initial state in Initialization Mode. See
+  systems/README.md; run with orchestration.interop.ssp.run_osp or
+  python -m orchestration.interop.ssp compare osp.
+-->
+"""
+_SSD_HEADER = """\
+<?xml version="1.0" encoding="UTF-8"?>
+<!--
+  turbineshell closed loop as an SSP 1.0 system structure (source of
+  TurbineShellClosedLoop.ssp; orchestration/interop/ssp.py packages it with the three
+  FMUs under resources/, ./build_fmus.sh writes build/fmus/TurbineShellClosedLoop.ssp).
+
+  Generated from the declared ports and wiring (turbineshell.fmu.interface, which
+  orchestration/cosim/master.py exchanges) and SSD_PLANT_PARAMETERS /
+  SSD_CONTROLLER_PARAMETERS of orchestration/interop/ssp.py by
+  python -m orchestration.interop.interface_tables: do not edit. Every Connection
+  names its startElement and endElement (libcosim requires both).
+
+  Case bound by the ParameterBindings (inline ParameterValues, applied by
+  libcosim before initialisation; fmpy's simulate_ssp ignores them):
+    plant      heater_failed_15 = true   heater of lower zone 15 (under upper
+               zone 5) failed open, the paper's Table 1 "one failed heater" case;
+    controller mode = 2 (full cascade) and the outer-loop gain K = 100 K/mm
+               (1e5 K/m) on the diagonal, twice the paper's 50 K/mm (the
+               other entries keep their default 0).
+  SI units throughout (K, W, m); the DefaultExperiment is the 300 h cooldown
+  at the 60 s base step (libcosim's fixed-step algorithm, OSP annotation).
+
+  libcosim (CosimExecution.from_ssp_file) runs it (it needs the plant's
+  initial state in Initialization Mode, which the plant reports); fmpy's
+  simulate_ssp cannot (every connector starts at 0.0, which the estimator
+  refuses). See systems/README.md.
+-->
+"""
+#: What the SSD says of each component, and the names of its bound parameter sets.
+_SSD_COMPONENTS = {
+    "plant": ("shell halves, heating blankets, rotor (fmus/plant)", "failed-heater-15"),
+    "estimator": ("stringed-beam deflection estimate from the 20 thermocouples "
+                  "(fmus/deflection)", None),
+    "controller": ("cascaded relay controller (fmus/controller)", "full-cascade-100-K-per-mm"),
+}
+_SSD_SYSTEM = ("Fault-tolerant thermal control of steam-turbine shell deflections: plant, "
+               "deflection estimator and cascaded controller")
+BASE_STEP_S, STOP_TIME_S = 60.0, 1080000.0
+
+
+def _model_name(element: str) -> str:
+    return FMU_SOURCES[ELEMENTS[element]][1]
+
+
+def osp_text() -> str:
+    """``systems/osp/OspSystemStructure.xml`` as the declared wiring generates it."""
+    lines = [f'<OspSystemStructure xmlns="{_OSP_NS["osp"]}" version="0.1">',
+             "    <StartTime>0.0</StartTime>",
+             f"    <BaseStepSize>{BASE_STEP_S!r}</BaseStepSize>",
+             "    <Algorithm>fixedStep</Algorithm>", "    <Simulators>"]
+    lines += [f'        <Simulator name="{element}" source="../../build/fmus/'
+              f'{_model_name(element)}.fmu" stepSize="{BASE_STEP_S!r}"/>' for element in ELEMENTS]
+    lines += ["    </Simulators>", "    <Connections>"]
+    for link in interface.LINKS:
+        kind = f" ({link.type})" if link.type != "Real" else ""
+        lines.append(f"        <!-- {link.start} -> {link.end}{kind}: {link.note} -->")
+        for a, b in link.pairs():
+            lines += ["        <VariableConnection>",
+                      f'            <Variable simulator="{link.start}" name="{a}"/>',
+                      f'            <Variable simulator="{link.end}" name="{b}"/>',
+                      "        </VariableConnection>"]
+    lines += ["    </Connections>", "</OspSystemStructure>"]
+    return _OSP_HEADER + "\n".join(lines) + "\n"
+
+
+def _ssv_value(group, value) -> str:
+    if isinstance(value, bool | np.bool_):
+        return f'<ssv:Boolean value="{str(bool(value)).lower()}"/>'
+    if isinstance(value, int | np.integer):
+        return f'<ssv:Integer value="{int(value)}"/>'
+    unit = f' unit="{group.si_unit}"' if group is not None and group.si_unit else ""
+    return f'<ssv:Real value="{float(value)!r}"{unit}/>'
+
+
+def ssd_text() -> str:
+    """``systems/ssp/SystemStructure.ssd`` as the declared ports, wiring and the bound
+    parameters (:data:`SSD_PLANT_PARAMETERS`, :data:`SSD_CONTROLLER_PARAMETERS`)
+    generate it: each component's connectors are its connected ports, in the
+    declaration's order."""
+    connected = {(s, a) for s, a, _, _, _ in interface.connections()}
+    connected |= {(e, b) for _, _, e, b, _ in interface.connections()}
+    bindings = {"plant": SSD_PLANT_PARAMETERS, "estimator": {},
+                "controller": SSD_CONTROLLER_PARAMETERS}
+    units: list[str] = []
+    lines = ["<ssd:SystemStructureDescription"]
+    lines += [f'    xmlns:{k}="{_SSD_NS[k]}"' for k in ("ssc", "ssd", "ssv")]
+    lines += ['    xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations"',
+              '    version="1.0" name="TurbineShellClosedLoop">',
+              f'  <ssd:System name="TurbineShellClosedLoop" description="{_SSD_SYSTEM}">',
+              "    <ssd:Elements>"]
+    for element, ports in interface.ELEMENTS.items():
+        comment, set_name = _SSD_COMPONENTS[element]
+        lines += [f"      <!-- {comment} -->",
+                  f'      <ssd:Component name="{element}" source="resources/'
+                  f'{_model_name(element)}.fmu" type="application/x-fmu-sharedlibrary">',
+                  "        <ssd:Connectors>"]
+        for group in ports:
+            if group.causality not in ("input", "output"):
+                continue
+            for name in group.names():
+                if (element, name) not in connected:
+                    continue
+                if group.type == "Real":
+                    unit = group.si_unit
+                    units += [unit] if unit and unit not in units else []
+                    kind = f'<ssc:Real unit="{unit}"/>' if unit else "<ssc:Real/>"
+                else:
+                    kind = f"<ssc:{group.type}/>"
+                lines.append(f'          <ssd:Connector name="{name}" '
+                             f'kind="{group.causality}">{kind}</ssd:Connector>')
+        lines.append("        </ssd:Connectors>")
+        if bindings[element]:
+            lines += ["        <ssd:ParameterBindings>", "          <ssd:ParameterBinding>",
+                      "            <ssd:ParameterValues>",
+                      f'              <ssv:ParameterSet version="1.0" name="{set_name}">',
+                      "                <ssv:Parameters>"]
+            for name, value in bindings[element].items():
+                group = ports.lookup(name)
+                unit = group.si_unit if group is not None else None
+                if unit and not isinstance(value, bool | int) and unit not in units:
+                    units.append(unit)
+                lines.append(f'                  <ssv:Parameter name="{name}">'
+                             f"{_ssv_value(group, value)}</ssv:Parameter>")
+            lines += ["                </ssv:Parameters>", "              </ssv:ParameterSet>",
+                      "            </ssd:ParameterValues>", "          </ssd:ParameterBinding>",
+                      "        </ssd:ParameterBindings>"]
+        lines.append("      </ssd:Component>")
+    lines += ["    </ssd:Elements>", "    <ssd:Connections>"]
+    lines += [f'      <ssd:Connection startElement="{s}" startConnector="{a}" endElement="{e}" '
+              f'endConnector="{b}"/>' for s, a, e, b, _ in interface.connections()]
+    lines += ["    </ssd:Connections>", "  </ssd:System>", "  <ssd:Units>"]
+    from turbineshell.fmu.build import KNOWN_UNITS
+
+    for unit in units:
+        base = " ".join(f'{k}="{v}"' for k, v in KNOWN_UNITS[unit][0].items())
+        lines.append(f'    <ssc:Unit name="{unit}"><ssc:BaseUnit {base}/></ssc:Unit>')
+    lines += ["  </ssd:Units>",
+              f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{STOP_TIME_S!r}">',
+              "    <ssd:Annotations>",
+              '      <ssc:Annotation type="com.opensimulationplatform">',
+              "        <osp:Algorithm>",
+              f'          <osp:FixedStepAlgorithm baseStepSize="{BASE_STEP_S!r}"/>',
+              "        </osp:Algorithm>", "      </ssc:Annotation>", "    </ssd:Annotations>",
+              "  </ssd:DefaultExperiment>", "</ssd:SystemStructureDescription>"]
+    return _SSD_HEADER + "\n".join(lines) + "\n"
+
+
+def generated_systems() -> dict[Path, str]:
+    """The system files generated from the declaration, by path."""
+    return {OSP_CONFIG: osp_text(), SSD_SOURCE: ssd_text()}
 
 
 # ---------------------------------------------------------------------- comparison

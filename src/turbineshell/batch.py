@@ -41,6 +41,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from turbineshell.core.units import COOLDOWN_S
+
 from . import _products
 from .core import rules
 from .core.closed_loop import LoopSummary, OutputMap, input_masks
@@ -534,7 +536,7 @@ def simulate_batch(
     controller: ControllerParameters,
     conditions,
     *,
-    duration_s: float = 300 * 3600.0,
+    duration_s: float = COOLDOWN_S,
     dt_s: float = 60.0,
     input_override: np.ndarray | None = None,
     sensor_faults: SensorFaults | None = None,

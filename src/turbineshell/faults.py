@@ -61,6 +61,8 @@ from turbineshell.core.sensors import (
     TC_OPEN_READING_K,
     TC_STUCK,
 )
+from turbineshell.core.units import kelvin_to_celsius
+from turbineshell.fmu.interface import CONTROLLER, PLANT, PLANT_ZONE_CONDITIONS
 
 N_ZONES = 20
 AIRGAP_DEFAULT = 20.0
@@ -82,8 +84,17 @@ class FaultSpecError(ValueError):
 class ParameterOverride:
     """Set a plant parameter at ``onset_s`` (and keep it).
 
-    ``field`` is a :class:`~turbineshell.core.PlantConditions` field (the plant FMU's
-    parameter family), ``zone`` its 1-based zone, or None for a half-wide factor.
+    Parameters
+    ----------
+    field : str
+        A :class:`~turbineshell.core.PlantConditions` field (the plant FMU's parameter
+        family).
+    zone : int or None
+        Its 1-based zone, or None for a half-wide factor.
+    value : float or bool
+        The value the parameter is set to.
+    onset_s : float, default 0
+        When [s].
     """
 
     field: str
@@ -94,10 +105,15 @@ class ParameterOverride:
     @property
     def variable(self) -> str:
         """The plant FMU parameter, e.g. ``heater_failed_7`` or ``loss_lower_factor``."""
-        return self.field if self.zone is None else f"{self.field}_{self.zone}"
+        return PLANT[self.field].name(self.zone)
 
     def apply(self, conditions):
-        """``conditions`` with this parameter set (what the FMU parameter means)."""
+        """``conditions`` with this parameter set (what the FMU parameter means).
+
+        Parameters
+        ----------
+        conditions : PlantConditions
+        """
         if self.zone is None:
             return replace(conditions, **{self.field: self.value})
         return conditions.with_zone(self.field, self.zone, self.value)
@@ -106,7 +122,17 @@ class ParameterOverride:
 @dataclass(frozen=True)
 class InputOverride:
     """Force the plant's heater input of ``zone`` from ``onset_s`` on, whatever the
-    controller commands (a relay stuck closed or open)."""
+    controller commands (a relay stuck closed or open).
+
+    Parameters
+    ----------
+    zone : int
+        1-based zone.
+    value : bool
+        The value the input is forced to (True: stuck closed).
+    onset_s : float, default 0
+        From when [s].
+    """
 
     zone: int
     value: bool
@@ -115,7 +141,7 @@ class InputOverride:
     @property
     def variable(self) -> str:
         """The plant FMU input, ``heater_cmd_<zone>``."""
-        return f"{INPUT_FIELD}_{self.zone}"
+        return PLANT[INPUT_FIELD].name(self.zone)
 
 
 @dataclass(frozen=True)
@@ -123,7 +149,21 @@ class SensorOverride:
     """Change what the zone thermocouple of ``zone`` reads from ``onset_s`` on (its
     reading as the controller and the deflection estimator get it; the plant is not
     changed): ``mode`` is a :mod:`turbineshell.core.sensors` code (``TC_OPEN``,
-    ``TC_STUCK``, ``TC_OFFSET`` with ``bias_K`` [K] and ``drift_K_per_s`` [K/s])."""
+    ``TC_STUCK``, ``TC_OFFSET`` with ``bias_K`` [K] and ``drift_K_per_s`` [K/s]).
+
+    Parameters
+    ----------
+    zone : int
+        1-based zone.
+    mode : int
+        Thermocouple mode code.
+    bias_K : float, default 0
+        Offset of ``TC_OFFSET`` [K].
+    drift_K_per_s : float, default 0
+        Drift of ``TC_OFFSET`` [K/s].
+    onset_s : float, default 0
+        From when [s].
+    """
 
     zone: int
     mode: int
@@ -135,12 +175,26 @@ class SensorOverride:
     def variable(self) -> str:
         """The controller FMU input it overrides, ``T_zone_<zone>`` (the estimator's
         input of the same thermocouple gets the same reading)."""
-        return f"T_zone_{self.zone}"
+        return CONTROLLER[SENSOR_FIELD].name(self.zone)
 
 
 @dataclass(frozen=True)
 class Fault:
-    """One parsed fault: its text, kind, zones, factor and onset."""
+    """One parsed fault: its text, kind, zones, factor and onset.
+
+    Parameters
+    ----------
+    spec : str
+        Its text in the fault grammar (:func:`format_fault`).
+    kind : str
+        A key of :data:`FAULT_KINDS`.
+    zones : tuple of int
+        1-based zones (empty for half-wide kinds).
+    factor : float or None
+        The kind's factor, None for kinds without one.
+    onset_s : float
+        When the fault starts [s].
+    """
 
     spec: str
     kind: str
@@ -151,11 +205,21 @@ class Fault:
     def overrides(self, base=None
                   ) -> list[ParameterOverride | InputOverride | SensorOverride]:
         """The plant parameter and input overrides that realise this fault (values from
-        :meth:`apply` on ``base``, by default the nominal plant)."""
+        :meth:`apply` on ``base``, by default the nominal plant).
+
+        Parameters
+        ----------
+        base : PlantConditions, optional
+        """
         return FAULT_KINDS[self.kind].overrides(self, base)
 
     def apply(self, conditions):
-        """``conditions`` with this fault's parameter effect (input kinds: unchanged)."""
+        """``conditions`` with this fault's parameter effect (input kinds: unchanged).
+
+        Parameters
+        ----------
+        conditions : PlantConditions
+        """
         return FAULT_KINDS[self.kind].apply(conditions, self)
 
     @property
@@ -165,8 +229,10 @@ class Fault:
         return {} if forced is None else {z: forced for z in self.zones}
 
 
-#: The plant input that input faults override.
+#: The plant input that input faults override (its group in turbineshell.fmu.interface).
 INPUT_FIELD = "heater_cmd"
+#: The controller input (and group) a thermocouple fault changes the reading of.
+SENSOR_FIELD = "T_zone"
 
 
 @dataclass(frozen=True)
@@ -175,6 +241,18 @@ class FaultKind:
 
     Attributes
     ----------
+    name : str
+        The kind's name in the grammar, its key in :data:`FAULT_KINDS`.
+    usage : str
+        Its form in the grammar, e.g. ``stuck_on:Z[,Z...]``.
+    help : str
+        One line on what it does (:func:`grammar_help`).
+    takes_zones : bool
+        Whether it names zones (False: half-wide).
+    default_factor : float or None
+        The factor when the spec gives none; None for kinds without a factor.
+    factor_range : tuple of float or None
+        The allowed factor ``(lo, hi)`` (:meth:`range_text`); None: no factor.
     field : str
         The :class:`~turbineshell.core.PlantConditions` field it changes (a flag set for
         kinds without a factor, a factor multiplied otherwise), or ``heater_cmd`` for
@@ -216,14 +294,28 @@ class FaultKind:
 
     def value(self, conditions, fault: Fault, zone: int | None = None):
         """The value ``fault`` gives this kind's field in ``conditions`` (at ``zone``): the
-        rule written once, for the plant conditions and for the FMU parameter."""
+        rule written once, for the plant conditions and for the FMU parameter.
+
+        Parameters
+        ----------
+        conditions : PlantConditions
+        fault : Fault
+        zone : int, optional
+            1-based zone; None for half-wide fields.
+        """
         current = getattr(conditions, self.field)
         if zone is not None:
             current = current[zone - 1]
         return True if self.factor_range is None else current * fault.factor
 
     def apply(self, conditions, fault: Fault):
-        """``conditions`` with ``fault`` (input and sensor kinds: unchanged)."""
+        """``conditions`` with ``fault`` (input and sensor kinds: unchanged).
+
+        Parameters
+        ----------
+        conditions : PlantConditions
+        fault : Fault
+        """
         if self.forced_input is not None or self.sensor_mode is not None:
             return conditions
         if not self.takes_zones:
@@ -235,7 +327,14 @@ class FaultKind:
 
     def overrides(self, fault: Fault, base=None):
         """The plant parameter or input overrides that realise ``fault`` (not validated
-        here: the FMU checks every value it is given)."""
+        here: the FMU checks every value it is given).
+
+        Parameters
+        ----------
+        fault : Fault
+        base : PlantConditions, optional
+            The plant whose values the factors multiply (default: the nominal one).
+        """
         if self.forced_input is not None:
             return [InputOverride(z, self.forced_input, fault.onset_s) for z in fault.zones]
         if self.sensor_mode is not None:
@@ -277,7 +376,7 @@ FAULT_KINDS: dict[str, FaultKind] = {
         FaultKind("loss_upper", "loss_upper:FACTOR", "heat losses of the upper half x FACTOR",
                   False, None, FACTOR_RANGE, "loss_upper_factor", factor_above_lower=True),
         FaultKind("tc_open", "tc_open:Z", "thermocouple Z open circuit: reads up-scale "
-                  f"({TC_OPEN_READING_K - 273.15:g} degC)", True, None, None, "tc_open",
+                  f"({kelvin_to_celsius(TC_OPEN_READING_K):g} degC)", True, None, None, "tc_open",
                   sensor_mode=TC_OPEN, device="thermocouple"),
         FaultKind("tc_stuck", "tc_stuck:Z", "thermocouple Z frozen at its reading at the onset",
                   True, None, None, "tc_stuck", sensor_mode=TC_STUCK, device="thermocouple"),
@@ -296,7 +395,19 @@ SENSOR_KINDS = tuple(k for k, v in FAULT_KINDS.items() if v.sensor_mode is not N
 
 def make_fault(kind: str, zones: tuple[int, ...] = (), factor: float | None = None,
                onset_s: float = 0.0) -> Fault:
-    """A :class:`Fault` built from its parts, with its spec written by :func:`format_fault`."""
+    """A :class:`Fault` built from its parts, with its spec written by :func:`format_fault`.
+
+    Parameters
+    ----------
+    kind : str
+        A key of :data:`FAULT_KINDS`.
+    zones : tuple of int, default ()
+        1-based zones.
+    factor : float, optional
+        The kind's factor (default: the kind's default, if it takes one).
+    onset_s : float, default 0
+        When the fault starts [s].
+    """
     k = FAULT_KINDS[kind]
     factor = k.default_factor if factor is None and k.factor_range is not None else factor
     fault = Fault(spec="", kind=kind, zones=tuple(zones), factor=factor, onset_s=onset_s)
@@ -305,7 +416,12 @@ def make_fault(kind: str, zones: tuple[int, ...] = (), factor: float | None = No
 
 def format_fault(fault: Fault) -> str:
     """The grammar's text of ``fault`` (the inverse of :func:`parse_fault`): the factor is
-    always written for kinds that take one, the onset when it is not 0."""
+    always written for kinds that take one, the onset when it is not 0.
+
+    Parameters
+    ----------
+    fault : Fault
+    """
     kind = FAULT_KINDS[fault.kind]
     parts = [",".join(map(str, fault.zones))] if kind.takes_zones else []
     if kind.factor_range is not None:
@@ -336,12 +452,30 @@ STUDY_KINDS = {
 def study_faults(kind: str, combo: tuple[int, ...], factor: float, onset_s: float = 0.0
                  ) -> tuple[Fault, ...]:
     """The faults of one campaign scenario: a row of ``kind`` at zones ``combo``, from
-    ``onset_s`` [s]."""
+    ``onset_s`` [s].
+
+    Parameters
+    ----------
+    kind : str
+        A key of :data:`STUDY_KINDS`.
+    combo : tuple of int
+        1-based zones of the scenario.
+    factor : float
+        The row's factor (ignored by kinds without one).
+    onset_s : float, default 0
+        When the faults start [s].
+    """
     return STUDY_KINDS[kind](tuple(combo), factor, onset_s)
 
 
 def apply_faults(conditions, faults):
-    """``conditions`` with every fault's parameter effect applied, in order."""
+    """``conditions`` with every fault's parameter effect applied, in order.
+
+    Parameters
+    ----------
+    conditions : PlantConditions
+    faults : iterable of Fault
+    """
     for fault in faults:
         conditions = fault.apply(conditions)
     return conditions
@@ -349,7 +483,14 @@ def apply_faults(conditions, faults):
 
 def forced_inputs(faults, n_zones: int = N_ZONES) -> np.ndarray:
     """The plant input override of faults present from t = 0, as the core's loop takes
-    it: per zone -1 (the command passes), 0 (forced off) or 1 (forced on)."""
+    it: per zone -1 (the command passes), 0 (forced off) or 1 (forced on).
+
+    Parameters
+    ----------
+    faults : iterable of Fault
+    n_zones : int, default N_ZONES
+        Zones of both halves.
+    """
     override = np.full(n_zones, -1)
     for fault in faults:
         for zone, value in fault.forced_inputs.items():
@@ -358,7 +499,14 @@ def forced_inputs(faults, n_zones: int = N_ZONES) -> np.ndarray:
 
 
 def expected_latches(faults, n_zones: int = N_ZONES) -> np.ndarray:
-    """Per zone, the heater fault the controller should latch (``FaultKind.latch``)."""
+    """Per zone, the heater fault the controller should latch (``FaultKind.latch``).
+
+    Parameters
+    ----------
+    faults : iterable of Fault
+    n_zones : int, default N_ZONES
+        Zones of both halves.
+    """
     kinds = np.zeros(n_zones, np.int8)
     for fault in faults:
         latch = FAULT_KINDS[fault.kind].latch
@@ -430,7 +578,15 @@ _ZONE = re.compile(r"\s*[0-9]+\s*", re.ASCII)
 
 
 def parse_time(text: str, spec: str = "") -> float:
-    """``'50h'`` -> 180000.0 [s]; the unit is required."""
+    """``'50h'`` -> 180000.0 [s]; the unit is required.
+
+    Parameters
+    ----------
+    text : str
+        A number and a unit: s, min, h or d.
+    spec : str, default ""
+        The fault spec it came from, named in the error.
+    """
     m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*([a-z]+)\s*", text, re.ASCII)
     if not m or m.group(2) not in _TIME_UNITS:
         _fail(spec or text,
@@ -576,7 +732,15 @@ def parse_faults(specs) -> list[Fault]:
 
 def onset_step(onset_s: float, dt_s: float) -> int:
     """First communication step at or after ``onset_s`` [s] (the master and the
-    in-process loop both start a fault there)."""
+    in-process loop both start a fault there).
+
+    Parameters
+    ----------
+    onset_s : float
+        Onset [s].
+    dt_s : float
+        Communication step [s].
+    """
     return int(math.ceil(onset_s / dt_s - 1e-9))
 
 
@@ -587,6 +751,14 @@ def to_core(faults, dt_s: float, n_zones: int = N_ZONES) -> dict:
     ``ConditionsChange`` entries (at their onset step); input overrides become
     the ``input_override`` arrays. Used to check the co-simulation against the
     in-process loop and by batch studies.
+
+    Parameters
+    ----------
+    faults : iterable of Fault
+    dt_s : float
+        Communication step [s]; onsets are rounded up to whole steps.
+    n_zones : int, default N_ZONES
+        Zones of both halves.
     """
     from turbineshell.core import PlantConditions
     from turbineshell.core.closed_loop import ConditionsChange
@@ -625,7 +797,18 @@ def to_core(faults, dt_s: float, n_zones: int = N_ZONES) -> dict:
 
 def sensor_faults(overrides, dt_s: float, n_zones: int = N_ZONES, runs: int = 1):
     """:class:`~turbineshell.core.sensors.SensorFaults` of one run (``runs`` copies)
-    from :class:`SensorOverride` entries, their onsets in whole steps of ``dt_s``."""
+    from :class:`SensorOverride` entries, their onsets in whole steps of ``dt_s``.
+
+    Parameters
+    ----------
+    overrides : iterable of SensorOverride
+    dt_s : float
+        Communication step [s].
+    n_zones : int, default N_ZONES
+        Zones of both halves.
+    runs : int, default 1
+        Copies (columns).
+    """
     from turbineshell.core.sensors import SensorFaults
 
     faults = SensorFaults.healthy(n_zones, 1)
@@ -639,12 +822,16 @@ def sensor_faults(overrides, dt_s: float, n_zones: int = N_ZONES, runs: int = 1)
 
 
 def plant_fmu_parameters(conditions) -> dict:
-    """A core ``PlantConditions`` as plant-FMU parameter values (the inverse of to_core)."""
+    """A core ``PlantConditions`` as plant-FMU parameter values (the inverse of to_core).
+
+    Parameters
+    ----------
+    conditions : PlantConditions
+    """
     params = {}
-    for name in ("heater_failed", "heater_stuck_on", "contact_resistance_factor",
-                 "ambient_loss_factor"):
+    for name in PLANT_ZONE_CONDITIONS:
         for zone, value in enumerate(getattr(conditions, name), start=1):
-            params[f"{name}_{zone}"] = value
+            params[PLANT[name].name(zone)] = value
     for name in conditions.scalar_factor_names():
-        params[name] = getattr(conditions, name)
+        params[PLANT[name].name()] = getattr(conditions, name)
     return params

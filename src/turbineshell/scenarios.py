@@ -32,6 +32,7 @@ from turbineshell.core.closed_loop import LoopSummary, simulate
 from turbineshell.core.controller import ControllerParameters
 from turbineshell.core.parameters import HotShutdownProfile, PlantConditions, ShellParameters
 from turbineshell.core.sensors import SensorFaults
+from turbineshell.core.units import COOLDOWN_S
 from turbineshell.core.validation import check_int_range, check_range
 from turbineshell.faults import (
     FAULT_KINDS,
@@ -315,7 +316,7 @@ def run_batch(
     controller: ControllerParameters,
     scenarios: list[tuple[StudyRow, int, int]],
     seed: int,
-    duration_s: float = 300 * 3600.0,
+    duration_s: float = COOLDOWN_S,
     dt_s: float = 60.0,
     sub_batch: int = SUB_BATCH,
     engine=None,

@@ -2,7 +2,9 @@
 <!--
   turbineshell closed loop for libcosim (OSP-IS system structure).
 
-  The three FMUs wired exactly as orchestration/cosim/master.py wires them; every
+  Generated from the declared wiring (turbineshell.fmu.interface.LINKS, which
+  orchestration/cosim/master.py exchanges) by
+  python -m orchestration.interop.interface_tables: do not edit. Every
   connection is output (first Variable) -> input (second Variable). Sources
   are relative to this file: build them with ./build_fmus.sh first.
   Base step 60 s (OSP-IS times are in seconds; libcosimpy's API uses ns).
@@ -23,7 +25,7 @@
         <Simulator name="controller" source="../../build/fmus/CascadedShellController.fmu" stepSize="60.0"/>
     </Simulators>
     <Connections>
-        <!-- plant zone temperatures -> estimator thermocouple inputs (zones 1-10 upper, 11-20 lower) -->
+        <!-- plant -> estimator: upper-half thermocouples (zones 1-10) -> estimator upper nodes 1-10 -->
         <VariableConnection>
             <Variable simulator="plant" name="T_zone_1"/>
             <Variable simulator="estimator" name="T_upper_1"/>
@@ -64,6 +66,7 @@
             <Variable simulator="plant" name="T_zone_10"/>
             <Variable simulator="estimator" name="T_upper_10"/>
         </VariableConnection>
+        <!-- plant -> estimator: lower-half thermocouples (zones 11-20) -> estimator lower nodes 1-10 -->
         <VariableConnection>
             <Variable simulator="plant" name="T_zone_11"/>
             <Variable simulator="estimator" name="T_lower_1"/>
@@ -104,7 +107,7 @@
             <Variable simulator="plant" name="T_zone_20"/>
             <Variable simulator="estimator" name="T_lower_10"/>
         </VariableConnection>
-        <!-- estimator deflection estimate at the zone stations -> controller -->
+        <!-- estimator -> controller: deflection estimate at the zone stations -> outer loop -->
         <VariableConnection>
             <Variable simulator="estimator" name="y_station_1"/>
             <Variable simulator="controller" name="y_est_1"/>
@@ -145,7 +148,7 @@
             <Variable simulator="estimator" name="y_station_10"/>
             <Variable simulator="controller" name="y_est_10"/>
         </VariableConnection>
-        <!-- plant zone temperatures -> controller -->
+        <!-- plant -> controller: zone thermocouples -> relays, outer loop, thermocouple check -->
         <VariableConnection>
             <Variable simulator="plant" name="T_zone_1"/>
             <Variable simulator="controller" name="T_zone_1"/>
@@ -226,7 +229,7 @@
             <Variable simulator="plant" name="T_zone_20"/>
             <Variable simulator="controller" name="T_zone_20"/>
         </VariableConnection>
-        <!-- plant heater power feedback -> controller -->
+        <!-- plant -> controller: heater power feedback -> heater-fault detection (accommodation) -->
         <VariableConnection>
             <Variable simulator="plant" name="P_heater_1"/>
             <Variable simulator="controller" name="P_heater_1"/>
@@ -307,7 +310,7 @@
             <Variable simulator="plant" name="P_heater_20"/>
             <Variable simulator="controller" name="P_heater_20"/>
         </VariableConnection>
-        <!-- controller relay commands (Boolean) -> plant heater inputs -->
+        <!-- controller -> plant (Boolean): relay commands -> heaters -->
         <VariableConnection>
             <Variable simulator="controller" name="heater_cmd_1"/>
             <Variable simulator="plant" name="heater_cmd_1"/>
@@ -388,7 +391,7 @@
             <Variable simulator="controller" name="heater_cmd_20"/>
             <Variable simulator="plant" name="heater_cmd_20"/>
         </VariableConnection>
-        <!-- plant blanket temperatures -> controller over-temperature cutout inputs -->
+        <!-- plant -> controller: blanket thermocouples -> over-temperature cutout -->
         <VariableConnection>
             <Variable simulator="plant" name="T_blanket_1"/>
             <Variable simulator="controller" name="T_blanket_1"/>
@@ -469,7 +472,7 @@
             <Variable simulator="plant" name="T_blanket_20"/>
             <Variable simulator="controller" name="T_blanket_20"/>
         </VariableConnection>
-        <!-- controller isolation-contactor commands (Boolean) -> plant isolate inputs -->
+        <!-- controller -> plant (Boolean): isolation-contactor commands -> contactors (with the plant's isolation_contactors) -->
         <VariableConnection>
             <Variable simulator="controller" name="isolate_1"/>
             <Variable simulator="plant" name="isolate_1"/>

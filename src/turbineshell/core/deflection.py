@@ -64,6 +64,13 @@ def ramp_integrals(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``F_e(x) = int_{a_e}^{min(x, b_e)} (x - s) ds`` for every station and element.
 
     Returns shape ``(len(x), len(a))`` [m^2].
+
+    Parameters
+    ----------
+    x : array_like
+        Stations [m].
+    a, b : ndarray
+        Left and right edges of the elements [m].
     """
     x = np.asarray(x, dtype=float)[:, None]
     top = np.clip(x, a, b)
@@ -100,6 +107,13 @@ def overlap_weights(node_edges_m: np.ndarray, element_edges_m: np.ndarray) -> np
     """Length-weighted averaging matrix from control volumes to beam elements.
 
     Returns ``W`` of shape ``(N_elements, N_nodes)`` whose rows sum to one.
+
+    Parameters
+    ----------
+    node_edges_m : ndarray
+        Edges of the finite-difference control volumes [m].
+    element_edges_m : ndarray
+        Edges of the beam elements [m].
     """
     lo = np.maximum(element_edges_m[:-1, None], node_edges_m[None, :-1])
     hi = np.minimum(element_edges_m[1:, None], node_edges_m[None, 1:])
@@ -175,20 +189,38 @@ class DeflectionModel:
         return self.weights @ (np.asarray(t_upper) - np.asarray(t_lower))
 
     def deflection(self, t_upper: np.ndarray, t_lower: np.ndarray) -> np.ndarray:
-        """Deflections at the zone stations and mid-span [m], positive upward."""
+        """Deflections at the zone stations and mid-span [m], positive upward.
+
+        Parameters
+        ----------
+        t_upper, t_lower : ndarray, shape (n + 2, n_runs) or (n + 2,)
+            Node temperatures of each half, ends included [K].
+        """
         return self.node_map @ (np.asarray(t_upper) - np.asarray(t_lower))
 
     def zone_estimate_map(self, n_zones_per_half: int) -> np.ndarray:
         """Matrix ``E`` [m/K], ``(n, 2 n)``, from the zone thermocouples to the
         estimated deflection at the zone stations (end cells taken equal to their
-        neighbours, :meth:`nodes_from_zones`): the deflection estimator's map."""
+        neighbours, :meth:`nodes_from_zones`): the deflection estimator's map.
+
+        Parameters
+        ----------
+        n_zones_per_half : int
+            Zones per half ``n`` [-].
+        """
         n = n_zones_per_half
         upper, lower = self.nodes_from_zones(np.eye(2 * n), n)
         return self.node_map[:n] @ (upper - lower)
 
     def station_sensitivity(self, n_zones_per_half: int) -> np.ndarray:
         """``S`` [m/K], ``(n, n)``: estimated deflection at the stations per kelvin of
-        outer-loop correction ``c_j`` (upper zone ``+c_j``, lower zone ``-c_j``)."""
+        outer-loop correction ``c_j`` (upper zone ``+c_j``, lower zone ``-c_j``).
+
+        Parameters
+        ----------
+        n_zones_per_half : int
+            Zones per half ``n`` [-].
+        """
         n = n_zones_per_half
         return 2.0 * self.zone_estimate_map(n)[:, :n]
 
@@ -205,6 +237,8 @@ class DeflectionModel:
         ----------
         t_zone : ndarray, shape (2 n, ...)
             Zone temperatures in zone order [K].
+        n_zones_per_half : int
+            Zones per half ``n`` [-].
         """
         upper = _end_padding_index(n_zones_per_half)
         t_zone = np.asarray(t_zone)

@@ -97,7 +97,14 @@ class ObserverDesign:
 
 def nominal_model(params: ShellParameters, sample_period_s: float):
     """``(Phi, Gamma, zone_nodes)`` of the nominal plant's temperatures over one sample
-    (the energy accumulators dropped)."""
+    (the energy accumulators dropped).
+
+    Parameters
+    ----------
+    params : ShellParameters
+    sample_period_s : float
+        The sample period [s].
+    """
     lay = StateLayout(params.n_zones_per_half)
     nT = lay.n_temperatures
     A, B = continuous_system(params, PlantConditions(n_zones=lay.n_zones))
@@ -108,7 +115,19 @@ def nominal_model(params: ShellParameters, sample_period_s: float):
 def kalman_gain(phi: np.ndarray, c_rows: np.ndarray, q_K, r_K: float):
     """``(L, P)``: the steady-state Kalman gain [-] and prior covariance [K^2] of
     ``x+ = Phi x + w``, ``y = x[c_rows] + v`` with ``w ~ N(0, diag(q^2))`` (``q`` a
-    scalar or one value per state [K]) and ``v ~ N(0, r^2 I)``."""
+    scalar or one value per state [K]) and ``v ~ N(0, r^2 I)``.
+
+    Parameters
+    ----------
+    phi : ndarray, shape (nT, nT)
+        State transition over one sample [-].
+    c_rows : sequence of int
+        The states measured.
+    q_K : float or ndarray, shape (nT,)
+        Process noise standard deviation [K].
+    r_K : float
+        Measurement noise standard deviation [K].
+    """
     nT, m = phi.shape[0], len(c_rows)
     C = np.zeros((m, nT))
     C[np.arange(m), c_rows] = 1.0
@@ -121,7 +140,17 @@ def kalman_gain(phi: np.ndarray, c_rows: np.ndarray, q_K, r_K: float):
 def with_disturbances(phi: np.ndarray, gamma: np.ndarray, c: np.ndarray):
     """``(Phi, Gamma, c)`` of the model augmented with one constant disturbance per
     zone thermocouple: ``d_z`` [K per sample] added to the element under zone ``z`` at
-    every sample, ``d+ = d`` (a random walk in the filter)."""
+    every sample, ``d+ = d`` (a random walk in the filter).
+
+    Parameters
+    ----------
+    phi : ndarray, shape (nT, nT)
+        State transition over one sample [-].
+    gamma : ndarray, shape (nT, n_inputs)
+        Input map over one sample.
+    c : ndarray of int
+        The element under each zone thermocouple (the measured states).
+    """
     nT, m = phi.shape[0], len(c)
     phi_a = np.zeros((nT + m, nT + m))
     phi_a[:nT, :nT] = phi
@@ -239,7 +268,14 @@ class ThermocoupleCheck:
                reading_max_K: float, flatline_K: float = 0.0,
                flatline_samples: int = 10, jumps_K=1000.0) -> None:
         """New thresholds [K], persistence, plausible range [K], flatline and jump tests;
-        the estimate and the latched flags are kept."""
+        the estimate and the latched flags are kept.
+
+        Parameters
+        ----------
+        thresholds_K, persistence, reading_min_K, reading_max_K, flatline_K, \
+flatline_samples, jumps_K
+            As for the constructor.
+        """
         m = len(self.design.c)
         self.thresholds_K = np.broadcast_to(np.asarray(thresholds_K, float), (m,))[:, None]
         self.jumps_K = np.broadcast_to(np.asarray(jumps_K, float), (m,))[:, None]
@@ -251,7 +287,17 @@ class ThermocoupleCheck:
                ) -> np.ndarray:
         """One sample: predict, test, update; return the readings with every suspect
         thermocouple (flagged, or over its threshold at this sample) replaced by the
-        observer's estimate [K], shape ``(2 n, n_runs)``."""
+        observer's estimate [K], shape ``(2 n, n_runs)``.
+
+        Parameters
+        ----------
+        readings_K : ndarray, shape (2 n, n_runs)
+            The zone thermocouples' readings [K].
+        drawing : ndarray of bool, shape (2 n, n_runs)
+            The heater power feedback over the last step.
+        time_s : float
+            Time of the sample [s] (NaN: one period after the last).
+        """
         d = self.design
         if self._started:
             # the heaters' part of the input (the power feedback), then the ambient's

@@ -29,6 +29,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from .units import celsius_to_kelvin
 from .validation import (
     check_bool_vector,
     check_fields,
@@ -73,7 +74,14 @@ def zone_of(half: str, station: int, n_zones_per_half: int = 10) -> int:
 
 
 def station_of(zone: int, n_zones_per_half: int = 10) -> tuple[str, int]:
-    """Return ``(half, station)`` for a 1-based zone number (inverse of :func:`zone_of`)."""
+    """Return ``(half, station)`` for a 1-based zone number (inverse of :func:`zone_of`).
+
+    Parameters
+    ----------
+    zone : int
+        1-based zone, ``1 .. 2 n``.
+    n_zones_per_half : int, default 10
+    """
     check_int_range("zone", zone, 1, 2 * n_zones_per_half)
     if zone <= n_zones_per_half:
         return "upper", zone
@@ -317,7 +325,17 @@ class PlantConditions:
         )
 
     def with_zone(self, name: str, zone: int, value) -> PlantConditions:
-        """Return a copy with per-zone field ``name`` set to ``value`` at 1-based ``zone``."""
+        """Return a copy with per-zone field ``name`` set to ``value`` at 1-based ``zone``.
+
+        Parameters
+        ----------
+        name : str
+            ``heater_failed``, ``heater_stuck_on``, ``contact_resistance_factor`` or
+            ``ambient_loss_factor``.
+        zone : int
+            1-based zone.
+        value : bool or float
+        """
         if name not in ("heater_failed", "heater_stuck_on", "contact_resistance_factor",
                         "ambient_loss_factor"):
             raise ValueError(f"{name!r} is not a per-zone field of PlantConditions")
@@ -356,13 +374,13 @@ class HotShutdownProfile:
         Initial rotor temperature [K] (d11: the shell's mean, 430 degC).
     """
 
-    turbine_end_K: float = 370.0 + 273.15
-    peak_K: float = 510.0 + 273.15
-    generator_end_K: float = 330.0 + 273.15
+    turbine_end_K: float = celsius_to_kelvin(370.0)
+    peak_K: float = celsius_to_kelvin(510.0)
+    generator_end_K: float = celsius_to_kelvin(330.0)
     peak_position: float = 0.5
     lower_excess_K: float = 0.0
     lower_excess_width: float = 0.2
-    rotor_K: float = 430.0 + 273.15
+    rotor_K: float = celsius_to_kelvin(430.0)
 
     #: Allowed closed range of every field (also the FMU parameter ranges).
     RANGES = {
@@ -379,7 +397,13 @@ class HotShutdownProfile:
         check_fields(self, self.RANGES)
 
     def upper(self, xi: np.ndarray) -> np.ndarray:
-        """Upper-half temperature at normalised positions ``xi`` [K]."""
+        """Upper-half temperature at normalised positions ``xi`` [K].
+
+        Parameters
+        ----------
+        xi : array_like
+            ``x / L`` in ``[0, 1]`` [-].
+        """
         xi = np.asarray(xi, dtype=float)
         p = self.peak_position
         left = self.turbine_end_K + (self.peak_K - self.turbine_end_K) * np.sin(
@@ -391,7 +415,13 @@ class HotShutdownProfile:
         return np.where(xi <= p, left, right)
 
     def lower(self, xi: np.ndarray) -> np.ndarray:
-        """Lower-half temperature at normalised positions ``xi`` [K]."""
+        """Lower-half temperature at normalised positions ``xi`` [K].
+
+        Parameters
+        ----------
+        xi : array_like
+            ``x / L`` in ``[0, 1]`` [-].
+        """
         xi = np.asarray(xi, dtype=float)
         bump = np.exp(-(((xi - self.peak_position) / self.lower_excess_width) ** 2))
         return self.upper(xi) + self.lower_excess_K * bump
@@ -408,7 +438,7 @@ D11_V1 = (
         blanket_loss_upper_W_per_K=2.0,
         heater_power_W=11.0e3,
     ),
-    HotShutdownProfile(lower_excess_K=6.4, rotor_K=470.0 + 273.15),
+    HotShutdownProfile(lower_excess_K=6.4, rotor_K=celsius_to_kelvin(470.0)),
 )
 
 #: Named presets: ``name -> (ShellParameters, HotShutdownProfile)``. ``d11`` is
@@ -420,7 +450,13 @@ PRESETS: dict[str, tuple[ShellParameters, HotShutdownProfile]] = {
 
 
 def preset(name: str = "d11") -> tuple[ShellParameters, HotShutdownProfile]:
-    """Return a named preset, listing the valid names if ``name`` is unknown."""
+    """Return a named preset, listing the valid names if ``name`` is unknown.
+
+    Parameters
+    ----------
+    name : str, default "d11"
+        A key of :data:`PRESETS`.
+    """
     try:
         return PRESETS[name]
     except KeyError:

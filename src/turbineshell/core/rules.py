@@ -19,7 +19,19 @@ import numpy as np
 
 def relay(on, t_zone_K, ref_K, half_band_K):
     """One relay execution: on below ``ref - band/2``, off above ``ref + band/2``,
-    unchanged between (bools, the shape of ``on``)."""
+    unchanged between (bools, the shape of ``on``).
+
+    Parameters
+    ----------
+    on : ndarray of bool
+        The relay's state before.
+    t_zone_K : ndarray
+        Zone temperature [K].
+    ref_K : ndarray
+        Reference [K].
+    half_band_K : float or ndarray
+        Half the hysteresis band [K].
+    """
     error = t_zone_K - ref_K
     return (error < -half_band_K) | ((error <= half_band_K) & on)
 
@@ -32,19 +44,48 @@ def effective_heater(command, working, stuck_closed, isolated):
     The in-process loop and the kernel pass masks with the input overrides folded
     in (``working`` without the forced-off zones, ``stuck_closed`` with the
     forced-on ones), so this one rule covers plant faults and overrides alike.
+
+    Parameters
+    ----------
+    command : ndarray of bool
+        The relay commands.
+    working : ndarray of bool
+        Heaters not failed.
+    stuck_closed : ndarray of bool
+        Relays stuck closed.
+    isolated : ndarray of bool
+        Isolation contactors open.
     """
     return ((command & working) | stuck_closed) & (isolated ^ True)
 
 
 def blanket_permits(t_blanket_K, limit_K):
     """The blanket's over-temperature cutout lets its heater run: the blanket
-    thermocouple reads below the limit [K]."""
+    thermocouple reads below the limit [K].
+
+    Parameters
+    ----------
+    t_blanket_K : ndarray
+        Blanket thermocouple readings [K].
+    limit_K : float
+        Cutout limit [K].
+    """
     return t_blanket_K < limit_K
 
 
 def zone_command(relay_on, permitted, out_of_allocation):
     """What the controller sends to a zone's relay: the relay's decision, unless the
-    blanket cutout holds it off or the zone has left the allocation."""
+    blanket cutout holds it off or the zone has left the allocation.
+
+    Parameters
+    ----------
+    relay_on : ndarray of bool
+        The relay's decision (:func:`relay`).
+    permitted : ndarray of bool
+        The blanket cutout's permission (:func:`blanket_permits`).
+    out_of_allocation : ndarray of bool
+        Zones with a latched heater fault.
+    """
     return relay_on & permitted & (out_of_allocation ^ True)
 
 
@@ -54,13 +95,28 @@ def feedback_failed(command_held, command_before, drawing):
 
     Two samples, so that a master that delivers the commands one step late (libcosim's
     Jacobi exchange) does not read a relay that has just switched as a fault.
+
+    Parameters
+    ----------
+    command_held : ndarray of bool
+        The command of the last sample.
+    command_before : ndarray of bool
+        The command of the sample before.
+    drawing : ndarray of bool
+        Power feedback over the last step.
     """
     return command_held & command_before & (drawing ^ True)
 
 
 def feedback_stuck(command_held, command_before, drawing):
     """A heater commanded off at the last two samples that drew power over the last
-    step: relay stuck closed (see :func:`feedback_failed`)."""
+    step: relay stuck closed (see :func:`feedback_failed`).
+
+    Parameters
+    ----------
+    command_held, command_before, drawing : ndarray of bool
+        As for :func:`feedback_failed`.
+    """
     return (command_held ^ True) & (command_before ^ True) & drawing
 
 
@@ -71,6 +127,17 @@ def reference_pair(base_K, correction_K, upper_out, lower_out, ref_min_K, ref_ma
     a demanded differential ``T_u - T_l`` of ``2 c``. A zone that left the
     allocation (``*_out``: a latched heater fault) hands its share to the other
     zone of the station, which then carries the whole ``2 c``.
+
+    Parameters
+    ----------
+    base_K : ndarray
+        The reference before the correction [K].
+    correction_K : ndarray
+        The outer loop's correction ``c`` [K].
+    upper_out, lower_out : ndarray of bool
+        The station's zones out of the allocation.
+    ref_min_K, ref_max_K : float
+        Limits of a reference [K].
     """
     upper = base_K + (1.0 + lower_out) * correction_K
     lower = base_K - (1.0 + upper_out) * correction_K
@@ -83,7 +150,23 @@ def can_raise_differential(ref_upper_K, t_lower_K, ref_lower_K, upper_out, lower
     """Whether station ``j`` can still raise ``T_u - T_l``: its upper zone can be
     heated more (in the allocation, reference below its limit) or its lower zone
     heated less (in the allocation and regulating, i.e. not already cooling freely
-    above its band)."""
+    above its band).
+
+    Parameters
+    ----------
+    ref_upper_K : ndarray
+        Upper zone's reference [K].
+    t_lower_K : ndarray
+        Lower zone's temperature [K].
+    ref_lower_K : ndarray
+        Lower zone's reference [K].
+    upper_out, lower_out : ndarray of bool
+        The station's zones out of the allocation.
+    ref_max_K : float
+        Upper limit of a reference [K].
+    half_band_K : float or ndarray
+        Half the relay band [K].
+    """
     upper_can_heat = (upper_out ^ True) & (ref_upper_K < ref_max_K)
     lower_can_cool = (lower_out ^ True) & (t_lower_K <= ref_lower_K + half_band_K)
     return upper_can_heat | lower_can_cool
@@ -96,6 +179,19 @@ def integral_update(integral_K, rate_K_per_s, period_s, can_raise, can_lower, li
     station still has authority (``can_raise`` for a positive step, i.e. a larger
     demanded ``T_u - T_l``; ``can_lower`` for a negative one), so a saturated or
     heat-starved station does not wind up; it is also kept within ``+-limit``.
+
+    Parameters
+    ----------
+    integral_K : ndarray
+        The integral before [K].
+    rate_K_per_s : ndarray
+        Its rate (gain times error) [K/s].
+    period_s : float
+        Sample period [s].
+    can_raise, can_lower : ndarray of bool
+        Authority of the station (:func:`can_raise_differential`).
+    limit_K : float
+        Bound of the integral [K].
     """
     step = rate_K_per_s * period_s
     allowed = ((step > 0.0) & can_raise) | ((step < 0.0) & can_lower)
@@ -110,6 +206,23 @@ def thermocouple_reading(true_K, mode, elapsed_s, frozen_K, bias_K, drift_K_per_
     ``open_K``, up-scale burnout), 2 stuck (reads ``frozen_K``, its reading at the
     onset), 3 offset (reads ``true + bias + drift * elapsed``). The fault acts from
     its onset on (``elapsed_s >= 0``, the time since the onset [s]).
+
+    Parameters
+    ----------
+    true_K : ndarray
+        Zone temperatures [K].
+    mode : ndarray of int
+        Thermocouple modes.
+    elapsed_s : ndarray
+        Time since the onset [s] (negative before).
+    frozen_K : ndarray
+        Readings at the onset [K].
+    bias_K : ndarray
+        Offset [K].
+    drift_K_per_s : ndarray
+        Drift of the offset [K/s].
+    open_K : float
+        Reading of an open circuit [K].
     """
     fault = ((mode == 1) * (open_K - true_K) + (mode == 2) * (frozen_K - true_K)
              + (mode == 3) * (bias_K + drift_K_per_s * elapsed_s))
@@ -117,13 +230,33 @@ def thermocouple_reading(true_K, mode, elapsed_s, frozen_K, bias_K, drift_K_per_
 
 
 def residual_count(count, residual_K, threshold_K):
-    """Consecutive samples a thermocouple's residual has been over its threshold."""
+    """Consecutive samples a thermocouple's residual has been over its threshold.
+
+    Parameters
+    ----------
+    count : ndarray of int
+        The count before.
+    residual_K : ndarray
+        Residuals of this sample [K].
+    threshold_K : ndarray
+        Thresholds [K].
+    """
     return (count + 1) * (np.abs(residual_K) > threshold_K)
 
 
 def flatline_count(count, reading_K, previous_K, tolerance_K):
     """Consecutive samples a thermocouple's reading has moved by no more than
-    ``tolerance_K`` from the sample before (a live signal always moves a little)."""
+    ``tolerance_K`` from the sample before (a live signal always moves a little).
+
+    Parameters
+    ----------
+    count : ndarray of int
+        The count before.
+    reading_K, previous_K : ndarray
+        Readings of this sample and the one before [K].
+    tolerance_K : float
+        Largest move of a frozen reading [K].
+    """
     return (count + 1) * (np.abs(reading_K - previous_K) <= tolerance_K)
 
 
@@ -132,7 +265,29 @@ def sensor_flag(flagged, count, persistence, residual_K, previous_residual_K, ju
     """A thermocouple's latched fault flag after one sample: already flagged, over its
     residual threshold ``persistence`` samples running, its residual jumped by more
     than ``jump_K`` since the last sample, frozen for ``flat_samples`` samples running,
-    or reading outside the plausible range."""
+    or reading outside the plausible range.
+
+    Parameters
+    ----------
+    flagged : ndarray of bool
+        The flags before.
+    count : ndarray of int
+        Residual count (:func:`residual_count`).
+    persistence : int
+        Samples over the threshold that flag.
+    residual_K, previous_residual_K : ndarray
+        Residuals of this sample and the one before [K].
+    jump_K : ndarray
+        Largest residual change that does not flag [K].
+    flat_count : ndarray of int
+        Flatline count (:func:`flatline_count`).
+    flat_samples : int
+        Flatline samples that flag.
+    reading_K : ndarray
+        Readings [K].
+    reading_min_K, reading_max_K : float
+        Plausible range [K].
+    """
     return (flagged | (count >= persistence)
             | (np.abs(residual_K - previous_residual_K) > jump_K)
             | (flat_count >= flat_samples)

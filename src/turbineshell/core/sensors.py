@@ -29,11 +29,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import rules
+from .units import celsius_to_kelvin
 from .validation import check_range
 
 #: Reading of an open thermocouple [K]: up-scale burnout to 1200 degC, the full scale of
 #: a 0..1200 degC type K transmitter (inside the FMUs' accepted 200..1500 K).
-TC_OPEN_READING_K = 1200.0 + 273.15
+TC_OPEN_READING_K = celsius_to_kelvin(1200.0)
 TC_HEALTHY, TC_OPEN, TC_STUCK, TC_OFFSET = 0, 1, 2, 3
 TC_MODE_NAMES = {TC_OPEN: "open", TC_STUCK: "stuck", TC_OFFSET: "offset"}
 #: Allowed bias [K] and drift [K/s] of an offset fault.
@@ -84,12 +85,25 @@ class SensorFaults:
 
     @classmethod
     def healthy(cls, n_zones: int, n_runs: int = 1) -> SensorFaults:
-        """No thermocouple fault."""
+        """No thermocouple fault.
+
+        Parameters
+        ----------
+        n_zones : int
+            Zones of both halves, ``2 n``.
+        n_runs : int, default 1
+        """
         zeros = np.zeros((n_zones, n_runs))
         return cls(zeros.astype(int), zeros.astype(int), zeros, zeros)
 
     def columns(self, runs) -> SensorFaults:
-        """The faults of the runs ``runs`` (a slice or index array)."""
+        """The faults of the runs ``runs``.
+
+        Parameters
+        ----------
+        runs : slice or ndarray of int
+            Columns to take.
+        """
         return SensorFaults(self.mode[:, runs], self.onset_step[:, runs], self.bias_K[:, runs],
                             self.drift_K_per_s[:, runs])
 
@@ -104,6 +118,12 @@ class Thermocouples:
 
     Call :meth:`read` at every communication step ``k`` in order (the stuck readings
     freeze at their onset step).
+
+    Parameters
+    ----------
+    faults : SensorFaults
+    dt_s : float
+        Communication step [s] (a drift grows by ``drift_K_per_s * dt_s`` per step).
     """
 
     def __init__(self, faults: SensorFaults, dt_s: float):
@@ -113,7 +133,15 @@ class Thermocouples:
         self._stuck = faults.mode == TC_STUCK
 
     def read(self, true_K: np.ndarray, k: int) -> np.ndarray:
-        """The readings at step ``k`` of the zone temperatures ``true_K`` [K]."""
+        """The readings at step ``k`` of the zone temperatures ``true_K`` [K].
+
+        Parameters
+        ----------
+        true_K : ndarray, shape (2 n, n_runs)
+            Zone temperatures [K].
+        k : int
+            Communication step.
+        """
         f = self.faults
         freezing = self._stuck & (f.onset_step == k)
         if freezing.any():

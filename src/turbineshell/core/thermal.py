@@ -46,14 +46,19 @@ import numpy as np
 from scipy.linalg import expm
 
 from . import rules
-from .counting import ByteCounts
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
 from .validation import check_range
 
 
 @dataclass(frozen=True)
 class StateLayout:
-    """Index ranges of the state vector for ``n`` zones per half."""
+    """Index ranges of the state vector for ``n`` zones per half.
+
+    Parameters
+    ----------
+    n_zones_per_half : int
+        ``n`` [-].
+    """
 
     n_zones_per_half: int
 
@@ -126,7 +131,12 @@ class StateLayout:
 
 
 def heat_capacities(p: ShellParameters) -> np.ndarray:
-    """Heat capacity of every temperature node, in state order [J/K]."""
+    """Heat capacity of every temperature node, in state order [J/K].
+
+    Parameters
+    ----------
+    p : ShellParameters
+    """
     lay = StateLayout(p.n_zones_per_half)
     cell = _cell_lengths(p)
     c = np.empty(lay.n_temperatures)
@@ -149,6 +159,11 @@ def conductances(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Conductance network of the plant.
 
+    Parameters
+    ----------
+    p : ShellParameters
+    c : PlantConditions
+
     Returns
     -------
     G : ndarray, shape (n_T, n_T)
@@ -165,6 +180,11 @@ def conductance_networks(
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`conductances` of many condition sets at once (a system per variability
     draw costs one pass of array operations, not a Python loop over the links).
+
+    Parameters
+    ----------
+    p : ShellParameters
+    conditions : sequence of PlantConditions
 
     Returns
     -------
@@ -225,6 +245,11 @@ def continuous_system(
     ``u`` is the effective on/off state (0 or 1) of each heater in zone order;
     the last input is the constant 1 that carries the ambient temperature.
 
+    Parameters
+    ----------
+    p : ShellParameters
+    c : PlantConditions
+
     Returns
     -------
     A : ndarray, shape (n_states, n_states)  [1/s]
@@ -239,7 +264,13 @@ def continuous_systems(
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`continuous_system` of many condition sets at once: ``A`` of shape
     ``(n_conditions, n_states, n_states)`` [1/s], ``B`` of shape
-    ``(n_conditions, n_states, n_zones + 1)``."""
+    ``(n_conditions, n_states, n_zones + 1)``.
+
+    Parameters
+    ----------
+    p : ShellParameters
+    conditions : sequence of PlantConditions
+    """
     lay = StateLayout(p.n_zones_per_half)
     G, g_amb = conductance_networks(p, conditions)
     cap = heat_capacities(p)
@@ -265,6 +296,13 @@ def discretise(A: np.ndarray, B: np.ndarray, dt_s: float) -> tuple[np.ndarray, n
 
     Works on stacked systems (leading batch axes). Returns ``Phi = e^{A dt}``
     and ``Gamma = int_0^dt e^{A s} ds B``.
+
+    Parameters
+    ----------
+    A : ndarray, shape (..., n, n)
+    B : ndarray, shape (..., n, m)
+    dt_s : float
+        Step [s].
     """
     n, m = A.shape[-1], B.shape[-1]
     aug = np.zeros(A.shape[:-2] + (n + m, n + m))
@@ -340,6 +378,11 @@ class ThermalModel:
 
         Blankets start at the temperature of their shell element; both
         accumulators start at zero.
+
+        Parameters
+        ----------
+        profile : HotShutdownProfile, optional
+            Default: ``HotShutdownProfile()``.
         """
         profile = profile or HotShutdownProfile()
         lay, p = self.layout, self.params
@@ -354,9 +397,12 @@ class ThermalModel:
     def effective_heaters(self, command: np.ndarray) -> np.ndarray:
         """Heater on/off state after faults, shape ``(n_zones, n_runs)`` of 0.0/1.0.
 
-        ``command`` is ``(n_zones, n_runs)`` or ``(n_zones,)`` (shared by all runs).
-
         A stuck-on heater is on whatever its command; a failed heater is off.
+
+        Parameters
+        ----------
+        command : ndarray of bool, shape (n_zones, n_runs) or (n_zones,)
+            The relay commands (a 1-D command is shared by all runs).
         """
         cmd = np.asarray(command, dtype=bool)
         if cmd.ndim == 1:  # one command per zone, shared by every run
@@ -369,7 +415,13 @@ class ThermalModel:
         return rules.effective_heater(cmd, ~self.failed, self.stuck_on, False).astype(float)
 
     def step_matrices(self, dt_s: float):
-        """Cached ``(Phi, Gamma_heaters, gamma_ambient)`` for step ``dt_s`` [s]."""
+        """Cached ``(Phi, Gamma_heaters, gamma_ambient)`` for step ``dt_s`` [s].
+
+        Parameters
+        ----------
+        dt_s : float
+            Step [s].
+        """
         hit = self._cache.get(dt_s)
         if hit is None:
             dt_s = check_range("dt_s", dt_s, 1e-6, 1e7)
@@ -426,140 +478,21 @@ class ThermalModel:
 
     # ----- outputs -----------------------------------------------------------
     def zone_temperatures(self, x: np.ndarray) -> np.ndarray:
-        """Shell element temperature under each zone (thermocouple) [K]."""
+        """Shell element temperature under each zone (thermocouple) [K].
+
+        Parameters
+        ----------
+        x : ndarray, shape (n_states, ...)
+            State.
+        """
         return x[self.layout.zone_nodes]
 
     def stored_energy(self, x: np.ndarray) -> np.ndarray:
-        """Sensible heat of all nodes relative to 0 K, per run [J]."""
+        """Sensible heat of all nodes relative to 0 K, per run [J].
+
+        Parameters
+        ----------
+        x : ndarray, shape (n_states, ...)
+            State.
+        """
         return self.heat_capacity @ x[: self.layout.n_temperatures]
-
-
-class FusedStepper:
-    """Batch stepping with one dense product per step, ``T+ = [Phi | Gamma | gamma] [T; u; 1]``.
-
-    For a batch whose runs share one system (heater faults only, or one
-    variability draw). The temperatures live inside a stacked buffer
-    ``[T; u; 1]``, so a step is one matrix product into the other of two
-    buffers, with no temporaries. The two energy accumulators do not feed
-    back into the temperatures (their columns of ``Phi`` are unit vectors),
-    so they are kept out of that product and advanced by a second, two-row
-    one: 7 % fewer operations in the product that dominates a batch study.
-    Same arithmetic as :meth:`ThermalModel.step` up to the order of the sums
-    (rounding, ~1e-13 relative).
-
-    Parameters
-    ----------
-    model : ThermalModel
-        Must have a single system (``model.n_groups == 1``).
-    x : ndarray, shape (n_states, n_runs)
-        Initial state, in the model's layout (copied).
-    dt_s : float
-        Step size [s].
-    order : ndarray of int, optional
-        Keep the temperatures permuted, ``T_buffer = T[order]`` (a permutation
-        of ``range(n_temperatures)``): the closed loop puts the zone elements
-        first so that they are one contiguous view.
-    track_loss : bool
-        Advance the heat-lost accumulator (a product over the whole buffer,
-        as costly as several rows of the main one); without it
-        :meth:`state` reports NaN for it. The heater energy needs only the
-        sum of the inputs and is always available.
-    """
-
-    def __init__(self, model: ThermalModel, x: np.ndarray, dt_s: float,
-                 order: np.ndarray | None = None, track_loss: bool = True):
-        if model.n_groups != 1:
-            raise ValueError(f"FusedStepper needs one system, the model has {model.n_groups}")
-        lay = model.layout
-        nt = self.n = lay.n_temperatures
-        self.order = np.arange(nt) if order is None else np.asarray(order)
-        if sorted(self.order.tolist()) != list(range(nt)):
-            raise ValueError(f"order must be a permutation of 0..{nt - 1}")
-        phi, gam, gam0 = (m[0] for m in model.step_matrices(dt_s))
-        acc = [lay.loss_energy, lay.heater_energy]
-        if not (np.array_equal(phi[:nt, acc], np.zeros((nt, 2)))
-                and np.array_equal(phi[np.ix_(acc, acc)], np.eye(2))):
-            raise ValueError("the accumulator states feed back into the temperatures")
-        o, self.m = self.order, gam.shape[-1]
-
-        def rows(r):
-            return np.concatenate([phi[np.ix_(r, o)], gam[r], gam0[r, None]], axis=1)
-
-        self.matrix = rows(o)
-        self.loss_row = rows([lay.loss_energy]) if track_loss else None
-        # dE_heat = P dt sum(u): its row is zero on the temperatures, so the heater
-        # energy follows from the sum of the inputs over the steps taken
-        self.heater_row = rows([lay.heater_energy])[0, nt:]
-        self.layout = lay
-        width, runs = nt + self.m + 1, x.shape[1]
-        self._buffers = [np.empty((width, runs)), np.empty((width, runs))]
-        for buf in self._buffers:
-            buf[-1] = 1.0
-        self._buffers[0][:nt] = x[:nt][o]
-        self.loss_energy = np.array(x[lay.loss_energy], dtype=float)
-        if not track_loss:
-            self.loss_energy[:] = np.nan
-        self._heater_energy0 = np.array(x[lay.heater_energy], dtype=float)
-        self._on_steps = ByteCounts((self.m, runs))
-        self._steps = 0
-        self._increment = np.empty((1, runs))
-        self._current = 0
-
-    @property
-    def temperatures(self) -> np.ndarray:
-        """The current temperatures in the permuted order, a view ``(n_temperatures, n_runs)``."""
-        return self._buffers[self._current][: self.n]
-
-    @property
-    def parity(self) -> int:
-        """Which of the two buffers holds the current state (0 or 1)."""
-        return self._current
-
-    def temperatures_of(self, parity: int) -> np.ndarray:
-        """The temperatures view of buffer ``parity`` (for views made once)."""
-        return self._buffers[parity][: self.n]
-
-    def inputs_of(self, parity: int) -> np.ndarray:
-        """The heater-inputs view of buffer ``parity``."""
-        return self._buffers[parity][self.n : self.n + self.m]
-
-    def state(self) -> np.ndarray:
-        """The current state in the model's layout (a copy)."""
-        lay = self.layout
-        out = np.empty((lay.n_states, self.loss_energy.size))
-        out[self.order] = self.temperatures
-        out[lay.loss_energy] = self.loss_energy
-        out[lay.heater_energy] = self.heater_energy()
-        return out
-
-    def heater_energy(self) -> np.ndarray:
-        """Heater energy delivered since the start [J], per run."""
-        row = self.heater_row
-        return self._heater_energy0 + row[:-1] @ self._on_steps.current() \
-            + self._steps * row[-1]
-
-    def set_inputs(self, heater_on: np.ndarray) -> None:
-        """Set the next step's effective heater states, booleans ``(n_zones, n_runs)``
-        (the heater energy counts them)."""
-        np.copyto(self.inputs, heater_on)
-        self._on_steps.add(heater_on)
-
-    @property
-    def inputs(self) -> np.ndarray:
-        """Heater inputs of the next step as set by :meth:`set_inputs`, a view (0.0/1.0)."""
-        return self._buffers[self._current][self.n : self.n + self.m]
-
-    def advance(self) -> None:
-        """Advance one step with the heater states given to :meth:`set_inputs`."""
-        current = self._buffers[self._current]
-        if self.loss_row is not None:
-            np.matmul(self.loss_row, current, out=self._increment)
-            self.loss_energy += self._increment[0]
-        self._steps += 1
-        np.matmul(self.matrix, current, out=self._buffers[1 - self._current][: self.n])
-        self._current = 1 - self._current
-
-    def step(self, heater_on: np.ndarray) -> None:
-        """Advance one step with the effective heater states, booleans ``(n_zones, n_runs)``."""
-        self.set_inputs(heater_on)
-        self.advance()

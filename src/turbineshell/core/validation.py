@@ -16,6 +16,14 @@ import numpy as np
 def check_range(name: str, value: float, lo: float, hi: float) -> float:
     """Return ``float(value)`` if it is finite and within ``[lo, hi]``.
 
+    Parameters
+    ----------
+    name : str
+        The value's name in the error message.
+    value : float
+    lo, hi : float
+        The closed interval allowed.
+
     Raises
     ------
     ValueError
@@ -37,7 +45,16 @@ def check_range(name: str, value: float, lo: float, hi: float) -> float:
 
 
 def check_int_range(name: str, value: int, lo: int, hi: int) -> int:
-    """Return ``int(value)`` if it is an integer within ``[lo, hi]``."""
+    """Return ``int(value)`` if it is an integer within ``[lo, hi]``.
+
+    Parameters
+    ----------
+    name : str
+        The value's name in the error message.
+    value : int
+    lo, hi : int
+        The closed interval allowed.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise ValueError(f"{name} = {value!r} is not an integer: allowed range [{lo}, {hi}]")
     if value < lo or value > hi:
@@ -52,6 +69,16 @@ def check_vector(
 
     The message names the first bad element by its 1-based zone/station index,
     matching the zone numbering used in the CLI and FMU variable names.
+
+    Parameters
+    ----------
+    name : str
+        The vector's name in the error message.
+    values : sequence of float
+    length : int
+        The number of entries required.
+    lo, hi : float
+        The closed interval allowed for every entry.
     """
     seq = tuple(values)
     if len(seq) != length:
@@ -69,7 +96,17 @@ def check_vector(
 
 
 def check_bool_vector(name: str, values: Sequence[bool], length: int) -> tuple[bool, ...]:
-    """Return ``values`` as a tuple of bools after checking length and type."""
+    """Return ``values`` as a tuple of bools after checking length and type.
+
+    Parameters
+    ----------
+    name : str
+        The vector's name in the error message.
+    values : sequence of bool
+        Booleans, or the integers 0 and 1.
+    length : int
+        The number of entries required.
+    """
     seq = tuple(values)
     if len(seq) != length:
         raise ValueError(f"{name} has {len(seq)} entries: exactly {length} are required")
@@ -87,7 +124,14 @@ def check_bool_vector(name: str, values: Sequence[bool], length: int) -> tuple[b
 
 
 def check_fields(instance, ranges: dict) -> None:
-    """Check every field named in ``ranges`` (``{name: (lo, hi)}``) of a dataclass."""
+    """Check every field named in ``ranges`` (``{name: (lo, hi)}``) of a dataclass.
+
+    Parameters
+    ----------
+    instance : dataclass instance
+    ranges : dict
+        Field name -> ``(lo, hi)``, the closed interval allowed (:func:`check_range`).
+    """
     for name, (lo, hi) in ranges.items():
         check_range(name, getattr(instance, name), lo, hi)
 
@@ -95,7 +139,15 @@ def check_fields(instance, ranges: dict) -> None:
 def steps_of(value: float, dt_s: float) -> int | None:
     """The number of ``dt_s`` steps in ``value`` if it is a whole number >= 1 (within
     1e-9 of ``value``, or of 1 s for shorter spans), else None: the one rule for run
-    durations, sample periods and default experiments."""
+    durations, sample periods and default experiments.
+
+    Parameters
+    ----------
+    value : float
+        A time span [s].
+    dt_s : float
+        The step [s].
+    """
     if not (dt_s > 0 and math.isfinite(value) and math.isfinite(dt_s)):
         return None
     steps = round(value / dt_s)
@@ -105,7 +157,17 @@ def steps_of(value: float, dt_s: float) -> int | None:
 
 
 def whole_steps(name: str, value: float, dt_s: float) -> int:
-    """:func:`steps_of`, or a ValueError naming ``name``, the value and the step."""
+    """:func:`steps_of`, or a ValueError naming ``name``, the value and the step.
+
+    Parameters
+    ----------
+    name : str
+        The span's name in the error message.
+    value : float
+        A time span [s].
+    dt_s : float
+        The step [s].
+    """
     steps = steps_of(value, dt_s)
     if steps is None:
         raise ValueError(

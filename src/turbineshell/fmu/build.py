@@ -46,6 +46,7 @@ import zipfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+from turbineshell.core.units import ZERO_CELSIUS_K
 from turbineshell.files import replaced_atomically
 from turbineshell.fmu.glue import MAX_STEP_S, parse_unit
 
@@ -56,6 +57,8 @@ __all__ = [
 
 MODEL_DESCRIPTION = "modelDescription.xml"
 GUARD_SOURCE = Path(__file__).with_name("guard") / "fmi2_guard.c"
+#: The FMI 2.0 headers, vendored once: the guard and the C host (``hosts/c``) use them.
+GUARD_HEADERS = GUARD_SOURCE.parent / "fmi2"
 GUARDED_BINARY_DIR = "binaries/linux64/"
 INNER_SUFFIX = ".pythonfmu.so"
 #: The guard's settings inside the FMU (read by fmi2Instantiate).
@@ -65,7 +68,7 @@ PYTHONFMU_OPTIONS = ("--handle-state", "--serialize-state")
 
 # unit name -> (SI base-unit exponents, [(display unit, factor, offset)])
 KNOWN_UNITS: dict[str, tuple[dict[str, int], list[tuple[str, float, float]]]] = {
-    "K": ({"K": 1}, [("degC", 1.0, -273.15)]),
+    "K": ({"K": 1}, [("degC", 1.0, -ZERO_CELSIUS_K)]),
     "m": ({"m": 1}, [("mm", 1000.0, 0.0)]),
     "W": ({"kg": 1, "m": 2, "s": -3}, []),
     "J": ({"kg": 1, "m": 2, "s": -2}, []),
@@ -284,12 +287,10 @@ def _c_compiler() -> str | None:
 
 def compile_guard(out: Path) -> Path | None:
     """Compile the FMI guard to ``out``; None if this machine has no C compiler."""
-    import fmpy
-
     cc = _c_compiler()
     if cc is None:
         return None
-    headers = Path(fmpy.__file__).parent / "c-code"
+    headers = GUARD_HEADERS
     # -z nodelete: a host's dlclose must not run the guard's exit handler early
     cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{headers}",
            "-Wl,-z,nodelete", "-o", str(out), str(GUARD_SOURCE), "-ldl", "-lpthread", "-lm"]

@@ -1,4 +1,6 @@
-"""Calibration of the plant to the paper's uncontrolled cooldown (its Figure 2).
+"""Calibration of the plant to the paper's uncontrolled cooldown (its Figure 2): the study.
+
+Its command line is :mod:`orchestration.analysis.calibrate`.
 
 The plant is fitted to the *uncontrolled* cooldown after a hot shutdown and to
 physical plausibility only; the paper's Table 1 is the validation of the
@@ -28,16 +30,17 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from .closed_loop import simulate
-from .controller import MODE_FULL, ControllerParameters
-from .deflection import DeflectionModel
-from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
-from .thermal import StateLayout, ThermalModel, heat_capacities
-from .validation import check_range
+from turbineshell.core.closed_loop import simulate
+from turbineshell.core.controller import MODE_FULL, ControllerParameters
+from turbineshell.core.deflection import DeflectionModel
+from turbineshell.core.parameters import HotShutdownProfile, PlantConditions, ShellParameters
+from turbineshell.core.thermal import StateLayout, ThermalModel, heat_capacities
+from turbineshell.core.units import COOLDOWN_S, celsius_to_kelvin
+from turbineshell.core.validation import check_range
 
 #: Mean shell metal temperature taken as the end of the natural cooldown [K]:
 #: about 150 degC, where turning gear may be stopped (OEM values 100-200 degC).
-COOLDOWN_END_K = 150.0 + 273.15
+COOLDOWN_END_K = celsius_to_kelvin(150.0)
 
 
 @dataclass(frozen=True)
@@ -92,7 +95,7 @@ def uncontrolled_cooldown(
     params: ShellParameters,
     profile: HotShutdownProfile,
     conditions: PlantConditions | None = None,
-    duration_s: float = 300 * 3600.0,
+    duration_s: float = COOLDOWN_S,
     dt_s: float = 60.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Heaters-off cooldown by exact steps.
@@ -166,7 +169,7 @@ def uncontrolled_metrics(
     params: ShellParameters,
     profile: HotShutdownProfile,
     conditions: PlantConditions | None = None,
-    duration_s: float = 300 * 3600.0,
+    duration_s: float = COOLDOWN_S,
     dt_s: float = 60.0,
 ) -> CooldownMetrics:
     """:class:`CooldownMetrics` of the heaters-off cooldown of a plant."""
@@ -331,7 +334,7 @@ def calibrate(
     profile: HotShutdownProfile,
     targets: CooldownTargets | None = None,
     free: Sequence[FreeParameter] = DEFAULT_FREE,
-    duration_s: float = 300 * 3600.0,
+    duration_s: float = COOLDOWN_S,
     dt_s: float = 60.0,
 ) -> CalibrationResult:
     """Fit the free parameters, within their bounds, to the cooldown targets.
@@ -405,7 +408,7 @@ def hold_capacity(
     profile: HotShutdownProfile,
     loss_lower_factor: float,
     controller: ControllerParameters | None = None,
-    duration_s: float = 300 * 3600.0,
+    duration_s: float = COOLDOWN_S,
     window_s: float = 100 * 3600.0,
     dt_s: float = 60.0,
 ) -> HoldCapacity:
@@ -415,7 +418,7 @@ def hold_capacity(
     defaults to the paper's cascade (K = 50 I K/mm, hold 300 degC) on this
     plant's natural profile.
     """
-    from .controller import default_natural_profile
+    from turbineshell.core.controller import default_natural_profile
 
     controller = controller or ControllerParameters(
         mode=MODE_FULL, natural_profile_K=default_natural_profile(params, profile))

@@ -1,0 +1,409 @@
+r"""Cascaded shell-deflection controller (the paper's Section IV).
+
+Inner loop
+    One relay per zone, executed every ``sample_period_s``: the heater is
+    switched on when the zone thermocouple reads below ``ref - band/2``, off
+    above ``ref + band/2``, and keeps its state inside the band.
+
+References
+    The *hold profile* follows the natural axial profile of the shell scaled
+    towards ambient so that its coldest station sits at the desired minimum
+    hold temperature::
+
+        hold_j = T_amb + (T_hold - T_amb) (nat_j - T_amb) / (min_j nat_j - T_amb)
+
+    During the cooldown the shell is hotter than the hold profile, so the base
+    reference of station ``j`` follows the natural cooldown of its cooler zone:
+    ``base_j = max(hold_j, m_j)`` with ``m_j`` the lowest reading of
+    ``min(T_u,j, T_l,j)`` so far. Without deflection feedback no heater runs
+    while the shell cools naturally towards the hold profile, and the
+    outer-loop correction (below) decides which half of a station is heated.
+    The running minimum matters: a base that rose with a heated zone (the
+    station mean, or the current cooler zone) would ratchet the whole shell
+    upward whenever the outer loop asks for heat, e.g. against a stuck heater.
+
+Outer loop
+    The deflection estimate at the zone stations (from the deflection model
+    fed with the measured zone temperatures) is compared with the desired
+    profile, ``e = y_des - y_est`` [m], and multiplied by the square gain matrix
+    ``K`` [K/m], giving the correction ``c = K e`` [K].
+    It is summed into the references of the two zones of each station, with
+    the sign of the half::
+
+        ref_upper,j = base_j + c_j,     ref_lower,j = base_j - c_j
+
+    The demanded top-to-bottom differential of station ``j`` is thus ``2 c_j``.
+    Sign: a hogging shell (``y > 0``, upper hotter) gives ``e < 0``, so the upper
+    references drop and the lower references rise. With failed lower heaters
+    the lower zones cannot follow, and the outer loop lowers the references of
+    the upper zones above them (the paper's Figure 6). Deflection station ``j``
+    (``x_j = j h``) maps onto zones ``j`` (upper) and ``n + j`` (lower).
+
+Integral action (the ``robust`` design; zero in the paper's)
+    ``c = K e + i`` with ``i`` integrating ``K_i e`` [K/s] once per sample. The
+    integral moves only in a direction in which the station still has authority
+    (its upper zone can heat more or its lower zone less, or the reverse): a
+    saturated reference, a heat-only relay that is already off, or a zone out of
+    the allocation stops it (conditional-integration anti-windup,
+    :func:`turbineshell.core.rules.integral_update`).
+
+Fault accommodation from the heater power feedback (``accommodation``)
+    Every sample compares the commands of the last two samples with whether the
+    heater drew power over the last step: commanded on (both) and no power, the
+    heater is *failed*; commanded off (both) and power, its relay is *stuck
+    closed* (two samples: a master that delivers commands one step late must
+    not make a relay that has just switched look faulty). The flag latches with
+    its detection time. A flagged zone leaves the allocation: it is commanded
+    off and the other zone of its station carries the whole differential ``2 c``
+    (:func:`turbineshell.core.rules.reference_pair`); the integrals of the
+    neighbouring stations take up what the station cannot. With ``isolation``
+    the controller also opens the zone's isolation contactor (a plant input)
+    when it flags a stuck-closed relay, so that the zone becomes a failed heater.
+
+Modes
+    ``MODE_OFF`` (heaters never on: the uncontrolled baseline),
+    ``MODE_INNER`` (relays on the base references plus a fixed differential
+    offset, ``ref_upper = base + offset/2``, ``ref_lower = base - offset/2``;
+    no deflection feedback), ``MODE_FULL`` (both loops).
+
+Limits
+    References are clipped to ``[reference_min_K, reference_max_K]``; the
+    default maximum keeps a blanket whose heater stays on below its maximum
+    temperature (blanket rise over the shell ~ P / (A_s h_c) = 55 K).
+
+Arrays carry a trailing runs axis, e.g. zone temperatures ``(2 n, n_runs)``.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+
+from .. import rules
+from ..deflection import DeflectionModel
+from ..observer import ThermocoupleCheck, observer_design
+from ..parameters import HotShutdownProfile, ShellParameters
+from .parameters import BLANKET_LIMIT_OFF_K, MODE_FULL, MODE_OFF, ControllerParameters
+
+
+def outer_loop_correction(cp: ControllerParameters, y_est_m: np.ndarray) -> np.ndarray:
+    """Outer-loop correction ``c = K (y_des - y_est)`` [K], shape ``(n, n_runs)``.
+
+    Parameters
+    ----------
+    cp : ControllerParameters
+    y_est_m : ndarray, shape (n, n_runs)
+        Estimated deflection at the zone stations [m].
+    """
+    return cp.gain_matrix @ (cp.desired_deflection - y_est_m)
+
+
+def zone_references(
+    cp: ControllerParameters, cooled_to_K: np.ndarray, y_est_m: np.ndarray | None = None,
+    out: np.ndarray | None = None, *, correction_K: np.ndarray | None = None,
+) -> np.ndarray:
+    """Zone temperature references [K], shape ``(2 n, n_runs)``.
+
+    Parameters
+    ----------
+    cp : ControllerParameters
+    cooled_to_K : ndarray, shape (n, n_runs)
+        Lowest temperature the cooler zone of each station has read so far [K]
+        (see :class:`CascadedController`).
+    y_est_m : ndarray, shape (n, n_runs), optional
+        Estimated deflection at the zone stations [m]; ``MODE_FULL`` needs it
+        unless ``correction_K`` is given.
+    out : ndarray, shape (2 n, n_runs), optional
+        Buffer for the result (saves allocations in large batches).
+    correction_K : ndarray, shape (n, n_runs), optional
+        The outer-loop correction :func:`outer_loop_correction` already
+        computed by the caller [K] (a batch folds K into its estimate map).
+    """
+    base = np.maximum(cp.hold_column, cooled_to_K)
+    return _references_from_base(cp, base, _correction(cp, y_est_m, correction_K), out)
+
+
+def _correction(cp: ControllerParameters, y_est_m, correction_K):
+    """What the references add to (upper) and subtract from (lower) the base [K]."""
+    if cp.mode != MODE_FULL:
+        return 0.5 * cp.inner_offset_K
+    if correction_K is not None:
+        return correction_K
+    if y_est_m is not None:
+        return outer_loop_correction(cp, y_est_m)
+    raise ValueError("MODE_FULL needs the deflection estimate y_est_m or correction_K")
+
+
+def _references_from_base(cp, base, correction, out=None):
+    """``clip(base +- correction)`` (upper zones +, lower zones -) [K]."""
+    n = cp.n_zones_per_half
+    refs = np.empty((2 * n, base.shape[1])) if out is None else out
+    refs[:n], refs[n:] = rules.reference_pair(base, correction, False, False,
+                                              cp.reference_min_K, cp.reference_max_K)
+    return refs
+
+
+def relay_update(
+    heater_on: np.ndarray, t_zone: np.ndarray, refs: np.ndarray, hysteresis_K: float,
+) -> np.ndarray:
+    """One relay execution per zone: new on/off commands (bool array).
+
+    On below ``ref - band/2``, off above ``ref + band/2``, unchanged between
+    (:func:`turbineshell.core.rules.relay`).
+
+    Parameters
+    ----------
+    heater_on : ndarray of bool
+        Commands held until now.
+    t_zone, refs : ndarray
+        Zone temperatures and references [K], the shape of ``heater_on``.
+    hysteresis_K : float
+        Full band width [K].
+    """
+    return rules.relay(heater_on, t_zone, refs, 0.5 * hysteresis_K)
+
+
+#: Latched heater fault of a zone (:attr:`CascadedController.fault_kind`).
+FAULT_NONE, FAULT_FAILED, FAULT_STUCK = 0, 1, 2
+
+
+class CascadedController:
+    """Sampled cascaded controller for one or many runs.
+
+    The controller executes at integer multiples of ``sample_period_s``; call
+    :meth:`execute` with the measurements at such an instant and hold the
+    returned commands until the next one.
+
+    Parameters
+    ----------
+    cp : ControllerParameters
+    n_runs : int
+
+    Attributes
+    ----------
+    heater_on : ndarray of bool, shape (2 n, n_runs)
+        The relay commands of the last sample.
+    references : ndarray, shape (2 n, n_runs)
+        Zone references of the last sample [K].
+    integral_K : ndarray, shape (n, n_runs)
+        Integral of the outer loop per station [K].
+    fault_kind : ndarray of int, shape (2 n, n_runs)
+        Latched fault per zone: ``FAULT_NONE``, ``FAULT_FAILED``, ``FAULT_STUCK``.
+    detection_time_s : ndarray, shape (2 n, n_runs)
+        Time of the sample that latched the fault [s] (NaN: none).
+    isolate : ndarray of bool, shape (2 n, n_runs)
+        Isolation contactor commanded open.
+    """
+
+    #: The attributes that change from sample to sample (what an FMU state must hold;
+    #: everything else follows from ``cp``).
+    STATE_FIELDS = ("heater_on", "heater_on_before", "references", "cooled_to", "base",
+                    "integral_K", "fault_kind", "detection_time_s", "isolate",
+                    "readings_used_K")
+
+    def __init__(self, cp: ControllerParameters, n_runs: int = 1):
+        self.cp = cp
+        self.n_runs = n_runs
+        n = cp.n_zones_per_half
+        self.heater_on = np.zeros((2 * n, n_runs), dtype=bool)
+        #: the commands of the sample before the last
+        self.heater_on_before = np.zeros((2 * n, n_runs), dtype=bool)
+        self.references = np.zeros((2 * n, n_runs))
+        #: lowest reading of each station's cooler zone so far [K]
+        self.cooled_to = np.full((n, n_runs), np.inf)
+        #: base reference of each station, max(hold profile, cooled_to) [K]
+        self.base = np.empty((n, n_runs))
+        self.integral_K = np.zeros((n, n_runs))
+        self.fault_kind = np.zeros((2 * n, n_runs), dtype=np.int8)
+        self.detection_time_s = np.full((2 * n, n_runs), np.nan)
+        self.isolate = np.zeros((2 * n, n_runs), dtype=bool)
+        #: the thermocouple check (``sensor_check``), else None
+        self.check = thermocouple_check(cp, n_runs) if cp.sensor_check else None
+        #: the readings the relays and the outer loop used at the last sample [K]
+        self.readings_used_K = np.zeros((2 * n, n_runs))
+
+    def retune(self, cp: ControllerParameters) -> None:
+        """Take new tunable parameters during a run, keeping every state (the relays,
+        the integrals, the latched faults, the observer); the thermocouple check takes
+        the new thresholds and persistence. The sample period and the observer's design
+        must not change (the FMU refuses that).
+
+        Parameters
+        ----------
+        cp : ControllerParameters
+            The new parameters.
+        """
+        self.cp = cp
+        if self.check is not None:
+            self.check.retune(cp.residual_threshold_K, cp.residual_persistence,
+                              cp.reading_min_K, cp.reading_max_K, cp.flatline_K,
+                              cp.flatline_samples, cp.jump_threshold_K)
+
+    @property
+    def out_of_allocation(self) -> np.ndarray:
+        """Zones with a latched heater fault or thermocouple fault (bool,
+        ``(2 n, n_runs)``): a zone whose temperature is only estimated is not heated
+        blind (its heater off, the station's other zone carries the differential)."""
+        return (self.fault_kind != FAULT_NONE) | self.sensor_flagged
+
+    def execute(self, t_zone: np.ndarray, y_est_m: np.ndarray | None = None, *,
+                correction_K: np.ndarray | None = None,
+                integral_rate_K_per_s: np.ndarray | None = None,
+                drawing: np.ndarray | None = None, t_blanket_K: np.ndarray | None = None,
+                time_s: float = np.nan) -> np.ndarray:
+        """Run one controller sample; return the heater commands (bool).
+
+        Parameters
+        ----------
+        t_zone : ndarray, shape (2 n, n_runs)
+            Zone temperatures [K].
+        y_est_m : ndarray, shape (n, n_runs), optional
+            Deflection estimate at the zone stations [m] (``MODE_FULL``).
+        correction_K, integral_rate_K_per_s : ndarray, shape (n, n_runs), optional
+            Instead of ``y_est_m``: ``K (y_des - y_est)`` [K] and
+            ``K_i (y_des - y_est)`` [K/s] (a batch folds both into its output map).
+        drawing : ndarray of bool, shape (2 n, n_runs), optional
+            Whether each heater drew power over the last step (the power feedback);
+            needed for ``accommodation``.
+        t_blanket_K : ndarray, shape (2 n, n_runs), optional
+            Blanket thermocouples [K], for the over-temperature cutout (needed
+            when ``blanket_limit_K`` is finite).
+        time_s : float
+            Time of this sample [s], recorded as the detection time of a new fault.
+        """
+        cp, n = self.cp, self.cp.n_zones_per_half
+        if self.check is not None:
+            t_zone, y_est_m, correction_K, integral_rate_K_per_s = self._validated(
+                t_zone, y_est_m, correction_K, integral_rate_K_per_s, drawing, time_s)
+        self.readings_used_K = t_zone
+        # running minimum of each station's cooler zone, floored at the hold profile
+        # (kept apart: the hold profile is tunable, the running minimum must survive it)
+        self.cooled_to = np.minimum(self.cooled_to, np.minimum(t_zone[:n], t_zone[n:]))
+        self.base = np.maximum(self.cooled_to, cp.hold_column)
+        if cp.mode == MODE_OFF:
+            self.heater_on = np.zeros_like(self.heater_on)
+            self.references[:] = cp.reference_min_K
+            return self.heater_on
+        if cp.accommodation and drawing is not None:
+            self._latch_faults(drawing, time_s)
+        out = self.out_of_allocation
+        correction, rate = self._correction(y_est_m, correction_K, integral_rate_K_per_s)
+        half = 0.5 * cp.hysteresis_K
+        ref_u, ref_l = rules.reference_pair(self.base, correction, out[:n], out[n:],
+                                            cp.reference_min_K, cp.reference_max_K)
+        self.references = np.concatenate([ref_u, ref_l])
+        self.heater_on_before = self.heater_on
+        permitted = True
+        if cp.blanket_limit_K < BLANKET_LIMIT_OFF_K:
+            if t_blanket_K is None:
+                raise ValueError("blanket_limit_K below 1e4 K needs the blanket temperatures")
+            permitted = rules.blanket_permits(t_blanket_K, cp.blanket_limit_K)
+        self.heater_on = rules.zone_command(
+            rules.relay(self.heater_on, t_zone, self.references, half), permitted, out)
+        if rate is not None:
+            can_raise = rules.can_raise_differential(
+                ref_u, t_zone[n:], ref_l, out[:n], out[n:], cp.reference_max_K, half)
+            can_lower = rules.can_raise_differential(
+                ref_l, t_zone[:n], ref_u, out[n:], out[:n], cp.reference_max_K, half)
+            self.integral_K = rules.integral_update(
+                self.integral_K, rate, cp.sample_period_s, can_raise, can_lower,
+                cp.integral_limit_K)
+        return self.heater_on
+
+    def _validated(self, t_zone, y_est_m, correction_K, integral_rate_K_per_s, drawing,
+                   time_s):
+        """The thermocouple check: the readings with the flagged ones replaced by the
+        observer's estimate, and the deflection estimate (or the corrections made from
+        it) moved by what the replacement changes (the estimate is linear in them)."""
+        drawing = self.heater_on if drawing is None else drawing
+        validated = self.check.update(t_zone, drawing, time_s)
+        if not self.check.suspect.any():
+            return t_zone, y_est_m, correction_K, integral_rate_K_per_s
+        moved = self._estimate_map @ (validated - t_zone)  # [m] at the zone stations
+        if y_est_m is not None:
+            y_est_m = y_est_m + moved
+        if correction_K is not None:
+            correction_K = correction_K - self.cp.gain_matrix @ moved
+        if integral_rate_K_per_s is not None:
+            integral_rate_K_per_s = integral_rate_K_per_s - self.cp.integral_matrix @ moved
+        return validated, y_est_m, correction_K, integral_rate_K_per_s
+
+    @cached_property
+    def _estimate_map(self) -> np.ndarray:
+        n = self.cp.n_zones_per_half
+        return DeflectionModel(ShellParameters(n_zones_per_half=n)).zone_estimate_map(n)
+
+    @property
+    def sensor_flagged(self) -> np.ndarray:
+        """Latched thermocouple faults (bool, ``(2 n, n_runs)``; all false without the
+        check)."""
+        if self.check is None:
+            return np.zeros_like(self.heater_on)
+        return self.check.flagged
+
+    @property
+    def sensor_detection_time_s(self) -> np.ndarray:
+        """Time each thermocouple was flagged [s] (NaN: never), ``(2 n, n_runs)``."""
+        if self.check is None:
+            return np.full(self.heater_on.shape, np.nan)
+        return self.check.detection_time_s
+
+    def _correction(self, y_est_m, correction_K, integral_rate_K_per_s):
+        """``(c, K_i e)``: what the references add to (upper) and subtract from (lower)
+        the base [K] (:func:`_correction` plus the integral), and the integral's rate
+        [K/s] (None without integral action)."""
+        cp = self.cp
+        correction = _correction(cp, y_est_m, correction_K)
+        if cp.mode != MODE_FULL or not cp.has_integral:
+            return correction, None
+        if integral_rate_K_per_s is None and y_est_m is not None:
+            integral_rate_K_per_s = cp.integral_matrix @ (cp.desired_deflection - y_est_m)
+        return correction + self.integral_K, integral_rate_K_per_s
+
+    def _latch_faults(self, drawing: np.ndarray, time_s: float) -> None:
+        """Flag the zones whose power feedback contradicts the held command (latched)."""
+        fresh = self.fault_kind == FAULT_NONE
+        failed = rules.feedback_failed(self.heater_on, self.heater_on_before, drawing) & fresh
+        stuck = rules.feedback_stuck(self.heater_on, self.heater_on_before, drawing) & fresh
+        self.fault_kind[failed] = FAULT_FAILED
+        self.fault_kind[stuck] = FAULT_STUCK
+        self.detection_time_s[failed | stuck] = time_s
+        if self.cp.isolation:
+            self.isolate = self.fault_kind == FAULT_STUCK
+
+
+def thermocouple_check(cp: ControllerParameters, n_runs: int = 1) -> ThermocoupleCheck:
+    """The observer and residual test of ``cp`` (``sensor_check``), on the controller's
+    model of the plant: the nominal ``d11`` plant and its hot shutdown.
+
+    Parameters
+    ----------
+    cp : ControllerParameters
+    n_runs : int
+        Runs of the batch the check follows.
+    """
+    params = ShellParameters(n_zones_per_half=cp.n_zones_per_half)
+    design = observer_design(params, HotShutdownProfile(), cp.sample_period_s,
+                             cp.observer_process_noise_K, cp.observer_sensor_noise_K,
+                             cp.observer_disturbance_K)
+    return ThermocoupleCheck(design, cp.residual_threshold_K, cp.residual_persistence,
+                             cp.reading_min_K, cp.reading_max_K, n_runs, cp.flatline_K,
+                             cp.flatline_samples, cp.jump_threshold_K, cp.sample_period_s)
+
+
+def hold_reached(cp: ControllerParameters, t_zone: np.ndarray) -> np.ndarray:
+    """True where some station's cooler zone is at or below its hold reference.
+
+    The first time this holds is the reported *time to hold*.
+
+    Parameters
+    ----------
+    cp : ControllerParameters
+    t_zone : ndarray, shape (2 n, ...)
+        Zone temperatures, the zones on the first axis [K]; the result drops that axis.
+    """
+    n = cp.n_zones_per_half
+    cooler = np.minimum(t_zone[:n], t_zone[n:])
+    limit = (cp.hold_profile_K + 0.5 * cp.hysteresis_K).reshape((n,) + (1,) * (cooler.ndim - 1))
+    return (cooler <= limit).any(axis=0)

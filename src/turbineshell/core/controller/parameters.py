@@ -1,0 +1,264 @@
+"""The cascaded controller's parameter record, :class:`ControllerParameters`, with its
+validation and the matrices and profiles derived from it, and the controller's modes.
+
+The law that runs on it is :mod:`turbineshell.core.controller.law`; the named designs
+are in :mod:`turbineshell.core.controller.designs`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from ..parameters import HotShutdownProfile, ShellParameters
+from ..units import ZERO_CELSIUS_K, celsius_to_kelvin
+from ..validation import check_fields, check_int_range, check_range, check_vector
+
+MODE_OFF, MODE_INNER, MODE_FULL = 0, 1, 2
+#: ``blanket_limit_K`` that means "no over-temperature cutout" [K].
+BLANKET_LIMIT_OFF_K = 1.0e4
+MODE_NAMES = {"off": MODE_OFF, "inner": MODE_INNER, "full": MODE_FULL}
+
+
+def default_natural_profile(
+    params: ShellParameters | None = None, profile: HotShutdownProfile | None = None
+) -> tuple[float, ...]:
+    """Natural axial profile at the zone stations: the hot-shutdown shape [K].
+
+    Parameters
+    ----------
+    params : ShellParameters, optional
+        The plant (default ``d11``).
+    profile : HotShutdownProfile, optional
+        Its hot shutdown (default the nominal one).
+    """
+    params = params or ShellParameters()
+    profile = profile or HotShutdownProfile()
+    xi = params.node_positions_m[1:-1] / params.span_m
+    return tuple(float(v) for v in profile.upper(xi))
+
+
+
+@dataclass(frozen=True)
+class ControllerParameters:
+    """Tunable parameters of the cascaded controller.
+
+    Parameters
+    ----------
+    n_zones_per_half : int
+        Stations per half [-]; K is ``n x n``.
+    mode : int
+        ``MODE_OFF`` = 0, ``MODE_INNER`` = 1, ``MODE_FULL`` = 2.
+    sample_period_s : float
+        Relay execution period [s]. 60 s: a heated element warms by about
+        1.2 K per minute with its heater on (d11: 34 kW into an upper
+        element's 1.76 MJ/K), inside the 2 K band, so the limit cycle is set
+        mostly by the band; the blanket's own time constant is about 90 s.
+    hysteresis_K : float
+        Full width of the relay band [K].
+    hold_min_K : float
+        Desired minimum hold temperature [K] (300 degC).
+    ambient_K : float
+        Ambient temperature used by the hold-profile scaling [K].
+    natural_profile_K : tuple of float
+        Natural axial profile at the ``n`` stations [K].
+    gain_K_per_m : tuple of float
+        Row-major ``n x n`` outer-loop gain K [K/m]; the paper's 50 K/mm is
+        ``5e4`` K/m on the diagonal.
+    desired_deflection_m : tuple of float
+        Desired deflection at the ``n`` stations [m] (default zero).
+    inner_offset_K : float
+        Fixed differential offset of the inner-loop-only mode [K].
+    reference_min_K, reference_max_K : float
+        Reference limits [K].
+    integral_gain_K_per_m_s : tuple of float
+        Row-major ``n x n`` integral gain K_i [K/(m s)] (zero: no integral, the paper).
+    integral_limit_K : float
+        Bound of each station's integral [K].
+    accommodation : bool
+        Detect heater faults from the power feedback, latch them and re-allocate.
+    isolation : bool
+        With ``accommodation``: open the isolation contactor of a zone whose relay
+        is stuck closed (acts only where the plant has the contactors).
+    feedback_fraction : float
+        A heater "draws power" above this fraction of its rated power [-].
+    blanket_limit_K : float
+        Blanket over-temperature cutout: a heater is held off while its blanket
+        thermocouple reads at or above this [K]; the default 1e4 K never acts (the
+        paper has no cutout).
+    sensor_check : bool
+        Check the zone thermocouples against the observer (:mod:`turbineshell.core.observer`),
+        latch the faulty ones and use the observer's estimate in their place (false: the
+        paper, which trusts every reading).
+    observer_process_noise_K : float
+        Observer design: process noise per sample on every temperature state [K].
+    observer_sensor_noise_K : float
+        Observer design: noise of each thermocouple [K].
+    observer_disturbance_K : float
+        Observer design: process noise of one disturbance state per zone [K per sample]
+        (0: no disturbance states).
+    residual_threshold_K : tuple of float
+        Level threshold of each zone thermocouple's residual [K] (``2 n`` values; the
+        default 1000 K never acts).
+    residual_persistence : int
+        Consecutive samples over the level threshold that flag a thermocouple [-].
+    jump_threshold_K : tuple of float
+        Jump threshold of each zone thermocouple [K] (``2 n`` values): a residual that
+        changes by more between two samples is flagged (the default 1000 K never acts).
+    reading_min_K, reading_max_K : float
+        Plausible range of a zone reading [K]; outside (an open circuit reads up-scale,
+        1473 K) the thermocouple is flagged at once. The top, 1400 K, is above what a
+        shell reaches short of relays welded closed with no contactor to open (then the
+        paper's controller takes an element to the FMUs' 1500 K input limit,
+        docs/table1.md).
+    flatline_K : float
+        A zone reading that moves by no more than this between samples [K] ...
+    flatline_samples : int
+        ... for this many samples running is frozen, and flagged [-].
+    """
+
+    n_zones_per_half: int = 10
+    mode: int = MODE_FULL
+    sample_period_s: float = 60.0
+    hysteresis_K: float = 2.0
+    hold_min_K: float = celsius_to_kelvin(300.0)
+    ambient_K: float = 298.15
+    natural_profile_K: tuple[float, ...] = None
+    gain_K_per_m: tuple[float, ...] = None
+    desired_deflection_m: tuple[float, ...] = None
+    inner_offset_K: float = 0.0
+    reference_min_K: float = ZERO_CELSIUS_K
+    reference_max_K: float = celsius_to_kelvin(600.0) - 55.0
+    integral_gain_K_per_m_s: tuple[float, ...] = None
+    integral_limit_K: float = 300.0
+    accommodation: bool = False
+    isolation: bool = False
+    feedback_fraction: float = 0.5
+    blanket_limit_K: float = BLANKET_LIMIT_OFF_K
+    sensor_check: bool = False
+    observer_process_noise_K: float = 0.01
+    observer_sensor_noise_K: float = 0.5
+    observer_disturbance_K: float = 0.0
+    residual_threshold_K: tuple[float, ...] = None
+    residual_persistence: int = 3
+    jump_threshold_K: tuple[float, ...] = None
+    reading_min_K: float = 250.0
+    reading_max_K: float = 1400.0
+    flatline_K: float = 0.0
+    flatline_samples: int = 10
+
+    DEFAULT_GAIN_K_PER_M = 50.0e3
+    #: Allowed closed range of every scalar field (also the FMU parameter ranges);
+    #: hold_min_K must also exceed ambient_K and reference_max_K reference_min_K.
+    RANGES = {
+        "sample_period_s": (1e-3, 1e5),
+        "hysteresis_K": (0.0, 100.0),
+        "hold_min_K": (201.0, 1200.0),
+        "ambient_K": (200.0, 400.0),
+        "inner_offset_K": (-500.0, 500.0),
+        "reference_min_K": (0.0, 2000.0),
+        "reference_max_K": (0.0, 2000.0),
+        "integral_limit_K": (0.0, 2000.0),
+        "feedback_fraction": (0.01, 0.99),
+        "blanket_limit_K": (300.0, BLANKET_LIMIT_OFF_K),
+        "observer_process_noise_K": (1e-4, 100.0),
+        "observer_sensor_noise_K": (1e-3, 100.0),
+        "observer_disturbance_K": (0.0, 100.0),
+        "reading_min_K": (0.0, 2000.0),
+        "reading_max_K": (0.0, 2000.0),
+        "flatline_K": (0.0, 100.0),
+    }
+    #: Allowed range of each residual threshold [K]; the largest never acts.
+    THRESHOLD_RANGE_K = (0.0, 1000.0)
+    THRESHOLD_OFF_K = THRESHOLD_RANGE_K[1]
+
+    def __post_init__(self):
+        n = check_int_range("n_zones_per_half", self.n_zones_per_half, 1, 1000)
+        check_int_range("mode", self.mode, MODE_OFF, MODE_FULL)
+        check_fields(self, self.RANGES)
+        check_range("hold_min_K", self.hold_min_K, self.ambient_K + 1.0, 1200.0)
+        if self.natural_profile_K is None:
+            object.__setattr__(self, "natural_profile_K", default_natural_profile())
+        nat = check_vector("natural_profile_K", self.natural_profile_K, n, 200.0, 1500.0)
+        object.__setattr__(self, "natural_profile_K", nat)
+        if min(nat) <= self.ambient_K:
+            raise ValueError(
+                f"natural_profile_K minimum = {min(nat)!r} must exceed ambient_K = "
+                f"{self.ambient_K!r}"
+            )
+        if self.gain_K_per_m is None:
+            gain = self.DEFAULT_GAIN_K_PER_M * np.eye(n)
+            object.__setattr__(self, "gain_K_per_m", tuple(gain.ravel().tolist()))
+        object.__setattr__(
+            self,
+            "gain_K_per_m",
+            check_vector("gain_K_per_m", self.gain_K_per_m, n * n, -1e9, 1e9),
+        )
+        if self.desired_deflection_m is None:
+            object.__setattr__(self, "desired_deflection_m", (0.0,) * n)
+        object.__setattr__(
+            self,
+            "desired_deflection_m",
+            check_vector("desired_deflection_m", self.desired_deflection_m, n, -0.1, 0.1),
+        )
+        check_range("reference_max_K", self.reference_max_K, self.reference_min_K, 2000.0)
+        if self.integral_gain_K_per_m_s is None:
+            object.__setattr__(self, "integral_gain_K_per_m_s", (0.0,) * (n * n))
+        object.__setattr__(
+            self,
+            "integral_gain_K_per_m_s",
+            check_vector("integral_gain_K_per_m_s", self.integral_gain_K_per_m_s, n * n,
+                         -1e9, 1e9),
+        )
+        for name in ("residual_threshold_K", "jump_threshold_K"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, (self.THRESHOLD_OFF_K,) * (2 * n))
+            object.__setattr__(self, name, check_vector(name, getattr(self, name), 2 * n,
+                                                        *self.THRESHOLD_RANGE_K))
+        check_int_range("residual_persistence", self.residual_persistence, 1, 10_000)
+        check_int_range("flatline_samples", self.flatline_samples, 1, 10_000_000)
+        check_range("reading_max_K", self.reading_max_K, self.reading_min_K, 2000.0)
+        for name in ("accommodation", "isolation", "sensor_check"):
+            value = getattr(self, name)
+            if value not in (0, 1, True, False):
+                raise ValueError(f"{name} = {value!r} must be a bool (0 or 1)")
+            object.__setattr__(self, name, bool(value))
+        if self.isolation and not self.accommodation:
+            raise ValueError("isolation = True needs accommodation = True (the contactor "
+                             "opens on a detected stuck-closed relay)")
+
+    @cached_property
+    def gain_matrix(self) -> np.ndarray:
+        """Outer-loop gain K as an ``n x n`` array [K/m]."""
+        n = self.n_zones_per_half
+        return np.asarray(self.gain_K_per_m).reshape(n, n)
+
+    @cached_property
+    def integral_matrix(self) -> np.ndarray:
+        """Integral gain K_i as an ``n x n`` array [K/(m s)]."""
+        n = self.n_zones_per_half
+        return np.asarray(self.integral_gain_K_per_m_s).reshape(n, n)
+
+    @cached_property
+    def has_integral(self) -> bool:
+        """Whether the outer loop integrates (any K_i entry non-zero)."""
+        return bool(np.any(self.integral_matrix != 0.0))
+
+    @cached_property
+    def hold_profile_K(self) -> np.ndarray:
+        """Hold reference of each station [K] (see the module docstring)."""
+        nat = np.asarray(self.natural_profile_K)
+        amb = self.ambient_K
+        return amb + (self.hold_min_K - amb) * (nat - amb) / (nat.min() - amb)
+
+    @cached_property
+    def hold_column(self) -> np.ndarray:
+        """:attr:`hold_profile_K` as a column ``(n, 1)`` [K]."""
+        return self.hold_profile_K[:, None]
+
+    @cached_property
+    def desired_deflection(self) -> np.ndarray:
+        """Desired deflection as a column ``(n, 1)`` [m]."""
+        return np.asarray(self.desired_deflection_m)[:, None]

@@ -1,0 +1,201 @@
+"""The results of closed-loop runs: recorded trajectories and per-run summaries, the
+one pair of result types of the in-process loop (:mod:`turbineshell.core.closed_loop`),
+the FMU master and the campaign, and the rules that turn a recording into a summary."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .controller import ControllerParameters, hold_reached
+
+
+@dataclass
+class Trajectory:
+    """Recorded time series of closed-loop runs: the one result type of a run, from the
+    in-process loop (:func:`simulate`, a batch) and from the FMU master
+    (:func:`orchestration.cosim.master.run_cosimulation`, one run). Every array but the
+    times carries a trailing runs axis.
+
+    Attributes
+    ----------
+    time_s : ndarray, shape (n_rec,)
+    shell_K : ndarray, shape (n_rec, 2 (n + 2), n_runs)
+        Upper nodes then lower nodes [K].
+    blanket_K : ndarray, shape (n_rec, 2 n, n_runs)
+    rotor_K : ndarray, shape (n_rec, n_runs)
+    deflection_m : ndarray, shape (n_rec, n + 1, n_runs)
+        True deflection at the zone stations and mid-span [m].
+    deflection_estimate_m : ndarray, shape (n_rec, n, n_runs)
+        The controller's estimate at the zone stations [m].
+    heater_command : ndarray, shape (n_rec, 2 n, n_runs)
+        Controller outputs held over the step starting at each record (bool).
+    heater_on : ndarray, shape (n_rec, 2 n, n_runs)
+        Effective heater states after overrides and faults (bool): the plant's input.
+    references_K : ndarray, shape (n_ref, 2 n, n_runs)
+        At ``reference_time_s`` (by default at every record).
+    heater_energy_J, loss_energy_J : ndarray, shape (n_rec, n_runs)
+    power_W : ndarray, shape (n_rec, 2 n, n_runs), optional
+        Heater power over the step ending at each record (the FMU master records it).
+    stored_energy_J : ndarray, shape (n_rec, n_runs), optional
+    isolate : ndarray, shape (n_rec, 2 n, n_runs), optional
+        Isolation contactors commanded open over the step from each record (bool).
+    relay_operations : ndarray, shape (2 n, n_runs), optional
+        Relay closings per zone over the run.
+    fault_kind : ndarray, shape (2 n, n_runs), optional
+        Latched heater fault per zone at the end (``controller.FAULT_*``).
+    fault_time_s : ndarray, shape (2 n, n_runs), optional
+        When it was latched [s], -1 where none.
+    reference_time_s : ndarray, shape (n_ref,), optional
+    sensor_time_s : ndarray, shape (2 n, n_runs), optional
+        When the controller flagged each zone thermocouple [s], -1 where never.
+    """
+
+    time_s: np.ndarray
+    shell_K: np.ndarray
+    blanket_K: np.ndarray
+    rotor_K: np.ndarray
+    deflection_m: np.ndarray
+    deflection_estimate_m: np.ndarray
+    heater_command: np.ndarray
+    heater_on: np.ndarray
+    references_K: np.ndarray
+    heater_energy_J: np.ndarray
+    loss_energy_J: np.ndarray
+    power_W: np.ndarray | None = None
+    stored_energy_J: np.ndarray | None = None
+    isolate: np.ndarray | None = None
+    relay_operations: np.ndarray | None = None
+    fault_kind: np.ndarray | None = None
+    fault_time_s: np.ndarray | None = None
+    reference_time_s: np.ndarray | None = None
+    sensor_time_s: np.ndarray | None = None
+
+    @property
+    def zone_K(self) -> np.ndarray:
+        """Thermocouple (heated element) temperatures, zone 1 first, shape
+        (n_rec, 2 n, n_runs) [K]."""
+        nn = self.shell_K.shape[1] // 2
+        return np.concatenate([self.shell_K[:, 1:nn - 1], self.shell_K[:, nn + 1:-1]], axis=1)
+
+    def peak_to_peak_m(self) -> np.ndarray:
+        """Mid-span peak-to-peak true deflection of each run, shape (n_runs,) [m]."""
+        mid = self.deflection_m[:, -1]
+        return mid.max(axis=0) - mid.min(axis=0)
+
+
+@dataclass
+class LoopSummary:
+    """Per-run metrics accumulated at every step (no recording needed).
+
+    All arrays have shape ``(n_runs,)`` unless stated.
+
+    Attributes
+    ----------
+    mid_max_m, mid_min_m : ndarray
+        Highest and lowest mid-span deflection [m], positive upward.
+    abs_max_m : ndarray
+        Peak absolute deflection at any station [m].
+    relay_operations : ndarray
+        Relay closings per zone, shape ``(n_zones, n_runs)`` [-].
+    blanket_max_K : ndarray
+        Hottest blanket [K].
+    heater_energy_J : ndarray
+        Heater energy delivered [J].
+    hold_time_s : ndarray
+        Time the hold was first reached [s] (NaN: never).
+    fault_kind : ndarray
+        Latched heater fault per zone, ``(n_zones, n_runs)`` (``FAULT_*``).
+    detection_time_s, sensor_time_s : ndarray
+        Times the heater and thermocouple faults were latched, ``(n_zones, n_runs)``
+        [s] (NaN: never).
+    residual_max_K, jump_max_K : ndarray
+        Largest thermocouple residual and residual jump, ``(n_zones, n_runs)`` [K].
+    """
+
+    mid_max_m: np.ndarray
+    mid_min_m: np.ndarray
+    abs_max_m: np.ndarray
+    relay_operations: np.ndarray = field(repr=False)  # (2 n, n_runs) relay closings commanded
+    blanket_max_K: np.ndarray = None
+    heater_energy_J: np.ndarray = None
+    hold_time_s: np.ndarray = None  # first time a station's cooler zone reached its hold
+    #: (2 n, n_runs) latched heater fault per zone (controller.FAULT_*), None if not tracked
+    fault_kind: np.ndarray = field(default=None, repr=False)
+    #: (2 n, n_runs) time the controller latched it [s] (NaN: none)
+    detection_time_s: np.ndarray = field(default=None, repr=False)
+    #: (2 n, n_runs) time the controller flagged each thermocouple [s] (NaN: never)
+    sensor_time_s: np.ndarray = field(default=None, repr=False)
+    #: (2 n, n_runs) largest |residual| of each thermocouple [K] (None without the check)
+    residual_max_K: np.ndarray = field(default=None, repr=False)
+    #: (2 n, n_runs) largest change of each residual between samples [K] (idem)
+    jump_max_K: np.ndarray = field(default=None, repr=False)
+
+    def peak_to_peak(self, normaliser_m: float) -> np.ndarray:
+        """Mid-span peak-to-peak deflection as a fraction of ``normaliser_m``.
+
+        Parameters
+        ----------
+        normaliser_m : float
+            The uncontrolled cooldown's peak deflection [m]."""
+        return (self.mid_max_m - self.mid_min_m) / normaliser_m
+
+
+def relay_closings(heater_command: np.ndarray) -> np.ndarray:
+    """Where a relay closed: ``True`` at record ``k`` of a zone commanded on there and off
+    at record ``k - 1`` (off before the first), same shape as ``heater_command``.
+
+    Parameters
+    ----------
+    heater_command : ndarray of bool
+        Recorded relay commands, records on the first axis.
+    """
+    return np.diff(heater_command.astype(np.int8), axis=0, prepend=0) > 0
+
+
+def summary_of(trajectory: Trajectory, controller: ControllerParameters | None = None
+               ) -> LoopSummary:
+    """The :class:`LoopSummary` of recorded runs, by the rules the loop applies as it
+    runs: the campaign's summary type, for the FMU master's run too.
+
+    Extremes are over the recorded rows, so they equal the loop's own summary when
+    every step was recorded (the master records every step). Relay operations are the
+    controller's count when the trajectory has it, else the off-to-on switchings of the
+    recorded commands.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The recorded runs.
+    controller : ControllerParameters, optional
+        The controller's parameters, for the time to hold (without: NaN).
+    """
+    mid = trajectory.deflection_m[:, -1]
+    runs = mid.shape[-1]
+    if trajectory.relay_operations is not None:
+        operations = trajectory.relay_operations
+    else:
+        operations = relay_closings(trajectory.heater_command).sum(axis=0)
+    hold = np.full(runs, np.nan)
+    if controller is not None:
+        reached = hold_reached(controller, np.moveaxis(trajectory.zone_K, 0, 1))  # (rec, runs)
+        hit = reached.any(axis=0)
+        hold[hit] = trajectory.time_s[np.argmax(reached, axis=0)[hit]]
+    return LoopSummary(
+        mid_max_m=mid.max(axis=0),
+        mid_min_m=mid.min(axis=0),
+        abs_max_m=np.abs(trajectory.deflection_m).max(axis=(0, 1)),
+        relay_operations=operations,
+        blanket_max_K=trajectory.blanket_K.max(axis=(0, 1)),
+        heater_energy_J=trajectory.heater_energy_J[-1],
+        hold_time_s=hold,
+        fault_kind=trajectory.fault_kind,
+        detection_time_s=None if trajectory.fault_time_s is None else
+        np.where(trajectory.fault_time_s >= 0, trajectory.fault_time_s, np.nan),
+        sensor_time_s=None if trajectory.sensor_time_s is None else
+        np.where(trajectory.sensor_time_s >= 0, trajectory.sensor_time_s, np.nan),
+    )
+
+
+__all__ = ["LoopSummary", "Trajectory", "relay_closings", "summary_of"]
