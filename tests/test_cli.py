@@ -290,7 +290,7 @@ def test_unwritable_out_check_names_the_folder(tmp_path, monkeypatch):
     """The same check in process, for a user who can write anywhere: os.access says no."""
     from orchestration.case.study import check_writable_folder
 
-    monkeypatch.setattr("orchestration.case.study.os.access", lambda path, mode: False)
+    monkeypatch.setattr("orchestration.case.folders.os.access", lambda path, mode: False)
     with pytest.raises(ValueError, match=f"{tmp_path} is not a writable folder"):
         check_writable_folder(tmp_path / "a" / "b")
 

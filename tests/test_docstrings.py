@@ -32,10 +32,13 @@ import re
 import pytest
 
 import turbineshell.core
+import turbineshell.faults
 
 CORE_MODULES = sorted(m.name for m in pkgutil.walk_packages(turbineshell.core.__path__,
                                                             "turbineshell.core."))
-MODULES = ["turbineshell.core", *CORE_MODULES, "turbineshell.faults"]
+FAULT_MODULES = sorted(m.name for m in pkgutil.walk_packages(turbineshell.faults.__path__,
+                                                             "turbineshell.faults."))
+MODULES = ["turbineshell.core", *CORE_MODULES, "turbineshell.faults", *FAULT_MODULES]
 
 #: Callables whose docstrings describe their arguments in prose only (no numpydoc
 #: ``Parameters`` section). Shrink it; never grow it: new code documents its arguments.

@@ -269,13 +269,8 @@ def test_a_fault_multiplies_a_varied_plant_and_sets_the_nominal_fmu_parameter():
     ("loss_upper", (), 2.0, ["loss_upper:2"]),
 ])
 def test_campaign_rows_enumerate_faults_of_the_registry(kind, combo, factor, specs):
-    from turbineshell.faults import (
-        STUDY_KINDS,
-        expected_latches,
-        forced_inputs,
-        format_fault,
-        study_faults,
-    )
+    from turbineshell.faults import forced_inputs, format_fault
+    from turbineshell.scenarios import STUDY_KINDS, expected_latches, study_faults
 
     faults = study_faults(kind, combo, factor)
     assert [format_fault(f) for f in faults] == specs

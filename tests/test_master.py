@@ -211,8 +211,9 @@ def test_cosimulation_equals_in_process_loop_for_thermocouple_faults(fmus, contr
     np.testing.assert_allclose(result.shell_K[..., 0], traj.shell_K[:, :, 0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(result.deflection_estimate_m[..., 0][:-1],
                                traj.deflection_estimate_m[:-1, :, 0], rtol=0, atol=1e-15)
+    # NaN where never, in both (the master converts the FMU's -1)
+    np.testing.assert_array_equal(result.sensor_time_s[..., 0], summary.sensor_time_s[:, 0])
     flagged = np.nan_to_num(summary.sensor_time_s[:, 0], nan=-1.0)
-    np.testing.assert_array_equal(result.sensor_time_s[..., 0], flagged)
     if controller == "robust":  # open, bias and stuck flagged; the slow drift not
         assert sorted(np.flatnonzero(flagged >= 0) + 1) == [3, 7, 12]
     else:

@@ -61,15 +61,19 @@ def run_chunk(chunk: Chunk, campaign: Campaign,
     # drawn once: the batch runs them and the store records them
     bases = scenario_draws(campaign.seed, scenarios, params.n_zones)
     combos = [row.combination(index) for row, index, _ in scenarios]  # unranked once
+    # each scenario's faults built once: the batch runs them and the store records them
+    schedules = [row.schedule(combo, campaign.dt_s, params.n_zones)
+                 for (row, _, _), combo in zip(scenarios, combos, strict=True)]
     m = run_batch(params, profile, campaign.controller_parameters(params), scenarios,
                   campaign.seed, campaign.duration_s, campaign.dt_s, engine=simulate_batch,
-                  bases=bases, combos=combos)
+                  bases=bases, combos=combos, schedules=schedules)
     pct = 100.0 / normaliser_m
     out, factors = [], []
-    for i, ((row, index, draw), combo) in enumerate(zip(scenarios, combos, strict=True)):
+    for i, ((row, index, draw), combo, schedule) in enumerate(
+            zip(scenarios, combos, schedules, strict=True)):
         out.append(scenario_row({
             "row": row.name, "combo": index, "draw": draw, "zones": ",".join(map(str, combo)),
-            "faults": " ".join(row.fault_specs(combo)),
+            "faults": " ".join(schedule.specs),
             "peak_to_peak_pct": float((m["mid_max_m"][i] - m["mid_min_m"][i]) * pct),
             "mid_max_pct": float(m["mid_max_m"][i] * pct),
             "mid_min_pct": float(m["mid_min_m"][i] * pct),

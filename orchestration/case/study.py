@@ -12,11 +12,9 @@ too).
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import hashlib
 import json
-import os
 import re
 import sys
 from dataclasses import asdict, dataclass, field
@@ -25,9 +23,17 @@ from pathlib import Path
 import numpy as np
 
 from orchestration.case.baseline import Baseline, uncontrolled_baseline
+from orchestration.case.folders import (
+    INCOMPLETE,
+    FolderError,
+    check_writable_folder,
+    claimed_folder,
+    clip_path,
+    results_folder,
+    shown_path,
+)
 from orchestration.cosim.master import SimulationError, run_cosimulation
 from orchestration.interop.fmus import REPO_ROOT, ensure_built, fmu_dir
-from orchestration.process import Interrupted
 from turbineshell.core.controller import (
     DEFAULT_CONTROLLER,
     MODE_NAMES,
@@ -39,19 +45,13 @@ from turbineshell.core.units import COOLDOWN_S, kelvin_to_celsius
 from turbineshell.core.validation import steps_of
 from turbineshell.faults import Fault
 from turbineshell.files import (
-    FolderInUse,
-    FolderLock,
-    make_folders,
-    probe_folder,
-    remove_created_folders,
-    remove_stale_temporaries,
     replaced_atomically,
-    temporary_path,
 )
 from turbineshell.fmu.glue import MAX_STEP_S
 from turbineshell.fmu.interface import CONTROLLER, ESTIMATOR, PLANT
 
 __all__ = ["RunConfig", "SimulationError", "FolderError", "run_case", "summarise",
+           "INCOMPLETE", "results_folder", "replaced_atomically", "check_writable_folder",
            "claimed_folder"]
 
 GAIN_SCALE = 1e3  # K/mm -> K/m
@@ -62,44 +62,6 @@ RECORD_EVERY_DEFAULT = 10
 #: Longest default results folder name [characters]; a longer one keeps its beginning
 #: and ends with a hash of the whole (a folder name may have 255 bytes).
 MAX_SLUG_CHARS = 160
-#: The lock file of a results folder (:func:`claimed_folder`).
-LOCK_NAME = ".lock"
-#: Left in a run folder while its results are written: a folder is complete when it
-#: has summary.json (written last) and no such file.
-INCOMPLETE = "INCOMPLETE"
-#: Every file a run writes into its folder (each through a temporary file beside it).
-RESULT_FILES = ("timeseries.csv", "summary.json", "profiles.png", "midspan.png", INCOMPLETE)
-#: Longest path of a message that repeats it whole [characters].
-_SHOWN_PATH_CHARS = 200
-
-
-class FolderError(ValueError):
-    """The results folder cannot be used: it cannot be created or written, or another
-    run is writing it (a usage error: ``run.py`` exits 2)."""
-
-
-def check_writable_folder(path: Path) -> None:
-    """Refuse an output folder that exists as a file, or cannot be created or written,
-    before any simulation runs (``ValueError`` naming it and why)."""
-    path = Path(path)
-    try:
-        if path.exists() and not path.is_dir():
-            raise ValueError(f"--out {_clip(path)} exists and is not a folder")
-        existing = path
-        while not existing.exists():
-            existing = existing.parent
-    except OSError as err:  # a name too long, ...
-        raise ValueError(f"--out {_clip(path)}: {err.strerror}") from None
-    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
-        raise ValueError(f"--out {_clip(path)}: {existing} is not a writable folder")
-
-
-def _clip(path) -> str:
-    """``path`` as a message repeats it: whole, or its beginning and its length."""
-    text = str(path)
-    if len(text) <= _SHOWN_PATH_CHARS:
-        return text
-    return f"{text[:_SHOWN_PATH_CHARS - 3]}... ({len(text)} characters)"
 
 
 @dataclass
@@ -353,14 +315,6 @@ def _time_name(seconds: float) -> str:
 _FAULT_NAMES = {1: "failed", 2: "stuck closed"}
 
 
-def _shown(path: Path) -> str:
-    """``path`` relative to the working directory when it is below it (as typed)."""
-    try:
-        return _clip(Path(path).resolve().relative_to(Path.cwd().resolve()))
-    except (ValueError, RuntimeError, OSError):  # not below it; a symlink loop; ...
-        return _clip(path)
-
-
 def detected_faults(result: Trajectory) -> list[dict]:
     """The heater faults the controller latched: zone, kind, detection time [h] and
     whether its isolation contactor was opened, in detection order."""
@@ -453,7 +407,7 @@ def format_summary(metrics: dict, config: RunConfig, out_dir: Path) -> str:
         "  thermocouples flagged : " + ("; ".join(
             f"zone {f['zone']} at {f['detected_h']:.2f} h"
             for f in metrics["detected_thermocouple_faults"]) or "none"),
-        f"  results               : {_shown(out_dir)}",
+        f"  results               : {shown_path(out_dir)}",
     ]
     return "\n".join(lines)
 
@@ -469,8 +423,8 @@ def run_case(config: RunConfig, *, progress: bool = True, plots: bool = True,
     writes there until this one has finished.
     """
     out_dir = config.results_dir()
-    label = f"--out {_clip(out_dir)}" if config.out_dir is not None else (
-        f"the results folder {_shown(out_dir)}")
+    label = f"--out {clip_path(out_dir)}" if config.out_dir is not None else (
+        f"the results folder {shown_path(out_dir)}")
     with claimed_folder(out_dir, label, " ".join(sys.argv) if command is None else command):
         fmus = ensure_built(force=rebuild, log=log)
         base = uncontrolled_baseline(config.dt_s, config.duration_s, log=log)
@@ -486,92 +440,6 @@ def run_case(config: RunConfig, *, progress: bool = True, plots: bool = True,
             with replaced_atomically(out_dir / "summary.json") as tmp:
                 tmp.write_text(json.dumps(summary, indent=2, default=_json) + "\n")
     return format_summary(metrics, config, out_dir)
-
-
-@contextlib.contextmanager
-def claimed_folder(out_dir: Path, label: str, command: str = ""):
-    """Hold ``out_dir`` as the one writer of its results for the block.
-
-    Creates the folder (``mkdir -p``), takes its lock (:class:`~turbineshell.files.
-    FolderLock` on ``<out_dir>/.lock``, naming this process and ``command``), checks
-    that a file as long-named as the longest the run writes can be created there, and
-    removes the temporary files of writers that are no longer alive
-    (:func:`~turbineshell.files.remove_stale_temporaries`). Afterwards the lock file
-    goes, and so do the folders it created if nothing was written into them (an
-    interrupted or failed run leaves no empty folder behind).
-
-    Parameters
-    ----------
-    out_dir : Path
-        The results folder.
-    label : str
-        How messages name it, e.g. ``"--out /tmp/x"``.
-    command : str
-        The command line written into the lock file for a refused second run.
-
-    Raises
-    ------
-    FolderError
-        One line naming the folder and the operating system's reason, or the pid of the
-        run that holds it.
-    """
-    try:
-        created = make_folders(out_dir)
-    except OSError as err:
-        where = err.filename if err.filename not in (None, str(out_dir)) else None
-        raise FolderError(f"{label}: cannot create the folder"
-                          + (f" {_clip(where)}" if where else "")
-                          + f": {err.strerror or err}") from None
-    lock = FolderLock(Path(out_dir) / LOCK_NAME, command)
-    try:
-        try:
-            lock.acquire()
-        except FolderInUse as busy:
-            by = f"pid {busy.pid}" if busy.pid is not None else "a process starting up"
-            what = f", {busy.command[:57]}..." if len(busy.command) > 60 else (
-                f", {busy.command}" if busy.command else "")
-            raise FolderError(f"{label} is in use by another run ({by}{what}): wait for it "
-                              "to finish or give another --out folder") from None
-        except OSError as err:
-            raise FolderError(f"{label}: cannot lock {LOCK_NAME} there: "
-                              f"{err.strerror or err}") from None
-        try:
-            longest = max((temporary_path(Path(out_dir) / n).name for n in RESULT_FILES),
-                          key=len)
-            try:
-                probe_folder(out_dir, longest)
-            except OSError as err:
-                raise FolderError(f"{label}: cannot create files there: "
-                                  f"{err.strerror or err}") from None
-            with contextlib.suppress(OSError):
-                remove_stale_temporaries(out_dir)
-            yield Path(out_dir)
-        finally:
-            lock.release()
-    finally:
-        remove_created_folders(created)
-
-
-@contextlib.contextmanager
-def results_folder(out_dir: Path):
-    """Write a run's results into ``out_dir`` so that it is either complete or marked.
-
-    The old ``summary.json`` goes first and an ``INCOMPLETE`` file stays until the
-    block has finished (the block writes ``summary.json`` last). If an interrupt
-    stops the block, the :class:`~orchestration.process.Interrupted` carries
-    ``incomplete = out_dir`` for the message.
-    """
-    out_dir.mkdir(parents=True, exist_ok=True)
-    marker = out_dir / INCOMPLETE
-    marker.write_text("The results in this folder were being written when the run was "
-                      "stopped: they are incomplete. Run the command again.\n")
-    (out_dir / "summary.json").unlink(missing_ok=True)
-    try:
-        yield out_dir
-    except Interrupted as stop:
-        stop.incomplete = out_dir
-        raise
-    marker.unlink()
 
 
 def cosimulate(fmus, config: RunConfig, progress: bool = False) -> Trajectory:

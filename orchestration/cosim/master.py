@@ -62,14 +62,7 @@ from turbineshell.core import DeflectionModel, ShellParameters
 from turbineshell.core.results import Trajectory
 from turbineshell.core.sensors import Thermocouples
 from turbineshell.core.validation import steps_of
-from turbineshell.faults import (
-    Fault,
-    InputOverride,
-    ParameterOverride,
-    SensorOverride,
-    onset_step,
-    sensor_faults,
-)
+from turbineshell.faults import Fault, FaultSchedule, compile_schedule
 from turbineshell.fmu.interface import CONTROLLER, ELEMENTS, ESTIMATOR, N_PER_HALF, PLANT, links
 
 N = N_PER_HALF
@@ -116,6 +109,14 @@ def _push_if_changed(port, wanted, current):
     return current
 
 
+def _never(times):
+    """Detection times of the controller FMU (-1: none, an FMU output cannot be NaN) as
+    the Python results hold them (NaN: none) [s]."""
+    times = np.array(times, dtype=float)
+    times[times < 0] = np.nan
+    return times
+
+
 def _apply_input_overrides(cmd, overrides, k):
     out = cmd.copy()
     for zone_index, value, first_step in overrides:
@@ -135,7 +136,7 @@ def run_cosimulation(
     dt_s: float,
     controller_parameters: dict | None = None,
     plant_parameters: dict | None = None,
-    faults: list[Fault] = (),
+    faults: list[Fault] | FaultSchedule = (),
     progress=None,
     record_every: int = 10,
     scheme: str = "gauss-seidel",
@@ -151,8 +152,10 @@ def run_cosimulation(
         whole number of steps.
     controller_parameters, plant_parameters : dict, optional
         FMU parameter values by variable name (e.g. ``{"mode": 1}``).
-    faults : list of Fault
-        Parsed faults (:mod:`turbineshell.faults`).
+    faults : list of Fault or FaultSchedule
+        Parsed faults (:mod:`turbineshell.faults`), compiled here for ``dt_s``, or their
+        schedule (:func:`turbineshell.faults.compile_schedule`, for ``dt_s``): the same
+        object the in-process loop takes (``simulate(..., faults=schedule)``).
     progress : callable, optional
         Called with the number of steps done since the last call.
     record_every : int
@@ -169,7 +172,8 @@ def run_cosimulation(
     -------
     Trajectory
         One run (trailing runs axis of length 1), every communication point recorded,
-        the references every ``record_every`` steps (``reference_time_s``).
+        the references every ``record_every`` steps (``reference_time_s``). Fault
+        and thermocouple detection times are NaN where none (the FMU's -1 converted).
     """
     if scheme not in SCHEMES:
         raise SimulationError(f"unknown exchange scheme {scheme!r}: valid schemes are "
@@ -178,19 +182,15 @@ def run_cosimulation(
     if n_steps is None:
         raise SimulationError(
             f"duration {duration_s} s is not a whole number of {dt_s} s steps")
-    param_faults: dict[int, dict] = {}
-    input_faults, sensor_overrides = [], []
-    for fault in faults:
-        for ov in fault.overrides():
-            step = onset_step(ov.onset_s, dt_s)
-            if isinstance(ov, ParameterOverride):
-                param_faults.setdefault(step, {})[ov.variable] = ov.value
-            elif isinstance(ov, InputOverride):
-                input_faults.append((ov.zone - 1, ov.value, step))
-            elif isinstance(ov, SensorOverride):
-                sensor_overrides.append(ov)
-    thermocouples = (Thermocouples(sensor_faults(sensor_overrides, dt_s, 2 * N), dt_s)
-                     if sensor_overrides else None)
+    schedule = (faults if isinstance(faults, FaultSchedule)
+                else compile_schedule(faults, dt_s, 2 * N))
+    if schedule.dt_s != dt_s or schedule.n_zones != 2 * N:
+        raise SimulationError(f"the fault schedule is for {schedule.n_zones} zones and "
+                              f"{schedule.dt_s} s steps: this run has {2 * N} and {dt_s} s")
+    param_faults = schedule.parameter_changes()
+    input_faults = schedule.input_forcing()
+    thermocouples = (Thermocouples(schedule.sensor_faults, dt_s)
+                     if schedule.sensor_faults is not None else None)
     initial_plant = dict(plant_parameters or {}) | param_faults.pop(0, {})
 
     instances: list[FmuInstance] = []
@@ -371,8 +371,8 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
         isolate=run(isolated),
         relay_operations=run(ctrl_ops.pull().astype(int)),
         fault_kind=run(fault_kind.astype(int)),
-        fault_time_s=run(_port(controller, CONTROLLER["fault_time"]).pull().copy()),
+        fault_time_s=run(_never(_port(controller, CONTROLLER["fault_time"]).pull())),
         reference_time_s=np.arange(refs.shape[0]) * record_every * dt_s,
-        sensor_time_s=run(_port(controller, CONTROLLER["tc_fault_time"]).pull().copy()),
+        sensor_time_s=run(_never(_port(controller, CONTROLLER["tc_fault_time"]).pull())),
     )
     return result

@@ -31,18 +31,16 @@ import numpy as np
 from turbineshell.core.closed_loop import LoopSummary, simulate
 from turbineshell.core.controller import ControllerParameters
 from turbineshell.core.parameters import HotShutdownProfile, PlantConditions, ShellParameters
-from turbineshell.core.sensors import SensorFaults
 from turbineshell.core.units import COOLDOWN_S
 from turbineshell.core.validation import check_int_range, check_range
 from turbineshell.faults import (
     FAULT_KINDS,
-    SENSOR_KINDS,
-    apply_faults,
-    expected_latches,
-    forced_inputs,
-    format_fault,
-    sensor_faults,
-    study_faults,
+    N_ZONES,
+    Fault,
+    FaultSchedule,
+    batch_columns,
+    compile_schedule,
+    make_fault,
 )
 
 #: Thermocouple kinds: k zones whose readings fail (the factor of tc_bias is its bias
@@ -61,6 +59,59 @@ _NO_FACTOR = INPUT_KINDS + ("tc_open", "tc_stuck", NOMINAL_KIND)
 KEY_KINDS = ("failed", "stuck_on", "airgap", "loss_lower", "loss_upper", "stuck_mixed",
              NOMINAL_KIND) + SENSOR_ROW_KINDS
 HTC_SPREAD, CONTACT_SPREAD = 0.25, 0.50
+
+#: What a campaign row of each kind means, for a combination of zones ``combo`` and the
+#: row's factor: the faults of one scenario. ``stuck_mixed`` is the other reading of the
+#: paper's "two heaters stuck": the first zone's relay stuck closed, the second's open.
+STUDY_KINDS = {
+    "failed": lambda combo, factor, at: (make_fault("failed", combo, onset_s=at),),
+    "stuck_on": lambda combo, factor, at: (make_fault("stuck_on", combo, onset_s=at),),
+    "stuck_mixed": lambda combo, factor, at: (make_fault("stuck_on", combo[:1], onset_s=at),
+                                              make_fault("stuck_off", combo[1:], onset_s=at)),
+    "airgap": lambda combo, factor, at: (make_fault("airgap", combo, factor, at),),
+    "loss_lower": lambda combo, factor, at: (make_fault("loss_lower", (), factor, at),),
+    "loss_upper": lambda combo, factor, at: (make_fault("loss_upper", (), factor, at),),
+    "nominal": lambda combo, factor, at: (),
+    "tc_open": lambda combo, factor, at: (make_fault("tc_open", combo, onset_s=at),),
+    "tc_stuck": lambda combo, factor, at: (make_fault("tc_stuck", combo, onset_s=at),),
+    "tc_bias": lambda combo, factor, at: (make_fault("tc_bias", combo, factor, at),),
+    "tc_drift": lambda combo, factor, at: (make_fault("tc_drift", combo, factor, at),),
+}
+
+
+def study_faults(kind: str, combo: tuple[int, ...], factor: float, onset_s: float = 0.0
+                 ) -> tuple[Fault, ...]:
+    """The faults of one campaign scenario: a row of ``kind`` at zones ``combo``, from
+    ``onset_s`` [s].
+
+    Parameters
+    ----------
+    kind : str
+        A key of :data:`STUDY_KINDS`.
+    combo : tuple of int
+        1-based zones of the scenario.
+    factor : float
+        The row's factor (ignored by kinds without one).
+    onset_s : float, default 0
+        When the faults start [s].
+    """
+    return STUDY_KINDS[kind](tuple(combo), factor, onset_s)
+
+
+def expected_latches(faults, n_zones: int = N_ZONES) -> np.ndarray:
+    """Per zone, the heater fault the controller should latch (``FaultKind.latch``): the
+    schedule's expected isolation (:attr:`~turbineshell.faults.FaultSchedule.
+    expected_latch`), which the campaign's false-alarm column compares with.
+
+    Parameters
+    ----------
+    faults : iterable of Fault
+    n_zones : int, default N_ZONES
+        Zones of both halves.
+    """
+    return compile_schedule(faults, 1.0, n_zones).expected_latch
+
+
 #: Batches are padded to a multiple of this many runs (see run_batch).
 BATCH_PAD = 32
 #: Runs stepped together: a few hundred keep a step's arrays in a core's L2 cache
@@ -147,12 +198,19 @@ class StudyRow:
         return _unrank_combination(index, 20, self.k)
 
     def faults(self, combo: tuple[int, ...]):
-        """The faults of this row at zones ``combo`` (:data:`turbineshell.faults.STUDY_KINDS`)."""
+        """The faults of this row at zones ``combo`` (:data:`STUDY_KINDS`)."""
         return study_faults(self.kind, combo, self.factor, self.onset_s)
+
+    def schedule(self, combo: tuple[int, ...], dt_s: float,
+                 n_zones: int = N_ZONES) -> FaultSchedule:
+        """The scenario's faults at zones ``combo``, compiled once for the step ``dt_s``
+        [s] and a plant of ``n_zones`` zones (:func:`~turbineshell.faults.compile_schedule`):
+        what the batch runs and the store records (``FaultSchedule.specs``)."""
+        return compile_schedule(self.faults(combo), dt_s, n_zones)
 
     def fault_specs(self, combo: tuple[int, ...]) -> list[str]:
         """The same scenario in run.py's fault grammar (for reports and cross-checks)."""
-        return [format_fault(f) for f in self.faults(combo)]
+        return [f.spec for f in self.faults(combo)]
 
 
 #: The nominal study's row: its scenario key seeds the nominal variability draws.
@@ -291,14 +349,10 @@ def variability_columns(cond: PlantConditions) -> dict[str, float]:
 
 
 def scenario(row: StudyRow, combo: tuple[int, ...], base: PlantConditions):
-    """Plant conditions and input override (one column) of one scenario: the row's faults
-    (:meth:`StudyRow.faults`) applied to ``base`` by the fault model."""
-    return _realised(row.faults(combo), base)
-
-
-def _realised(faults, base: PlantConditions):
-    """``(conditions, input override column)`` of a scenario's faults on ``base``."""
-    return apply_faults(base, faults), forced_inputs(faults, base.n_zones)
+    """Plant conditions and input forcing (one column) of one scenario: the row's fault
+    schedule (:meth:`StudyRow.schedule`) realised on ``base``."""
+    schedule = row.schedule(combo, 60.0, base.n_zones)  # the step changes neither
+    return schedule.conditions(base), schedule.forced_input
 
 
 def _balanced_parts(n: int, target: int) -> list[slice]:
@@ -322,6 +376,7 @@ def run_batch(
     engine=None,
     bases: list[PlantConditions] | None = None,
     combos: list[tuple[int, ...]] | None = None,
+    schedules: list[FaultSchedule] | None = None,
 ) -> dict[str, np.ndarray]:
     """Simulate ``(row, combination index, draw)`` scenarios as one batch.
 
@@ -345,12 +400,14 @@ def run_batch(
     ``bases`` may give the scenarios' variability draws, one per scenario, as
     computed above (a caller that also stores them draws them once); they are
     drawn here when omitted. ``combos`` may likewise give each scenario's zones
-    (``row.combination(index)``), so a caller that also records them unranks once.
+    (``row.combination(index)``), so a caller that also records them unranks once, and
+    ``schedules`` each scenario's faults compiled for ``dt_s`` (:meth:`StudyRow.schedule`),
+    so a caller that also records them builds them once.
 
     Returns per-scenario metrics: mid-span max/min and max |y| over all
     stations [m], relay closings (total and worst zone), hottest blanket [K],
     heater energy [J], the zones the controller flagged, its false alarms
-    (:func:`turbineshell.faults.expected_latches`) and its first detection time [s] (NaN: none).
+    (the schedule's ``expected_latch``) and its first detection time [s] (NaN: none).
     """
     if not scenarios:
         raise ValueError("scenarios is empty: run_batch needs at least one scenario")
@@ -367,24 +424,23 @@ def run_batch(
     elif len(combos) != n_real:
         raise ValueError(f"combos has {len(combos)} entries: exactly one per scenario "
                          f"({n_real}) is required")
-    conds, overrides, sensor_columns, expected = [], [], [], []
-    for (row, _, _), combo, base in zip(scenarios, combos, bases, strict=True):
-        faults = row.faults(combo)  # once: the plant, its inputs, the sensors, the latches
-        cond, ov = _realised(faults, base)
-        conds.append(cond)
-        overrides.append(ov)
-        sensor_columns.append(_sensor_column(faults, dt_s, params.n_zones))
-        expected.append(expected_latches(faults, params.n_zones))
+    if schedules is None:
+        schedules = [row.schedule(combo, dt_s, params.n_zones) for (row, _, _), combo in
+                     zip(scenarios, combos, strict=True)]
+    elif len(schedules) != n_real:
+        raise ValueError(f"schedules has {len(schedules)} entries: exactly one per scenario "
+                         f"({n_real}) is required")
     if engine is None:
         # Pad the batch to a whole number of BLAS tiles with copies of its last
         # scenario: every column then goes through the same kernel path, so a
         # scenario's numbers are bit-identical whatever the chunk it is run in.
         pad = -n_real % BATCH_PAD
-        conds += [conds[-1]] * pad
-        overrides += [overrides[-1]] * pad
-        sensor_columns += [sensor_columns[-1]] * pad
-    overrides = np.array(overrides).T
-    sensors = _stacked(sensor_columns, params.n_zones)
+        schedules = list(schedules) + [schedules[-1]] * pad
+        bases = list(bases) + [bases[-1]] * pad
+    # one schedule per scenario: the plant, its inputs, the sensors, the latches
+    columns = batch_columns(schedules, bases, dt_s)
+    conds, overrides, sensors = (columns.conditions, columns.input_override,
+                                 columns.sensor_faults)
     parts = []
     if engine is not None:
         summary, _ = engine(params, profile, controller, conds, duration_s=duration_s,
@@ -400,7 +456,7 @@ def run_batch(
         for name in ("mid_max_m", "mid_min_m", "abs_max_m", "relay_operations", "blanket_max_K",
                      "heater_energy_J", "fault_kind", "detection_time_s", "sensor_time_s")
     })
-    expected = np.array(expected).T
+    expected = columns.expected_latch[:, :n_real]
     flagged = summary.fault_kind[:, :n_real] != 0
     out = {
         "mid_max_m": summary.mid_max_m,
@@ -428,22 +484,3 @@ def run_batch(
                      np.inf).min(axis=0)
     out["tc_first_detection_s"] = np.where(np.isfinite(first), first, np.nan)
     return out
-
-
-def _sensor_column(faults, dt_s: float, n_zones: int):
-    """The thermocouple faults of one scenario's ``faults`` (None: healthy)."""
-    overrides = [ov for f in faults if f.kind in SENSOR_KINDS for ov in f.overrides()]
-    return sensor_faults(overrides, dt_s, n_zones) if overrides else None
-
-
-def _stacked(columns, n_zones: int) -> SensorFaults:
-    """One :class:`SensorFaults` of a batch from its scenarios' (None: healthy)."""
-    out = SensorFaults.healthy(n_zones, len(columns))
-    arrays = [out.mode.copy(), out.onset_step.copy(), out.bias_K.copy(),
-              out.drift_K_per_s.copy()]
-    for i, col in enumerate(columns):
-        if col is not None:
-            for a, name in zip(arrays, ("mode", "onset_step", "bias_K", "drift_K_per_s"),
-                               strict=True):
-                a[:, i] = getattr(col, name)[:, 0]
-    return SensorFaults(*arrays)

@@ -70,6 +70,7 @@ def simulate(
     record_every: int = 0,
     track_hold: bool = True,
     gemm_groups: int | None = None,
+    faults=None,
 ) -> tuple[LoopSummary, Trajectory | None]:
     """Run the closed loop for a batch of runs.
 
@@ -105,12 +106,28 @@ def simulate(
         products (default ``ThermalModel.GEMM_GROUPS``); beyond, run by run.
         Batch studies pass 1 so that a run's arithmetic never depends on which
         other runs share its batch.
+    faults : FaultSchedule, optional
+        A compiled fault schedule (:func:`turbineshell.faults.compile_schedule`, for
+        ``dt_s``), the object the FMU master takes too: it gives ``changes``, the input
+        overrides and ``sensor_faults`` (which must then be left out), and the faults of
+        ``t = 0`` applied to ``conditions`` (a shared base plant, default the nominal one).
 
     Returns
     -------
     (LoopSummary, Trajectory or None)
     """
     dt_s = check_range("dt_s", dt_s, 1e-3, 1e6)
+    if faults is not None:  # one schedule for the master, this loop and the campaign
+        if (input_override is not None or input_override_step is not None or changes
+                or sensor_faults is not None or faults.dt_s != dt_s):
+            raise ValueError(f"faults is a schedule for {faults.dt_s} s steps: it replaces "
+                             "changes, input_override(_step) and sensor_faults and must be "
+                             f"compiled for dt_s = {dt_s}")
+        args = faults.loop_arguments(conditions)
+        conditions, changes, sensor_faults = (args["conditions"], args["changes"],
+                                              args["sensor_faults"])
+        input_override, input_override_step = args["input_override"], \
+            args["input_override_step"]
     n_steps = whole_steps("duration_s", duration_s, dt_s)
     sample_every = whole_steps("sample_period_s", controller.sample_period_s, dt_s)
     check_int_range("record_every", record_every, 0, max(n_steps, 1))
@@ -202,8 +219,7 @@ def simulate(
         summary.jump_max_K = ctrl.check.jump_max_K.copy()
     trajectory = None
     if record_every:
-        trajectory = Trajectory(**rec, sensor_time_s=np.nan_to_num(
-            ctrl.sensor_detection_time_s, nan=-1.0))
+        trajectory = Trajectory(**rec, sensor_time_s=ctrl.sensor_detection_time_s.copy())
     return summary, trajectory
 
 

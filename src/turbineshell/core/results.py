@@ -46,10 +46,10 @@ class Trajectory:
     fault_kind : ndarray, shape (2 n, n_runs), optional
         Latched heater fault per zone at the end (``controller.FAULT_*``).
     fault_time_s : ndarray, shape (2 n, n_runs), optional
-        When it was latched [s], -1 where none.
+        When it was latched [s], NaN where none (the FMU's -1, converted by the master).
     reference_time_s : ndarray, shape (n_ref,), optional
     sensor_time_s : ndarray, shape (2 n, n_runs), optional
-        When the controller flagged each zone thermocouple [s], -1 where never.
+        When the controller flagged each zone thermocouple [s], NaN where never.
     """
 
     time_s: np.ndarray

@@ -8,6 +8,18 @@ functions, :mod:`turbineshell.batch`). Booleans are negated with ``^ True``
 (``~`` is a bit flip on Python's scalar ``bool``). No rule calls another: numba
 compiles each on its own.
 
+Two functions compose them into the controller's sample (:func:`controller_sample`)
+and the thermocouple check's test (:func:`observer_test`), written once over per-zone
+arrays: a loop over the stations (or zones) whose body is made of the rules, each
+result written into its state array in place. The kernel calls them on one run's
+arrays, ``(2 n,)`` and ``(n,)``, whose elements are scalars; the controller and the
+observer (:mod:`turbineshell.core.controller`, :mod:`turbineshell.core.observer`)
+call them as plain Python on views ``(2, n, n_runs)`` and ``(1, n, n_runs)`` of
+their ``(2 n, n_runs)`` and ``(n, n_runs)`` arrays: one "station" whose elements are
+whole halves, so the same body runs vectorised. numba compiles them with the
+compiled rules as their globals (:mod:`turbineshell.batch`); this module does not
+import numba (the FMUs do not carry it).
+
 Zone ``z`` of station ``j``: upper zone ``j``, lower zone ``n + j`` (zones
 1..n upper from the turbine end, n+1..2n lower; 17 under 7 for n = 10).
 """
@@ -15,6 +27,9 @@ Zone ``z`` of station ``j``: upper zone ``j``, lower zone ``n + j`` (zones
 from __future__ import annotations
 
 import numpy as np
+
+#: Latched heater fault of a zone: none, failed open, relay stuck closed.
+FAULT_NONE, FAULT_FAILED, FAULT_STUCK = 0, 1, 2
 
 
 def relay(on, t_zone_K, ref_K, half_band_K):
@@ -292,3 +307,172 @@ def sensor_flag(flagged, count, persistence, residual_K, previous_residual_K, ju
             | (np.abs(residual_K - previous_residual_K) > jump_K)
             | (flat_count >= flat_samples)
             | (reading_K < reading_min_K) | (reading_K > reading_max_K))
+
+
+def controller_sample(cmd, before, kind, latched, isolate, refs, cooled, base, integral,
+                      used, blanket_K, drawing, tc_flagged, hold_K, correction_K, rate_K_per_s,
+                      running, accommodating, isolating, integrating, half_band_K,
+                      ref_min_K, ref_max_K, blanket_limit_K, period_s, integral_limit_K):
+    """One sample of the cascaded controller, its states updated in place.
+
+    In order: the running minimum of each station's cooler zone and the base
+    reference ``max(cooled, hold)``; then (``running``: not ``MODE_OFF``) the heater
+    faults the power feedback contradicts, latched (``accommodating``; the contactor
+    of a stuck relay opened when ``isolating``); the references (:func:`reference_pair`,
+    a zone out of the allocation when it has a latched heater or thermocouple fault);
+    the relays through the blanket cutout (:func:`zone_command`); the outer loop's
+    integral (``integrating``, :func:`integral_update`). Not ``running``: every
+    command off, the references at ``ref_min_K``.
+
+    Zone arrays have ``2 n`` entries on the first axis (upper zones, then lower ones),
+    station arrays ``n``; any further axes are elementwise (see the module docstring).
+
+    Parameters
+    ----------
+    cmd : ndarray of bool
+        Zone commands: those held (in), this sample's (out).
+    before : ndarray of bool
+        The commands of the sample before the held ones (in), the held ones (out).
+    kind : ndarray of int
+        Latched heater fault per zone (``FAULT_*``), updated.
+    latched : ndarray of bool
+        Out: the zones latched at this sample (written when ``accommodating``).
+    isolate : ndarray of bool
+        Isolation contactor open per zone, updated when ``isolating``.
+    refs : ndarray
+        Out: zone references [K].
+    cooled : ndarray
+        Per station: lowest reading of its cooler zone so far [K], updated.
+    base : ndarray
+        Out, per station: the base reference [K].
+    integral : ndarray
+        Per station: the outer loop's integral [K], updated when ``integrating``.
+    used : ndarray
+        The zone readings the controller uses (suspect thermocouples replaced) [K].
+    blanket_K : ndarray
+        Blanket thermocouples [K].
+    drawing : ndarray of bool
+        Power feedback over the last step.
+    tc_flagged : ndarray of bool
+        Zones with a flagged thermocouple.
+    hold_K : ndarray
+        Per station: the hold profile [K].
+    correction_K : ndarray
+        Per station: what the references add to (upper) and subtract from (lower) the
+        base, the integral included [K].
+    rate_K_per_s : ndarray
+        Per station: the integral's rate [K/s] (read when ``integrating``).
+    running, accommodating, isolating, integrating : bool
+        Not ``MODE_OFF``; latch the heater faults; open the contactors of stuck relays;
+        update the integral.
+    half_band_K : float
+        Half the relay band [K].
+    ref_min_K, ref_max_K : float
+        Limits of a reference [K].
+    blanket_limit_K : float
+        Blanket cutout limit [K].
+    period_s : float
+        Sample period [s].
+    integral_limit_K : float
+        Bound of the integral [K].
+    """
+    n = cooled.shape[0]
+    for j in range(n):
+        cooled[j] = np.minimum(cooled[j], np.minimum(used[j], used[n + j]))
+        base[j] = np.maximum(cooled[j], hold_K[j])
+    if not running:
+        for z in range(2 * n):
+            cmd[z] = False
+            refs[z] = ref_min_K
+        return
+    if accommodating:
+        for z in range(2 * n):
+            fresh = kind[z] == FAULT_NONE
+            failed = feedback_failed(cmd[z], before[z], drawing[z]) & fresh
+            stuck = feedback_stuck(cmd[z], before[z], drawing[z]) & fresh
+            kind[z] = kind[z] + failed * FAULT_FAILED + stuck * FAULT_STUCK
+            latched[z] = failed | stuck
+            if isolating:
+                isolate[z] = kind[z] == FAULT_STUCK
+    for j in range(n):
+        refs[j], refs[n + j] = reference_pair(
+            base[j], correction_K[j], (kind[j] != FAULT_NONE) | tc_flagged[j],
+            (kind[n + j] != FAULT_NONE) | tc_flagged[n + j], ref_min_K, ref_max_K)
+    for z in range(2 * n):
+        before[z] = cmd[z]
+        cmd[z] = zone_command(relay(cmd[z], used[z], refs[z], half_band_K),
+                              blanket_permits(blanket_K[z], blanket_limit_K),
+                              (kind[z] != FAULT_NONE) | tc_flagged[z])
+    if integrating:
+        for j in range(n):
+            out_u = (kind[j] != FAULT_NONE) | tc_flagged[j]
+            out_l = (kind[n + j] != FAULT_NONE) | tc_flagged[n + j]
+            can_raise = can_raise_differential(refs[j], used[n + j], refs[n + j], out_u,
+                                               out_l, ref_max_K, half_band_K)
+            can_lower = can_raise_differential(refs[n + j], used[j], refs[j], out_l, out_u,
+                                               ref_max_K, half_band_K)
+            integral[j] = integral_update(integral[j], rate_K_per_s[j], period_s, can_raise,
+                                          can_lower, integral_limit_K)
+
+
+def observer_test(readings_K, predicted_K, residual_K, residual_max_K, jump_max_K, over,
+                  flat, previous_K, flagged, fresh, suspect, innovation_K, thresholds_K,
+                  persistence, jumps_K, flatline_K, flatline_samples, reading_min_K,
+                  reading_max_K):
+    """The thermocouple check's test of one sample, its states updated in place: each
+    residual (the innovation ``reading - prediction``), its largest magnitude and jump
+    so far, the residual and flatline counts, the latched flags (:func:`sensor_flag`),
+    the suspects (flagged, over the threshold or unmoved: the estimate stands in for
+    them) and the gated innovations that update the estimate.
+
+    Arrays have one entry per thermocouple on the first axis; any further axes are
+    elementwise (see the module docstring).
+
+    Parameters
+    ----------
+    readings_K, predicted_K : ndarray
+        The readings and the observer's prediction of them [K].
+    residual_K : ndarray
+        The residuals: of the last sample (in), of this one (out) [K].
+    residual_max_K, jump_max_K : ndarray
+        Largest ``|residual|`` and largest change of it so far [K], updated.
+    over, flat : ndarray of int
+        Residual and flatline counts, updated.
+    previous_K : ndarray
+        The readings of the last sample (in), of this one (out) [K].
+    flagged : ndarray of bool
+        Latched flags, updated.
+    fresh : ndarray of bool
+        Out: flagged at this sample.
+    suspect : ndarray of bool
+        Out: not used to update the estimate, replaced by it.
+    innovation_K : ndarray
+        Out: the residuals, zero for the suspects [K].
+    thresholds_K : ndarray
+        Level thresholds [K].
+    persistence : int
+        Samples over the threshold that flag.
+    jumps_K : ndarray
+        Largest residual change that does not flag [K].
+    flatline_K : float
+        Largest move of a frozen reading [K].
+    flatline_samples : int
+        Flatline samples that flag.
+    reading_min_K, reading_max_K : float
+        Plausible range [K].
+    """
+    for z in range(readings_K.shape[0]):
+        e = readings_K[z] - predicted_K[z]
+        residual_max_K[z] = np.maximum(residual_max_K[z], np.abs(e))
+        jump_max_K[z] = np.maximum(jump_max_K[z], np.abs(e - residual_K[z]))
+        over[z] = residual_count(over[z], e, thresholds_K[z])
+        flat[z] = flatline_count(flat[z], readings_K[z], previous_K[z], flatline_K)
+        previous_K[z] = readings_K[z]
+        flag = sensor_flag(flagged[z], over[z], persistence, e, residual_K[z], jumps_K[z],
+                           flat[z], flatline_samples, readings_K[z], reading_min_K,
+                           reading_max_K)
+        residual_K[z] = e
+        fresh[z] = flag & (flagged[z] ^ True)
+        flagged[z] = flag
+        suspect[z] = flag | (over[z] > 0) | (flat[z] > 0)
+        innovation_K[z] = e * (suspect[z] ^ True)
