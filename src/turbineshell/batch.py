@@ -36,7 +36,6 @@ onsets during the run go through :func:`simulate`.
 from __future__ import annotations
 
 import functools
-import types
 from dataclasses import dataclass
 
 import numba
@@ -48,6 +47,8 @@ from . import _products
 from .core import rules
 from .core.closed_loop import LoopSummary, OutputMap, input_masks
 from .core.controller import (
+    FAULT_FAILED,
+    FAULT_STUCK,
     MODE_FULL,
     MODE_OFF,
     ControllerParameters,
@@ -133,10 +134,15 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
     exact_out = n_out_rows in EXACT_OUT_ROWS and n_out_rows <= OUT_BLOCK
     out_exact = _out_exact[n_out_rows] if exact_out else _out_product
     integrating = n_control > nz // 2
-    effective_heater, thermocouple_reading = _rules["effective_heater"], \
-        _rules["thermocouple_reading"]
-    controller_sample, observer_test = _samples["controller_sample"], \
-        _samples["observer_test"]
+    relay, reference_pair, zone_command = _rules["relay"], _rules["reference_pair"], \
+        _rules["zone_command"]
+    blanket_permits, effective_heater = _rules["blanket_permits"], _rules["effective_heater"]
+    feedback_failed, feedback_stuck = _rules["feedback_failed"], _rules["feedback_stuck"]
+    can_raise_differential, integral_update = _rules["can_raise_differential"], \
+        _rules["integral_update"]
+    thermocouple_reading, residual_count = _rules["thermocouple_reading"], \
+        _rules["residual_count"]
+    flatline_count, sensor_flag = _rules["flatline_count"], _rules["sensor_flag"]
 
     def kernel(plant, layout, control, timing, results, sensing):
         """Closed loop of every run, run by run (compiled by numba; see the module docstring).
@@ -161,9 +167,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         ``zones = (upper, lower)``: state index of zone 1 and of zone n + 1 (zones of a
         half are consecutive states), ``diffs`` the same for node 0 of each half.
         ``logic = (accommodation, isolation acting)``. Arrays are run-major:
-        ``(n_runs, ...)``. The control rules are :mod:`turbineshell.core.rules`, and a
-        controller sample is its ``controller_sample`` (the function
-        :meth:`~turbineshell.core.controller.CascadedController.execute` calls).
+        ``(n_runs, ...)``. The control rules are :mod:`turbineshell.core.rules`.
 
         ``sensing = (s_mode, s_onset, s_bias, s_drift, s_any, checking, ob_phi, ob_gam,
         ob_gain, ob_c, ob_x0, n_dist, ob_mt, ob_heat, ob_gain_t, thresholds, persistence,
@@ -179,8 +183,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         what a reading's change adds to the controller rows (``-[K; K_i] E``), the
         open-circuit reading, and the outputs: when each thermocouple was flagged [s]
         and its largest |residual| [K].
-        The order is :class:`~turbineshell.core.observer.ThermocoupleCheck.update`'s, and
-        its test is the same function, ``rules.observer_test``.
+        The order is :class:`~turbineshell.core.observer.ThermocoupleCheck.update`'s.
         """
         step_t, gam_t, group, pass_, on, x0 = plant
         zones, diffs, blanket0 = layout
@@ -207,19 +210,16 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         cmd = np.zeros(nz, np.bool_)
         before = np.zeros(nz, np.bool_)  # the commands of the sample before the last
         eff = np.zeros(nz, np.bool_)  # energised over the last step: the power feedback
-        latched = np.zeros(nz, np.bool_)  # heater faults latched at this sample
+        flagged = np.zeros(nz, np.bool_)
         isolated = np.zeros(nz, np.bool_)
         active = np.zeros(nz, np.int64)
         zone_ops = np.zeros(nz, np.int64)
         heated = np.zeros(nz, np.int64)
         bz = np.empty(nz)
-        blanket = np.empty(nz)
         refs = np.empty(nz)
         tz = np.empty(nz)
         cooled = np.empty(n)
-        base = np.empty(n)
         corr = np.empty(n)
-        rate = np.zeros(n)
         integral = np.zeros(n)
         ymax = np.empty(n_st)
         ymin = np.empty(n_st)
@@ -242,9 +242,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         previous = np.empty(nz)
         tc_flag = np.zeros(nz, np.bool_)
         suspect = np.zeros(nz, np.bool_)
-        fresh = np.zeros(nz, np.bool_)
-        predicted = np.empty(nz)
-        jump_max = np.zeros(nz)
+        outa = np.zeros(nz, np.bool_)
         for r in range(n_runs):
             phi_t, gam = step_t[group[r]], gam_t[group[r]]
             x[:nt] = x0[r]
@@ -253,8 +251,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
             cmd[:] = False
             before[:] = False
             eff[:] = False
-            kind = fault_kind[r]  # the latched heater faults, written in place
-            largest = residual_max[r]  # the largest |residual|s, written in place
+            flagged[:] = False
             isolated[:] = False
             zone_ops[:] = 0
             heated[:] = 0
@@ -273,7 +270,6 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
             flat[:] = 0
             previous[:] = np.nan
             last_e[:] = 0.0
-            jump_max[:] = 0.0
             tc_flag[:] = False
             suspect[:] = False
             for k in range(n_steps + 1):
@@ -336,14 +332,20 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                             prior[:] = xh
                             started = True
                         for z in range(nz):
-                            predicted[z] = prior[ob_c[z]]
-                        observer_test(reading, predicted, last_e, largest, jump_max,
-                                      over, flat, previous, tc_flag, fresh, suspect,
-                                      innovation, thresholds, persistence, jumps, flat_tol,
-                                      flat_n, read_min, read_max)
-                        for z in range(nz):
-                            if fresh[z]:
+                            e = reading[z] - prior[ob_c[z]]
+                            residual_max[r, z] = max(residual_max[r, z], abs(e))
+                            over[z] = residual_count(over[z], e, thresholds[z])
+                            flat[z] = flatline_count(flat[z], reading[z], previous[z], flat_tol)
+                            previous[z] = reading[z]
+                            flag = sensor_flag(tc_flag[z], over[z], persistence, e,
+                                               last_e[z], jumps[z], flat[z], flat_n,
+                                               reading[z], read_min, read_max)
+                            last_e[z] = e
+                            if flag and not tc_flag[z]:
                                 sensor_s[r, z] = k * dt_s
+                            tc_flag[z] = flag
+                            suspect[z] = flag | (over[z] > 0) | (flat[z] > 0)
+                            innovation[z] = 0.0 if suspect[z] else e
                             moved |= suspect[z]
                         if blocked_ob:  # xh = prior + L e, L in blocks of OUT_BLOCK rows
                             for b in range(ob_gain_t.shape[0]):
@@ -359,41 +361,66 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                         for z in range(nz):
                             if suspect[z]:
                                 used[z] = xh[ob_c[z]]
-                    running = mode != MODE_OFF
-                    for z in range(nz):
-                        blanket[z] = x[blanket0 + z]
-                    full = mode == MODE_FULL
-                    if full:  # c = K (y_des - E dT) + i, K folded into the map
-                        for j in range(n):
-                            corr[j] = out[j] + offset[j] + integral[j]
-                            if moved:  # the estimate from what is used, not the truth
-                                for z in range(nz):
-                                    corr[j] += est_rows[j, z] * (used[z] - tz[z])
-                    else:
-                        corr[:] = inner_corr
-                    if integrating and full:
-                        for j in range(n):
-                            rate[j] = out[n + j] + offset[n + j]
-                            if moved:
-                                for z in range(nz):
-                                    rate[j] += est_rows[n + j, z] * (used[z] - tz[z])
-                    # the sample (rules.controller_sample); the latching needs the feedback
-                    # to differ from the command, which ``mismatch`` (set with the list of
-                    # energised heaters) tells without a pass over the zones
-                    latching = running and accommodating and mismatch
-                    controller_sample(
-                        cmd, before, kind, latched, isolated, refs, cooled, base, integral,
-                        used, blanket, eff, tc_flag, hold, corr, rate,
-                        running, latching, isolating, integrating and full, half_band,
-                        ref_min, ref_max, blanket_limit, period, integral_limit)
-                    if running:
+                    # running minimum of each station's cooler zone, floored at the hold profile
+                    for j in range(n):
+                        cooled[j] = min(cooled[j], used[j], used[n + j])
+                    if mode != MODE_OFF:  # (off: cmd stays all False, as it starts)
+                        # latch what the power feedback contradicts; either rule needs the
+                        # feedback to differ from the command, which ``mismatch`` (set with
+                        # the list of energised heaters) tells without a pass over the zones
+                        if accommodating and mismatch:
+                            for z in range(nz):
+                                if not flagged[z] and eff[z] != cmd[z]:
+                                    failed = feedback_failed(cmd[z], before[z], eff[z])
+                                    stuck = feedback_stuck(cmd[z], before[z], eff[z])
+                                    if failed | stuck:
+                                        flagged[z] = True
+                                        fault_kind[r, z] = FAULT_FAILED if failed else FAULT_STUCK
+                                        detection_s[r, z] = k * dt_s
+                                        if stuck & isolating:
+                                            isolated[z] = True
+                                            switched = True
+                        if mode == MODE_FULL:  # c = K (y_des - E dT) + i, K folded into the map
+                            for j in range(n):
+                                corr[j] = out[j] + offset[j] + integral[j]
+                                if moved:  # the estimate from what is used, not the truth
+                                    for z in range(nz):
+                                        corr[j] += est_rows[j, z] * (used[z] - tz[z])
+                        else:
+                            corr[:] = inner_corr
+                        # out of the allocation: a latched heater fault, or a thermocouple
+                        # fault (a zone only estimated is not heated blind)
                         for z in range(nz):
-                            if latching and latched[z]:
-                                detection_s[r, z] = k * dt_s
-                                switched |= isolating  # a contactor may have opened
-                            flip = cmd[z] ^ before[z]
+                            outa[z] = flagged[z] | tc_flag[z]
+                        for j in range(n):
+                            base = max(cooled[j], hold[j])
+                            refs[j], refs[n + j] = reference_pair(
+                                base, corr[j], outa[j], outa[n + j], ref_min, ref_max)
+                        for z in range(nz):  # relay: on below the band, off above, else held
+                            before[z] = cmd[z]
+                            new = zone_command(
+                                relay(cmd[z], used[z], refs[z], half_band),
+                                blanket_permits(x[blanket0 + z], blanket_limit), outa[z])
+                            flip = new ^ cmd[z]
                             switched |= flip
-                            zone_ops[z] += flip & cmd[z]
+                            zone_ops[z] += flip & new
+                            cmd[z] = new
+                        if integrating and mode == MODE_FULL:
+                            for j in range(n):
+                                rate = out[n + j] + offset[n + j]
+                                if moved:
+                                    for z in range(nz):
+                                        rate += est_rows[n + j, z] * (used[z] - tz[z])
+                                # only the authority in the direction of the step matters
+                                can_raise = rate > 0.0 and can_raise_differential(
+                                    refs[j], used[n + j], refs[n + j], outa[j], outa[n + j],
+                                    ref_max, half_band)
+                                can_lower = rate < 0.0 and can_raise_differential(
+                                    refs[n + j], used[j], refs[j], outa[n + j], outa[j],
+                                    ref_max, half_band)
+                                integral[j] = integral_update(
+                                    integral[j], rate, period, can_raise, can_lower,
+                                    integral_limit)
                     # the effective inputs as the list of heaters that are energised; it
                     # changes only when a relay switches (a few steps in a hundred)
                     if switched:
@@ -449,22 +476,6 @@ _rules = {name: numba.njit(**_JIT)(getattr(rules, name)) for name in (
     "relay", "reference_pair", "zone_command", "blanket_permits", "effective_heater",
     "feedback_failed", "feedback_stuck", "can_raise_differential", "integral_update",
     "thermocouple_reading", "residual_count", "flatline_count", "sensor_flag")}
-
-
-def _with_compiled_rules(function):
-    """``function`` of :mod:`~turbineshell.core.rules` compiled with the compiled rules
-    as its globals (in plain Python it calls the rules themselves)."""
-    names = dict(vars(rules), **_rules)
-    function = types.FunctionType(function.__code__, names, function.__name__,
-                                  function.__defaults__)
-    return numba.njit(inline="always", **_JIT)(function)
-
-
-#: The controller's sample and the thermocouple check's test, compiled from the very
-#: functions :class:`~turbineshell.core.controller.CascadedController` and
-#: :class:`~turbineshell.core.observer.ThermocoupleCheck` call on arrays.
-_samples = {name: _with_compiled_rules(getattr(rules, name))
-            for name in ("controller_sample", "observer_test")}
 
 
 @functools.lru_cache(maxsize=8)

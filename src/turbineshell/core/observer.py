@@ -44,9 +44,7 @@ no false alarm by construction of the margin, and the campaign counts them.
 
 Each rule is written once: the array functions here are used by the controller FMU
 and the in-process loop, and the campaign kernel runs the same matrices
-(:func:`observer_design`) with the same update order; the test of a sample
-(residuals, counts, flags, gating) is one function for both,
-:func:`turbineshell.core.rules.observer_test`.
+(:func:`observer_design`) with the same update order.
 """
 
 from __future__ import annotations
@@ -314,28 +312,29 @@ flatline_samples, jumps_K
             prior = self.estimate_K
             self._started = True
         self._last_time_s = time_s
-        # the test (rules.observer_test) writes its states in place: into new arrays (a
-        # caller may hold the last ones), but for the running maxima and the detection
-        # times, updated in place
-        residual, over, flat = self.residual_K.copy(), self.over.copy(), self.flat.copy()
-        previous, flagged = self.previous_K.copy(), self.flagged.copy()
-        fresh, suspect = np.empty(flagged.shape, bool), np.empty(flagged.shape, bool)
-        innovation = np.empty(residual.shape)
-        rules.observer_test(readings_K[None], prior[d.c][None], residual[None],
-                            self.residual_max_K[None], self.jump_max_K[None], over[None],
-                            flat[None], previous[None], flagged[None], fresh[None],
-                            suspect[None], innovation[None], self.thresholds_K[None],
-                            self.persistence, self.jumps_K[None], self.flatline_K,
-                            self.flatline_samples, self.reading_min_K, self.reading_max_K)
+        previous_residual = self.residual_K
+        self.residual_K = readings_K - prior[d.c]
+        np.maximum(self.residual_max_K, np.abs(self.residual_K), out=self.residual_max_K)
+        np.maximum(self.jump_max_K, np.abs(self.residual_K - previous_residual),
+                   out=self.jump_max_K)
+        self.over = rules.residual_count(self.over, self.residual_K, self.thresholds_K)
+        self.flat = rules.flatline_count(self.flat, readings_K, self.previous_K,
+                                         self.flatline_K)
+        self.previous_K = readings_K.copy()
+        flagged = rules.sensor_flag(self.flagged, self.over, self.persistence,
+                                    self.residual_K, previous_residual, self.jumps_K,
+                                    self.flat, self.flatline_samples, readings_K,
+                                    self.reading_min_K, self.reading_max_K)
+        fresh = flagged & (self.flagged ^ True)
         if fresh.any():
             self.detection_time_s[fresh] = time_s
-        self.residual_K, self.over, self.flat, self.previous_K = residual, over, flat, previous
-        self.flagged, self.suspect = flagged, suspect
+        self.flagged = flagged
         # innovation gating: a reading over its level threshold, or unmoved since the last
         # sample, is suspect even before it is flagged: it does not move the estimate, and
         # the estimate stands in for it, so the samples that flag a fault corrupt neither
         # the estimate (its disturbances above all) nor the control
-        self.estimate_K = prior + d.gain @ innovation
+        self.suspect = flagged | (self.over > 0) | (self.flat > 0)
+        self.estimate_K = prior + d.gain @ (self.residual_K * (self.suspect ^ True))
         return np.where(self.suspect, self.estimate_K[d.c], readings_K)
 
 

@@ -165,14 +165,7 @@ def relay_update(
 
 
 #: Latched heater fault of a zone (:attr:`CascadedController.fault_kind`).
-FAULT_NONE, FAULT_FAILED, FAULT_STUCK = rules.FAULT_NONE, rules.FAULT_FAILED, rules.FAULT_STUCK
-
-
-def _halves(zones: np.ndarray, n: int) -> np.ndarray:
-    """A view ``(2, n, ...)`` of zone values ``(2 n, ...)``: the upper and the lower half
-    (how the controller calls :func:`~turbineshell.core.rules.controller_sample`)."""
-    zones = np.asarray(zones)
-    return zones.reshape((2, n) + zones.shape[1:])
+FAULT_NONE, FAULT_FAILED, FAULT_STUCK = 0, 1, 2
 
 
 class CascadedController:
@@ -284,40 +277,38 @@ class CascadedController:
             t_zone, y_est_m, correction_K, integral_rate_K_per_s = self._validated(
                 t_zone, y_est_m, correction_K, integral_rate_K_per_s, drawing, time_s)
         self.readings_used_K = t_zone
-        running = cp.mode != MODE_OFF
-        accommodating = running and cp.accommodation and drawing is not None
-        correction, rate = 0.0, None
-        blanket, limit = np.zeros((2, 1, 1)), np.inf  # no cutout: every heater permitted
-        if running:
-            correction, rate = self._correction(y_est_m, correction_K, integral_rate_K_per_s)
-            if cp.blanket_limit_K < BLANKET_LIMIT_OFF_K:
-                if t_blanket_K is None:
-                    raise ValueError("blanket_limit_K below 1e4 K needs the blanket "
-                                     "temperatures")
-                blanket, limit = _halves(t_blanket_K, n), cp.blanket_limit_K
-        # the sample (rules.controller_sample) writes its states in place: into new arrays
-        # (a caller may hold the last ones), but for the latched faults, which only grow
-        cmd, before = self.heater_on.copy(), self.heater_on_before.copy()
-        latched = np.zeros(cmd.shape, dtype=bool)
-        isolate, refs = self.isolate.copy(), np.empty(self.references.shape)
-        cooled, base = self.cooled_to.copy(), np.empty(self.cooled_to.shape)
-        integral = self.integral_K.copy()
-        correction = np.broadcast_to(correction, integral.shape)
-        rules.controller_sample(
-            _halves(cmd, n), _halves(before, n), _halves(self.fault_kind, n),
-            _halves(latched, n), _halves(isolate, n), _halves(refs, n), cooled[None],
-            base[None], integral[None], _halves(t_zone, n),
-            blanket, _halves(self.heater_on if drawing is None else drawing, n),
-            _halves(self.sensor_flagged, n), cp.hold_column[None], correction[None],
-            (integral if rate is None else rate)[None], running, accommodating,
-            bool(cp.isolation), rate is not None, 0.5 * cp.hysteresis_K,
-            cp.reference_min_K, cp.reference_max_K, limit, cp.sample_period_s,
-            cp.integral_limit_K)
-        self.heater_on, self.heater_on_before, self.references = cmd, before, refs
-        self.cooled_to, self.base, self.integral_K = cooled, base, integral
-        if accommodating:
-            self.detection_time_s[latched] = time_s
-            self.isolate = isolate
+        # running minimum of each station's cooler zone, floored at the hold profile
+        # (kept apart: the hold profile is tunable, the running minimum must survive it)
+        self.cooled_to = np.minimum(self.cooled_to, np.minimum(t_zone[:n], t_zone[n:]))
+        self.base = np.maximum(self.cooled_to, cp.hold_column)
+        if cp.mode == MODE_OFF:
+            self.heater_on = np.zeros_like(self.heater_on)
+            self.references[:] = cp.reference_min_K
+            return self.heater_on
+        if cp.accommodation and drawing is not None:
+            self._latch_faults(drawing, time_s)
+        out = self.out_of_allocation
+        correction, rate = self._correction(y_est_m, correction_K, integral_rate_K_per_s)
+        half = 0.5 * cp.hysteresis_K
+        ref_u, ref_l = rules.reference_pair(self.base, correction, out[:n], out[n:],
+                                            cp.reference_min_K, cp.reference_max_K)
+        self.references = np.concatenate([ref_u, ref_l])
+        self.heater_on_before = self.heater_on
+        permitted = True
+        if cp.blanket_limit_K < BLANKET_LIMIT_OFF_K:
+            if t_blanket_K is None:
+                raise ValueError("blanket_limit_K below 1e4 K needs the blanket temperatures")
+            permitted = rules.blanket_permits(t_blanket_K, cp.blanket_limit_K)
+        self.heater_on = rules.zone_command(
+            rules.relay(self.heater_on, t_zone, self.references, half), permitted, out)
+        if rate is not None:
+            can_raise = rules.can_raise_differential(
+                ref_u, t_zone[n:], ref_l, out[:n], out[n:], cp.reference_max_K, half)
+            can_lower = rules.can_raise_differential(
+                ref_l, t_zone[:n], ref_u, out[n:], out[:n], cp.reference_max_K, half)
+            self.integral_K = rules.integral_update(
+                self.integral_K, rate, cp.sample_period_s, can_raise, can_lower,
+                cp.integral_limit_K)
         return self.heater_on
 
     def _validated(self, t_zone, y_est_m, correction_K, integral_rate_K_per_s, drawing,
@@ -369,6 +360,17 @@ class CascadedController:
         if integral_rate_K_per_s is None and y_est_m is not None:
             integral_rate_K_per_s = cp.integral_matrix @ (cp.desired_deflection - y_est_m)
         return correction + self.integral_K, integral_rate_K_per_s
+
+    def _latch_faults(self, drawing: np.ndarray, time_s: float) -> None:
+        """Flag the zones whose power feedback contradicts the held command (latched)."""
+        fresh = self.fault_kind == FAULT_NONE
+        failed = rules.feedback_failed(self.heater_on, self.heater_on_before, drawing) & fresh
+        stuck = rules.feedback_stuck(self.heater_on, self.heater_on_before, drawing) & fresh
+        self.fault_kind[failed] = FAULT_FAILED
+        self.fault_kind[stuck] = FAULT_STUCK
+        self.detection_time_s[failed | stuck] = time_s
+        if self.cp.isolation:
+            self.isolate = self.fault_kind == FAULT_STUCK
 
 
 def thermocouple_check(cp: ControllerParameters, n_runs: int = 1) -> ThermocoupleCheck:
