@@ -16,10 +16,9 @@ A dataclass may document its fields as ``Attributes`` instead of ``Parameters``:
 checked against its constructor all the same.
 
 Like python-control this needs no Sphinx: sections are read with a small numpydoc
-reader below (numpydoc itself would bring Sphinx into the test extra). A callable whose
-docstring describes its arguments in prose, without a ``Parameters`` section, is listed
-in :data:`PROSE_ONLY` (python-control's skip lists): a new public callable needs the
-section, and one that gains it must leave the list.
+reader below (numpydoc itself would bring Sphinx into the test extra). Every public
+callable needs the section: there is no skip list (python-control keeps one; this
+project's last entries gained their sections).
 """
 
 from __future__ import annotations
@@ -39,10 +38,6 @@ CORE_MODULES = sorted(m.name for m in pkgutil.walk_packages(turbineshell.core.__
 FAULT_MODULES = sorted(m.name for m in pkgutil.walk_packages(turbineshell.faults.__path__,
                                                              "turbineshell.faults."))
 MODULES = ["turbineshell.core", *CORE_MODULES, "turbineshell.faults", *FAULT_MODULES]
-
-#: Callables whose docstrings describe their arguments in prose only (no numpydoc
-#: ``Parameters`` section). Shrink it; never grow it: new code documents its arguments.
-PROSE_ONLY: dict[str, set[str]] = {}
 
 _HEADER = re.compile(r"-{3,}")
 
@@ -142,22 +137,15 @@ def parameter_problems(qualname: str, doc: str, arguments: list[str],
     return problems
 
 
-def module_problems(module_name: str) -> tuple[list[str], list[str]]:
-    """The parameter problems of a module, and its prose-only callables."""
+def module_problems(module_name: str) -> list[str]:
+    """The parameter problems of a module's public callables."""
     module = importlib.import_module(module_name)
-    allowed = PROSE_ONLY.get(module_name, set())
-    problems, prose = [], []
+    problems = []
     for qualname, doc_obj, member in public_callables(module):
-        arguments = signature_parameters(member)
         doc = inspect.getdoc(doc_obj) or ""
-        found = parameter_problems(qualname, doc, arguments,
-                                   dataclass=hasattr(doc_obj, "__dataclass_fields__"))
-        if found and found[0].startswith(f"{qualname}: no Parameters section"):
-            prose.append(qualname)
-            if qualname in allowed:
-                continue
-        problems += found
-    return problems, prose
+        problems += parameter_problems(qualname, doc, signature_parameters(member),
+                                       dataclass=hasattr(doc_obj, "__dataclass_fields__"))
+    return problems
 
 
 def _module_params(names=MODULES):
@@ -168,21 +156,12 @@ def _module_params(names=MODULES):
 def test_every_module_of_the_core_is_checked():
     assert len(CORE_MODULES) >= 8
     assert {"turbineshell.core.thermal", "turbineshell.core.rules"} <= set(CORE_MODULES)
-    assert set(PROSE_ONLY) <= set(MODULES)
 
 
 @pytest.mark.parametrize("module_name", list(_module_params()))
 def test_documented_parameters_match_the_signature(module_name):
-    problems, _ = module_problems(module_name)
+    problems = module_problems(module_name)
     assert problems == [], "\n".join(problems)
-
-
-def test_the_prose_only_list_names_only_callables_without_a_parameters_section():
-    for module_name, names in PROSE_ONLY.items():
-        _, prose = module_problems(module_name)
-        stale = sorted(names - set(prose))
-        assert stale == [], (f"{module_name}: {stale} now have a Parameters section (or are "
-                             "gone): remove them from PROSE_ONLY")
 
 
 @pytest.mark.parametrize("doc, arguments, expected", [
