@@ -10,6 +10,11 @@ timed FMU co-simulation of one scenario).
 
     python benchmarks/bench_campaign.py [--scheduler none|local] [--hours 300] [--chunk-size N]
                                         [--controller robust|paper]
+                                        [--json docs/benchmarks/campaign_robust.json]
+
+``--json`` keeps every figure printed, with the machine and the command
+(:meth:`orchestration.case.bench_numbers.Run.write`); docs/benchmarks.md quotes
+them from that file (``python -m orchestration.case.docs_numbers``).
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestration.campaign import execute, load_campaign
+from orchestration.case.bench_numbers import Run
 from orchestration.case.study import RunConfig, cosimulate
 from orchestration.interop.fmus import REPO_ROOT, ensure_built
 
@@ -65,7 +71,11 @@ def main() -> None:
     parser.add_argument("--controller", choices=("robust", "paper"), default="robust")
     parser.add_argument("--chunk-size", type=int, default=None,
                         help="scenarios per chunk (default: an equal share per worker)")
+    parser.add_argument("--json", type=Path, default=None, metavar="FILE",
+                        help="also write the figures, the machine and the command to FILE "
+                             "(atomically)")
     args = parser.parse_args()
+    bench_run = Run()
     campaign = load_campaign(REPO_ROOT / "campaigns" / "k1-4.toml", controller=args.controller)
     if args.hours != 300.0:
         from dataclasses import replace
@@ -90,15 +100,29 @@ def main() -> None:
     cosimulate(fmus, RunConfig(duration_s=campaign.duration_s,
                                controller_name=args.controller))
     per_fmu_run = time.perf_counter() - t1
+    rate, fmu_all = n / elapsed, n * per_fmu_run
     print(f"{n} cooldowns of {campaign.duration_s / 3600:g} h, controller {args.controller}, "
-          f"in {elapsed:.1f} s (scheduler {args.scheduler}): {n / elapsed:.0f} cooldowns/s")
+          f"in {elapsed:.1f} s (scheduler {args.scheduler}): {rate:.0f} cooldowns/s")
     print(f"peak memory: this process {rss_self:.0f} MB, largest child {rss_children:.0f} MB")
     print(f"batch products {flops / elapsed / 1e9:.1f} GFLOP/s over the whole run "
           f"({flops:.3g} flop); numpy dense matmul (1000^3, all threads) "
           f"{matmul / 1e9:.1f} GFLOP/s, at which those flops alone take "
           f"{flops / matmul:.1f} s")
     print(f"one FMU co-simulation: {per_fmu_run:.2f} s -> the same {n} scenarios one by one "
-          f"through the FMUs ~{n * per_fmu_run:.0f} s, speed-up x{n * per_fmu_run / elapsed:.0f}")
+          f"through the FMUs ~{fmu_all:.0f} s, speed-up x{fmu_all / elapsed:.0f}")
+    if args.json is not None:
+        bench_run.write(args.json, {
+            "benchmark": "campaign", "campaign": "campaigns/k1-4.toml",
+            "controller": args.controller, "scheduler": args.scheduler,
+            "workers": args.workers if args.scheduler != "none" else 1,
+            "chunk_size": args.chunk_size, "scenarios": n,
+            "hours": campaign.duration_s / 3600, "dt_s": campaign.dt_s,
+            "elapsed_s": elapsed, "cooldowns_per_s": rate,
+            "peak_rss_self_mb": rss_self, "peak_rss_children_mb": rss_children,
+            "batch_flop": flops, "batch_gflop_per_s": flops / elapsed / 1e9,
+            "matmul_gflop_per_s": matmul / 1e9, "flop_at_matmul_rate_s": flops / matmul,
+            "fmu_run_s": per_fmu_run, "fmu_all_scenarios_s": fmu_all,
+            "speedup_over_fmus": fmu_all / elapsed})
     shutil.rmtree(out, ignore_errors=True)
 
 

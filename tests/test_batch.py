@@ -8,8 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from turbineshell import _products
-from turbineshell.batch import generated_products, simulate_batch
+from turbineshell.batch import _products, generated_products, simulate_batch
 from turbineshell.core import preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import MODE_FULL, MODE_INNER, MODE_OFF, ControllerParameters
@@ -62,7 +61,7 @@ def test_compiled_loop_equals_the_numpy_loop(mode, offset):
 def test_a_run_does_not_depend_on_its_batch(monkeypatch):
     """Run by run: a scenario's numbers are bit-identical alone, inside a batch, and
     when the batch is built and stepped in several passes."""
-    import turbineshell.batch as batch
+    import turbineshell.batch.engine as batch
 
     params, profile = preset()
     cp = ControllerParameters()

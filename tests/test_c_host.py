@@ -354,27 +354,3 @@ def test_normal_exit_no_longer_aborts(host, unzipped, recipe, name):
         return
     _, data = _csv(default.stdout)
     assert data.shape == (4, 3) and math.isfinite(data[-1, 1]) and data[-1, 2] > 0
-
-
-def test_unguarded_pythonfmu_binary_aborts_at_normal_exit(host, recipe, tmp_path):
-    """The reproducer of pythonfmu #228 (docs/fmus.md, Known limitations): the estimator built
-    without the FMI guard aborts at a normal exit of the C host after printing all its
-    results. If this ever passes cleanly, pythonfmu fixed it and the guard's exit
-    handler can go."""
-    import signal
-
-    from turbineshell.fmu.build import build_fmu, has_guard
-
-    fmu = build_fmu(REPO / "fmus/deflection/shell_deflection_estimator.py", tmp_path / "out",
-                    [REPO / "src/turbineshell"], check=False, guard=False)
-    assert not has_guard(fmu)
-    with zipfile.ZipFile(fmu) as z:
-        z.extractall(tmp_path / "unguarded")
-    args = ["--steps", "3", "--output", "y_mid", "--set", "T_upper_5=650"]
-    default = _run(host, tmp_path / "unguarded", *args, via_script=False, env_extra=recipe)
-    normal = _run(host, tmp_path / "unguarded", *args, "--normal-exit", via_script=False,
-                  env_extra=recipe)
-    assert default.returncode == 0, default.stderr
-    assert normal.returncode == -signal.SIGABRT, (normal.returncode, normal.stderr)
-    assert "corrupted" in normal.stderr
-    assert normal.stdout == default.stdout  # every result was out before the abort

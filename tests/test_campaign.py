@@ -55,9 +55,10 @@ REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "orchestration" / "campaign"  # a package run as a script: __main__.py
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 TABLE_QUERY = "SELECT * FROM scenarios ORDER BY row, combo, draw"
-COLUMNS = ("row", "combo", "draw", "zones", "faults", "peak_to_peak_pct", "mid_max_pct",
-           "mid_min_pct", "max_abs_deflection_pct", "max_deflection_mm", "relay_ops_total",
-           "relay_ops_max_zone", "blanket_max_degC", "heater_energy_kWh", "flagged_zones",
+COLUMNS = ("row", "combo", "draw", "zones", "faults", "peak_to_peak_pct", "mid_span_max_pct",
+           "mid_span_min_pct", "max_abs_deflection_pct", "max_abs_deflection_mm",
+           "relay_operations_total", "relay_operations_max_zone",
+           "max_blanket_temperature_degC", "heater_energy_kWh", "flagged_zones",
            "false_alarms", "first_detection_h", "tc_flagged", "tc_false_alarms", "tc_missed",
            "tc_first_detection_h")
 # (first_detection_h and tc_first_detection_h are whole numbers of steps, or NULL:
@@ -763,14 +764,14 @@ def test_store_contents(baseline):
         assert (fault.kind, fault.zones, fault.onset_s) == (row.kind, combo, 0.0)
         if row.kind in ("airgap", *FACTOR_KINDS):
             assert fault.factor == row.factor
-        assert s["peak_to_peak_pct"] == pytest.approx(s["mid_max_pct"] - s["mid_min_pct"],
-                                                      rel=0, abs=1e-9)
+        assert s["peak_to_peak_pct"] == pytest.approx(
+            s["mid_span_max_pct"] - s["mid_span_min_pct"], rel=0, abs=1e-9)
         assert s["peak_to_peak_pct"] >= 0
-        assert s["max_abs_deflection_pct"] >= max(abs(s["mid_max_pct"]),
-                                                  abs(s["mid_min_pct"])) - 1e-9
-        assert s["max_deflection_mm"] == pytest.approx(
+        assert s["max_abs_deflection_pct"] >= max(abs(s["mid_span_max_pct"]),
+                                                  abs(s["mid_span_min_pct"])) - 1e-9
+        assert s["max_abs_deflection_mm"] == pytest.approx(
             s["max_abs_deflection_pct"] * normaliser * 10.0, rel=1e-12)
-        assert 0 <= s["relay_ops_max_zone"] <= s["relay_ops_total"]
+        assert 0 <= s["relay_operations_max_zone"] <= s["relay_operations_total"]
         assert s["heater_energy_kWh"] >= 0
     assert seen == set(examples)
     assert [r[:5] for r in baseline.table if (r[0], r[1]) == ("1 air gap", 2)] == \
@@ -806,9 +807,11 @@ def _plant(columns: dict[str, float]) -> PlantConditions:
 def test_stored_variability_is_the_plant_each_scenario_ran(baseline):
     """Re-running scenarios from their stored draws (and a wrong seed, which the given
     draws override) gives their stored numbers exactly."""
+    from orchestration.campaign.store import METRIC_COLUMNS
     from turbineshell.batch import simulate_batch
     from turbineshell.core import preset
     from turbineshell.core.controller import controller_preset
+    from turbineshell.core.results import reported_metrics
     from turbineshell.scenarios import run_batch
 
     campaign = baseline.campaign
@@ -823,14 +826,18 @@ def test_stored_variability_is_the_plant_each_scenario_ran(baseline):
     m = run_batch(params, profile, controller_preset(campaign.controller, params),
                   [(rows[f[0]], f[1], f[2]) for f in picks], campaign.seed + 1,
                   campaign.duration_s, campaign.dt_s, engine=simulate_batch, bases=bases)
-    pct = 100.0 / float(query(baseline.folder, "SELECT value FROM meta "
-                                                "WHERE key = 'normaliser_m'")[0][0])
+    normaliser = float(query(baseline.folder, "SELECT value FROM meta "
+                                              "WHERE key = 'normaliser_m'")[0][0])
     stored = {r[:3]: dict(zip(COLUMNS, r, strict=True)) for r in baseline.table}
     for i, f in enumerate(picks):
         s = stored[f[:3]]
-        assert (s["mid_max_pct"], s["mid_min_pct"], s["relay_ops_total"]) == (
-            float(m["mid_max_m"][i] * pct), float(m["mid_min_m"][i] * pct),
+        assert (s["mid_span_max_pct"], s["mid_span_min_pct"], s["relay_operations_total"]) == (
+            100.0 * float(m["mid_max_m"][i]) / normaliser,
+            100.0 * float(m["mid_min_m"][i]) / normaliser,
             int(m["relay_operations_total"][i])), f[:3]
+        # every stored metric is the run's reported metric (summary.json's conversion)
+        reported = reported_metrics(m, i, normaliser, campaign.duration_s)
+        assert {c: s[c] for c in METRIC_COLUMNS} == {c: reported[c] for c in METRIC_COLUMNS}
 
 
 @pytest.mark.slow
@@ -913,6 +920,34 @@ def test_a_store_written_before_the_thermocouple_columns_gets_them(tmp_path):
     assert db.execute("SELECT tc_flagged, tc_first_detection_h FROM scenarios").fetchall() \
         == [(None, None)]
     db.close()
+
+
+def test_a_store_with_the_old_metric_names_is_renamed_resumed_and_reported(baseline,
+                                                                           tmp_path):
+    """A partial store written before the metrics had one name each (``relay_ops_total``,
+    ``blanket_max_degC``, ...) gets its columns renamed, values kept, when opened: the
+    campaign resumes into it and ends with the uninterrupted run's table, and the report
+    reads it."""
+    from orchestration.campaign.report import load
+    from orchestration.campaign.store import RENAMED_COLUMNS
+
+    folder = tmp_path / "old"
+    shutil.copytree(baseline.folder, folder)
+    first = plan(baseline.campaign, 2000)[0]
+    db = sqlite3.connect(folder / "campaign.sqlite")
+    with db:  # back to the old names, and one chunk not run yet
+        for old, new in RENAMED_COLUMNS.items():
+            db.execute(f"ALTER TABLE scenarios RENAME COLUMN {new} TO {old}")
+        for name, combo, draw in chunk_scenarios(baseline.campaign, first):
+            db.execute("DELETE FROM scenarios WHERE row = ? AND combo = ? AND draw = ?",
+                       (name, combo, draw))
+        db.execute("DELETE FROM chunks WHERE id = ?", (first.id,))
+    db.close()
+    _, _, worst = load(folder)  # the report's reading renames them
+    assert sum(w["stored"] for w in worst) == len(baseline.table) - first.size
+    execute(load_campaign(baseline.toml), folder, progress=False, log=None)
+    assert read_table(folder) == baseline.table
+    assert read_variability(folder) == baseline.factors
 
 
 def test_thermocouple_rows_load_with_their_onset(tmp_path):

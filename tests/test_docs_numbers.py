@@ -1,13 +1,30 @@
-"""The numbers the README and docs/results.md quote come from the committed result
-files (issue 22): the generated blocks equal what the campaign tables give, and the
-check fails when a table changes."""
+"""The numbers the README and the docs quote come from the committed result files
+(issue 22): the generated blocks equal what the campaign tables and the benchmarks'
+kept figures (docs/benchmarks/*.json) give, and the check fails when a file changes.
+Nothing here builds an FMU or runs a benchmark: the kept files are only read."""
 
 from __future__ import annotations
 
+import json
+import math
 import subprocess
 import sys
+from pathlib import Path
 
+import pytest
+
+from orchestration.case import bench_numbers as bn
 from orchestration.case import docs_numbers as dn
+
+BENCH_BLOCKS = ("closed-loop-benchmarks", "campaign-benchmarks")
+MACHINE = {"cpu", "cores", "load_average_1min", "python", "numpy", "numba", "date", "commit",
+           "changed_files", "command", "others_cpu_pct", "steal_pct"}
+CLOSED_LOOP = {"controller", "hours", "dt_s", "steps", "repeats", "runs_s", "best_s",
+               "median_s", "us_per_step", "in_process_s"}
+CAMPAIGN = {"controller", "scheduler", "workers", "chunk_size", "scenarios", "hours", "dt_s",
+            "elapsed_s", "cooldowns_per_s", "peak_rss_self_mb", "peak_rss_children_mb",
+            "batch_flop", "batch_gflop_per_s", "matmul_gflop_per_s", "flop_at_matmul_rate_s",
+            "fmu_run_s", "fmu_all_scenarios_s", "speedup_over_fmus"}
 
 
 def test_the_pages_equal_what_the_result_files_give():
@@ -41,3 +58,95 @@ def test_the_sensor_sentence_is_computed_from_the_rows():
     text = dn.sensors_readme(paper, robust)
     assert f"at most {single - nominal:.1f} points" in text
     assert f"({nominal:.1f} %," in text
+
+
+def _kept(bench: str) -> dict[str, dict]:
+    return {c: bn.read_figures(dn.BENCHMARKS / bn.FILES[bench, c]) for c in ("robust", "paper")}
+
+
+def test_the_benchmark_blocks_on_the_page_equal_what_the_kept_files_give():
+    made = dn.blocks()
+    page = (dn.REPO / "docs" / "benchmarks.md").read_text()
+    for name in BENCH_BLOCKS:
+        found = dn._marked(name).search(page)
+        assert found, name
+        assert found[2] == made[name](), f"{name}: run python -m orchestration.case.docs_numbers"
+
+
+@pytest.mark.parametrize("bench, fields", [("closed_loop", CLOSED_LOOP), ("campaign", CAMPAIGN)])
+def test_each_kept_file_holds_its_figures_the_machine_and_its_own_command(bench, fields):
+    for controller, figures in _kept(bench).items():
+        name = bn.FILES[bench, controller]
+        assert figures["benchmark"] == bench and figures["controller"] == controller, name
+        assert fields <= set(figures), (name, sorted(fields - set(figures)))
+        assert MACHINE <= set(figures["machine"]), (name, sorted(MACHINE - set(figures["machine"])))
+        command = figures["machine"]["command"]
+        assert command.startswith(f"python benchmarks/bench_{bench}.py "), command
+        assert f"--controller {controller}" in command and f"docs/benchmarks/{name}" in command
+        assert all(math.isfinite(v) and v > 0 for k, v in figures.items()
+                   if k.endswith("_s") and k != "runs_s"), name
+
+
+def test_the_closed_loop_figures_agree_with_each_other():
+    for figures in _kept("closed_loop").values():
+        runs = figures["runs_s"]
+        assert len(runs) == figures["repeats"] and figures["best_s"] == min(runs)
+        assert min(runs) <= figures["median_s"] <= max(runs)
+        assert math.isclose(figures["us_per_step"], 1e6 * min(runs) / figures["steps"])
+        assert figures["steps"] == round(figures["hours"] * 3600 / figures["dt_s"])
+
+
+def test_the_campaign_figures_agree_with_each_other():
+    for figures in _kept("campaign").values():
+        rate = figures["scenarios"] / figures["elapsed_s"]
+        assert math.isclose(figures["cooldowns_per_s"], rate)
+        assert math.isclose(figures["speedup_over_fmus"],
+                            figures["fmu_all_scenarios_s"] / figures["elapsed_s"])
+        assert math.isclose(figures["fmu_all_scenarios_s"],
+                            figures["scenarios"] * figures["fmu_run_s"])
+
+
+def test_a_changed_figure_changes_its_block():
+    loop = _kept("closed_loop")
+    slower = loop["paper"] | {"best_s": loop["paper"]["best_s"] + 1.0}
+    text = bn.closed_loop_block(loop["robust"], slower)
+    assert text != bn.closed_loop_block(loop["robust"], loop["paper"])
+    assert f"| `paper` | {slower['best_s']:.2f} s |" in text
+    camp = _kept("campaign")
+    faster = camp["robust"] | {"cooldowns_per_s": 999.0}
+    text = bn.campaign_block(faster, camp["paper"])
+    assert "**999**" in text and text != bn.campaign_block(camp["robust"], camp["paper"])
+    page = dn.REPO / "docs" / "benchmarks.md"
+    assert dn.regenerate(page.read_text(), {"campaign-benchmarks": text}) != page.read_text()
+
+
+def test_a_missing_kept_file_stops_the_generator_with_exit_2(tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        bn.blocks(tmp_path)["campaign-benchmarks"]()
+    assert stop.value.code == dn.EXIT_USAGE
+    assert "campaign_robust.json" in capsys.readouterr().err
+
+
+def test_the_kept_file_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
+    path = tmp_path / "figures.json"
+    run = bn.Run([str(dn.REPO / "benchmarks" / "bench_x.py"), "--json", "a b.json"])
+    kept = run.write(path, {"best_s": 1.0})
+    assert json.loads(path.read_text()) == kept and kept["best_s"] == 1.0
+    assert MACHINE == set(kept["machine"]) and kept["machine"]["cores"] >= 1
+    assert kept["machine"]["command"] == "python benchmarks/bench_x.py --json 'a b.json'"
+    assert 0 <= kept["machine"]["others_cpu_pct"] and 0 <= kept["machine"]["steal_pct"]
+    with pytest.raises(TypeError):  # fails before writing: the old file stays
+        run.write(path, {"best_s": object()})
+    assert json.loads(path.read_text())["best_s"] == 1.0
+    assert [p.name for p in tmp_path.iterdir()] == ["figures.json"]
+    import turbineshell.files
+
+    def no_rename(src, dst):
+        assert json.loads(Path(src).read_text())["best_s"] == 2.0  # written beside it
+        raise OSError("interrupted")
+
+    monkeypatch.setattr(turbineshell.files.os, "replace", no_rename)
+    with pytest.raises(OSError):  # fails at the rename: the old file stays, no temporary
+        run.write(path, {"best_s": 2.0})
+    assert json.loads(path.read_text())["best_s"] == 1.0
+    assert [p.name for p in tmp_path.iterdir()] == ["figures.json"]

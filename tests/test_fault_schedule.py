@@ -110,9 +110,12 @@ def test_batch_columns_are_the_schedules():
         np.testing.assert_array_equal(cols.expected_latch[:, i], s.expected_latch)
         assert cols.conditions[i] == s.conditions(bases[i])
     assert cols.sensor_faults.onset_step[2, 2] == 60 and cols.sensor_faults.mode[:, :2].sum() == 0
-    late = compile_schedule(parse_faults(["stuck_on:7@1h"]), DT)
-    with pytest.raises(ValueError, match="from t = 0"):
-        batch_columns([late], bases[:1], DT)
+    late = compile_schedule(parse_faults(["stuck_on:7@1h", "loss_upper:1.5@2h"]), DT)
+    (first, c0, f0), (second, c1, f1), (third, c2, f2) = batch_columns(
+        [late], bases[:1], DT).segments[0]
+    assert (first, second, third) == (0, 60, 120)
+    assert c0 == c1 == bases[0] and c2 != c1  # the plant fault from its onset on
+    assert f0[6] == -1 and f1[6] == 1 and f2[6] == 1  # the relay stuck from its onset on
     with pytest.raises(ValueError, match="compiled for its step"):
         batch_columns(schedules[:1], bases[:1], 30.0)
 
@@ -142,6 +145,43 @@ def test_the_kernel_takes_the_schedules_as_the_loop_does():
         np.testing.assert_array_equal(got.relay_operations[:, i], loop.relay_operations[:, 0])
         np.testing.assert_array_equal(got.fault_kind[:, i], loop.fault_kind[:, 0])
         np.testing.assert_allclose(got.mid_max_m[i], loop.mid_max_m[0], rtol=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["robust", "paper"])
+def test_the_kernel_takes_every_onset_as_the_loop_does(controller):
+    """Heater, relay and plant faults that set in during the run (and two at once, and
+    one past the end): the kernel's stretches give the loop's switching, latches and
+    detection times, its energy and deflection to rounding."""
+    from turbineshell.batch import simulate_batch
+
+    p, profile = preset()
+    cp = controller_preset(controller)
+    specs = [["stuck_on:7@1h"], ["failed:3@90min"], ["stuck_off:12@2h"],
+             ["airgap:4@1h"], ["loss_lower:1.8@2h", "failed:15@3h"],
+             ["loss_upper:0.5@1h", "stuck_on:17@1h", "tc_bias:2:4@2h"],
+             ["failed:5@9h"], ["failed:6"], []]
+    schedules = [compile_schedule(parse_faults(f), DT) for f in specs]
+    bases = [variability(3, d, key=(d,)) for d in range(len(specs) - 1)] + [
+        variability(3, 6, key=(6,))]
+    kw = dict(duration_s=5 * 3600.0, dt_s=DT)
+    got, _ = simulate_batch(p, profile, cp, bases, faults=schedules, **kw)
+    for i, (s, base) in enumerate(zip(schedules, bases, strict=True)):
+        loop, _ = simulate(p, profile, cp, base, faults=s, gemm_groups=1, track_hold=False,
+                           **kw)
+        np.testing.assert_array_equal(got.relay_operations[:, i], loop.relay_operations[:, 0],
+                                      err_msg=str(specs[i]))
+        np.testing.assert_array_equal(got.fault_kind[:, i], loop.fault_kind[:, 0])
+        np.testing.assert_array_equal(got.detection_time_s[:, i], loop.detection_time_s[:, 0])
+        np.testing.assert_allclose(got.heater_energy_J[i], loop.heater_energy_J[0], rtol=1e-12)
+        np.testing.assert_allclose(got.mid_max_m[i], loop.mid_max_m[0], rtol=1e-9)
+        np.testing.assert_allclose(got.blanket_max_K[i], loop.blanket_max_K[0], rtol=1e-12)
+    # the onsets matter: the stuck relay is latched an hour in, not at the start, and
+    # the heater that fails past the end leaves the run as the nominal one
+    if cp.accommodation:
+        assert got.detection_time_s[6, 0] >= 3600.0 and got.fault_kind[6, 0] == FAULT_STUCK
+    np.testing.assert_array_equal(got.relay_operations[:, 6], got.relay_operations[:, 8])
+    assert got.heater_energy_J[6] == got.heater_energy_J[8] > 0
 
 
 @pytest.mark.slow

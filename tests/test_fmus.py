@@ -278,8 +278,10 @@ def test_readme_interface_tables_are_current(fmus):
 
 
 def test_fmus_bundle_only_the_core_and_the_glue(fmus):
-    """Each FMU carries the physics core and the FMU glue, not the campaign kernel, its
-    generated products or the build tool, so changing those stales no FMU."""
+    """Each FMU carries the physics core and the FMU glue (with the declaration of the
+    variables and the model descriptions built from it), not the campaign kernel, its
+    generated products, the closed loop's wiring or the build tool, so changing those
+    stales no FMU."""
     import zipfile
 
     from orchestration.interop.fmus import BUNDLE, PACKAGE_DIR, is_current
@@ -294,6 +296,8 @@ def test_fmus_bundle_only_the_core_and_the_glue(fmus):
         with zipfile.ZipFile(path) as z:
             bundled = {n for n in z.namelist() if n.startswith("resources/turbineshell/")}
         assert bundled == expected, name
-        assert not any(n.endswith(("batch.py", "_products.py", "fmu/build.py", ".c"))
-                       for n in bundled)
+        assert {"resources/turbineshell/fmu/interface.py",
+                "resources/turbineshell/fmu/descriptions.py"} <= bundled, name
+        assert not any(n.endswith(("_products.py", "fmu/build.py", "fmu/wiring.py", ".c"))
+                       or "/batch/" in n for n in bundled)
         assert is_current(name)

@@ -1,8 +1,11 @@
-"""One declaration of each FMU's ports (``turbineshell.fmu.interface``, issue 22).
+"""One declaration of each FMU (``turbineshell.fmu.interface``, issue 22), its fmpy
+``ModelDescription`` (``turbineshell.fmu.descriptions``), and the closed loop's wiring
+(``turbineshell.fmu.wiring``).
 
-The slaves register their ports from it, the master, the system files, the results
-files and the fault injection take their names from it; the files generated from it
-are current; the built FMUs declare exactly what it says.
+The slaves register every variable from the model description, the master, the system
+files, the results files and the fault injection take their names from the
+declaration; the files generated from it are current; the slaves (without a build) and
+the built FMUs declare exactly what it says.
 """
 
 from __future__ import annotations
@@ -11,17 +14,24 @@ import ast
 import importlib.util
 import math
 import re
+import xml.etree.ElementTree as ET
+import zipfile
+from collections import Counter
 
+import attrs
 import pytest
+from fmpy import read_model_description
+from fmpy.model_description import ModelDescription
 
 from orchestration.interop.fmus import FMU_SOURCES, REPO_ROOT
 from orchestration.interop.interface_tables import declared_files
 from orchestration.interop.ssp import ELEMENTS as SYSTEM_ELEMENTS
 from orchestration.interop.ssp import closed_loop_connections, osp_connections, ssd_sources
 from turbineshell.core import PlantConditions
-from turbineshell.fmu import interface
-from turbineshell.fmu.build import KNOWN_UNITS
-from turbineshell.fmu.interface import CONTROLLER, ELEMENTS, ESTIMATOR, LINKS, PLANT
+from turbineshell.fmu import descriptions, interface, wiring
+from turbineshell.fmu.build import KNOWN_UNITS, postprocess_model_description
+from turbineshell.fmu.interface import CONTROLLER, ELEMENTS, ESTIMATOR, PLANT
+from turbineshell.fmu.wiring import LINKS
 
 #: Name patterns that only the declaration may spell.
 PATTERNS = ("heater_cmd_", "T_zone_", "isolate_", "T_blanket_", "P_heater_", "y_est_",
@@ -75,7 +85,7 @@ def test_the_generated_files_are_current():
 
 
 def test_the_system_files_carry_the_declared_wiring():
-    declared = [(s, a, e, b) for s, a, e, b, _ in interface.connections()]
+    declared = [(s, a, e, b) for s, a, e, b, _ in wiring.connections()]
     assert osp_connections() == declared
     assert [(c.start_element, c.start_connector, c.end_element, c.end_connector)
             for c in closed_loop_connections()] == declared
@@ -84,7 +94,7 @@ def test_the_system_files_carry_the_declared_wiring():
 
 def test_the_loop_includes_the_cutout_and_the_contactors():
     """The two links docs/fmus.md once omitted (stuck_on:7 then gives 367 %, not 19.6 %)."""
-    pairs = {(s, a, e, b) for s, a, e, b, _ in interface.connections()}
+    pairs = {(s, a, e, b) for s, a, e, b, _ in wiring.connections()}
     for z in interface.ZONES:
         assert ("plant", PLANT["T_blanket"].name(z), "controller",
                 CONTROLLER["T_blanket"].name(z)) in pairs
@@ -112,7 +122,7 @@ def test_links_join_outputs_to_inputs_of_the_same_type_and_unit():
 
 
 def test_declaration_shape():
-    assert [g.key for g in PLANT if g.index is None and g.causality == "parameter"] == list(
+    assert [g.key for g in PLANT if g.index is None and g.variability == "tunable"] == list(
         PlantConditions.scalar_factor_names())
     for name in interface.PLANT_ZONE_CONDITIONS:
         assert PLANT[name].index == "zone" and name in PlantConditions.__dataclass_fields__
@@ -139,6 +149,128 @@ def test_display_units_are_the_builds():
             assert g.display_unit == expected, g.key
 
 
+def test_one_model_description_per_fmu():
+    """``model_description`` gives one fmpy ModelDescription per FMU, built once, with
+    every variable at consecutive value references from 0 in declaration order, each in
+    exactly one declared group, and unit definitions for every unit used."""
+    for element, ports in ELEMENTS.items():
+        md = descriptions.model_description(element)
+        assert isinstance(md, ModelDescription)
+        assert md is descriptions.model_description(ports.model)  # built once, shared
+        assert md.modelName == md.coSimulation.modelIdentifier == ports.model
+        assert [v.valueReference for v in md.modelVariables] == list(
+            range(len(md.modelVariables)))
+        assert [v for g in ports for v in descriptions.variables(element, g.key)] == (
+            md.modelVariables)
+        for g in ports:
+            assert [v.name for v in descriptions.variables(element, g.key)] == g.names()
+        units = {u.name for u in md.unitDefinitions}
+        assert {v.unit for v in md.modelVariables if v.unit} <= units
+        assert [u.variable for u in md.outputs] == [
+            v for v in md.modelVariables if v.causality == "output"]
+        for v in md.modelVariables:
+            assert descriptions.variable(element, v.name) is v
+            assert (v.start is None) == (v.causality == "output"), v.name
+            assert v.initial == ("calculated" if v.causality == "output" else "exact")
+    assert descriptions.model_description("deflection") is descriptions.model_description(
+        "estimator")
+    assert descriptions.name_of("controller", "gain", (2, 3)) == "K_2_3"
+    assert descriptions.name_of("plant", "T_rotor") == "T_rotor"
+    with pytest.raises(KeyError):
+        descriptions.name_of("plant", "T_zone", 21)
+    with pytest.raises(KeyError, match="no variable"):
+        descriptions.variable("plant", "no_such_variable")
+
+
+#: Base-unit exponents of the symbols the unit names are written with.
+_SYMBOLS = {"kg": {"kg": 1}, "m": {"m": 1}, "mm": {"m": 1}, "s": {"s": 1}, "K": {"K": 1},
+            "degC": {"K": 1}, "W": {"kg": 1, "m": 2, "s": -3}, "J": {"kg": 1, "m": 2, "s": -2},
+            "Pa": {"kg": 1, "m": -1, "s": -2}, "h": {"s": 1}}
+
+
+def _dimension(unit: str) -> dict[str, int]:
+    """The base-unit exponents a unit name spells (``"W/(m2.K)"``: kg s-3 K-1)."""
+    numerator, _, denominator = unit.partition("/")
+    out = Counter()
+    for part, sign in ((numerator, 1), (denominator.strip("()"), -1)):
+        for token in part.split("."):
+            if token in ("", "1"):
+                continue
+            symbol, power = re.fullmatch(r"([A-Za-z]+?)(-?\d*)", token).groups()
+            for base, exponent in _SYMBOLS[symbol].items():
+                out[base] += sign * int(power or 1) * exponent
+    return {k: v for k, v in out.items() if v}
+
+
+def test_the_unit_definitions_are_dimensionally_consistent():
+    """Every unit of the declaration's table (which the FMU build writes too) has the SI
+    base-unit exponents its name spells, in base units FMI 2.0 knows, and its display
+    units have the same dimension; the standard units are in the table."""
+    for unit, (base, displays) in interface.UNIT_DEFINITIONS.items():
+        assert base == _dimension(unit), unit
+        assert set(base) <= set(interface.BASE_UNITS), unit
+        for display, _, _ in displays:
+            assert _dimension(display) == base, (unit, display)
+    assert set(interface.STANDARD_UNITS) <= set(interface.UNIT_DEFINITIONS)
+
+
+def _relative_quantities(xml: bytes) -> set[str]:
+    """Names of the Real variables with relativeQuantity="true" (fmpy 0.3.32 does not
+    read the attribute)."""
+    root = ET.fromstring(xml)
+    return {sv.get("name") for sv in root.iter("ScalarVariable")
+            if sv.find("Real") is not None and sv.find("Real").get("relativeQuantity") == "true"}
+
+
+def _unit(u) -> tuple:
+    return (u.name, None if u.baseUnit is None else attrs.asdict(u.baseUnit),
+            [(d.name, d.factor, d.offset) for d in u.displayUnits])
+
+
+def _differences(declared: ModelDescription, actual: ModelDescription, xml: bytes) -> list[str]:
+    """How the declared model description differs from ``actual`` (fmpy's reading of the
+    modelDescription.xml ``xml``), GUID and generation date aside: the model-level
+    attributes, the unit definitions, the model structure and every variable's name,
+    value reference, causality, variability, initial, type, description, unit, display
+    unit, relativeQuantity, start (as the XML writes it) and min/max (where the XML has
+    them: pythonfmu 0.7.0 writes none, the glue enforces the declared range, see
+    test_the_slaves_register_the_model_description)."""
+    out = []
+
+    def check(what, mine, theirs):
+        if mine != theirs:
+            out.append(f"{what}: declared {mine!r}, XML {theirs!r}")
+
+    for attr in ("fmiVersion", "modelName", "description", "author", "version",
+                 "generationTool", "variableNamingConvention", "numberOfEventIndicators"):
+        check(attr, getattr(declared, attr), getattr(actual, attr))
+    check("CoSimulation", attrs.asdict(declared.coSimulation),
+          attrs.asdict(actual.coSimulation))
+    check("DefaultExperiment", attrs.asdict(declared.defaultExperiment),
+          attrs.asdict(actual.defaultExperiment))
+    check("LogCategories", [attrs.asdict(c) for c in declared.logCategories],
+          [attrs.asdict(c) for c in actual.logCategories])
+    check("UnitDefinitions", [_unit(u) for u in declared.unitDefinitions],
+          [_unit(u) for u in actual.unitDefinitions])
+    for what in ("outputs", "initialUnknowns", "derivatives"):
+        check(what, [u.variable.name for u in getattr(declared, what)],
+              [u.variable.name for u in getattr(actual, what)])
+    check("variables", [v.name for v in declared.modelVariables],
+          [v.name for v in actual.modelVariables])
+    for mine, theirs in zip(declared.modelVariables, actual.modelVariables, strict=False):
+        for attr in ("valueReference", "causality", "variability", "initial", "type",
+                     "description", "unit", "displayUnit"):
+            check(f"{mine.name}.{attr}", getattr(mine, attr), getattr(theirs, attr))
+        check(f"{mine.name}.start", descriptions.xml_start(mine), theirs.start)
+        for attr in ("min", "max"):
+            if getattr(theirs, attr) is not None:
+                check(f"{mine.name}.{attr}", float(getattr(mine, attr)),
+                      float(getattr(theirs, attr)))
+    check("relativeQuantity", {v.name for v in declared.modelVariables if v.relativeQuantity},
+          _relative_quantities(xml))
+    return out
+
+
 def _slave(element: str):
     """A fresh instance of an element's slave class, loaded as the FMU loads it."""
     script, model = FMU_SOURCES[SYSTEM_ELEMENTS[element]]
@@ -149,23 +281,38 @@ def _slave(element: str):
 
 
 @pytest.mark.parametrize("element", sorted(ELEMENTS))
-def test_the_slaves_register_the_declared_ranges(element):
-    """The range each slave checks its declared inputs and parameters against (the model
-    description does not carry it)."""
-    meta = {m[0]: m for m in _slave(element)._meta}
+def test_the_slaves_register_the_model_description(element, tmp_path):
+    """Each slave, instantiated in Python (no build), registers every variable of its
+    model description and nothing else: the pythonfmu variable (name, type, causality,
+    variability, description) at the declared value reference, the declared start as its
+    value, and the range the glue checks a set value against (the declared min/max;
+    0..1 for a settable Boolean, none for an output); and the model description the
+    build would write from it (pythonfmu's XML, post-processed) is the declared one."""
+    md = descriptions.model_description(element)
+    slave = _slave(element)
+    assert len(slave.vars) == len(slave._meta) == len(md.modelVariables)
     kinds = {"Real": 0, "Integer": 1, "Boolean": 2}
-    for group in ELEMENTS[element]:
-        if group.type == "Boolean" and group.causality != "output":
+    for v in md.modelVariables:
+        var = slave.vars[v.valueReference]
+        assert (type(var).__name__, var.name, var.value_reference, var.description,
+                var.causality.name, var.variability.name) == (
+            v.type, v.name, v.valueReference, v.description, v.causality, v.variability)
+        name, kind, causality, variability, lo, hi = slave._meta[v.valueReference]
+        assert (name, kind, causality, variability) == (
+            v.name, kinds[v.type], v.causality, v.variability)
+        if v.type == "Boolean" and v.causality != "output":
             expected = (0.0, 1.0)
-        elif group.range is None or group.causality == "output":
-            expected = (-math.inf, math.inf)
         else:
-            expected = group.range
-        for name in group.names():
-            _, kind, causality, variability, lo, hi = meta[name]
-            assert (kind, causality, variability) == (
-                kinds[group.type], group.causality, group.variability), name
-            assert (lo, hi) == expected, name
+            expected = tuple(b if m is None else float(m)
+                             for m, b in ((v.min, -math.inf), (v.max, math.inf)))
+        assert (lo, hi) == expected, v.name
+        if v.causality != "output":
+            assert slave.values[v.valueReference] == descriptions.start_value(v), v.name
+    options = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
+    xml = postprocess_model_description(ET.tostring(slave.to_xml(options), encoding="UTF-8"))
+    path = tmp_path / "modelDescription.xml"
+    path.write_bytes(xml)
+    assert _differences(md, read_model_description(str(path)), xml) == []
 
 
 @pytest.fixture(scope="module")
@@ -177,36 +324,15 @@ def built():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("element", sorted(ELEMENTS))
-def test_the_built_fmus_declare_what_the_declaration_says(built, element):
-    """Every declared variable as the built model description has it: causality,
-    variability, type, unit, display unit and description; each group at
-    consecutive value references, the groups in declaration order (the ports, and the
-    plant's conditions, in one run); the plant's condition parameters' start values."""
-    from fmpy import read_model_description
-
-    md = read_model_description(str(built[SYSTEM_ELEMENTS[element]]))
-    variables = {v.name: v for v in md.modelVariables}
-    ports = ELEMENTS[element]
-    runs = []
-    for group in ports:
-        vrs = []
-        for i in group.indices:
-            name = group.name(i)
-            v = variables[name]
-            assert (v.causality, v.variability, v.type) == (
-                group.causality, group.variability, group.type), name
-            assert v.description == group.describe(i), name
-            assert v.unit == group.si_unit, name
-            assert v.displayUnit == group.display_unit, name
-            if element == "plant" and group.causality != "output":
-                assert str(v.start).lower() == str(group.start).lower() or math.isclose(
-                    float(v.start), float(group.start)), name
-            vrs.append(v.valueReference)
-        assert vrs == list(range(vrs[0], vrs[0] + len(vrs))), group.key
-        runs.append((vrs[0], vrs[-1]))
-    assert runs == sorted(runs)
-    contiguous = ports.groups if element != "controller" else (
-        ports.of("input") + ports.of("output"))
-    first = [r for g, r in zip(ports, runs, strict=True) if g in contiguous]
-    assert all(b[0] == a[1] + 1 for a, b in zip(first, first[1:], strict=False))
-    assert first[0][0] == 0
+def test_the_built_fmus_have_the_declared_model_description(built, element):
+    """The built FMU's modelDescription.xml is the declared model description: every
+    variable's name, value reference, causality, variability, initial, type, description,
+    unit, display unit, start and min/max (see :func:`_differences`), the unit
+    definitions, the default experiment, the co-simulation capabilities and the model
+    structure."""
+    fmu = built[SYSTEM_ELEMENTS[element]]
+    with zipfile.ZipFile(fmu) as z:
+        xml = z.read("modelDescription.xml")
+    actual = read_model_description(str(fmu))
+    assert actual.guid and actual.generationDateAndTime  # the build's, not declared
+    assert _differences(descriptions.model_description(element), actual, xml) == []

@@ -19,67 +19,42 @@ import math
 
 import numpy as np
 
-from turbineshell.core import DeflectionModel, ShellParameters, ThermalModel
 from turbineshell.core.controller import (
-    MODE_FULL,
     MODE_OFF,
     CascadedController,
     ControllerParameters,
-    controller_preset,
     zone_references,
 )
 from turbineshell.core.observer import ThermocoupleCheck
-from turbineshell.core.units import COOLDOWN_S
-from turbineshell.fmu.dataclass_params import read_scalar_fields, register_scalar_fields
+from turbineshell.fmu.dataclass_params import read_scalar_fields
+from turbineshell.fmu.descriptions import model_description, register_all
 from turbineshell.fmu.glue import GuardedSlave
-from turbineshell.fmu.interface import (
-    CONTROLLER,
-    FIXED_DURING_RUN,
-    N_PER_HALF,
-    N_ZONES,
-    register,
-    register_all,
-)
+from turbineshell.fmu.interface import CONTROLLER, FIXED_DURING_RUN, N_PER_HALF, N_ZONES
 
 #: The most controller sample periods one communication step may span (the observer
 #: predicts once per period: this bounds the work of one doStep to well under a second).
 MAX_SAMPLES_PER_STEP = 20_000
 
-#: Parameters that are temperature differences (no degC offset in importers).
-DIFFERENCES = {"hysteresis_K", "inner_offset_K", "observer_process_noise_K",
-               "observer_sensor_noise_K", "observer_disturbance_K"}
-
-
-
-def hot_shutdown_inputs() -> tuple[np.ndarray, np.ndarray]:
-    """Zone temperatures [K] right after the nominal hot shutdown and their deflection
-    estimate [m]: the input start values, so a standalone run starts from a real state."""
-    params = ShellParameters()
-    model = ThermalModel(params)
-    zone = model.zone_temperatures(model.initial_state())[:, 0]
-    deflection = DeflectionModel(params)
-    upper, lower = deflection.nodes_from_zones(zone, N_PER_HALF)
-    return zone, deflection.deflection(upper, lower)[:N_PER_HALF]
-
-
+#: This FMU's model description (turbineshell.fmu.descriptions): every variable it registers,
+#: its inputs starting from the nominal hot shutdown
+#: (:func:`turbineshell.fmu.interface.hot_shutdown_inputs`), its parameters from the
+#: robust design.
+MODEL = model_description("controller")
 
 
 class CascadedShellController(GuardedSlave):
     """Relay per zone (inner loop) with deflection feedback through a gain matrix K."""
 
-    description = (
-        "Cascaded shell-deflection controller (Geveci): relay per heating zone on references "
-        "from the natural axial profile and a hold temperature, plus deflection feedback K e"
-    )
-    author = "turbineshell"
-    version = "0.1.0"
-    default_stop_time = COOLDOWN_S
-    default_step_size = 60.0
+    description = MODEL.description
+    author = MODEL.author
+    version = MODEL.version
+    default_stop_time = float(MODEL.defaultExperiment.stopTime)
+    default_step_size = float(MODEL.defaultExperiment.stepSize)
     # FMU state: what changes during a run; the controller is rebuilt from the values
     # with the tunable parameters last applied (``_applied``).
     state_built = "ctrl"
     state_leaves = (
-        "_seen", "_applied", "_tunables_dirty", "_next_sample", "_held", "_ops",
+        "_seen", "_applied", "_tunables_dirty", "_next_sample",
         *(f"ctrl.{f}" for f in CascadedController.STATE_FIELDS),
         *(f"ctrl.check.{f}" for f in ThermocoupleCheck.STATE_FIELDS),
     )
@@ -90,10 +65,11 @@ class CascadedShellController(GuardedSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        nominal = controller_preset()
-        # inputs and outputs as turbineshell.fmu.interface declares them (inputs first:
-        # they have the lowest value references, see _mark_if_tunable)
-        vr = register_all(self, CONTROLLER.of("input") + CONTROLLER.of("output"))
+        # every variable of the model description (turbineshell.fmu.descriptions), in
+        # value-reference order: inputs first (they have the lowest value references, see
+        # _mark_if_tunable), then outputs, then the parameters, the tunable ones
+        # contiguous from mode to flatline_samples
+        vr = register_all(self, "controller")
         self.vr_t_zone, self.vr_y_est = vr["T_zone"], vr["y_est"]
         self.vr_power, self.vr_t_blanket = vr["P_heater"], vr["T_blanket"]
         self.vr_cmd, self.vr_isolate, self.vr_ref = vr["heater_cmd"], vr["isolate"], vr["T_ref"]
@@ -101,51 +77,20 @@ class CascadedShellController(GuardedSlave):
         self.vr_fault_time, self.vr_ops = vr["fault_time"], vr["relay_operations"]
         self.vr_tc_fault, self.vr_tc_time = vr["tc_fault"], vr["tc_fault_time"]
         self.vr_t_used = vr["T_used"]
-        self.values[self.vr_t_zone], self.values[self.vr_y_est] = hot_shutdown_inputs()
-        self.values[self.vr_t_blanket] = self.values[self.vr_t_zone]
+        # outputs before the first step (not in the model description: calculated)
         self.values[self.vr_fault_time] = -1.0
         self.values[self.vr_tc_time] = -1.0
         self.values[self.vr_t_used] = self.values[self.vr_t_zone]
-        self.vr_mode = self.add_parameter_integer(
-            "mode", "Controller mode: 0 off (heaters never on), 1 inner loop only, 2 full [-]",
-            MODE_FULL, 0, 2, tunable=True,
-        )
-        self.vr_scalars = register_scalar_fields(self, nominal, tunable=True,
-                                                 differences=DIFFERENCES)
-        self.vr_natural = register(self, CONTROLLER["natural_profile"])
-        self.values[self.vr_natural] = nominal.natural_profile_K
-        self.vr_desired = register(self, CONTROLLER["y_desired"])
-        self.vr_gain = register(self, CONTROLLER["gain"])
-        self.values[self.vr_gain] = nominal.gain_K_per_m
-        self.vr_integral = register(self, CONTROLLER["integral_gain"])
-        self.values[self.vr_integral] = nominal.integral_gain_K_per_m_s
-        # tunable too, so that a scenario can select the paper's controller at t = 0
-        self.vr_accommodation = self.add_parameter_boolean(
-            "accommodation", "Latch heater faults from the power feedback and re-allocate "
-            "(false: the paper) [-]", nominal.accommodation, tunable=True)
-        self.vr_isolation = self.add_parameter_boolean(
-            "isolation", "Open a zone's isolation contactor when its relay is detected stuck "
-            "closed (needs accommodation) [-]", nominal.isolation, tunable=True)
-        self.vr_threshold = register(self, CONTROLLER["tc_threshold"])
-        self.values[self.vr_threshold] = nominal.residual_threshold_K
-        self.vr_jump = register(self, CONTROLLER["tc_jump"])
-        self.values[self.vr_jump] = nominal.jump_threshold_K
-        self.vr_persistence = self.add_parameter_integer(
-            "residual_persistence", "Consecutive samples over its residual threshold that "
-            "latch a thermocouple fault [-]", nominal.residual_persistence, 1, 10_000,
-            tunable=True)
-        self.vr_flatline = self.add_parameter_integer(
-            "flatline_samples", "Samples running with a zone reading moved by at most "
-            "flatline_K that latch a thermocouple fault (frozen) [-]",
-            nominal.flatline_samples, 1, 10_000_000, tunable=True)
-        # fixed: the observer is designed (and the check started) at initialisation
-        self.vr_sensor_check = self.add_parameter_boolean(
-            "sensor_check", "Check the zone thermocouples against the observer and use its "
-            "estimate for the faulty ones (false: the paper) [-]", nominal.sensor_check)
-        self.vr_heater_power = self.add_parameter_real(
-            "heater_power_W", "Rated heater power, for the feedback diagnostic [W]",
-            ShellParameters().heater_power_W, 1.0, 1e7,
-        )
+        self.vr_mode = vr["mode"]
+        self.vr_scalars = {f: vr[k] for f, k in CONTROLLER.fields("ControllerParameters").items()}
+        self.vr_natural, self.vr_desired = vr["natural_profile"], vr["y_desired"]
+        self.vr_gain, self.vr_integral = vr["gain"], vr["integral_gain"]
+        self.vr_accommodation, self.vr_isolation = vr["accommodation"], vr["isolation"]
+        self.vr_threshold, self.vr_jump = vr["tc_threshold"], vr["tc_jump"]
+        self.vr_persistence = vr["residual_persistence"]
+        self.vr_flatline = vr["flatline_samples"]
+        self.vr_sensor_check = vr["sensor_check"]
+        self.vr_heater_power = vr["heater_power_W"]
         self.vr_tunables = slice(self.vr_mode, self.vr_flatline + 1)
         self.ctrl: CascadedController | None = None
         self._tunables_dirty = False
@@ -184,8 +129,6 @@ class CascadedShellController(GuardedSlave):
         self._tunables_dirty = False
         self._period = cp.sample_period_s
         self._next_sample = 0
-        self._held = np.zeros(N_ZONES, bool)
-        self._ops = np.zeros(N_ZONES)
         self.values[self.vr_ref] = self._preview_references(cp)
 
     def _preview_references(self, cp: ControllerParameters) -> np.ndarray:
@@ -267,9 +210,7 @@ class CascadedShellController(GuardedSlave):
             v[self.vr_tc_time] = np.where(ctrl.sensor_flagged[:, 0],
                                           ctrl.sensor_detection_time_s[:, 0], -1.0)
             v[self.vr_t_used] = ctrl.readings_used_K[:, 0]
-            self._ops += cmd > self._held  # off -> on: one relay closing
-            self._held = cmd.copy()  # the controller reuses its buffers
             v[self.vr_cmd] = cmd
             v[self.vr_ref] = self.ctrl.references[:, 0]
-            v[self.vr_ops] = self._ops
+            v[self.vr_ops] = ctrl.closings[:, 0]  # counted in the sample
         return True

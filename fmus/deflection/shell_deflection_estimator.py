@@ -13,46 +13,34 @@ from __future__ import annotations
 import numpy as np
 
 from turbineshell.core import DeflectionModel, ShellParameters
+from turbineshell.fmu.descriptions import model_description, register_all
 from turbineshell.fmu.glue import GuardedSlave
-from turbineshell.fmu.interface import ESTIMATOR, N_PER_HALF, register_all
+from turbineshell.fmu.interface import N_PER_HALF
+
+#: This FMU's model description (turbineshell.fmu.descriptions): every variable it registers.
+MODEL = model_description("estimator")
 
 
 class ShellDeflectionEstimator(GuardedSlave):
     """Vertical shell deflection from top-to-bottom temperature differentials."""
 
-    description = (
-        "Stringed-beam vertical deflection of a steam-turbine shell (Geveci, Roark thermal bow), "
-        "5 elements, closed form; positive = upward (hogging) = upper half hotter"
-    )
-    author = "turbineshell"
-    version = "0.1.0"
-    default_stop_time = 3600.0
-    default_step_size = 60.0
+    description = MODEL.description
+    author = MODEL.author
+    version = MODEL.version
+    default_stop_time = float(MODEL.defaultExperiment.stopTime)
+    default_step_size = float(MODEL.defaultExperiment.stepSize)
     state_built = "_map"  # algebraic: a state is its values; the map follows from them
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        p = ShellParameters()
-        # inputs and outputs as turbineshell.fmu.interface declares them
-        vr = register_all(self, ESTIMATOR)
+        # every variable of the model description (turbineshell.fmu.descriptions), in order
+        vr = register_all(self, "estimator")
         self.vr_upper, self.vr_lower = vr["T_upper"], vr["T_lower"]
         self.vr_y_station, self.vr_y_mid = vr["y_station"], vr["y_mid"]
         self.vr_dt_element = vr["dT_element"]
-        self.vr_estimate_ends = self.add_parameter_boolean(
-            "estimate_end_nodes",
-            "Ignore inputs T_*_0 and T_*_11 and estimate the end cells from zones 1, 10, 11, 20",
-            True,
-        )
-        self.vr_span = self.add_parameter_real(
-            "span_m", "Bearing-to-bearing beam span L [m]", p.span_m, 0.1, 100.0
-        )
-        self.vr_depth = self.add_parameter_real(
-            "beam_depth_m", "Effective beam depth t_b (pi D / 4) [m]", p.beam_depth_m, 0.01, 20.0
-        )
-        self.vr_gamma = self.add_parameter_real(
-            "thermal_expansion_per_K", "Linear thermal expansion coefficient gamma [1/K]",
-            p.thermal_expansion_per_K, 0.0, 1e-4,
-        )
+        self.vr_estimate_ends = vr["estimate_end_nodes"]
+        self.vr_span, self.vr_depth = vr["span_m"], vr["beam_depth_m"]
+        self.vr_gamma = vr["thermal_expansion_per_K"]
         self._map: np.ndarray | None = None
 
     def initialize(self):

@@ -17,23 +17,23 @@ from turbineshell.core import (
     ThermalModel,
     rules,
 )
-from turbineshell.core.units import COOLDOWN_S
-from turbineshell.fmu.dataclass_params import read_scalar_fields, register_scalar_fields
+from turbineshell.fmu.dataclass_params import read_scalar_fields
+from turbineshell.fmu.descriptions import model_description, register_all
 from turbineshell.fmu.glue import GuardedSlave
-from turbineshell.fmu.interface import N_PER_HALF, N_ZONES, PLANT, register_all
+from turbineshell.fmu.interface import N_PER_HALF, N_ZONES, PLANT
+
+#: This FMU's model description (turbineshell.fmu.descriptions): every variable it registers.
+MODEL = model_description("plant")
 
 
 class TurbineShellPlant(GuardedSlave):
     """Two-half steam-turbine shell with 20 heating blankets and a lumped rotor."""
 
-    description = (
-        "Steam-turbine HP-IP shell thermal plant (Geveci): two finite-difference shell halves "
-        "with Neumann ends, 20 blankets with binary heaters and contact resistance, lumped rotor"
-    )
-    author = "turbineshell"
-    version = "0.1.0"
-    default_stop_time = COOLDOWN_S
-    default_step_size = 60.0
+    description = MODEL.description
+    author = MODEL.author
+    version = MODEL.version
+    default_stop_time = float(MODEL.defaultExperiment.stopTime)
+    default_step_size = float(MODEL.defaultExperiment.stepSize)
     # FMU state: what changes during a run; the model is rebuilt from the values
     # with the conditions last applied (``_conditions_seen``).
     state_built = "model"
@@ -41,12 +41,11 @@ class TurbineShellPlant(GuardedSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        add = self
-        # Inputs, outputs and the conditions' parameters, as turbineshell.fmu.interface
-        # declares them (in that order: heater commands first, see set_boolean; the
-        # outputs copied straight from the state vector first and contiguous, so one
-        # gather per step fills them all, see _rebuild's _state_index).
-        vr = register_all(self, PLANT)
+        # Every variable of the model description (turbineshell.fmu.descriptions), in
+        # value-reference order: heater commands first, see set_boolean; the outputs
+        # copied straight from the state vector first and contiguous, so one gather per
+        # step fills them all, see _rebuild's _state_index.
+        vr = register_all(self, "plant")
         self.vr_cmd, self.vr_isolate = vr["heater_cmd"], vr["isolate"]
         self.vr_t_zone, self.vr_t_blanket = vr["T_zone"], vr["T_blanket"]
         self.vr_t_upper, self.vr_t_lower = vr["T_upper"], vr["T_lower"]
@@ -64,25 +63,10 @@ class TurbineShellPlant(GuardedSlave):
         self.vr_conditions = slice(self.vr_failed.start, self.vr_scalar_factors.stop)
 
         # Nominal physics and initial state: fixed, validated by the core dataclasses.
-        self.vr_shell = register_scalar_fields(self, ShellParameters())
-        self.vr_contactors = add.add_parameter_boolean(
-            "isolation_contactors", "One isolation contactor in series with each zone's "
-            f"relay, opened by the {PLANT['isolate'].family} inputs; false: the paper's "
-            "hardware [-]",
-            ShellParameters().isolation_contactors)
-        self.vr_lower_profile = add.add_vector(
-            lambda n, d, v: add.add_parameter_real(n, d, v, 0.0, 1e3),
-            [f"lower_loss_profile_{j}" for j in range(1, N_PER_HALF + 1)],
-            [f"Lower-half loss conductance at station {j} as a multiple of the upper one [-]"
-             for j in range(1, N_PER_HALF + 1)],
-            0.0,
-        )
-        # add_vector gives every entry one start value; the XML start values are
-        # read from self.values when the model description is written.
-        self.values[self.vr_lower_profile] = ShellParameters().lower_loss_profile
-        self.vr_initial = register_scalar_fields(
-            self, HotShutdownProfile(), prefix="initial_", differences={"lower_excess_K"}
-        )
+        self.vr_shell = {f: vr[k] for f, k in PLANT.fields("ShellParameters").items()}
+        self.vr_contactors = vr["isolation_contactors"]
+        self.vr_lower_profile = vr["lower_loss_profile"]
+        self.vr_initial = {f: vr[k] for f, k in PLANT.fields("HotShutdownProfile").items()}
         self.model: ThermalModel | None = None
         self._conditions_dirty = True
         self.x: np.ndarray | None = None
@@ -107,10 +91,7 @@ class TurbineShellPlant(GuardedSlave):
             isolation_contactors=bool(self.values[self.vr_contactors]),
             **read_scalar_fields(self, self.vr_shell),
         )
-        profile = HotShutdownProfile(**{
-            name[len("initial_"):] if name.startswith("initial_") else name: value
-            for name, value in read_scalar_fields(self, self.vr_initial).items()
-        })
+        profile = HotShutdownProfile(**read_scalar_fields(self, self.vr_initial))
         self.params = params
         self._rebuild()
         self.x = self.model.initial_state(profile)[:, 0]  # one run: 1-D state

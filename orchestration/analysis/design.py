@@ -60,6 +60,9 @@ DESIGN_ROWS = (
     ("lower losses x7", "loss_lower", 0, 7.0, 68.0, False),
 )
 SEED = 20161212  # not the campaign's seed: the design set is not the validation set
+#: The numbers of each design row in controller-design.csv (a column ``<row> <name>``):
+#: the worst peak-to-peak [%] and the median relay operations over its scenarios.
+CSV_METRICS = ("worst_pct", "median_relay_operations_total")
 
 
 def design_rows(draws: int):
@@ -83,19 +86,21 @@ def design_rows(draws: int):
 def evaluate(cp, rows, params, profile, peak_m) -> dict[str, dict]:
     """Worst and median peak-to-peak [%] and median relay operations of each row."""
     from turbineshell.batch import simulate_batch
+    from turbineshell.core.units import percent_of
     from turbineshell.scenarios import run_batch
 
     scenarios = [(row, index, draw) for row, indices in rows for index in indices
                  for draw in (range(1, row.draws + 1) if row.draws else (0,))]
     m = run_batch(params, profile, cp, scenarios, SEED, engine=simulate_batch)
-    ppk = 100.0 * (m["mid_max_m"] - m["mid_min_m"]) / peak_m
+    ppk = percent_of(m["peak_to_peak_m"], peak_m)  # peak_to_peak_pct of every scenario
     names = np.array([row.name for row, _, _ in scenarios])
     out = {}
     for row, _ in rows:
         sel = names == row.name
         out[row.name] = {"worst_pct": float(ppk[sel].max()),
                          "median_pct": float(np.median(ppk[sel])),
-                         "median_ops": float(np.median(m["relay_operations_total"][sel])),
+                         "median_relay_operations_total": float(
+                             np.median(m["relay_operations_total"][sel])),
                          "false_alarms": int(m["false_alarms"][sel].sum()),
                          "paper_pct": row.paper_pct}
     return out
@@ -116,9 +121,13 @@ def nominal_ops(cp, params, profile, peak_m) -> tuple[float, int]:
     """Peak-to-peak [%] and relay operations of the nominal 300 h cooldown."""
     from turbineshell.batch import simulate_batch
     from turbineshell.core import PlantConditions
+    from turbineshell.core.results import reported_metrics
+    from turbineshell.core.units import COOLDOWN_S
 
-    summary, _ = simulate_batch(params, profile, cp, [PlantConditions()])
-    return float(100 * summary.peak_to_peak(peak_m)[0]), int(summary.relay_operations.sum())
+    summary, _ = simulate_batch(params, profile, cp, [PlantConditions()],
+                                duration_s=COOLDOWN_S)
+    metrics = reported_metrics(summary, 0, peak_m, COOLDOWN_S)
+    return metrics["peak_to_peak_pct"], metrics["relay_operations_total"]
 
 
 def run_study(draws: int, log=print):
@@ -133,17 +142,17 @@ def run_study(draws: int, log=print):
 
     params, profile = preset()
     peak = uncontrolled_peak_m(params, profile)
-    paper_pct, paper_ops = nominal_ops(controller_preset("paper"), params, profile, peak)
-    log(f"paper controller, nominal: {paper_pct:.1f} %, {paper_ops} relay operations")
+    paper_pct, paper_total = nominal_ops(controller_preset("paper"), params, profile, peak)
+    log(f"paper controller, nominal: {paper_pct:.1f} %, {paper_total} relay operations")
     bands = []
     for band in BANDS:
         cp = replace(ROBUST_DESIGN, hysteresis_K=band).parameters(params)
-        pct, ops = nominal_ops(cp, params, profile, peak)
-        bands.append({"band_K": band, "nominal_pct": pct, "ops": ops,
-                      "ops_ratio": ops / paper_ops})
-        log(f"band {band:g} K: nominal {pct:.1f} %, {ops} relay operations "
-            f"({ops / paper_ops:.2f}x the paper's)")
-    within = [b for b in bands if b["ops_ratio"] <= 1.5]
+        pct, total = nominal_ops(cp, params, profile, peak)
+        bands.append({"band_K": band, "nominal_pct": pct, "relay_operations_total": total,
+                      "relay_operations_ratio": total / paper_total})
+        log(f"band {band:g} K: nominal {pct:.1f} %, {total} relay operations "
+            f"({total / paper_total:.2f}x the paper's)")
+    within = [b for b in bands if b["relay_operations_ratio"] <= 1.5]
     met = [b for b in within if b["nominal_pct"] <= 22.0]
     chosen_band = (met[0] if met else min(within, key=lambda b: b["nominal_pct"]))["band_K"]
     log(f"chosen band: {chosen_band:g} K")
@@ -159,7 +168,8 @@ def run_study(draws: int, log=print):
             log(f"{structure:13s} {rate:5g} K/(mm h): score {score(result):.3f}, worst row "
                 f"{worst_ratio(result):.2f} ({time.perf_counter() - t0:.0f} s)")
     best = min(candidates, key=lambda c: c[2])
-    return {"paper_nominal_pct": paper_pct, "paper_ops": paper_ops, "bands": bands,
+    return {"paper_nominal_pct": paper_pct, "paper_relay_operations_total": paper_total,
+            "bands": bands,
             "chosen_band": chosen_band, "candidates": candidates, "best": best,
             "preset": ROBUST_DESIGN, "rows": rows}
 
@@ -172,12 +182,12 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
     with open(csv_path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["structure", "rate_K_per_mm_h", "band_K", "score", *(
-            f"{n} {k}" for n in names for k in ("worst_pct", "median_ops"))])
+            f"{n} {k}" for n in names for k in CSV_METRICS)])
         for design, result, s in study["candidates"]:
             w.writerow([design.structure, design.integral_rate_K_per_mm_h,
                         design.hysteresis_K, f"{s:.4f}", *(
                             f"{result[n][k]:.2f}" for n in names
-                            for k in ("worst_pct", "median_ops"))])
+                            for k in CSV_METRICS)])
     best, result, best_score = study["best"]
     lines = [
         "# Design of the `robust` controller's outer loop",
@@ -191,14 +201,14 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
         "",
         f"The paper's controller (2 K band) in the nominal 300 h cooldown: "
         f"{study['paper_nominal_pct']:.1f} % of the uncontrolled peak, "
-        f"{study['paper_ops']} relay operations.",
+        f"{study['paper_relay_operations_total']} relay operations.",
         "",
         "| band K | nominal % | relay operations | × paper's |",
         "|---|---|---|---|",
     ]
     for b in study["bands"]:
-        lines.append(f"| {b['band_K']:g} | {b['nominal_pct']:.1f} | {b['ops']} | "
-                     f"{b['ops_ratio']:.2f} |")
+        lines.append(f"| {b['band_K']:g} | {b['nominal_pct']:.1f} | "
+                     f"{b['relay_operations_total']} | {b['relay_operations_ratio']:.2f} |")
     lines += [
         "",
         f"Chosen: **{study['chosen_band']:g} K**, the widest band whose nominal cooldown is",
@@ -227,7 +237,8 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
         "",
         f"Best: **{best.structure}, {best.integral_rate_K_per_mm_h:g} K/(mm h)** "
         f"(score {best_score:.3f}); median relay operations per row: "
-        + ", ".join(f"{n} {result[n]['median_ops']:.0f}" for n in names) + ".",
+        + ", ".join(f"{n} {result[n]['median_relay_operations_total']:.0f}" for n in names)
+        + ".",
         f"False alarms of the fault detection over the design set: "
         f"{sum(r['false_alarms'] for r in result.values())}.",
         "",

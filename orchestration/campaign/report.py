@@ -27,7 +27,6 @@ import contextlib
 import csv
 import io
 import json
-import sqlite3
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -39,14 +38,24 @@ import numpy as np  # noqa: E402
 from scipy.stats import gaussian_kde  # noqa: E402
 
 from orchestration.campaign.definition import CampaignError  # noqa: E402
+from turbineshell.core.units import COOLDOWN_S, hours, per_day  # noqa: E402
 from turbineshell.files import replaced_atomically  # noqa: E402
 
 #: ``scenarios``: stored in the folder's campaign.sqlite; ``planned``: the row's
-#: combinations times draws (they differ only in an incomplete store).
+#: combinations times draws (they differ only in an incomplete store). The other
+#: columns are statistics over the row's scenarios of the store's metrics, named
+#: ``<statistic>_<metric>`` after the metric's one name
+#: (:data:`turbineshell.core.results.REPORTED_METRICS`): ``worst``, ``p99``, ``p95`` and
+#: ``median`` of the peak-to-peak [%], the ``median`` relay operations, heater energy
+#: and first detection; a metric that is itself a maximum is named as it is for its
+#: maximum over the row (``max_blanket_temperature_degC``, ``relay_operations_max_zone``
+#: and its rate ``relay_operations_per_zone_per_day_max``), and ``false_alarms`` is
+#: the row's sum.
 TABLE_COLUMNS = ("row", "scenarios", "planned", "paper_pct", "worst_pct", "p99_pct", "p95_pct",
-                 "median_pct", "worst_faults", "worst_draw", "max_blanket_degC",
-                 "max_relay_ops_zone", "median_relay_ops", "max_relay_ops_zone_per_day",
-                 "median_heater_energy_kWh", "false_alarms", "median_detection_h")
+                 "median_pct", "worst_faults", "worst_draw", "max_blanket_temperature_degC",
+                 "relay_operations_max_zone", "median_relay_operations_total",
+                 "relay_operations_per_zone_per_day_max", "median_heater_energy_kWh",
+                 "false_alarms", "median_first_detection_h")
 #: Added for campaigns with thermocouple rows (kinds ``tc_*`` and ``nominal``): faulty
 #: thermocouples not flagged, healthy ones flagged, and the first detection of a faulty
 #: one after the row's onset (min and max over the row) [h].
@@ -92,8 +101,12 @@ def planned_scenarios(definition: dict) -> dict[str, int]:
 def load(folder: Path) -> tuple[dict, dict[str, np.ndarray], list[dict]]:
     """Definition, peak-to-peak values by row (rows with scenarios stored), and a summary
     of every row of the definition: its worst scenario and the other Table 1 numbers,
-    ``stored`` and ``planned`` (only those two for a row with nothing stored)."""
-    db = sqlite3.connect(Path(folder) / "campaign.sqlite")
+    ``stored`` and ``planned`` (only those two for a row with nothing stored). The store
+    is opened as a run opens it (:class:`~orchestration.campaign.store.Store`), so one
+    written with older column names is read under the current ones."""
+    from orchestration.campaign.store import Store
+
+    db = Store(Path(folder) / "campaign.sqlite").db
     try:
         definition = json.loads(db.execute(
             "SELECT value FROM meta WHERE key = 'definition'").fetchone()[0])
@@ -114,19 +127,21 @@ def load(folder: Path) -> tuple[dict, dict[str, np.ndarray], list[dict]]:
                 "SELECT faults, draw, peak_to_peak_pct FROM scenarios WHERE row = ? "
                 "ORDER BY peak_to_peak_pct DESC LIMIT 1", (name,)).fetchone()
             extra = db.execute(
-                "SELECT MAX(blanket_max_degC), MAX(relay_ops_max_zone), SUM(false_alarms) "
+                "SELECT MAX(max_blanket_temperature_degC), MAX(relay_operations_max_zone), "
+                "SUM(false_alarms) "
                 "FROM scenarios WHERE row = ?", (name,)).fetchone()
             ops, energy, detection = (np.array([r[0] for r in db.execute(
                 f"SELECT {col} FROM scenarios WHERE row = ?", (name,))], dtype=float)
-                for col in ("relay_ops_total", "heater_energy_kWh", "first_detection_h"))
-            worst.append({**counts, "faults": w[0],
-                          "draw": w[1], "blanket": extra[0], "ops": extra[1],
-                          "false_alarms": extra[2], "median_ops": float(np.median(ops)),
-                          "median_energy": float(np.median(energy)),
-                          "median_detection": float(np.nanmedian(detection))
+                for col in ("relay_operations_total", "heater_energy_kWh",
+                            "first_detection_h"))
+            worst.append({**counts, "faults": w[0], "draw": w[1],
+                          "max_blanket_temperature_degC": extra[0],
+                          "relay_operations_max_zone": extra[1], "false_alarms": extra[2],
+                          "median_relay_operations_total": float(np.median(ops)),
+                          "median_heater_energy_kWh": float(np.median(energy)),
+                          "median_first_detection_h": float(np.nanmedian(detection))
                           if np.isfinite(detection).any() else None,
                           **_sensor_summary(db, name, row.get("onset_s", 0.0))})
-        definition["duration_days"] = definition["duration_s"] / 86400.0
         return definition, values, worst
     finally:
         db.close()
@@ -137,7 +152,7 @@ def _sensor_summary(db, name: str, onset_s: float) -> dict:
     missed, false, first, last = db.execute(
         "SELECT SUM(tc_missed), SUM(tc_false_alarms), MIN(tc_first_detection_h), "
         "MAX(tc_first_detection_h) FROM scenarios WHERE row = ?", (name,)).fetchone()
-    onset_h = onset_s / 3600.0
+    onset_h = hours(onset_s)
     return {"tc_missed": missed, "tc_false_alarms": false,
             "tc_delay_min_h": None if first is None else first - onset_h,
             "tc_delay_max_h": None if last is None else last - onset_h}
@@ -151,10 +166,11 @@ def has_sensor_rows(definition: dict) -> bool:
     return any(r["kind"] in (*SENSOR_ROW_KINDS, NOMINAL_KIND) for r in definition["rows"])
 
 
-def table(values: dict[str, np.ndarray], worst: list[dict], days: float = 12.5
+def table(values: dict[str, np.ndarray], worst: list[dict], duration_s: float = COOLDOWN_S
           ) -> list[dict]:
     """Table 1 rows: worst and percentile peak-to-peak, relay operations, energy, alarms;
-    ``scenarios`` stored of ``planned`` (a row with none stored: its numbers None)."""
+    ``scenarios`` stored of ``planned`` (a row with none stored: its numbers None). The
+    busiest zone's relay operations per day over the campaign's ``duration_s`` [s]."""
     rows = []
     for w in worst:
         if w["row"] not in values:
@@ -169,12 +185,14 @@ def table(values: dict[str, np.ndarray], worst: list[dict], days: float = 12.5
             "worst_pct": float(v.max()), "p99_pct": float(np.percentile(v, 99)),
             "p95_pct": float(np.percentile(v, 95)), "median_pct": float(np.median(v)),
             "worst_faults": w["faults"], "worst_draw": w["draw"],
-            "max_blanket_degC": float(w["blanket"]), "max_relay_ops_zone": int(w["ops"]),
-            "median_relay_ops": w["median_ops"],
-            "max_relay_ops_zone_per_day": float(w["ops"]) / days,
-            "median_heater_energy_kWh": w["median_energy"],
+            "max_blanket_temperature_degC": float(w["max_blanket_temperature_degC"]),
+            "relay_operations_max_zone": int(w["relay_operations_max_zone"]),
+            "median_relay_operations_total": w["median_relay_operations_total"],
+            "relay_operations_per_zone_per_day_max": per_day(
+                float(w["relay_operations_max_zone"]), duration_s),
+            "median_heater_energy_kWh": w["median_heater_energy_kWh"],
             "false_alarms": int(w["false_alarms"] or 0),
-            "median_detection_h": w["median_detection"],
+            "median_first_detection_h": w["median_first_detection_h"],
             **{c: w.get(c) for c in SENSOR_COLUMNS},
         })
     return rows
@@ -277,7 +295,7 @@ def report(folder: Path) -> Report:
     be written to raises :class:`CampaignError`."""
     folder = Path(folder)
     definition, values, worst = load(folder)
-    rows = table(values, worst, definition["duration_days"])
+    rows = table(values, worst, definition["duration_s"])
     missing = shortfalls(worst, folder)
     label = _controller_label(definition)
     sensors = has_sensor_rows(definition)
@@ -325,9 +343,11 @@ def _markdown(rows: list[dict], label: str, sensors: bool, missing: list[Shortfa
             f"{r['scenarios']} of {r['planned']} (partial)"
         lines.append(f"| {r['row']} | {count} | {paper} | {r['worst_pct']:.1f} | "
                      f"{r['p99_pct']:.1f} | {r['p95_pct']:.1f} | {r['median_pct']:.1f} | "
-                     f"`{r['worst_faults']}` ({r['worst_draw']}) | {r['median_relay_ops']:.0f} "
-                     f"| {r['max_relay_ops_zone_per_day']:.0f} | "
-                     f"{r['median_heater_energy_kWh']:.0f} | {r['max_blanket_degC']:.0f} | "
+                     f"`{r['worst_faults']}` ({r['worst_draw']}) | "
+                     f"{r['median_relay_operations_total']:.0f} | "
+                     f"{r['relay_operations_per_zone_per_day_max']:.0f} | "
+                     f"{r['median_heater_energy_kWh']:.0f} | "
+                     f"{r['max_blanket_temperature_degC']:.0f} | "
                      f"{r['false_alarms']} |" + (_sensor_cells(r) if sensors else ""))
     return "\n".join(lines) + "\n"
 
@@ -359,7 +379,7 @@ def compare(folders: list[Path], out_dir: Path) -> Report:
         definition, values, worst = load(folder)
         missing += shortfalls(worst, folder)
         loaded.append((_controller_label(definition), values,
-                       {r["row"]: r for r in table(values, worst, definition["duration_days"])}))
+                       {r["row"]: r for r in table(values, worst, definition["duration_s"])}))
     names = list(dict.fromkeys(n for _, _, rows in loaded for n in rows))
     head = "| case | paper % | " + " | ".join(
         f"{label} worst % | median % | median relay ops" for label, _, _ in loaded) + " |"
@@ -379,7 +399,7 @@ def compare(folders: list[Path], out_dir: Path) -> Report:
             partial = "" if r["scenarios"] >= r["planned"] else \
                 f" (partial: {r['scenarios']} of {r['planned']})"
             cells.append(f"{r['worst_pct']:.1f}{partial} | {r['median_pct']:.1f} | "
-                         f"{r['median_relay_ops']:.0f}")
+                         f"{r['median_relay_operations_total']:.0f}")
         paper_text = "—" if paper is None else f"{paper:g}"
         lines.append(f"| {name} | {paper_text} | " + " | ".join(cells) + " |")
     if missing:

@@ -11,8 +11,6 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
-
 from orchestration.campaign.definition import (
     Campaign,
     CampaignError,
@@ -22,6 +20,7 @@ from orchestration.campaign.definition import (
     resolve,
 )
 from orchestration.campaign.store import (
+    METRIC_COLUMNS,
     VARIABILITY_COLUMNS,
     Store,
     folder_lock,
@@ -30,7 +29,7 @@ from orchestration.campaign.store import (
 )
 from orchestration.case.baseline import uncontrolled_baseline
 from orchestration.process import Interrupted
-from turbineshell.core.units import kelvin_to_celsius
+from turbineshell.core.results import reported_metrics
 from turbineshell.scenarios import variability_columns
 
 __all__ = ["SCHEDULER_TIMEOUT_S", "check_scheduler", "connect_scheduler", "execute",
@@ -49,9 +48,11 @@ def run_chunk(chunk: Chunk, campaign: Campaign,
     Returns
     -------
     (scenario rows, variability rows)
-        One ``scenarios`` table row and one ``variability`` table row (``row,
-        combo, draw`` and the factors of :data:`VARIABILITY_COLUMNS` [-], the
-        scenario's draw before its faults) per scenario, in the same order.
+        One ``scenarios`` table row (its metrics as
+        :func:`turbineshell.core.results.reported_metrics` reports them) and one
+        ``variability`` table row (``row, combo, draw`` and the factors of
+        :data:`VARIABILITY_COLUMNS` [-], the scenario's draw before its faults) per
+        scenario, in the same order.
     """
     from turbineshell.batch import simulate_batch
     from turbineshell.scenarios import run_batch, scenario_draws
@@ -67,32 +68,14 @@ def run_chunk(chunk: Chunk, campaign: Campaign,
     m = run_batch(params, profile, campaign.controller_parameters(params), scenarios,
                   campaign.seed, campaign.duration_s, campaign.dt_s, engine=simulate_batch,
                   bases=bases, combos=combos, schedules=schedules)
-    pct = 100.0 / normaliser_m
     out, factors = [], []
     for i, ((row, index, draw), combo, schedule) in enumerate(
             zip(scenarios, combos, schedules, strict=True)):
+        reported = reported_metrics(m, i, normaliser_m, campaign.duration_s)
         out.append(scenario_row({
             "row": row.name, "combo": index, "draw": draw, "zones": ",".join(map(str, combo)),
             "faults": " ".join(schedule.specs),
-            "peak_to_peak_pct": float((m["mid_max_m"][i] - m["mid_min_m"][i]) * pct),
-            "mid_max_pct": float(m["mid_max_m"][i] * pct),
-            "mid_min_pct": float(m["mid_min_m"][i] * pct),
-            "max_abs_deflection_pct": float(m["abs_max_m"][i] * pct),
-            "max_deflection_mm": float(m["abs_max_m"][i] * 1e3),
-            "relay_ops_total": int(m["relay_operations_total"][i]),
-            "relay_ops_max_zone": int(m["relay_operations_max_zone"][i]),
-            "blanket_max_degC": float(kelvin_to_celsius(m["blanket_max_K"][i])),
-            "heater_energy_kWh": float(m["heater_energy_J"][i] / 3.6e6),
-            "flagged_zones": int(m["flagged_zones"][i]),
-            "false_alarms": int(m["false_alarms"][i]),
-            "first_detection_h": None if np.isnan(m["first_detection_s"][i]) else
-            float(m["first_detection_s"][i] / 3600.0),
-            "tc_flagged": int(m["tc_flagged"][i]),
-            "tc_false_alarms": int(m["tc_false_alarms"][i]),
-            "tc_missed": int(m["tc_missed"][i]),
-            "tc_first_detection_h": None if np.isnan(m["tc_first_detection_s"][i]) else
-            float(m["tc_first_detection_s"][i] / 3600.0),
-        }))
+            **{name: reported[name] for name in METRIC_COLUMNS}}))
         columns = variability_columns(bases[i])
         factors.append((row.name, index, draw, *(columns[c] for c in VARIABILITY_COLUMNS)))
     return out, factors

@@ -14,25 +14,39 @@ from turbineshell.core.parameters import PlantConditions
 from turbineshell.files import FolderInUse, FolderLock
 from turbineshell.scenarios import variability_columns
 
-__all__ = ["SCENARIO_COLUMNS", "SCHEMA", "Store", "VARIABILITY_COLUMNS", "check_folder",
-           "folder_lock", "make_folder", "scenario_row", "stored_chunks"]
+__all__ = ["KEY_COLUMNS", "METRIC_COLUMNS", "RENAMED_COLUMNS", "SCENARIO_COLUMNS", "SCHEMA",
+           "Store", "VARIABILITY_COLUMNS", "check_folder", "folder_lock", "make_folder",
+           "scenario_row", "stored_chunks"]
 
 #: The variability table's factor columns (every study plant has 20 zones).
 VARIABILITY_COLUMNS = tuple(variability_columns(PlantConditions(n_zones=20)))
-#: The ``scenarios`` table's columns, in order: a scenario's key, its zones and faults
-#: (the fault grammar), then its metrics. Rows are built by name from these
-#: (:func:`scenario_row`), never by position.
-SCENARIO_COLUMNS = (
-    "row", "combo", "draw", "zones", "faults", "peak_to_peak_pct", "mid_max_pct",
-    "mid_min_pct", "max_abs_deflection_pct", "max_deflection_mm", "relay_ops_total",
-    "relay_ops_max_zone", "blanket_max_degC", "heater_energy_kWh", "flagged_zones",
-    "false_alarms", "first_detection_h", "tc_flagged", "tc_false_alarms", "tc_missed",
+#: A scenario's key, its zones and its faults (the fault grammar).
+KEY_COLUMNS = ("row", "combo", "draw", "zones", "faults")
+#: A scenario's metrics: reported metrics by their one name and conversion
+#: (:data:`turbineshell.core.results.REPORTED_METRICS`, as in ``summary.json``).
+METRIC_COLUMNS = (
+    "peak_to_peak_pct", "mid_span_max_pct", "mid_span_min_pct", "max_abs_deflection_pct",
+    "max_abs_deflection_mm", "relay_operations_total", "relay_operations_max_zone",
+    "max_blanket_temperature_degC", "heater_energy_kWh", "flagged_zones", "false_alarms",
+    "first_detection_h", "tc_flagged", "tc_false_alarms", "tc_missed",
     "tc_first_detection_h",
 )
+#: The ``scenarios`` table's columns, in order: a scenario's key, zones and faults, then
+#: its metrics. Rows are built by name from these (:func:`scenario_row`), never by
+#: position.
+SCENARIO_COLUMNS = KEY_COLUMNS + METRIC_COLUMNS
 #: Columns added after stores were first written, with their SQL types: a store that
 #: lacks them gets them (NULL in its old rows), so it stays readable and resumable.
 ADDED_COLUMNS = {"tc_flagged": "INTEGER", "tc_false_alarms": "INTEGER",
                  "tc_missed": "INTEGER", "tc_first_detection_h": "REAL"}
+#: Columns renamed after stores were first written (old name -> the metric's one
+#: name): a store that has an old name gets it renamed when opened, values kept, so a
+#: store already run stays readable and a partial one resumable.
+RENAMED_COLUMNS = {"mid_max_pct": "mid_span_max_pct", "mid_min_pct": "mid_span_min_pct",
+                   "max_deflection_mm": "max_abs_deflection_mm",
+                   "relay_ops_total": "relay_operations_total",
+                   "relay_ops_max_zone": "relay_operations_max_zone",
+                   "blanket_max_degC": "max_blanket_temperature_degC"}
 
 
 def scenario_row(values: dict) -> tuple:
@@ -43,9 +57,7 @@ def scenario_row(values: dict) -> tuple:
     return tuple(values[c] for c in SCENARIO_COLUMNS)
 
 
-#: The tables. ``relay_ops_total`` / ``relay_ops_max_zone`` are the store's names for the
-#: relay operations (``relay_operations_*`` everywhere in code), kept so that stores
-#: already run stay readable and resumable.
+#: The tables.
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS variability (
@@ -58,11 +70,12 @@ CREATE TABLE IF NOT EXISTS chunks (
 CREATE TABLE IF NOT EXISTS scenarios (
     row TEXT NOT NULL, combo INTEGER NOT NULL, draw INTEGER NOT NULL,
     zones TEXT NOT NULL, faults TEXT NOT NULL,
-    peak_to_peak_pct REAL NOT NULL, mid_max_pct REAL NOT NULL, mid_min_pct REAL NOT NULL,
-    max_abs_deflection_pct REAL NOT NULL, max_deflection_mm REAL NOT NULL,
-    relay_ops_total INTEGER NOT NULL, relay_ops_max_zone INTEGER NOT NULL,
-    blanket_max_degC REAL NOT NULL, heater_energy_kWh REAL NOT NULL,
-    flagged_zones INTEGER NOT NULL, false_alarms INTEGER NOT NULL, first_detection_h REAL,
+    peak_to_peak_pct REAL NOT NULL, mid_span_max_pct REAL NOT NULL,
+    mid_span_min_pct REAL NOT NULL, max_abs_deflection_pct REAL NOT NULL,
+    max_abs_deflection_mm REAL NOT NULL, relay_operations_total INTEGER NOT NULL,
+    relay_operations_max_zone INTEGER NOT NULL, max_blanket_temperature_degC REAL NOT NULL,
+    heater_energy_kWh REAL NOT NULL, flagged_zones INTEGER NOT NULL,
+    false_alarms INTEGER NOT NULL, first_detection_h REAL,
     """ + "".join(f"{name} {kind}, " for name, kind in ADDED_COLUMNS.items()) + """
     PRIMARY KEY (row, combo, draw));
 """
@@ -82,6 +95,9 @@ class Store:
             self.db.executescript(SCHEMA)
             have = {r[1] for r in self.db.execute("PRAGMA table_info(scenarios)")}
             with self.db:
+                for old, new in RENAMED_COLUMNS.items():
+                    if old in have and new not in have:
+                        self.db.execute(f"ALTER TABLE scenarios RENAME COLUMN {old} TO {new}")
                 for name, kind in ADDED_COLUMNS.items():
                     if name not in have:
                         self.db.execute(f"ALTER TABLE scenarios ADD COLUMN {name} {kind}")

@@ -25,6 +25,8 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from orchestration.case import bench_numbers
+
 REPO = Path(__file__).resolve().parents[2]
 CAMPAIGN = REPO / "docs" / "campaign"
 #: Benchmark figures kept by the benchmarks' ``--json`` (docs/benchmarks.md).
@@ -101,7 +103,7 @@ def table1_results(paper: dict, robust: dict, no_contactors: dict) -> str:
     for key, label in TABLE1_ROWS.items():
         target = float(robust[key]["paper_pct"])
         extra = _cell(_pct(no_contactors[key])) if key in no_contactors else ""
-        ops = [f"{float(t[key]['median_relay_ops']):.0f}" for t in (paper, robust)]
+        ops = [f"{float(t[key]['median_relay_operations_total']):.0f}" for t in (paper, robust)]
         lines.append(f"| {label} | {target:g} | {_cell(_pct(paper[key]))} | {ops[0]} | "
                      f"{_cell(_pct(robust[key]), target)} | {ops[1]} | {extra} |".replace(
                          "|  |", "| |"))
@@ -185,7 +187,8 @@ def blocks() -> dict[str, Callable[[], str]]:
             "interrupt-reliability": lambda: interrupt_table(interrupt()),
             "interrupt-benchmarks": lambda: interrupt_summary(interrupt()),
             "table1-results": lambda: table1_results(*t1()),
-            "sensors-readme": lambda: sensors_readme(*sensors())}
+            "sensors-readme": lambda: sensors_readme(*sensors()),
+            **bench_numbers.blocks(BENCHMARKS)}
 
 
 #: The pages that carry generated blocks.

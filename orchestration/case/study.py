@@ -40,13 +40,20 @@ from turbineshell.core.controller import (
     ControllerParameters,
     controller_preset,
 )
-from turbineshell.core.results import Trajectory, summary_of
-from turbineshell.core.units import COOLDOWN_S, kelvin_to_celsius
+from turbineshell.core.results import Trajectory, loop_metrics, reported_metrics, summary_of
+from turbineshell.core.units import (
+    COOLDOWN_S,
+    hours,
+    kelvin_to_celsius,
+    millimetres,
+    percent_of,
+)
 from turbineshell.core.validation import steps_of
 from turbineshell.faults import Fault
 from turbineshell.files import (
     replaced_atomically,
 )
+from turbineshell.fmu.descriptions import name_of
 from turbineshell.fmu.glue import MAX_STEP_S
 from turbineshell.fmu.interface import CONTROLLER, ESTIMATOR, PLANT
 
@@ -236,14 +243,13 @@ def controller_fmu_parameters(cp: ControllerParameters) -> dict:
               "sensor_check": cp.sensor_check, "residual_persistence": cp.residual_persistence,
               "flatline_samples": cp.flatline_samples}
     params.update(dict(scalar_fields(cp)))
-    C = CONTROLLER
     for key, values in (("tc_threshold", cp.residual_threshold_K),
                         ("tc_jump", cp.jump_threshold_K),
                         ("natural_profile", cp.natural_profile_K),
                         ("y_desired", cp.desired_deflection_m)):
-        params.update({C[key].name(k + 1): v for k, v in enumerate(values)})
+        params.update({name_of("controller", key, k + 1): v for k, v in enumerate(values)})
     for key, matrix in (("gain", cp.gain_matrix), ("integral_gain", cp.integral_matrix)):
-        params.update({C[key].name((i + 1, j + 1)): float(matrix[i, j])
+        params.update({name_of("controller", key, (i + 1, j + 1)): float(matrix[i, j])
                        for i in range(n) for j in range(n)})
     return params
 
@@ -266,32 +272,22 @@ def read_gain_matrix(path: Path) -> np.ndarray:
 
 def summarise(result: Trajectory, config: RunConfig, peak_m: float,
               ppk_uncontrolled_m: float) -> dict:
-    """Metrics of one run (deflections in % of the uncontrolled peak): the run's
-    :class:`~turbineshell.core.closed_loop.LoopSummary`, by the rules the campaign's
-    summaries use (:func:`~turbineshell.core.results.summary_of`), in the units of
-    ``summary.json``."""
+    """Metrics of one run (deflections in % of the uncontrolled peak), in the units of
+    ``summary.json``: the run's :class:`~turbineshell.core.results.LoopSummary`, by the
+    rules the campaign's summaries use (:func:`~turbineshell.core.results.summary_of`),
+    reported by :func:`~turbineshell.core.results.reported_metrics` (the names and
+    conversions of the campaign's store and of the tables too), with the uncontrolled
+    run's peak-to-peak and the final shell temperature and detected faults of the
+    recording."""
     s = summary_of(result, config.controller())
-    ppk = float(s.mid_max_m[0] - s.mid_min_m[0])
-    hold_s = float(s.hold_time_s[0])
-    days = result.time_s[-1] / 86400.0
-    ops = s.relay_operations[:, 0]
+    loop = loop_metrics(s)
+    ppk_m = float(loop["peak_to_peak_m"][0])
+    reported = reported_metrics(loop, 0, peak_m, float(result.time_s[-1]))
     return {
-        "normaliser_uncontrolled_peak_mm": peak_m * 1e3,
-        "peak_to_peak_pct": 100.0 * ppk / peak_m,
-        "peak_to_peak_mm": ppk * 1e3,
-        "uncontrolled_peak_to_peak_pct": 100.0 * ppk_uncontrolled_m / peak_m,
-        "reduction_vs_uncontrolled_pct": 100.0 * (1.0 - ppk / ppk_uncontrolled_m),
-        "mid_span_max_pct": 100.0 * float(s.mid_max_m[0]) / peak_m,
-        "mid_span_min_pct": 100.0 * float(s.mid_min_m[0]) / peak_m,
-        "max_abs_deflection_pct": 100.0 * float(s.abs_max_m[0]) / peak_m,
-        "time_to_hold_h": None if np.isnan(hold_s) else hold_s / 3600.0,
-        "relay_operations_total": int(ops.sum()),
-        "relay_operations_max_zone": int(ops.max()),
-        "relay_operations_per_zone_per_day_max": float(ops.max() / days),
-        "relay_operations_by_zone": ops.tolist(),
-        "heater_energy_kWh": float(s.heater_energy_J[0] / 3.6e6),
-        "mean_heater_power_kW": float(s.heater_energy_J[0] / result.time_s[-1] / 1e3),
-        "max_blanket_temperature_degC": float(kelvin_to_celsius(s.blanket_max_K[0])),
+        "normaliser_uncontrolled_peak_mm": millimetres(peak_m),
+        **reported,
+        "uncontrolled_peak_to_peak_pct": percent_of(ppk_uncontrolled_m, peak_m),
+        "reduction_vs_uncontrolled_pct": percent_of(1.0 - ppk_m / ppk_uncontrolled_m, 1.0),
         "final_mean_shell_temperature_degC": float(
             kelvin_to_celsius(result.shell_K[-1, :, 0].mean())),
         "detected_faults": detected_faults(result),
@@ -321,7 +317,7 @@ def detected_faults(result: Trajectory) -> list[dict]:
     if result.fault_kind is None:
         return []
     found = [{"zone": z + 1, "kind": _FAULT_NAMES[int(k)],
-              "detected_h": float(result.fault_time_s[..., 0][z] / 3600.0),
+              "detected_h": float(hours(result.fault_time_s[..., 0][z])),
               "isolated": bool(result.isolate[..., 0][-1, z])}
              for z, k in enumerate(result.fault_kind[..., 0]) if k]
     return sorted(found, key=lambda f: (f["detected_h"], f["zone"]))
@@ -333,7 +329,7 @@ def detected_thermocouple_faults(result: Trajectory) -> list[dict]:
     if result.sensor_time_s is None:
         return []
     times = result.sensor_time_s[..., 0]
-    found = [{"zone": z + 1, "detected_h": float(t / 3600.0)}
+    found = [{"zone": z + 1, "detected_h": float(hours(t))}
              for z, t in enumerate(times) if t >= 0]
     return sorted(found, key=lambda f: (f["detected_h"], f["zone"]))
 

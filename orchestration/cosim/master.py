@@ -46,6 +46,12 @@ Evaluation does not use what the controller sees: the true deflection is
 computed from the plant's node temperatures (all 24, ends included) with the
 core's deflection model.
 
+The ports (which variables, of which type, at which value reference) come from the
+FMUs' model descriptions as :mod:`turbineshell.fmu.interface` declares them
+(:func:`~turbineshell.fmu.descriptions.variables`, the links of
+:data:`~turbineshell.fmu.wiring.LINKS`); an FMU that does not have a declared variable
+at its declared value reference and type is refused (:class:`SimulationError`: rebuild).
+
 Every FMI call is status-checked; a failure raises :class:`SimulationError`
 naming the FMU instance, the call, the time and what the FMU logged, and all
 instances are terminated and freed on every path.
@@ -63,7 +69,9 @@ from turbineshell.core.results import Trajectory
 from turbineshell.core.sensors import Thermocouples
 from turbineshell.core.validation import steps_of
 from turbineshell.faults import Fault, FaultSchedule, compile_schedule
-from turbineshell.fmu.interface import CONTROLLER, ELEMENTS, ESTIMATOR, N_PER_HALF, PLANT, links
+from turbineshell.fmu import descriptions
+from turbineshell.fmu.interface import N_PER_HALF
+from turbineshell.fmu.wiring import links
 
 N = N_PER_HALF
 
@@ -232,44 +240,71 @@ def _zone_inputs() -> dict[str, str]:
     return dict(pair for link in links("plant", "T_zone", "estimator") for pair in link.pairs())
 
 
+def _names(element: str, key: str) -> list[str]:
+    """The variables of the declared group ``key`` of ``element``, in order (from its
+    model description, :func:`turbineshell.fmu.descriptions.model_description`)."""
+    return [v.name for v in descriptions.variables(element, key)]
+
+
 def _link_names(start: str, start_group: str, end: str, end_group: str) -> list[str]:
     """The inputs ``end_group`` of ``end`` fed by ``start_group`` of ``start``, as the
     declared link orders them (checked: the whole output group feeds the whole input
     group in their own orders, so the loop copies between buffers slice to slice)."""
     (link,) = [k for k in links(start, start_group, end) if k.end_group == end_group]
     sources, targets = zip(*link.pairs(), strict=True)
-    if (list(sources) != ELEMENTS[start][start_group].names()
-            or list(targets) != ELEMENTS[end][end_group].names()):
+    if (list(sources) != _names(start, start_group)
+            or list(targets) != _names(end, end_group)):
         raise SimulationError(f"the declared link {start}.{start_group} -> {end}.{end_group} "
                               "does not feed the whole group in order")
     return list(targets)
 
 
-def _port(inst, group):
-    return inst.port(group.names(), group.type)
+def _declared_port(inst, element: str, names: list[str]):
+    """A port of ``inst`` over the variables ``names`` of ``element``'s model description,
+    after checking that the loaded FMU has each at the declared value reference and type
+    (an FMU built from another declaration is refused: rebuild it)."""
+    declared = [descriptions.variable(element, n) for n in names]
+    kinds = {v.type for v in declared}
+    if len(kinds) != 1:
+        raise SimulationError(f"{element}: a port mixes the types {sorted(kinds)}")
+    for v in declared:
+        found = inst.variables.get(v.name)
+        if found is None or (found.valueReference, found.type) != (v.valueReference, v.type):
+            got = "none" if found is None else f"{found.type} at {found.valueReference}"
+            raise SimulationError(
+                f"{inst.path.name} ({inst.name}): variable {v.name!r} is declared {v.type} at "
+                f"value reference {v.valueReference}, the FMU has {got}: rebuild the FMUs "
+                "(./build_fmus.sh)")
+    return inst.port(names, kinds.pop())
+
+
+def _port(inst, element: str, key: str):
+    """A port over the declared group ``key`` of ``element`` (:func:`_declared_port`)."""
+    return _declared_port(inst, element, _names(element, key))
 
 
 def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_faults, progress,
           record_every, geometry, jacobi=False, thermocouples=None):
-    P, C = PLANT, CONTROLLER
-    pcol = _Columns(**{key: P[key].names() for key in (
+    pcol = _Columns(**{key: _names("plant", key) for key in (
         "T_zone", "T_upper", "T_lower", "T_blanket", "T_rotor", "P_heater", "E_heater",
         "E_loss", "E_stored")})
-    plant_out = plant.port(pcol.names)
-    plant_cmd, plant_isolate = _port(plant, P["heater_cmd"]), _port(plant, P["isolate"])
-    est_in = estimator.port(list(_zone_inputs().values()))
-    est_out = _port(estimator, ESTIMATOR["y_station"])
+    plant_out = _declared_port(plant, "plant", pcol.names)
+    plant_cmd, plant_isolate = (_port(plant, "plant", "heater_cmd"),
+                                _port(plant, "plant", "isolate"))
+    est_in = _declared_port(estimator, "estimator", list(_zone_inputs().values()))
+    est_out = _port(estimator, "estimator", "y_station")
     # the controller's inputs, each fed as the declared links say
     ccol = _Columns(T_zone=_link_names("plant", "T_zone", "controller", "T_zone"),
                     y_est=_link_names("estimator", "y_station", "controller", "y_est"),
                     P_heater=_link_names("plant", "P_heater", "controller", "P_heater"),
                     T_blanket=_link_names("plant", "T_blanket", "controller", "T_blanket"))
-    ctrl_in = controller.port(ccol.names)
-    ctrl_cmd, ctrl_isolate = _port(controller, C["heater_cmd"]), _port(controller, C["isolate"])
+    ctrl_in = _declared_port(controller, "controller", ccol.names)
+    ctrl_cmd, ctrl_isolate = (_port(controller, "controller", "heater_cmd"),
+                              _port(controller, "controller", "isolate"))
     _link_names("controller", "heater_cmd", "plant", "heater_cmd")  # the whole group, in order
     _link_names("controller", "isolate", "plant", "isolate")
-    ctrl_ref = _port(controller, C["T_ref"])
-    ctrl_ops = _port(controller, C["relay_operations"])
+    ctrl_ref = _port(controller, "controller", "T_ref")
+    ctrl_ops = _port(controller, "controller", "relay_operations")
 
     rows = np.zeros((n_steps + 1, len(pcol.names)))
     y_est = np.zeros((n_steps + 1, N))
@@ -349,7 +384,7 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
     nn = N + 2
     shell = rows[:, pcol.span("T_upper", "T_lower")]
     model = DeflectionModel(ShellParameters(**geometry))
-    fault_kind = _port(controller, CONTROLLER["fault_kind"]).pull()
+    fault_kind = _port(controller, "controller", "fault_kind").pull()
 
     def run(a):  # one run: the trailing runs axis of a Trajectory
         return np.asarray(a)[..., None]
@@ -371,8 +406,8 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
         isolate=run(isolated),
         relay_operations=run(ctrl_ops.pull().astype(int)),
         fault_kind=run(fault_kind.astype(int)),
-        fault_time_s=run(_never(_port(controller, CONTROLLER["fault_time"]).pull())),
+        fault_time_s=run(_never(_port(controller, "controller", "fault_time").pull())),
         reference_time_s=np.arange(refs.shape[0]) * record_every * dt_s,
-        sensor_time_s=run(_never(_port(controller, CONTROLLER["tc_fault_time"]).pull())),
+        sensor_time_s=run(_never(_port(controller, "controller", "tc_fault_time").pull())),
     )
     return result

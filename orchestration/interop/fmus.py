@@ -43,7 +43,7 @@ FMU_SOURCES: dict[str, tuple[Path, str]] = {
 
 #: The parts of the package an FMU carries, relative to :data:`PACKAGE_DIR`.
 BUNDLE = ("__init__.py", "core", "fmu/__init__.py", "fmu/glue.py", "fmu/signals.py",
-          "fmu/state.py", "fmu/interface.py", "fmu/dataclass_params.py")
+          "fmu/state.py", "fmu/interface.py", "fmu/descriptions.py", "fmu/dataclass_params.py")
 
 
 def stage_bundle(dest: Path) -> Path:

@@ -3,18 +3,22 @@
     python -m orchestration.interop.interface_tables          # rewrite them
     python -m orchestration.interop.interface_tables --check  # exit 1 if one is out of date
 
-From the FMUs' model descriptions (built from the declaration of their ports,
-:mod:`turbineshell.fmu.interface`): the interface tables. Numbered families
-(``name_1`` .. ``name_20``) are folded into one row. The tables sit in each component
-README between the markers ``<!-- interface:begin -->`` and ``<!-- interface:end -->``,
-and all three in ``docs/fmus.md`` (*Using the FMUs in your simulator*), between
-``<!-- interface:NAME:begin -->`` and ``<!-- interface:NAME:end -->``. The top-level
-README links to them and holds none.
+Everything here is generated from the declaration, :mod:`turbineshell.fmu.interface`
+(no FMU needed):
 
-From the declaration itself (:func:`declared_files`, no FMU needed): the wiring table
-of ``docs/fmus.md`` (between ``<!-- wiring:begin -->`` and ``<!-- wiring:end -->``),
-``systems/osp/OspSystemStructure.xml`` and ``systems/ssp/SystemStructure.ssd``
-(:func:`orchestration.interop.ssp.generated_systems`).
+* from each FMU's model description
+  (:func:`turbineshell.fmu.descriptions.model_description`, which the slaves register from
+  and ``tests/test_ports.py`` compares with the built FMUs' ``modelDescription.xml``):
+  the interface tables. Numbered families (``name_1`` .. ``name_20``) are folded into one
+  row. The tables sit in each component README between the markers
+  ``<!-- interface:begin -->`` and ``<!-- interface:end -->``, and all three in
+  ``docs/fmus.md`` (*Using the FMUs in your simulator*), between
+  ``<!-- interface:NAME:begin -->`` and ``<!-- interface:NAME:end -->``. The top-level
+  README links to them and holds none;
+* from the declared wiring (:data:`turbineshell.fmu.wiring.LINKS`): the wiring table
+  of ``docs/fmus.md`` (between ``<!-- wiring:begin -->`` and ``<!-- wiring:end -->``),
+  ``systems/osp/OspSystemStructure.xml`` and ``systems/ssp/SystemStructure.ssd``
+  (:func:`orchestration.interop.ssp.generated_systems`, from the model descriptions too).
 """
 
 from __future__ import annotations
@@ -24,10 +28,8 @@ import re
 import sys
 from pathlib import Path
 
-from fmpy import read_model_description
-
-from orchestration.interop.fmus import FMU_SOURCES, REPO_ROOT, ensure_built
-from turbineshell.fmu import interface
+from orchestration.interop.fmus import FMU_SOURCES, REPO_ROOT
+from turbineshell.fmu import descriptions, interface, wiring
 
 BEGIN, END = "<!-- interface:begin -->", "<!-- interface:end -->"
 WIRING = "wiring"
@@ -42,13 +44,14 @@ def _fold(variables):
         m = _FAMILY.match(v.name)
         key = (m.group(1) if m else v.name, v.causality, v.variability, v.type, v.unit)
         pattern = re.sub(r"\d+", "#", v.description or "")
+        start = descriptions.xml_start(v)
         if m and rows and rows[-1]["key"] == key and rows[-1]["pattern"] == pattern:
             rows[-1]["indices"].append(int(m.group(2)))
-            rows[-1]["starts"].add(v.start)
+            rows[-1]["starts"].add(start)
             rows[-1]["last_description"] = v.description or ""
             continue
         rows.append({"key": key, "pattern": pattern, "var": v,
-                     "indices": [int(m.group(2))] if m else [], "starts": {v.start},
+                     "indices": [int(m.group(2))] if m else [], "starts": {start},
                      "last_description": v.description or ""})
     return rows
 
@@ -68,11 +71,14 @@ def _name(row) -> str:
     return f"{prefix}{{{idx[0]}..{idx[-1]}}}"
 
 
-def table(fmu: Path) -> str:
-    """Markdown table of one FMU's variables."""
-    md = read_model_description(str(fmu))
-    lines = [f"Generated from `{fmu.name}` "
-             "(`python -m orchestration.interop.interface_tables`).", "",
+def table(name: str) -> str:
+    """Markdown table of the variables of FMU ``name`` (a key of
+    :data:`~orchestration.interop.fmus.FMU_SOURCES`), from its model description; starts
+    as the built FMU's modelDescription.xml writes them."""
+    md = descriptions.model_description(name)
+    lines = ["Generated from `turbineshell.fmu.descriptions.model_description"
+             f'("{interface.element_of(name)}")`, the model description of '
+             f"`{md.modelName}.fmu` (`python -m orchestration.interop.interface_tables`).", "",
              "| variable | causality | variability | type | unit | start | description |",
              "|---|---|---|---|---|---|---|"]
     for row in _fold(md.modelVariables):
@@ -116,11 +122,11 @@ def _span(group, indices) -> str:
 
 
 def wiring_table() -> str:
-    """Markdown table of the closed loop's links (:data:`turbineshell.fmu.interface.LINKS`)."""
-    lines = ["Generated from `turbineshell.fmu.interface.LINKS` "
+    """Markdown table of the closed loop's links (:data:`turbineshell.fmu.wiring.LINKS`)."""
+    lines = ["Generated from `turbineshell.fmu.wiring.LINKS` "
              "(`python -m orchestration.interop.interface_tables`).", "",
              "| from (output) | to (input) | what |", "|---|---|---|"]
-    for link in interface.LINKS:
+    for link in wiring.LINKS:
         kind = f" ({link.type})" if link.type != "Real" else ""
         lines.append(f"| {link.start} {_span(link.source(), link.start_indices)}{kind} "
                      f"| {link.end} {_span(link.target(), link.end_indices)} | {link.note} |")
@@ -128,11 +134,15 @@ def wiring_table() -> str:
 
 
 def declared_files() -> dict[Path, str]:
-    """Every file (its whole new text) generated from the declaration alone: the wiring
-    table in docs/fmus.md, the OSP-IS configuration and the SSD."""
+    """Every generated file (its whole new text), all from the declaration: the interface
+    tables of the component READMEs and of docs/fmus.md, the wiring table of
+    docs/fmus.md, the OSP-IS configuration and the SSD."""
     from orchestration.interop.ssp import generated_systems
 
-    files = {FMUS_DOC: render(FMUS_DOC.read_text(), wiring_table(), WIRING)}
+    files: dict[Path, str] = {}
+    for path, marker, name in targets():
+        text = files.get(path, path.read_text() if path.is_file() else "")
+        files[path] = render(text, wiring_table() if marker == WIRING else table(name), marker)
     files.update(generated_systems())
     return files
 
@@ -147,15 +157,17 @@ def render(text: str, body: str, name: str | None = None) -> str:
     return f"{head}{begin}\n{body}\n{end}{tail}"
 
 
-def targets(fmus: dict[str, Path]):
-    """``(README path, marker name or None, FMU path)`` for every table to keep current."""
-    for name, fmu in fmus.items():
-        yield readme_path(name), None, fmu
-        yield REPO_ROOT / "docs" / "fmus.md", name, fmu
+def targets():
+    """``(file, marker name or None, FMU key or None)`` of every generated table."""
+    for name in FMU_SOURCES:
+        yield readme_path(name), None, name
+    yield FMUS_DOC, WIRING, None
+    for name in FMU_SOURCES:
+        yield FMUS_DOC, name, name
 
 
 def main(argv=None) -> int:
-    """Command-line entry point: regenerate (or, with --check, check) the tables."""
+    """Command-line entry point: regenerate (or, with --check, check) the generated files."""
     parser = argparse.ArgumentParser(prog="python -m orchestration.interop.interface_tables")
     parser.add_argument("--check", action="store_true", help="only check, exit 1 if stale")
     args = parser.parse_args(argv)
@@ -163,14 +175,6 @@ def main(argv=None) -> int:
     for path, new in declared_files().items():
         if not path.is_file() or path.read_text() != new:
             stale.append(f"{path.relative_to(REPO_ROOT)}")
-            if not args.check:
-                path.write_text(new)
-    fmus = ensure_built()
-    for path, name, fmu in targets(fmus):
-        old = path.read_text()
-        new = render(old, table(fmu), name)
-        if new != old:
-            stale.append(f"{path.relative_to(REPO_ROOT)}" + (f" ({name})" if name else ""))
             if not args.check:
                 path.write_text(new)
     if args.check and stale:

@@ -9,10 +9,11 @@ Sources, in the repository:
 - ``systems/ssp/SystemStructure.ssd``: the same system as an SSP 1.0 system
   structure, with inline ParameterBindings (see the file's header comment).
 
-Both system files are generated (:func:`osp_text`, :func:`ssd_text`) from the
-declaration of the FMUs' ports and of the closed loop's links,
-:mod:`turbineshell.fmu.interface`, by ``python -m orchestration.interop.interface_tables``
-(``--check`` to compare); ``tests/test_ports.py`` fails when a committed file differs.
+Both system files are generated (:func:`osp_text`, :func:`ssd_text`) from the FMUs'
+model descriptions and the closed loop's links as :mod:`turbineshell.fmu.interface`
+declares them (``model_description``, ``LINKS``), by
+``python -m orchestration.interop.interface_tables`` (``--check`` to compare);
+``tests/test_ports.py`` fails when a committed file differs.
 
 :func:`build_ssp` packages the SSD and the three built FMUs (``resources/*.fmu``)
 into ``TurbineShellClosedLoop.ssp``; :func:`ensure_ssp` does so when the

@@ -9,10 +9,12 @@ connections they share.
   :func:`check_scenario`;
 - ``systems/ssp/SystemStructure.ssd``: the same system as an SSP 1.0 system structure.
 
-Both system files are generated (:func:`osp_text`, :func:`ssd_text`) from the
-declaration of the FMUs' ports and of the closed loop's links,
-:mod:`turbineshell.fmu.interface`, by ``python -m orchestration.interop.interface_tables``
-(``--check`` to compare); ``tests/test_ports.py`` fails when a committed file differs.
+Both system files are generated (:func:`osp_text`, :func:`ssd_text`) from the FMUs'
+model descriptions and the closed loop's links, as :mod:`turbineshell.fmu.interface`
+declares them (:func:`~turbineshell.fmu.descriptions.model_description`,
+:data:`~turbineshell.fmu.wiring.LINKS`), by
+``python -m orchestration.interop.interface_tables`` (``--check`` to compare);
+``tests/test_ports.py`` fails when a committed file differs.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import numpy as np
 
 from orchestration.interop.fmus import FMU_SOURCES, REPO_ROOT, fmu_path
 from turbineshell.core.units import COOLDOWN_S
-from turbineshell.fmu import interface
+from turbineshell.fmu import descriptions, interface, wiring
 from turbineshell.fmu.interface import CONTROLLER, N_PER_HALF, PLANT, STATIONS
 
 N = N_PER_HALF
@@ -70,9 +72,9 @@ class Connection:
 
 
 def closed_loop_connections() -> tuple[Connection, ...]:
-    """The declared wiring (:data:`turbineshell.fmu.interface.LINKS`, which the master's
+    """The declared wiring (:data:`turbineshell.fmu.wiring.LINKS`, which the master's
     :func:`orchestration.cosim.master._loop` exchanges), one entry per scalar."""
-    return tuple(Connection(*c) for c in interface.connections())
+    return tuple(Connection(*c) for c in wiring.connections())
 
 
 def default_fmus() -> dict[str, Path]:
@@ -211,7 +213,7 @@ def sensor_fault_scenario(spec: str, end_s: float = COOLDOWN_S) -> dict:
             raise LibcosimError(f"{spec}: a libcosim scenario can override or bias an input, "
                                 "not freeze or ramp it; use the fmpy master")
         # every input the plant's thermocouple output feeds reads the faulty value
-        for model, variable in interface.readers("plant", PLANT["T_zone"].name(ov.zone)):
+        for model, variable in wiring.readers("plant", PLANT["T_zone"].name(ov.zone)):
             events.append({"time": ov.onset_s, "model": model, "variable": variable,
                            "action": action, "value": value})
     return {
@@ -232,7 +234,7 @@ _OSP_HEADER = """\
 <!--
   turbineshell closed loop for libcosim (OSP-IS system structure).
 
-  Generated from the declared wiring (turbineshell.fmu.interface.LINKS, which
+  Generated from the declared wiring (turbineshell.fmu.wiring.LINKS, which
   orchestration/cosim/master.py exchanges) by
   python -m orchestration.interop.interface_tables: do not edit. Every
   connection is output (first Variable) -> input (second Variable). Sources
@@ -288,7 +290,7 @@ BASE_STEP_S, STOP_TIME_S = 60.0, COOLDOWN_S
 
 
 def _model_name(element: str) -> str:
-    return FMU_SOURCES[ELEMENTS[element]][1]
+    return descriptions.model_description(element).modelName
 
 
 def osp_text() -> str:
@@ -300,7 +302,7 @@ def osp_text() -> str:
     lines += [f'        <Simulator name="{element}" source="../../build/fmus/'
               f'{_model_name(element)}.fmu" stepSize="{BASE_STEP_S!r}"/>' for element in ELEMENTS]
     lines += ["    </Simulators>", "    <Connections>"]
-    for link in interface.LINKS:
+    for link in wiring.LINKS:
         kind = f" ({link.type})" if link.type != "Real" else ""
         lines.append(f"        <!-- {link.start} -> {link.end}{kind}: {link.note} -->")
         for a, b in link.pairs():
@@ -312,22 +314,24 @@ def osp_text() -> str:
     return _OSP_HEADER + "\n".join(lines) + "\n"
 
 
-def _ssv_value(group, value) -> str:
+def _ssv_value(var, value) -> str:
+    """An SSV value element for ``value`` of the model variable ``var`` (its unit)."""
     if isinstance(value, bool | np.bool_):
         return f'<ssv:Boolean value="{str(bool(value)).lower()}"/>'
     if isinstance(value, int | np.integer):
         return f'<ssv:Integer value="{int(value)}"/>'
-    unit = f' unit="{group.si_unit}"' if group is not None and group.si_unit else ""
+    unit = f' unit="{var.unit}"' if var.unit else ""
     return f'<ssv:Real value="{float(value)!r}"{unit}/>'
 
 
 def ssd_text() -> str:
-    """``systems/ssp/SystemStructure.ssd`` as the declared ports, wiring and the bound
-    parameters (:data:`SSD_PLANT_PARAMETERS`, :data:`SSD_CONTROLLER_PARAMETERS`)
-    generate it: each component's connectors are its connected ports, in the
-    declaration's order."""
-    connected = {(s, a) for s, a, _, _, _ in interface.connections()}
-    connected |= {(e, b) for _, _, e, b, _ in interface.connections()}
+    """``systems/ssp/SystemStructure.ssd`` as the model descriptions
+    (:func:`turbineshell.fmu.descriptions.model_description`), the declared wiring and the
+    bound parameters (:data:`SSD_PLANT_PARAMETERS`, :data:`SSD_CONTROLLER_PARAMETERS`)
+    generate it: each component's connectors are its connected inputs and outputs, in
+    value-reference order."""
+    connected = {(s, a) for s, a, _, _, _ in wiring.connections()}
+    connected |= {(e, b) for _, _, e, b, _ in wiring.connections()}
     bindings = {"plant": SSD_PLANT_PARAMETERS, "estimator": {},
                 "controller": SSD_CONTROLLER_PARAMETERS}
     units: list[str] = []
@@ -337,26 +341,23 @@ def ssd_text() -> str:
               '    version="1.0" name="TurbineShellClosedLoop">',
               f'  <ssd:System name="TurbineShellClosedLoop" description="{_SSD_SYSTEM}">',
               "    <ssd:Elements>"]
-    for element, ports in interface.ELEMENTS.items():
+    for element in interface.ELEMENTS:
+        md = descriptions.model_description(element)
         comment, set_name = _SSD_COMPONENTS[element]
         lines += [f"      <!-- {comment} -->",
                   f'      <ssd:Component name="{element}" source="resources/'
-                  f'{_model_name(element)}.fmu" type="application/x-fmu-sharedlibrary">',
+                  f'{md.modelName}.fmu" type="application/x-fmu-sharedlibrary">',
                   "        <ssd:Connectors>"]
-        for group in ports:
-            if group.causality not in ("input", "output"):
+        for v in md.modelVariables:
+            if v.causality not in ("input", "output") or (element, v.name) not in connected:
                 continue
-            for name in group.names():
-                if (element, name) not in connected:
-                    continue
-                if group.type == "Real":
-                    unit = group.si_unit
-                    units += [unit] if unit and unit not in units else []
-                    kind = f'<ssc:Real unit="{unit}"/>' if unit else "<ssc:Real/>"
-                else:
-                    kind = f"<ssc:{group.type}/>"
-                lines.append(f'          <ssd:Connector name="{name}" '
-                             f'kind="{group.causality}">{kind}</ssd:Connector>')
+            if v.type == "Real":
+                units += [v.unit] if v.unit and v.unit not in units else []
+                kind = f'<ssc:Real unit="{v.unit}"/>' if v.unit else "<ssc:Real/>"
+            else:
+                kind = f"<ssc:{v.type}/>"
+            lines.append(f'          <ssd:Connector name="{v.name}" '
+                         f'kind="{v.causality}">{kind}</ssd:Connector>')
         lines.append("        </ssd:Connectors>")
         if bindings[element]:
             lines += ["        <ssd:ParameterBindings>", "          <ssd:ParameterBinding>",
@@ -364,25 +365,26 @@ def ssd_text() -> str:
                       f'              <ssv:ParameterSet version="1.0" name="{set_name}">',
                       "                <ssv:Parameters>"]
             for name, value in bindings[element].items():
-                group = ports.lookup(name)
-                unit = group.si_unit if group is not None else None
-                if unit and not isinstance(value, bool | int) and unit not in units:
-                    units.append(unit)
+                var = descriptions.variable(element, name)
+                if var.unit and not isinstance(value, bool | int) and var.unit not in units:
+                    units.append(var.unit)
                 lines.append(f'                  <ssv:Parameter name="{name}">'
-                             f"{_ssv_value(group, value)}</ssv:Parameter>")
+                             f"{_ssv_value(var, value)}</ssv:Parameter>")
             lines += ["                </ssv:Parameters>", "              </ssv:ParameterSet>",
                       "            </ssd:ParameterValues>", "          </ssd:ParameterBinding>",
                       "        </ssd:ParameterBindings>"]
         lines.append("      </ssd:Component>")
     lines += ["    </ssd:Elements>", "    <ssd:Connections>"]
     lines += [f'      <ssd:Connection startElement="{s}" startConnector="{a}" endElement="{e}" '
-              f'endConnector="{b}"/>' for s, a, e, b, _ in interface.connections()]
+              f'endConnector="{b}"/>' for s, a, e, b, _ in wiring.connections()]
     lines += ["    </ssd:Connections>", "  </ssd:System>", "  <ssd:Units>"]
-    from turbineshell.fmu.build import KNOWN_UNITS
-
+    definitions = {u.name: u for element in interface.ELEMENTS
+                   for u in descriptions.model_description(element).unitDefinitions}
     for unit in units:
-        base = " ".join(f'{k}="{v}"' for k, v in KNOWN_UNITS[unit][0].items())
-        lines.append(f'    <ssc:Unit name="{unit}"><ssc:BaseUnit {base}/></ssc:Unit>')
+        base = definitions[unit].baseUnit
+        exponents = " ".join(f'{k}="{getattr(base, k)}"' for k in interface.BASE_UNITS
+                             if getattr(base, k))
+        lines.append(f'    <ssc:Unit name="{unit}"><ssc:BaseUnit {exponents}/></ssc:Unit>')
     lines += ["  </ssd:Units>",
               f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{STOP_TIME_S!r}">',
               "    <ssd:Annotations>",

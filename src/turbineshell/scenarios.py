@@ -31,6 +31,7 @@ import numpy as np
 from turbineshell.core.closed_loop import LoopSummary, simulate
 from turbineshell.core.controller import ControllerParameters
 from turbineshell.core.parameters import HotShutdownProfile, PlantConditions, ShellParameters
+from turbineshell.core.results import loop_metrics
 from turbineshell.core.units import COOLDOWN_S
 from turbineshell.core.validation import check_int_range, check_range
 from turbineshell.faults import (
@@ -404,10 +405,14 @@ def run_batch(
     ``schedules`` each scenario's faults compiled for ``dt_s`` (:meth:`StudyRow.schedule`),
     so a caller that also records them builds them once.
 
-    Returns per-scenario metrics: mid-span max/min and max |y| over all
-    stations [m], relay closings (total and worst zone), hottest blanket [K],
-    heater energy [J], the zones the controller flagged, its false alarms
-    (the schedule's ``expected_latch``) and its first detection time [s] (NaN: none).
+    Returns per-scenario metrics in SI units, by the names of
+    :func:`~turbineshell.core.results.loop_metrics` (mid-span max/min and peak-to-peak,
+    max |y| over all stations [m], relay closings in total, of the busiest zone and
+    by zone, hottest blanket [K], heater energy [J]), and the zones the controller
+    flagged (``flagged_zones``), its false alarms (``false_alarms``, the schedule's
+    ``expected_latch``) and its first detection time (``first_detection_s`` [s], NaN:
+    none), with the same for the thermocouples (``tc_*``): what
+    :func:`~turbineshell.core.results.reported_metrics` reports.
     """
     if not scenarios:
         raise ValueError("scenarios is empty: run_batch needs at least one scenario")
@@ -458,16 +463,7 @@ def run_batch(
     })
     expected = columns.expected_latch[:, :n_real]
     flagged = summary.fault_kind[:, :n_real] != 0
-    out = {
-        "mid_max_m": summary.mid_max_m,
-        "mid_min_m": summary.mid_min_m,
-        "abs_max_m": summary.abs_max_m,
-        "relay_operations_total": summary.relay_operations.sum(axis=0),
-        "relay_operations_max_zone": summary.relay_operations.max(axis=0),
-        "blanket_max_K": summary.blanket_max_K,
-        "heater_energy_J": summary.heater_energy_J,
-    }
-    out = {k: v[:n_real] for k, v in out.items()}
+    out = {k: v[..., :n_real] for k, v in loop_metrics(summary).items()}
     out["flagged_zones"] = flagged.sum(axis=0)
     # a false alarm: a zone flagged with another kind than its fault, or with none
     out["false_alarms"] = (flagged & (summary.fault_kind[:, :n_real] != expected)).sum(axis=0)

@@ -2,7 +2,7 @@
 <!--
   turbineshell closed loop for libcosim (OSP-IS system structure).
 
-  Generated from the declared wiring (turbineshell.fmu.interface.LINKS, which
+  Generated from the declared wiring (turbineshell.fmu.wiring.LINKS, which
   orchestration/cosim/master.py exchanges) by
   python -m orchestration.interop.interface_tables: do not edit. Every
   connection is output (first Variable) -> input (second Variable). Sources

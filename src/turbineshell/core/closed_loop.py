@@ -185,13 +185,11 @@ def simulate(
         if sample:
             if record_every and controller.mode != MODE_OFF:
                 y_est = estimate_map @ reading  # only recorded: the loop uses the correction
-            previous = cmd
             correction, rate = (control[:n], control[n:]) if full else (None, None)
             cmd = ctrl.execute(reading, correction_K=correction,
                                integral_rate_K_per_s=rate if controller.has_integral else None,
                                drawing=effective, t_blanket_K=plant.blankets,
                                time_s=k * dt_s)
-            stats.count_relay_operations(cmd, previous)
             if isolating:
                 isolated = ctrl.isolate
         # the state at t_k is read before the step's inputs are set: the plant counts
@@ -210,7 +208,7 @@ def simulate(
     if record_every and n_steps % record_every == 0:
         _record(rec, n_rec - 1, n_steps * dt_s, final, lay, y_true, y_est, cmd,
                 rules.effective_heater(cmd, *masks, isolated), ctrl.references)
-    summary = stats.summary(final[lay.heater_energy], hold_time)
+    summary = stats.summary(final[lay.heater_energy], hold_time, ctrl.closings)
     summary.fault_kind = ctrl.fault_kind.copy()
     summary.detection_time_s = ctrl.detection_time_s.copy()
     summary.sensor_time_s = ctrl.sensor_detection_time_s.copy()
@@ -413,28 +411,25 @@ class OutputMap:
 
 
 class _RunningStats:
-    """Per-run extremes and relay closings, updated at every step."""
+    """Per-run extremes, updated at every step (the relay closings are the
+    controller's count, :attr:`CascadedController.closings`)."""
 
     def __init__(self, n_stations: int, n_zones: int, runs: int):
         self.y_max = np.full((n_stations, runs), -np.inf)
         self.y_min = np.full((n_stations, runs), np.inf)
         self.blanket_max = np.full((n_zones, runs), -np.inf)
-        self.relay_operations = np.zeros((n_zones, runs), np.int64)
 
     def update(self, y_true: np.ndarray, blankets: np.ndarray) -> None:
         np.maximum(self.y_max, y_true, out=self.y_max)
         np.minimum(self.y_min, y_true, out=self.y_min)
         np.maximum(self.blanket_max, blankets, out=self.blanket_max)
 
-    def count_relay_operations(self, cmd: np.ndarray, previous: np.ndarray) -> None:
-        self.relay_operations += cmd > previous
-
-    def summary(self, heater_energy_J, hold_time_s) -> LoopSummary:
+    def summary(self, heater_energy_J, hold_time_s, relay_operations) -> LoopSummary:
         return LoopSummary(
             mid_max_m=self.y_max[-1].copy(),
             mid_min_m=self.y_min[-1].copy(),
             abs_max_m=np.maximum(self.y_max.max(axis=0), -self.y_min.min(axis=0)),
-            relay_operations=self.relay_operations.copy(),
+            relay_operations=relay_operations.copy(),
             blanket_max_K=self.blanket_max.max(axis=0),
             heater_energy_J=np.array(heater_energy_J, copy=True),
             hold_time_s=hold_time_s,

@@ -56,8 +56,8 @@ from functools import lru_cache
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from . import rules
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
+from .sample import observer_test, run_by_run, substitute
 from .thermal import StateLayout, ThermalModel, continuous_system, discretise
 
 
@@ -312,30 +312,23 @@ flatline_samples, jumps_K
             prior = self.estimate_K
             self._started = True
         self._last_time_s = time_s
-        previous_residual = self.residual_K
-        self.residual_K = readings_K - prior[d.c]
-        np.maximum(self.residual_max_K, np.abs(self.residual_K), out=self.residual_max_K)
-        np.maximum(self.jump_max_K, np.abs(self.residual_K - previous_residual),
-                   out=self.jump_max_K)
-        self.over = rules.residual_count(self.over, self.residual_K, self.thresholds_K)
-        self.flat = rules.flatline_count(self.flat, readings_K, self.previous_K,
-                                         self.flatline_K)
-        self.previous_K = readings_K.copy()
-        flagged = rules.sensor_flag(self.flagged, self.over, self.persistence,
-                                    self.residual_K, previous_residual, self.jumps_K,
-                                    self.flat, self.flatline_samples, readings_K,
-                                    self.reading_min_K, self.reading_max_K)
-        fresh = flagged & (self.flagged ^ True)
-        if fresh.any():
-            self.detection_time_s[fresh] = time_s
-        self.flagged = flagged
-        # innovation gating: a reading over its level threshold, or unmoved since the last
-        # sample, is suspect even before it is flagged: it does not move the estimate, and
-        # the estimate stands in for it, so the samples that flag a fault corrupt neither
-        # the estimate (its disturbances above all) nor the control
-        self.suspect = flagged | (self.over > 0) | (self.flat > 0)
-        self.estimate_K = prior + d.gain @ (self.residual_K * (self.suspect ^ True))
-        return np.where(self.suspect, self.estimate_K[d.c], readings_K)
+        readings_K = np.asarray(readings_K, float)
+        innovation = np.zeros_like(readings_K)
+        # the states the test updates; new arrays for what callers may hold on to
+        self.flagged, self.suspect = self.flagged.copy(), self.suspect.copy()
+        self.residual_K = self.residual_K.copy()
+        states = (self.residual_K, self.residual_max_K, self.jump_max_K, self.over,
+                  self.flat, self.previous_K, self.flagged, self.suspect,
+                  self.detection_time_s, innovation)
+        settings = (self.thresholds_K[:, 0].tolist(), self.jumps_K[:, 0].tolist(),
+                    self.persistence, self.flatline_K, self.flatline_samples,
+                    self.reading_min_K, self.reading_max_K)
+        run_by_run(observer_test, states, (readings_K, prior[d.c]), settings, time_s)
+        self.estimate_K = prior + d.gain @ innovation
+        used = np.empty_like(readings_K)
+        run_by_run(substitute, (used,), (readings_K, self.estimate_K, self.suspect),
+                   d.c.tolist())
+        return used
 
 
 __all__ = ["ObserverDesign", "ThermocoupleCheck", "kalman_gain", "nominal_model",

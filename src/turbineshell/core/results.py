@@ -1,14 +1,26 @@
 """The results of closed-loop runs: recorded trajectories and per-run summaries, the
 one pair of result types of the in-process loop (:mod:`turbineshell.core.closed_loop`),
-the FMU master and the campaign, and the rules that turn a recording into a summary."""
+the FMU master and the campaign, the rules that turn a recording into a summary, and
+the one table that turns a summary into reported metrics (:data:`REPORTED_METRICS`,
+:func:`reported_metrics`: ``summary.json``, the campaign's store and the tables)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .controller import ControllerParameters, hold_reached
+from .units import (
+    hours,
+    kelvin_to_celsius,
+    kilowatt_hours,
+    kilowatts,
+    millimetres,
+    per_day,
+    percent_of,
+)
 
 
 @dataclass
@@ -198,4 +210,164 @@ def summary_of(trajectory: Trajectory, controller: ControllerParameters | None =
     )
 
 
-__all__ = ["LoopSummary", "Trajectory", "relay_closings", "summary_of"]
+def loop_metrics(summary: LoopSummary) -> dict[str, np.ndarray]:
+    """The per-run metrics of ``summary`` in SI units, by name, runs on the last axis:
+    what :data:`REPORTED_METRICS` converts (``turbineshell.scenarios.run_batch`` returns
+    them too, with its fault-detection counts).
+
+    ``mid_max_m``, ``mid_min_m``, ``peak_to_peak_m`` (mid-span), ``abs_max_m`` [m];
+    ``relay_operations_total``, ``relay_operations_max_zone`` (the busiest zone's) and
+    ``relay_operations_by_zone`` (shape ``(n_zones, n_runs)``) [-]; ``blanket_max_K``
+    [K]; ``heater_energy_J`` [J]; ``hold_time_s`` [s] (NaN: never; absent where the
+    summary did not track it).
+
+    Parameters
+    ----------
+    summary : LoopSummary
+        The runs' summary.
+
+    Returns
+    -------
+    dict of str to ndarray
+        Each metric, shape ``(n_runs,)`` (by zone: ``(n_zones, n_runs)``).
+    """
+    ops = summary.relay_operations
+    metrics = {
+        "mid_max_m": summary.mid_max_m,
+        "mid_min_m": summary.mid_min_m,
+        "peak_to_peak_m": summary.mid_max_m - summary.mid_min_m,
+        "abs_max_m": summary.abs_max_m,
+        "relay_operations_total": ops.sum(axis=0),
+        "relay_operations_max_zone": ops.max(axis=0),
+        "relay_operations_by_zone": ops,
+        "blanket_max_K": summary.blanket_max_K,
+        "heater_energy_J": summary.heater_energy_J,
+        "hold_time_s": summary.hold_time_s,
+    }
+    return {name: value for name, value in metrics.items() if value is not None}
+
+
+@dataclass(frozen=True)
+class ReportedMetric:
+    """One metric as results files and tables report it.
+
+    Attributes
+    ----------
+    name : str
+        Its one name, ending in its unit (``_pct``, ``_mm``, ``_h``, ``_kWh``, ...;
+        none for counts), in ``summary.json``, the campaign's store and the tables.
+    source : str
+        The SI metric it is converted from: a key of :func:`loop_metrics`, or of
+        ``turbineshell.scenarios.run_batch``'s fault-detection results.
+    unit : str
+        The reported unit (``-``: a count).
+    convert : callable
+        ``convert(value, normaliser_m, duration_s)``: the reported value of one run's
+        SI ``value``, given the deflection normaliser [m] and the run's duration [s].
+    """
+
+    name: str
+    source: str
+    unit: str
+    convert: Callable = field(repr=False)
+
+
+def _percent(value, normaliser_m, duration_s):
+    return float(percent_of(value, normaliser_m))
+
+
+def _mm(value, normaliser_m, duration_s):
+    return float(millimetres(value))
+
+
+def _hours(value, normaliser_m, duration_s):
+    return None if np.isnan(value) else float(hours(value))
+
+
+def _count(value, normaliser_m, duration_s):
+    return int(value)
+
+
+def _counts(value, normaliser_m, duration_s):
+    return [int(v) for v in value]
+
+
+def _per_day(value, normaliser_m, duration_s):
+    return float(per_day(value, duration_s))
+
+
+def _kwh(value, normaliser_m, duration_s):
+    return float(kilowatt_hours(value))
+
+
+def _mean_kw(value, normaliser_m, duration_s):
+    return float(kilowatts(value / duration_s))
+
+
+def _celsius(value, normaliser_m, duration_s):
+    return float(kelvin_to_celsius(value))
+
+
+#: Every reported metric of a run, in ``summary.json``'s order: the one place where a
+#: loop metric gets its name and its reported unit (°C for temperatures, mm for
+#: deflections, % of the nominal uncontrolled peak deflection for normalised ones,
+#: hours for times, kWh / kW for energy / power, ints for counts; NaN times are None).
+REPORTED_METRICS = (
+    ReportedMetric("peak_to_peak_pct", "peak_to_peak_m", "%", _percent),
+    ReportedMetric("peak_to_peak_mm", "peak_to_peak_m", "mm", _mm),
+    ReportedMetric("mid_span_max_pct", "mid_max_m", "%", _percent),
+    ReportedMetric("mid_span_min_pct", "mid_min_m", "%", _percent),
+    ReportedMetric("max_abs_deflection_pct", "abs_max_m", "%", _percent),
+    ReportedMetric("max_abs_deflection_mm", "abs_max_m", "mm", _mm),
+    ReportedMetric("time_to_hold_h", "hold_time_s", "h", _hours),
+    ReportedMetric("relay_operations_total", "relay_operations_total", "-", _count),
+    ReportedMetric("relay_operations_max_zone", "relay_operations_max_zone", "-", _count),
+    ReportedMetric("relay_operations_per_zone_per_day_max", "relay_operations_max_zone",
+                   "1/d", _per_day),
+    ReportedMetric("relay_operations_by_zone", "relay_operations_by_zone", "-", _counts),
+    ReportedMetric("heater_energy_kWh", "heater_energy_J", "kWh", _kwh),
+    ReportedMetric("mean_heater_power_kW", "heater_energy_J", "kW", _mean_kw),
+    ReportedMetric("max_blanket_temperature_degC", "blanket_max_K", "degC", _celsius),
+    ReportedMetric("flagged_zones", "flagged_zones", "-", _count),
+    ReportedMetric("false_alarms", "false_alarms", "-", _count),
+    ReportedMetric("first_detection_h", "first_detection_s", "h", _hours),
+    ReportedMetric("tc_flagged", "tc_flagged", "-", _count),
+    ReportedMetric("tc_false_alarms", "tc_false_alarms", "-", _count),
+    ReportedMetric("tc_missed", "tc_missed", "-", _count),
+    ReportedMetric("tc_first_detection_h", "tc_first_detection_s", "h", _hours),
+)
+
+
+def reported_metrics(metrics: LoopSummary | Mapping[str, np.ndarray], run: int,
+                     normaliser_m: float, duration_s: float) -> dict:
+    """One run's metrics as they are reported, by :data:`REPORTED_METRICS` (those whose
+    SI source ``metrics`` has), in its order.
+
+    Parameters
+    ----------
+    metrics : LoopSummary or mapping of str to ndarray
+        The runs' summary, or their SI metrics by name (:func:`loop_metrics`, or
+        ``turbineshell.scenarios.run_batch``'s results), runs on the last axis.
+    run : int
+        Which run.
+    normaliser_m : float
+        What deflection percentages are of: the nominal uncontrolled cooldown's peak
+        deflection [m].
+    duration_s : float
+        The run's duration, for the rates per day and the mean power [s].
+
+    Returns
+    -------
+    dict
+        Reported name -> value: float in the name's unit [°C, mm, %, h, kWh, kW, 1/d],
+        int for a count, a list of ints by zone, None for a time that never came.
+    """
+    if isinstance(metrics, LoopSummary):
+        metrics = loop_metrics(metrics)
+    return {m.name: m.convert(np.take(metrics[m.source], run, axis=-1), normaliser_m,
+                              duration_s)
+            for m in REPORTED_METRICS if m.source in metrics}
+
+
+__all__ = ["LoopSummary", "REPORTED_METRICS", "ReportedMetric", "Trajectory",
+           "loop_metrics", "relay_closings", "reported_metrics", "summary_of"]

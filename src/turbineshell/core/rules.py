@@ -1,20 +1,21 @@
 r"""The control rules of the cascaded controller, each written once.
 
-Every rule is an expression of arithmetic, comparisons and ``np.minimum`` /
-``np.maximum`` only, so the same function works on numpy arrays (the
-controller FMU and the in-process loop, which vectorise over runs) and on
+Every rule is an expression of arithmetic and comparisons, so the same function
+works on numpy arrays (the in-process loop and the thermocouple model, which
+vectorise over runs), on Python scalars (the controller's sample,
+:mod:`turbineshell.core.sample`, run by the controller FMU and the loop) and on
 scalars inside the compiled campaign kernel (numba compiles these very
-functions, :mod:`turbineshell.batch`). Booleans are negated with ``^ True``
-(``~`` is a bit flip on Python's scalar ``bool``). No rule calls another: numba
-compiles each on its own.
+functions, :mod:`turbineshell.batch`); the two that clip (:func:`reference_pair`,
+:func:`integral_update`) use the builtin ``min`` / ``max`` and take scalars only.
+Booleans are negated with ``^ True`` (``~`` is a bit flip on Python's scalar
+``bool``). No rule calls another: numba compiles each on its own. The order in
+which a sample applies them is written once too, in :mod:`turbineshell.core.sample`.
 
 Zone ``z`` of station ``j``: upper zone ``j``, lower zone ``n + j`` (zones
 1..n upper from the turbine end, n+1..2n lower; 17 under 7 for n = 10).
 """
 
 from __future__ import annotations
-
-import numpy as np
 
 
 def relay(on, t_zone_K, ref_K, half_band_K):
@@ -130,19 +131,18 @@ def reference_pair(base_K, correction_K, upper_out, lower_out, ref_min_K, ref_ma
 
     Parameters
     ----------
-    base_K : ndarray
+    base_K : float
         The reference before the correction [K].
-    correction_K : ndarray
+    correction_K : float
         The outer loop's correction ``c`` [K].
-    upper_out, lower_out : ndarray of bool
+    upper_out, lower_out : bool
         The station's zones out of the allocation.
     ref_min_K, ref_max_K : float
         Limits of a reference [K].
     """
     upper = base_K + (1.0 + lower_out) * correction_K
     lower = base_K - (1.0 + upper_out) * correction_K
-    return (np.minimum(np.maximum(upper, ref_min_K), ref_max_K),
-            np.minimum(np.maximum(lower, ref_min_K), ref_max_K))
+    return (min(max(upper, ref_min_K), ref_max_K), min(max(lower, ref_min_K), ref_max_K))
 
 
 def can_raise_differential(ref_upper_K, t_lower_K, ref_lower_K, upper_out, lower_out,
@@ -182,20 +182,20 @@ def integral_update(integral_K, rate_K_per_s, period_s, can_raise, can_lower, li
 
     Parameters
     ----------
-    integral_K : ndarray
+    integral_K : float
         The integral before [K].
-    rate_K_per_s : ndarray
+    rate_K_per_s : float
         Its rate (gain times error) [K/s].
     period_s : float
         Sample period [s].
-    can_raise, can_lower : ndarray of bool
+    can_raise, can_lower : bool
         Authority of the station (:func:`can_raise_differential`).
     limit_K : float
         Bound of the integral [K].
     """
     step = rate_K_per_s * period_s
     allowed = ((step > 0.0) & can_raise) | ((step < 0.0) & can_lower)
-    return np.minimum(np.maximum(integral_K + step * allowed, -limit_K), limit_K)
+    return min(max(integral_K + step * allowed, -limit_K), limit_K)
 
 
 def thermocouple_reading(true_K, mode, elapsed_s, frozen_K, bias_K, drift_K_per_s,
@@ -241,7 +241,7 @@ def residual_count(count, residual_K, threshold_K):
     threshold_K : ndarray
         Thresholds [K].
     """
-    return (count + 1) * (np.abs(residual_K) > threshold_K)
+    return (count + 1) * (abs(residual_K) > threshold_K)
 
 
 def flatline_count(count, reading_K, previous_K, tolerance_K):
@@ -257,7 +257,7 @@ def flatline_count(count, reading_K, previous_K, tolerance_K):
     tolerance_K : float
         Largest move of a frozen reading [K].
     """
-    return (count + 1) * (np.abs(reading_K - previous_K) <= tolerance_K)
+    return (count + 1) * (abs(reading_K - previous_K) <= tolerance_K)
 
 
 def sensor_flag(flagged, count, persistence, residual_K, previous_residual_K, jump_K,
@@ -289,6 +289,6 @@ def sensor_flag(flagged, count, persistence, residual_K, previous_residual_K, ju
         Plausible range [K].
     """
     return (flagged | (count >= persistence)
-            | (np.abs(residual_K - previous_residual_K) > jump_K)
+            | (abs(residual_K - previous_residual_K) > jump_K)
             | (flat_count >= flat_samples)
             | (reading_K < reading_min_K) | (reading_K > reading_max_K))

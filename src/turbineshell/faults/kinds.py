@@ -22,7 +22,7 @@ from turbineshell.core.sensors import (
     TC_STUCK,
 )
 from turbineshell.core.units import kelvin_to_celsius
-from turbineshell.fmu.interface import CONTROLLER, PLANT
+from turbineshell.fmu.descriptions import name_of
 
 N_ZONES = 20
 AIRGAP_DEFAULT = 20.0
@@ -58,7 +58,7 @@ class ParameterOverride:
     @property
     def variable(self) -> str:
         """The plant FMU parameter, e.g. ``heater_failed_7`` or ``loss_lower_factor``."""
-        return PLANT[self.field].name(self.zone)
+        return name_of("plant", self.field, self.zone)
 
     def apply(self, conditions):
         """``conditions`` with this parameter set (what the FMU parameter means).
@@ -94,7 +94,7 @@ class InputOverride:
     @property
     def variable(self) -> str:
         """The plant FMU input, ``heater_cmd_<zone>``."""
-        return PLANT[INPUT_FIELD].name(self.zone)
+        return name_of("plant", INPUT_FIELD, self.zone)
 
 
 @dataclass(frozen=True)
@@ -128,7 +128,7 @@ class SensorOverride:
     def variable(self) -> str:
         """The controller FMU input it overrides, ``T_zone_<zone>`` (the estimator's
         input of the same thermocouple gets the same reading)."""
-        return CONTROLLER[SENSOR_FIELD].name(self.zone)
+        return name_of("controller", SENSOR_FIELD, self.zone)
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,8 @@ import numpy as np
 
 from turbineshell.core.parameters import PlantConditions
 from turbineshell.core.sensors import SensorFaults
-from turbineshell.fmu.interface import PLANT, PLANT_ZONE_CONDITIONS
+from turbineshell.fmu.descriptions import name_of
+from turbineshell.fmu.interface import PLANT_ZONE_CONDITIONS
 
 from .kinds import FAULT_KINDS, N_ZONES, InputOverride, ParameterOverride, SensorOverride
 
@@ -115,9 +116,9 @@ def plant_fmu_parameters(conditions) -> dict:
     params = {}
     for name in PLANT_ZONE_CONDITIONS:
         for zone, value in enumerate(getattr(conditions, name), start=1):
-            params[PLANT[name].name(zone)] = value
+            params[name_of("plant", name, zone)] = value
     for name in conditions.scalar_factor_names():
-        params[PLANT[name].name()] = getattr(conditions, name)
+        params[name_of("plant", name)] = getattr(conditions, name)
     return params
 
 
@@ -163,7 +164,7 @@ class FaultSchedule:
     @property
     def from_start(self) -> bool:
         """Whether every plant-parameter fault and every input forcing starts at step 0
-        (what the compiled kernel takes; thermocouple onsets it takes at any step)."""
+        (the run is one stretch, :meth:`segments`)."""
         return (all(step == 0 for step, _ in self.plant_steps)
                 and not (self.forced_step[self.forced_input >= 0] > 0).any())
 
@@ -199,6 +200,30 @@ class FaultSchedule:
                 conditions = apply_faults(conditions, faults)
                 out.append(ConditionsChange(step=step, conditions=(conditions,)))
         return tuple(out)
+
+    def segments(self, base=None) -> list[tuple[int, PlantConditions, np.ndarray]]:
+        """The run cut where its plant or its forced inputs change:
+        ``(first step, plant conditions, forced input per zone)`` of each stretch, steps
+        ascending, the first at step 0 (``conditions`` and ``forced_input`` as they
+        stand over the stretch; -1 where a zone is not forced). What the compiled
+        kernel steps through; one stretch when every fault starts at t = 0.
+
+        Parameters
+        ----------
+        base : PlantConditions, optional
+            The plant the faults act on (default: the nominal plant).
+        """
+        forcing = self.forced_input >= 0
+        starts = sorted({0} | {step for step, _ in self.plant_steps}
+                        | {int(step) for step in self.forced_step[forcing]})
+        conditions, changes = self.conditions(base), dict(self.plant_steps)
+        out = []
+        for start in starts:
+            if start > 0 and start in changes:
+                conditions = apply_faults(conditions, changes[start])
+            forced = np.where(forcing & (self.forced_step <= start), self.forced_input, -1)
+            out.append((start, conditions, forced))
+        return out
 
     def parameter_changes(self) -> dict[int, dict]:
         """Step -> plant-FMU parameter values set there (values on the nominal plant,
@@ -305,18 +330,23 @@ class BatchColumns:
         The thermocouple faults, healthy columns where none.
     expected_latch : ndarray of int8, shape (n_zones, n_runs)
         The expected latches (:attr:`FaultSchedule.expected_latch`).
+    segments : list of list of (int, PlantConditions, ndarray)
+        Each run's stretches (:meth:`FaultSchedule.segments`): its plant and forced
+        inputs from each onset on (``conditions`` and ``input_override`` are the
+        first stretch's).
     """
 
     conditions: list
     input_override: np.ndarray
     sensor_faults: SensorFaults
     expected_latch: np.ndarray
+    segments: list
 
 
 def batch_columns(schedules, bases, dt_s: float) -> BatchColumns:
     """One :class:`FaultSchedule` per run, realised on its base plant, as the columns of
-    a batch whose faults start at t = 0 (thermocouple faults at their onsets): what
-    :func:`turbineshell.batch.simulate_batch` and the campaign's batches consume.
+    a batch, every fault at its onset: what :func:`turbineshell.batch.simulate_batch`
+    and the campaign's batches consume.
 
     Parameters
     ----------
@@ -330,9 +360,7 @@ def batch_columns(schedules, bases, dt_s: float) -> BatchColumns:
     Raises
     ------
     ValueError
-        For a schedule compiled for another step or with heater or plant faults after
-        t = 0 (a batch engine takes those from t = 0 only; onsets during a run:
-        :func:`~turbineshell.core.closed_loop.simulate`).
+        For a schedule compiled for another step or for another number of zones.
     """
     schedules, bases = list(schedules), list(bases)
     if len(schedules) != len(bases):
@@ -341,11 +369,9 @@ def batch_columns(schedules, bases, dt_s: float) -> BatchColumns:
         raise ValueError("schedules is empty: a batch needs at least one run")
     n_zones = schedules[0].n_zones
     for schedule in schedules:
-        if schedule.dt_s != dt_s or schedule.n_zones != n_zones or not schedule.from_start:
+        if schedule.dt_s != dt_s or schedule.n_zones != n_zones:
             raise ValueError(f"faults {' '.join(schedule.specs)!r}: a batch takes schedules "
-                             f"of {n_zones} zones compiled for its step ({dt_s} s) with "
-                             "heater and plant faults from t = 0 (onsets during a run: "
-                             "simulate)")
+                             f"of {n_zones} zones compiled for its step ({dt_s} s)")
     sensors = SensorFaults.healthy(n_zones, len(schedules))
     arrays = [sensors.mode.copy(), sensors.onset_step.copy(), sensors.bias_K.copy(),
               sensors.drift_K_per_s.copy()]
@@ -355,8 +381,10 @@ def batch_columns(schedules, bases, dt_s: float) -> BatchColumns:
             for a, name in zip(arrays, ("mode", "onset_step", "bias_K", "drift_K_per_s"),
                                strict=True):
                 a[:, i] = getattr(column, name)[:, 0]
+    segments = [s.segments(b) for s, b in zip(schedules, bases, strict=True)]
     return BatchColumns(
-        conditions=[s.conditions(b) for s, b in zip(schedules, bases, strict=True)],
-        input_override=np.array([s.forced_input for s in schedules]).T,
+        conditions=[run[0][1] for run in segments],
+        input_override=np.array([run[0][2] for run in segments]).T,
         sensor_faults=SensorFaults(*arrays),
-        expected_latch=np.array([s.expected_latch for s in schedules]).T)
+        expected_latch=np.array([s.expected_latch for s in schedules]).T,
+        segments=segments)

@@ -10,7 +10,9 @@ Both exit non-zero with a message on stderr if pythonfmu fails or a check finds 
 Post-processing of ``modelDescription.xml`` (idempotent):
 
 * ``<UnitDefinitions>`` with K (display degC), m (display mm), W, J, s, W/K and every other
-  unit found; ``unit``/``displayUnit`` on each Real from the description's trailing ``[unit]``;
+  unit found, from the declaration's unit table (``turbineshell.fmu.interface``:
+  ``UNIT_DEFINITIONS``, ``STANDARD_UNITS``); ``unit``/``displayUnit`` on each Real from the
+  description's trailing ``[unit]``;
 * ``<DefaultExperiment startTime="0">`` (stop/step come from the slave, see
   ``GuardedSlave.default_stop_time`` / ``default_step_size``);
 * ``<ModelStructure>`` ``<Outputs>`` and ``<InitialUnknowns>`` (PythonFMU issue #193).
@@ -46,9 +48,10 @@ import zipfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-from turbineshell.core.units import ZERO_CELSIUS_K
 from turbineshell.files import replaced_atomically
 from turbineshell.fmu.glue import MAX_STEP_S, parse_unit
+from turbineshell.fmu.interface import BASE_UNITS, STANDARD_UNITS
+from turbineshell.fmu.interface import UNIT_DEFINITIONS as KNOWN_UNITS
 
 __all__ = [
     "BuildError", "build_fmu", "postprocess_fmu", "install_guard", "has_guard", "guard_settings",
@@ -66,36 +69,11 @@ GUARD_SETTINGS = "resources/guard.txt"
 #: pythonfmu build options: the FMU states are implemented by GuardedSlave.
 PYTHONFMU_OPTIONS = ("--handle-state", "--serialize-state")
 
-# unit name -> (SI base-unit exponents, [(display unit, factor, offset)])
-KNOWN_UNITS: dict[str, tuple[dict[str, int], list[tuple[str, float, float]]]] = {
-    "K": ({"K": 1}, [("degC", 1.0, -ZERO_CELSIUS_K)]),
-    "m": ({"m": 1}, [("mm", 1000.0, 0.0)]),
-    "W": ({"kg": 1, "m": 2, "s": -3}, []),
-    "J": ({"kg": 1, "m": 2, "s": -2}, []),
-    "s": ({"s": 1}, []),
-    "W/K": ({"kg": 1, "m": 2, "s": -3, "K": -1}, []),
-    "J/K": ({"kg": 1, "m": 2, "s": -2, "K": -1}, []),
-    "mm": ({"m": 1}, []),
-    "kg": ({"kg": 1}, []),
-    "Pa": ({"kg": 1, "m": -1, "s": -2}, []),
-    "K/s": ({"K": 1, "s": -1}, []),
-    "W/m2": ({"kg": 1, "s": -3}, []),
-    "W/(m2.K)": ({"kg": 1, "s": -3, "K": -1}, []),
-    "1/s": ({"s": -1}, []),
-    "1/K": ({"K": -1}, []),
-    "K/m": ({"m": -1, "K": 1}, [("K/mm", 0.001, 0.0)]),
-    "kg/m": ({"kg": 1, "m": -1}, []),
-    "J/(kg.K)": ({"m": 2, "s": -2, "K": -1}, []),
-    "W/(m.K)": ({"kg": 1, "m": 1, "s": -3, "K": -1}, []),
-    "W.m/K": ({"kg": 1, "m": 3, "s": -3, "K": -1}, []),
-}
-STANDARD_UNITS = ("K", "m", "W", "J", "s", "W/K")
 # element order inside <fmiModelDescription> (FMI 2.0 schema)
 _ORDER = ["ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions",
           "LogCategories", "DefaultExperiment", "VendorAnnotations", "ModelVariables",
           "ModelStructure"]
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
-_BASE_ORDER = ["kg", "m", "s", "A", "K", "mol", "cd", "rad"]
 
 
 class BuildError(RuntimeError):
@@ -210,7 +188,7 @@ def postprocess_model_description(xml: bytes) -> bytes:
         u = ET.SubElement(units, "Unit", name=name)
         base, displays = KNOWN_UNITS.get(name, ({}, []))
         if base:
-            ET.SubElement(u, "BaseUnit", {k: str(base[k]) for k in _BASE_ORDER if k in base})
+            ET.SubElement(u, "BaseUnit", {k: str(base[k]) for k in BASE_UNITS if k in base})
         for dname, factor, offset in displays:
             attrs = {"name": dname}
             if factor != 1.0:

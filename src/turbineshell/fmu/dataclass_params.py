@@ -2,7 +2,10 @@
 
 The unit of each field is read from its SI suffix (``_K``, ``_W_per_K`` ...), so
 the FMU interface and the core share one naming convention and one set of
-defaults; the dataclass itself validates the values at initialisation.
+defaults; the dataclass itself validates the values at initialisation. The
+declaration of the FMUs' variables (:mod:`turbineshell.fmu.interface`) takes one
+parameter per field from :func:`scalar_field_specs`; a slave reads them back with
+:func:`read_scalar_fields`.
 """
 
 from __future__ import annotations
@@ -46,28 +49,34 @@ def scalar_fields(instance) -> list[tuple[str, float]]:
     return out
 
 
-def register_scalar_fields(
-    slave, instance, prefix: str = "", tunable: bool = False, differences: Iterable[str] = ()
-) -> dict:
-    """Register every float field of ``instance`` as a Real parameter of ``slave``.
+@dataclasses.dataclass(frozen=True)
+class FieldSpec:
+    """One float field of a core parameter dataclass as an FMU parameter."""
+
+    name: str  #: the field's name (the variable's, without a prefix)
+    value: float  #: the instance's value: the start
+    unit: str  #: as in the description's trailing brackets (``"K, difference"``, ``"-"``)
+    description: str  #: the docstring's first line of the field, without the unit
+    range: tuple[float, float] | None  #: the dataclass' ``RANGES`` entry
+
+
+def scalar_field_specs(instance, differences: Iterable[str] = ()) -> list[FieldSpec]:
+    """Every float field of ``instance`` as an FMU Real parameter, in order
+    (``turbineshell.fmu.interface`` declares one variable per field from it).
 
     Fields named in ``differences`` are temperature differences: their unit is
     written ``[K, difference]`` so that importers do not apply the degC offset.
 
-    Returns ``{field name: value reference}``. Each parameter gets the range
-    of the dataclass' ``RANGES`` (checked by the FMU glue when set); checks that
-    involve several fields stay in the dataclass' ``__post_init__``, run in the
-    slave's ``initialize``.
+    Each parameter gets the range of the dataclass' ``RANGES`` (checked by the FMU
+    glue when set); checks that involve several fields stay in the dataclass'
+    ``__post_init__``, run in the slave's ``initialize``.
     """
-    vrs = {}
-    for name, value in scalar_fields(instance):
-        unit = unit_of(name) + (", difference" if name in differences else "")
-        lo, hi = getattr(instance, "RANGES", {}).get(name, (None, None))
-        vrs[name] = slave.add_parameter_real(
-            prefix + name, f"{_doc_line(type(instance), name)} [{unit}]", value, lo, hi,
-            tunable=tunable,
-        )
-    return vrs
+    differences = set(differences)
+    ranges = getattr(instance, "RANGES", {})
+    return [FieldSpec(name, value, unit_of(name) + (", difference" if name in differences
+                                                   else ""),
+                      _doc_line(type(instance), name), ranges.get(name))
+            for name, value in scalar_fields(instance)]
 
 
 def _doc_line(cls, name: str) -> str:
@@ -79,5 +88,6 @@ def _doc_line(cls, name: str) -> str:
 
 
 def read_scalar_fields(slave, vrs: dict) -> dict:
-    """Current values of fields registered by :func:`register_scalar_fields`."""
+    """Current values of a slave's float-field parameters, ``{field name: value}``, from
+    ``vrs`` = ``{field name: value reference}``."""
     return {name: float(slave.values[vr]) for name, vr in vrs.items()}

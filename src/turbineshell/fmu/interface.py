@@ -1,38 +1,44 @@
-"""The FMUs' interface: one declaration of each FMU's ports and of the closed loop's wiring.
+"""The FMUs' interface, declared: every variable of the three FMUs, once.
 
-Every FMU variable name outside the core dataclasses' parameters is declared here,
-once: the slaves register their variables from these groups (:func:`register`), and
-the fmpy master, the OSP-IS configuration, the SSD, the wiring table of
-``docs/fmus.md``, the results files' columns and the fault injection take their
-names from them (``tests/test_ports.py`` checks that no other module spells them).
-
-Shape of the declaration:
+The declaration is written compactly as :class:`PortGroup` objects:
 
 * :class:`PortGroup`: one family of variables, ``pattern`` (``"heater_cmd_{zone}"``,
   ``"T_upper_{node}"``, ``"K_{i}_{j}"`` or a plain name), ``index`` (the index set:
   ``zone`` 1..20, ``station`` 1..10, ``node`` 0..11, ``element`` 1..5 beam elements,
   ``station_pair`` (i, j) row-major, or None for one scalar), causality, variability,
   type, unit (written as the description's trailing ``[unit]``, which the FMU build
-  turns into ``unit``/``displayUnit``: :attr:`PortGroup.display_unit`), range, start
-  and a description template (``{zone}`` becomes :func:`zone_label`);
-* :class:`FmuPorts`: one FMU's groups in registration order (value-reference order),
-  by key: :data:`PLANT`, :data:`ESTIMATOR`, :data:`CONTROLLER` (:data:`ELEMENTS` by
-  system element name);
-* :class:`Link`: one run of scalar connections output -> input of the closed loop,
-  :data:`LINKS` (what the Gauss-Seidel master exchanges, what the OSP-IS configuration
-  and the SSD connect); :func:`connections` expands them to one entry per scalar.
+  turns into ``unit``/``displayUnit``: :attr:`PortGroup.display_unit`), range (the
+  variables' min/max), start (one value, one per index, or a function giving them)
+  and a description template (``{zone}`` becomes :func:`zone_label`); the float fields
+  of the core's parameter dataclasses become one group each
+  (:func:`turbineshell.fmu.dataclass_params.scalar_field_specs`);
+* :class:`FmuPorts`: one FMU's groups in value-reference order and its model-level
+  attributes, by key: :data:`PLANT`, :data:`ESTIMATOR`, :data:`CONTROLLER`
+  (:data:`ELEMENTS` by system element name, :func:`element_of` for its other names);
+* the index sets, the unit table (:data:`UNIT_DEFINITIONS`, which the FMU build writes
+  too), the co-simulation capabilities and the accepted input ranges.
 
-Numpy-only (with the core), bundled into every FMU: no fmpy, no pythonfmu import.
+Built from it: each FMU's fmpy ``ModelDescription``, the lookups in it and the slaves'
+registration (:mod:`turbineshell.fmu.descriptions`), and the closed loop's wiring
+(:mod:`turbineshell.fmu.wiring`). The results files' columns are the declared names with
+their unit (:meth:`PortGroup.column`); ``tests/test_ports.py`` checks that no other
+module spells a declared name pattern.
+
+Bundled into every FMU with the core; imports neither fmpy nor pythonfmu.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import functools
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from turbineshell.core.controller import ControllerParameters
+from turbineshell.core import DeflectionModel, HotShutdownProfile, ShellParameters, ThermalModel
+from turbineshell.core.controller import MODE_FULL, ControllerParameters, controller_preset
 from turbineshell.core.deflection import BeamGeometry
 from turbineshell.core.parameters import PlantConditions, station_of
+from turbineshell.core.units import COOLDOWN_S, ZERO_CELSIUS_K
+from turbineshell.fmu.dataclass_params import scalar_field_specs
 
 N_PER_HALF = 10
 N_ZONES = 2 * N_PER_HALF
@@ -50,6 +56,11 @@ T_BLANKET_RANGE_K = (200.0, 4000.0)
 #: (the sample clock and the observer are set up at initialisation).
 FIXED_DURING_RUN = ("sample_period_s", "observer_process_noise_K", "observer_sensor_noise_K",
                     "observer_disturbance_K")
+#: Controller parameters that are temperature differences (``[K, difference]``: no degC
+#: offset in importers).
+CONTROLLER_DIFFERENCES = frozenset({
+    "hysteresis_K", "inner_offset_K", "observer_process_noise_K", "observer_sensor_noise_K",
+    "observer_disturbance_K"})
 
 #: Index sets of :attr:`PortGroup.index`.
 INDEX_SETS: dict[str | None, tuple] = {
@@ -60,17 +71,77 @@ INDEX_SETS: dict[str | None, tuple] = {
     "station_pair": tuple((i, j) for i in STATIONS for j in STATIONS),
     None: (None,),
 }
-#: Display unit the FMU build gives a unit (the first of ``turbineshell.fmu.build.KNOWN_UNITS``;
-#: a ``"K, difference"`` gets ``relativeQuantity`` instead).
-DISPLAY_UNITS = {"K": "degC", "m": "mm", "K/m": "K/mm"}
+#: Unit definitions of the model descriptions: unit -> (SI base-unit exponents,
+#: [(display unit, factor, offset)]); the FMU build writes the same table into the built
+#: modelDescription.xml (``turbineshell.fmu.build`` imports it as ``KNOWN_UNITS``).
+UNIT_DEFINITIONS: dict[str, tuple[dict[str, int], list[tuple[str, float, float]]]] = {
+    "K": ({"K": 1}, [("degC", 1.0, -ZERO_CELSIUS_K)]),
+    "m": ({"m": 1}, [("mm", 1000.0, 0.0)]),
+    "W": ({"kg": 1, "m": 2, "s": -3}, []),
+    "J": ({"kg": 1, "m": 2, "s": -2}, []),
+    "s": ({"s": 1}, []),
+    "W/K": ({"kg": 1, "m": 2, "s": -3, "K": -1}, []),
+    "J/K": ({"kg": 1, "m": 2, "s": -2, "K": -1}, []),
+    "mm": ({"m": 1}, []),
+    "kg": ({"kg": 1}, []),
+    "Pa": ({"kg": 1, "m": -1, "s": -2}, []),
+    "K/s": ({"K": 1, "s": -1}, []),
+    "W/m2": ({"kg": 1, "s": -3}, []),
+    "W/(m2.K)": ({"kg": 1, "s": -3, "K": -1}, []),
+    "1/s": ({"s": -1}, []),
+    "1/K": ({"K": -1}, []),
+    "K/m": ({"m": -1, "K": 1}, [("K/mm", 0.001, 0.0)]),
+    "K/(m.s)": ({"m": -1, "s": -1, "K": 1}, [("K/(mm.h)", 3.6, 0.0)]),
+    "kg/m": ({"kg": 1, "m": -1}, []),
+    "J/(kg.K)": ({"m": 2, "s": -2, "K": -1}, []),
+    "W/(m.K)": ({"kg": 1, "m": 1, "s": -3, "K": -1}, []),
+    "W.m/K": ({"kg": 1, "m": 3, "s": -3, "K": -1}, []),
+}
+#: Units every model description defines first, in this order (then the others it uses,
+#: sorted), as the FMU build writes them (``turbineshell.fmu.build`` imports these).
+STANDARD_UNITS = ("K", "m", "W", "J", "s", "W/K")
+#: Display unit of a unit (the first of :data:`UNIT_DEFINITIONS`; a ``"K, difference"``
+#: gets ``relativeQuantity`` instead).
+DISPLAY_UNITS = {unit: displays[0][0] for unit, (_, displays) in UNIT_DEFINITIONS.items()
+                 if displays}
 #: Units that mean dimensionless (no ``unit`` attribute).
 DIMENSIONLESS = ("-", "1", "")
+#: Order of the SI base units in a ``BaseUnit`` element.
+BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+#: What the model descriptions say generated them (the build's pythonfmu).
+GENERATION_TOOL = "PythonFMU 0.7.0"
+#: The co-simulation capabilities of every FMU (pythonfmu's, built with
+#: ``--handle-state --serialize-state``: ``turbineshell.fmu.build.PYTHONFMU_OPTIONS``).
+COSIMULATION_FLAGS = {
+    "needsExecutionTool": True, "canHandleVariableCommunicationStepSize": True,
+    "canInterpolateInputs": False, "canBeInstantiatedOnlyOncePerProcess": False,
+    "canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
+    "canNotUseMemoryManagementFunctions": True,
+}
 
 
 def zone_label(z: int) -> str:
     """``'zone 17 (lower half, station 7 from the turbine end)'``."""
     half, station = station_of(z, N_PER_HALF)
     return f"zone {z} ({half} half, station {station} from the turbine end)"
+
+
+@functools.cache
+def _hot_shutdown() -> tuple[tuple[float, ...], tuple[float, ...]]:
+    params = ShellParameters()
+    model = ThermalModel(params)
+    zone = model.zone_temperatures(model.initial_state())[:, 0]
+    deflection = DeflectionModel(params)
+    upper, lower = deflection.nodes_from_zones(zone, N_PER_HALF)
+    estimate = deflection.deflection(upper, lower)[:N_PER_HALF]
+    return tuple(zone.tolist()), tuple(estimate.tolist())
+
+
+def hot_shutdown_inputs() -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Zone temperatures [K] right after the nominal hot shutdown and their deflection
+    estimate [m]: the start values of the controller's inputs, so a standalone run
+    starts from a real state."""
+    return _hot_shutdown()
 
 
 @dataclass(frozen=True)
@@ -83,10 +154,15 @@ class PortGroup:
     causality: str  # "input", "output" or "parameter"
     variability: str  # "continuous", "discrete", "tunable" or "fixed"
     type: str  # "Real", "Integer" or "Boolean"
-    unit: str  # as in the description's trailing brackets; "-" = dimensionless
+    unit: str | None  # as in the description's trailing brackets; "-" = dimensionless,
+    # None: the description has no brackets
     description: str  # template: {zone} (a zone_label), {node}, {station}, {element}, {i}, {j}
-    start: float | bool = 0.0
+    #: One start value for every index, one per index (a tuple), or a function of no
+    #: arguments giving either (evaluated when the model description is built).
+    start: float | bool | tuple | Callable = 0.0
     range: tuple[float, float] | None = None
+    #: ``(dataclass name, field name)`` of the core parameter field the group carries.
+    field: tuple[str, str] | None = None
 
     @property
     def indices(self) -> tuple:
@@ -100,16 +176,38 @@ class PortGroup:
 
     @property
     def si_unit(self) -> str | None:
-        """The ``unit`` attribute of the built FMU's variables (None: dimensionless)."""
+        """The ``unit`` attribute of the variables (None: dimensionless or none)."""
+        if self.unit is None:
+            return None
         unit = self.unit.partition(",")[0].strip()
         return None if unit in DIMENSIONLESS else unit
 
     @property
     def display_unit(self) -> str | None:
-        """The ``displayUnit`` the built FMU gives the variables (None: none)."""
+        """The ``displayUnit`` of the variables (None: none)."""
         if self.si_unit is None or "," in self.unit:
             return None
         return DISPLAY_UNITS.get(self.si_unit)
+
+    @property
+    def relative_quantity(self) -> bool:
+        """True for a temperature difference (``[K, difference]``)."""
+        return self.unit is not None and self.unit.partition(",")[2].strip() == "difference"
+
+    @property
+    def initial(self) -> str:
+        """The FMI 2.0 ``initial`` of the variables (the default of their causality)."""
+        return "calculated" if self.causality == "output" else "exact"
+
+    def starts(self) -> tuple:
+        """The start value of every index, in order."""
+        start = self.start() if callable(self.start) else self.start
+        if isinstance(start, tuple | list):
+            if len(start) != len(self.indices):
+                raise ValueError(f"{self.key}: {len(start)} start values for "
+                                 f"{len(self.indices)} variables")
+            return tuple(start)
+        return (start,) * len(self.indices)
 
     def _fields(self, i) -> dict:
         if self.index == "station_pair":
@@ -133,11 +231,12 @@ class PortGroup:
         return self.name(i) + (f"_{unit}" if unit else "")
 
     def describe(self, i=None) -> str:
-        """The model-description text of index ``i``, ending with ``[unit]``."""
+        """The model-description text of index ``i``, ending with ``[unit]`` (if any)."""
         fields = self._fields(i)
         if self.index == "zone":
             fields["zone"] = zone_label(i)
-        return f"{self.description.format(**fields)} [{self.unit}]"
+        text = self.description.format(**fields)
+        return text if self.unit is None else f"{text} [{self.unit}]"
 
     def descriptions(self) -> list[str]:
         """:meth:`describe` of every index, in order."""
@@ -154,11 +253,16 @@ class PortGroup:
 
 
 class FmuPorts:
-    """One FMU's declared groups in registration order, by key."""
+    """One FMU's declared groups in value-reference order, by key, and its model-level
+    attributes (what :func:`model_description` builds from)."""
 
-    def __init__(self, model: str, groups: Iterable[PortGroup]):
+    def __init__(self, model: str, groups: Iterable[PortGroup], *, description: str,
+                 stop_time_s: float, step_size_s: float, author: str = "turbineshell",
+                 version: str = "0.1.0"):
         self.model = model
         self.groups = tuple(groups)
+        self.description, self.author, self.version = description, author, version
+        self.stop_time_s, self.step_size_s = stop_time_s, step_size_s
         self._by_key = {g.key: g for g in self.groups}
         assert len(self._by_key) == len(self.groups), model
 
@@ -175,6 +279,12 @@ class FmuPorts:
         """The groups of one causality (``"input"``, ``"output"``, ``"parameter"``)."""
         return tuple(g for g in self.groups if g.causality == causality)
 
+    def fields(self, dataclass_name: str) -> dict[str, str]:
+        """``{field name: group key}`` of the groups that carry the float fields of the
+        core dataclass ``dataclass_name``, in order."""
+        return {g.field[1]: g.key for g in self.groups
+                if g.field is not None and g.field[0] == dataclass_name}
+
     def lookup(self, name: str) -> PortGroup | None:
         """The group that declares variable ``name`` (None: not declared here)."""
         for g in self.groups:
@@ -184,11 +294,11 @@ class FmuPorts:
 
 
 def _g(key, pattern, index, causality, variability, type_, unit, description, start=None,
-       range_=None) -> PortGroup:
+       range_=None, field=None) -> PortGroup:
     if start is None:
         start = False if type_ == "Boolean" else 0.0
     return PortGroup(key, pattern, index, causality, variability, type_, unit, description,
-                     start, range_)
+                     start, range_, field)
 
 
 def _inputs(type_, *rows):
@@ -205,22 +315,42 @@ def _tunable(type_, *rows):
     return [_g(r[0], r[1], r[2], "parameter", "tunable", type_, *r[3:]) for r in rows]
 
 
+def _fixed(type_, *rows):
+    return [_g(r[0], r[1], r[2], "parameter", "fixed", type_, *r[3:]) for r in rows]
+
+
+def _dataclass_fields(instance, variability, prefix="", differences=()) -> list[PortGroup]:
+    """One Real parameter group per float field of a core dataclass instance (its value
+    the start, its ``RANGES`` entry the range, its docstring line the description)."""
+    return [_g(prefix + s.name, prefix + s.name, None, "parameter", variability, "Real",
+               s.unit, s.description.replace("{", "{{").replace("}", "}}"), s.value,
+               s.range, (type(instance).__name__, s.name))
+            for s in scalar_field_specs(instance, differences)]
+
+
 _CONTACT, _FACTOR = PlantConditions.CONTACT_RANGE, PlantConditions.FACTOR_RANGE
 _THRESHOLD = ControllerParameters.THRESHOLD_RANGE_K
 _OFF_K = ControllerParameters.THRESHOLD_OFF_K
 _ENDS = "(0 and 11: unheated end half-cells)"
+_SHELL = ShellParameters()
+_NOMINAL = controller_preset()  # the controller FMU's defaults: the robust design
 
-#: The plant FMU (fmus/plant): heater inputs, temperature and energy outputs, and the
-#: fault and variability parameters (tunable), before the core dataclasses' parameters.
+_ISOLATE = _inputs(
+    "Boolean",
+    ("isolate", "isolate_{zone}", "zone", "-",
+     "Isolation contactor of {zone} commanded open, true = heater de-energised whatever "
+     "its relay (acts only with isolation_contactors)"),
+)[0]
+
+#: The plant FMU (fmus/plant): heater inputs, temperature and energy outputs, the fault
+#: and variability parameters (tunable), then the core dataclasses' parameters (fixed).
 PLANT = FmuPorts("TurbineShellPlant", [
     *_inputs(
         "Boolean",
         ("heater_cmd", "heater_cmd_{zone}", "zone", "-",
          "Heater relay command of {zone}, true = on"),
-        ("isolate", "isolate_{zone}", "zone", "-",
-         "Isolation contactor of {zone} commanded open, true = heater de-energised whatever "
-         "its relay (acts only with isolation_contactors)"),
     ),
+    _ISOLATE,
     # outputs copied straight from the state vector first and contiguous (T_zone .. E_loss)
     *_outputs(
         "Real",
@@ -264,7 +394,26 @@ PLANT = FmuPorts("TurbineShellPlant", [
         ("axial_conduction_factor", "axial_conduction_factor", None, "-",
          "Multiplier of the axial conduction of both halves", 1.0, _FACTOR),
     ),
-])
+    # nominal physics and initial state: fixed, validated by the core dataclasses
+    *_dataclass_fields(_SHELL, "fixed"),
+    *_fixed(
+        "Boolean",
+        ("isolation_contactors", "isolation_contactors", None, "-",
+         "One isolation contactor in series with each zone's relay, opened by the "
+         f"{_ISOLATE.family} inputs; false: the paper's hardware", _SHELL.isolation_contactors),
+    ),
+    *_fixed(
+        "Real",
+        ("lower_loss_profile", "lower_loss_profile_{station}", "station", "-",
+         "Lower-half loss conductance at station {station} as a multiple of the upper one",
+         tuple(_SHELL.lower_loss_profile), (0.0, 1e3)),
+    ),
+    *_dataclass_fields(HotShutdownProfile(), "fixed", prefix="initial_",
+                       differences={"lower_excess_K"}),
+], description=(
+    "Steam-turbine HP-IP shell thermal plant (Geveci): two finite-difference shell halves "
+    "with Neumann ends, 20 blankets with binary heaters and contact resistance, lumped rotor"),
+    stop_time_s=COOLDOWN_S, step_size_s=60.0)
 #: The plant's zone-indexed condition parameters (PlantConditions fields of the same names).
 PLANT_ZONE_CONDITIONS = ("heater_failed", "heater_stuck_on", "contact_resistance_factor",
                          "ambient_loss_factor")
@@ -288,22 +437,43 @@ ESTIMATOR = FmuPorts("ShellDeflectionEstimator", [
         ("dT_element", "dT_element_{element}", "element", "K, difference",
          "Top-minus-bottom temperature differential of beam element {element}"),
     ),
-])
+    *_fixed(
+        "Boolean",
+        ("estimate_end_nodes", "estimate_end_nodes", None, None,
+         "Ignore inputs T_*_0 and T_*_11 and estimate the end cells from zones 1, 10, 11, 20",
+         True),
+    ),
+    *_fixed(
+        "Real",
+        ("span_m", "span_m", None, "m", "Bearing-to-bearing beam span L", _SHELL.span_m,
+         (0.1, 100.0)),
+        ("beam_depth_m", "beam_depth_m", None, "m", "Effective beam depth t_b (pi D / 4)",
+         _SHELL.beam_depth_m, (0.01, 20.0)),
+        ("thermal_expansion_per_K", "thermal_expansion_per_K", None, "1/K",
+         "Linear thermal expansion coefficient gamma", _SHELL.thermal_expansion_per_K,
+         (0.0, 1e-4)),
+    ),
+], description=(
+    "Stringed-beam vertical deflection of a steam-turbine shell (Geveci, Roark thermal bow), "
+    "5 elements, closed form; positive = upward (hogging) = upper half hotter"),
+    stop_time_s=3600.0, step_size_s=60.0)
 
-#: The controller FMU (fmus/controller): its inputs and outputs, then the indexed tunable
-#: parameters (registered between the core dataclass's, see the slave).
+#: The controller FMU (fmus/controller): its inputs (starting from the nominal hot
+#: shutdown) and outputs, then its parameters, tunable but for the thermocouple check's
+#: switch and the rated heater power; the defaults are the robust design.
 CONTROLLER = FmuPorts("CascadedShellController", [
     *_inputs(
         "Real",
-        ("T_zone", "T_zone_{zone}", "zone", "K", "Measured temperature of {zone}", 600.0,
-         T_RANGE_K),
+        ("T_zone", "T_zone_{zone}", "zone", "K", "Measured temperature of {zone}",
+         lambda: hot_shutdown_inputs()[0], T_RANGE_K),
         ("y_est", "y_est_{station}", "station", "m",
-         "Estimated deflection at zone station {station}, positive upward", 0.0, (-0.1, 0.1)),
+         "Estimated deflection at zone station {station}, positive upward",
+         lambda: hot_shutdown_inputs()[1], (-0.1, 0.1)),
         ("P_heater", "P_heater_{zone}", "zone", "W", "Heater power feedback of {zone}", 0.0,
          (0.0, 1e7)),
         ("T_blanket", "T_blanket_{zone}", "zone", "K",
-         "Blanket thermocouple of {zone}, for the over-temperature cutout", 600.0,
-         T_BLANKET_RANGE_K),
+         "Blanket thermocouple of {zone}, for the over-temperature cutout",
+         lambda: hot_shutdown_inputs()[0], T_BLANKET_RANGE_K),
     ),
     *_outputs(
         "Boolean",
@@ -333,130 +503,88 @@ CONTROLLER = FmuPorts("CascadedShellController", [
          "Temperature of {zone} the relay and the outer loop used: the reading, or the "
          "observer's estimate while the thermocouple is suspect"),
     ),
+    # the tunable parameters, contiguous from mode to flatline_samples
+    *_tunable("Integer", ("mode", "mode", None, "-",
+                          "Controller mode: 0 off (heaters never on), 1 inner loop only, 2 full",
+                          MODE_FULL, (0, 2))),
+    *_dataclass_fields(_NOMINAL, "tunable", differences=CONTROLLER_DIFFERENCES),
     *_tunable(
         "Real",
         ("natural_profile", "natural_profile_K_{station}", "station", "K",
-         "Natural axial shell temperature profile at station {station}", 600.0,
-         (200.0, 1500.0)),
+         "Natural axial shell temperature profile at station {station}",
+         tuple(_NOMINAL.natural_profile_K), (200.0, 1500.0)),
         ("y_desired", "y_desired_{station}", "station", "m",
          "Desired deflection at zone station {station}", 0.0, (-0.1, 0.1)),
         ("gain", "K_{i}_{j}", "station_pair", "K/m",
          "Outer-loop gain from the deflection error at station {j} to the references of "
-         "station {i} (paper: 50 K/mm = 5e4 K/m on the diagonal)", 0.0, (-1e9, 1e9)),
+         "station {i} (paper: 50 K/mm = 5e4 K/m on the diagonal)",
+         tuple(_NOMINAL.gain_K_per_m), (-1e9, 1e9)),
         ("integral_gain", "Ki_{i}_{j}", "station_pair", "K/(m.s)",
          "Integral gain from the deflection error at station {j} to the integral of station "
-         "{i} (0 everywhere: the paper's proportional loop)", 0.0, (-1e9, 1e9)),
+         "{i} (0 everywhere: the paper's proportional loop)",
+         tuple(_NOMINAL.integral_gain_K_per_m_s), (-1e9, 1e9)),
+    ),
+    # tunable too, so that a scenario can select the paper's controller at t = 0
+    *_tunable(
+        "Boolean",
+        ("accommodation", "accommodation", None, "-",
+         "Latch heater faults from the power feedback and re-allocate (false: the paper)",
+         _NOMINAL.accommodation),
+        ("isolation", "isolation", None, "-",
+         "Open a zone's isolation contactor when its relay is detected stuck closed (needs "
+         "accommodation)", _NOMINAL.isolation),
+    ),
+    *_tunable(
+        "Real",
         ("tc_threshold", "tc_threshold_{zone}", "zone", "K, difference",
          "Level threshold of the residual of the thermocouple of {zone}; 1000 never acts",
-         _OFF_K, _THRESHOLD),
+         tuple(_NOMINAL.residual_threshold_K), _THRESHOLD),
         ("tc_jump", "tc_jump_{zone}", "zone", "K, difference",
          "Jump threshold of the residual of the thermocouple of {zone} between two samples; "
-         "1000 never acts", _OFF_K, _THRESHOLD),
+         "1000 never acts", tuple(_NOMINAL.jump_threshold_K), _THRESHOLD),
     ),
-])
+    *_tunable(
+        "Integer",
+        ("residual_persistence", "residual_persistence", None, "-",
+         "Consecutive samples over its residual threshold that latch a thermocouple fault",
+         _NOMINAL.residual_persistence, (1, 10_000)),
+        ("flatline_samples", "flatline_samples", None, "-",
+         "Samples running with a zone reading moved by at most flatline_K that latch a "
+         "thermocouple fault (frozen)", _NOMINAL.flatline_samples, (1, 10_000_000)),
+    ),
+    # fixed: the observer is designed (and the check started) at initialisation
+    *_fixed(
+        "Boolean",
+        ("sensor_check", "sensor_check", None, "-",
+         "Check the zone thermocouples against the observer and use its estimate for the "
+         "faulty ones (false: the paper)", _NOMINAL.sensor_check),
+    ),
+    *_fixed(
+        "Real",
+        ("heater_power_W", "heater_power_W", None, "W",
+         "Rated heater power, for the feedback diagnostic", _SHELL.heater_power_W,
+         (1.0, 1e7)),
+    ),
+], description=(
+    "Cascaded shell-deflection controller (Geveci): relay per heating zone on references "
+    "from the natural axial profile and a hold temperature, plus deflection feedback K e"),
+    stop_time_s=COOLDOWN_S, step_size_s=60.0)
 
 #: The closed loop's system elements (the master's FMU instance names) and their ports.
 ELEMENTS: dict[str, FmuPorts] = {"plant": PLANT, "estimator": ESTIMATOR,
                                  "controller": CONTROLLER}
+#: Other names of the elements (the FMU keys of ``orchestration.interop.fmus.FMU_SOURCES``).
+ALIASES = {"deflection": "estimator"}
 
 
-@dataclass(frozen=True)
-class Link:
-    """Output ``start_group`` of element ``start`` at ``start_indices`` feeds input
-    ``end_group`` of element ``end`` at ``end_indices`` (pairwise)."""
-
-    start: str
-    start_group: str
-    start_indices: tuple
-    end: str
-    end_group: str
-    end_indices: tuple
-    note: str
-
-    def source(self) -> PortGroup:
-        """The output group the link starts from."""
-        return ELEMENTS[self.start][self.start_group]
-
-    def target(self) -> PortGroup:
-        """The input group the link ends in."""
-        return ELEMENTS[self.end][self.end_group]
-
-    @property
-    def type(self) -> str:
-        """The FMI type of the link's variables (both ends have it)."""
-        return self.source().type
-
-    def pairs(self) -> list[tuple[str, str]]:
-        """``(output name, input name)`` of every scalar connection, in order."""
-        return list(zip(self.source().names(self.start_indices),
-                        self.target().names(self.end_indices), strict=True))
-
-
-def _link(start, start_group, end, end_group, note, start_indices=ZONES, end_indices=None):
-    start_indices = tuple(start_indices)
-    end_indices = start_indices if end_indices is None else tuple(end_indices)
-    return Link(start, start_group, start_indices, end, end_group, end_indices, note)
-
-
-_UPPER_ZONES, _LOWER_ZONES = ZONES[:N_PER_HALF], ZONES[N_PER_HALF:]
-
-#: The closed loop (output -> input), in the order the OSP-IS configuration and the SSD
-#: list it; the Gauss-Seidel master's exchange within a step is
-#: plant -> estimator -> controller -> plant (``orchestration/cosim/master.py``).
-LINKS: tuple[Link, ...] = (
-    _link("plant", "T_zone", "estimator", "T_upper",
-          "upper-half thermocouples (zones 1-10) -> estimator upper nodes 1-10",
-          _UPPER_ZONES, STATIONS),
-    _link("plant", "T_zone", "estimator", "T_lower",
-          "lower-half thermocouples (zones 11-20) -> estimator lower nodes 1-10",
-          _LOWER_ZONES, STATIONS),
-    _link("estimator", "y_station", "controller", "y_est",
-          "deflection estimate at the zone stations -> outer loop", STATIONS),
-    _link("plant", "T_zone", "controller", "T_zone",
-          "zone thermocouples -> relays, outer loop, thermocouple check"),
-    _link("plant", "P_heater", "controller", "P_heater",
-          "heater power feedback -> heater-fault detection (accommodation)"),
-    _link("controller", "heater_cmd", "plant", "heater_cmd",
-          "relay commands -> heaters"),
-    _link("plant", "T_blanket", "controller", "T_blanket",
-          "blanket thermocouples -> over-temperature cutout"),
-    _link("controller", "isolate", "plant", "isolate",
-          "isolation-contactor commands -> contactors (with the plant's isolation_contactors)"),
-)
-
-
-def connections() -> list[tuple[str, str, str, str, str]]:
-    """``(start element, output, end element, input, type)`` of every scalar connection."""
-    return [(link.start, a, link.end, b, link.type) for link in LINKS for a, b in link.pairs()]
-
-
-def links(start: str, start_group: str, end: str) -> list[Link]:
-    """The links from ``start_group`` of ``start`` into element ``end``, in order."""
-    return [link for link in LINKS
-            if (link.start, link.start_group, link.end) == (start, start_group, end)]
-
-
-def readers(start: str, name: str) -> list[tuple[str, str]]:
-    """``(element, input)`` of every input the output ``name`` of ``start`` feeds."""
-    return [(end, b) for s, a, end, b, _ in connections() if (s, a) == (start, name)]
-
-
-# ---------------------------------------------------------------------- registration
-def register(slave, group: PortGroup):
-    """Register ``group`` on a :class:`~turbineshell.fmu.glue.GuardedSlave` at consecutive
-    value references; returns their slice (a scalar group: its value reference)."""
-    add = getattr(slave, f"add_{group.causality}_{group.type.lower()}")
-    args, kwargs = (group.start,), {}
-    if group.causality != "output" and group.type != "Boolean":
-        lo, hi = group.range if group.range is not None else (None, None)
-        args += (lo, hi)
-    if group.causality == "parameter":
-        kwargs["tunable"] = group.variability == "tunable"
-    vrs = slave.add_vector(add, group.names(), group.descriptions(), *args, **kwargs)
-    return vrs.start if group.scalar else vrs
-
-
-def register_all(slave, groups: Iterable[PortGroup]) -> dict:
-    """:func:`register` each of ``groups`` in order; value references by group key."""
-    return {g.key: register(slave, g) for g in groups}
-
+def element_of(name: str) -> str:
+    """The element name of ``name``: an element name, an alias or an FMU's model name."""
+    if name in ELEMENTS:
+        return name
+    if name in ALIASES:
+        return ALIASES[name]
+    for element, ports in ELEMENTS.items():
+        if name == ports.model:
+            return element
+    raise KeyError(f"no FMU {name!r}: valid names are {', '.join(ELEMENTS)} "
+                   f"(or {', '.join(ALIASES)})")

@@ -325,8 +325,9 @@ class SlaveStateMixin:
                 raise StateError("its state attributes differ from this FMU's: "
                                  f"missing {sorted(expected - leaves)[:5]}, "
                                  f"unknown {sorted(leaves - expected)[:5]}")
-            for path in sorted(leaves):
-                assign(scratch, path, self._checked_leaf(scratch, state, path))
+            for path in sorted(leaves):  # copies: the model updates its arrays in place
+                value = self._checked_leaf(scratch, state, path)
+                assign(scratch, path, value.copy() if isinstance(value, np.ndarray) else value)
         scratch.values = values.copy()
         return {k: v for k, v in vars(scratch).items() if k not in _NOT_STATE}
 

@@ -10,6 +10,7 @@
 Every name is re-exported here: ``from turbineshell.core.controller import X``.
 """
 
+from ..sample import FAULT_FAILED, FAULT_NONE, FAULT_STUCK
 from .designs import (
     BLANKET_RATING_K,
     CONTROLLER_NAMES,
@@ -23,9 +24,6 @@ from .designs import (
     controller_preset,
 )
 from .law import (
-    FAULT_FAILED,
-    FAULT_NONE,
-    FAULT_STUCK,
     CascadedController,
     hold_reached,
     outer_loop_correction,

@@ -84,7 +84,8 @@ from .. import rules
 from ..deflection import DeflectionModel
 from ..observer import ThermocoupleCheck, observer_design
 from ..parameters import HotShutdownProfile, ShellParameters
-from .parameters import BLANKET_LIMIT_OFF_K, MODE_FULL, MODE_OFF, ControllerParameters
+from ..sample import FAULT_NONE, controller_sample, run_by_run
+from .parameters import BLANKET_LIMIT_OFF_K, MODE_FULL, ControllerParameters
 
 
 def outer_loop_correction(cp: ControllerParameters, y_est_m: np.ndarray) -> np.ndarray:
@@ -136,11 +137,15 @@ def _correction(cp: ControllerParameters, y_est_m, correction_K):
 
 
 def _references_from_base(cp, base, correction, out=None):
-    """``clip(base +- correction)`` (upper zones +, lower zones -) [K]."""
+    """``clip(base +- correction)`` (upper zones +, lower zones -) [K], station by
+    station (:func:`turbineshell.core.rules.reference_pair`)."""
     n = cp.n_zones_per_half
     refs = np.empty((2 * n, base.shape[1])) if out is None else out
-    refs[:n], refs[n:] = rules.reference_pair(base, correction, False, False,
-                                              cp.reference_min_K, cp.reference_max_K)
+    correction = np.broadcast_to(correction, base.shape)
+    for (j, r), b in np.ndenumerate(base):
+        refs[j, r], refs[n + j, r] = rules.reference_pair(
+            float(b), float(correction[j, r]), False, False, cp.reference_min_K,
+            cp.reference_max_K)
     return refs
 
 
@@ -164,8 +169,6 @@ def relay_update(
     return rules.relay(heater_on, t_zone, refs, 0.5 * hysteresis_K)
 
 
-#: Latched heater fault of a zone (:attr:`CascadedController.fault_kind`).
-FAULT_NONE, FAULT_FAILED, FAULT_STUCK = 0, 1, 2
 
 
 class CascadedController:
@@ -173,7 +176,9 @@ class CascadedController:
 
     The controller executes at integer multiples of ``sample_period_s``; call
     :meth:`execute` with the measurements at such an instant and hold the
-    returned commands until the next one.
+    returned commands until the next one. A sample is
+    :func:`turbineshell.core.sample.controller_sample`, run by run (the very function
+    the campaign kernel compiles).
 
     Parameters
     ----------
@@ -188,19 +193,23 @@ class CascadedController:
         Zone references of the last sample [K].
     integral_K : ndarray, shape (n, n_runs)
         Integral of the outer loop per station [K].
+    correction_K : ndarray, shape (n, n_runs)
+        The correction ``c`` of the last sample (integral included) [K].
     fault_kind : ndarray of int, shape (2 n, n_runs)
         Latched fault per zone: ``FAULT_NONE``, ``FAULT_FAILED``, ``FAULT_STUCK``.
     detection_time_s : ndarray, shape (2 n, n_runs)
         Time of the sample that latched the fault [s] (NaN: none).
     isolate : ndarray of bool, shape (2 n, n_runs)
         Isolation contactor commanded open.
+    closings : ndarray of int, shape (2 n, n_runs)
+        Relay closings so far per zone.
     """
 
     #: The attributes that change from sample to sample (what an FMU state must hold;
     #: everything else follows from ``cp``).
     STATE_FIELDS = ("heater_on", "heater_on_before", "references", "cooled_to", "base",
                     "integral_K", "fault_kind", "detection_time_s", "isolate",
-                    "readings_used_K")
+                    "readings_used_K", "closings", "correction_K")
 
     def __init__(self, cp: ControllerParameters, n_runs: int = 1):
         self.cp = cp
@@ -215,9 +224,11 @@ class CascadedController:
         #: base reference of each station, max(hold profile, cooled_to) [K]
         self.base = np.empty((n, n_runs))
         self.integral_K = np.zeros((n, n_runs))
+        self.correction_K = np.zeros((n, n_runs))
         self.fault_kind = np.zeros((2 * n, n_runs), dtype=np.int8)
         self.detection_time_s = np.full((2 * n, n_runs), np.nan)
         self.isolate = np.zeros((2 * n, n_runs), dtype=bool)
+        self.closings = np.zeros((2 * n, n_runs), dtype=np.int64)
         #: the thermocouple check (``sensor_check``), else None
         self.check = thermocouple_check(cp, n_runs) if cp.sensor_check else None
         #: the readings the relays and the outer loop used at the last sample [K]
@@ -235,6 +246,7 @@ class CascadedController:
             The new parameters.
         """
         self.cp = cp
+        self.__dict__.pop("_reading_rows", None)  # the gains may have changed
         if self.check is not None:
             self.check.retune(cp.residual_threshold_K, cp.residual_persistence,
                               cp.reading_min_K, cp.reading_max_K, cp.flatline_K,
@@ -259,7 +271,7 @@ class CascadedController:
         t_zone : ndarray, shape (2 n, n_runs)
             Zone temperatures [K].
         y_est_m : ndarray, shape (n, n_runs), optional
-            Deflection estimate at the zone stations [m] (``MODE_FULL``).
+            Deflection estimate at the zone stations from ``t_zone`` [m] (``MODE_FULL``).
         correction_K, integral_rate_K_per_s : ndarray, shape (n, n_runs), optional
             Instead of ``y_est_m``: ``K (y_des - y_est)`` [K] and
             ``K_i (y_des - y_est)`` [K/s] (a batch folds both into its output map).
@@ -272,67 +284,64 @@ class CascadedController:
         time_s : float
             Time of this sample [s], recorded as the detection time of a new fault.
         """
-        cp, n = self.cp, self.cp.n_zones_per_half
+        cp = self.cp
+        t_zone = np.asarray(t_zone, float)
+        cutout = cp.blanket_limit_K < BLANKET_LIMIT_OFF_K
+        if cutout and t_blanket_K is None:
+            raise ValueError("blanket_limit_K below 1e4 K needs the blanket temperatures")
+        control, integrating = self._control_rows(y_est_m, correction_K,
+                                                  integral_rate_K_per_s)
+        used = t_zone
         if self.check is not None:
-            t_zone, y_est_m, correction_K, integral_rate_K_per_s = self._validated(
-                t_zone, y_est_m, correction_K, integral_rate_K_per_s, drawing, time_s)
-        self.readings_used_K = t_zone
-        # running minimum of each station's cooler zone, floored at the hold profile
-        # (kept apart: the hold profile is tunable, the running minimum must survive it)
-        self.cooled_to = np.minimum(self.cooled_to, np.minimum(t_zone[:n], t_zone[n:]))
-        self.base = np.maximum(self.cooled_to, cp.hold_column)
-        if cp.mode == MODE_OFF:
-            self.heater_on = np.zeros_like(self.heater_on)
-            self.references[:] = cp.reference_min_K
-            return self.heater_on
-        if cp.accommodation and drawing is not None:
-            self._latch_faults(drawing, time_s)
-        out = self.out_of_allocation
-        correction, rate = self._correction(y_est_m, correction_K, integral_rate_K_per_s)
-        half = 0.5 * cp.hysteresis_K
-        ref_u, ref_l = rules.reference_pair(self.base, correction, out[:n], out[n:],
-                                            cp.reference_min_K, cp.reference_max_K)
-        self.references = np.concatenate([ref_u, ref_l])
-        self.heater_on_before = self.heater_on
-        permitted = True
-        if cp.blanket_limit_K < BLANKET_LIMIT_OFF_K:
-            if t_blanket_K is None:
-                raise ValueError("blanket_limit_K below 1e4 K needs the blanket temperatures")
-            permitted = rules.blanket_permits(t_blanket_K, cp.blanket_limit_K)
-        self.heater_on = rules.zone_command(
-            rules.relay(self.heater_on, t_zone, self.references, half), permitted, out)
-        if rate is not None:
-            can_raise = rules.can_raise_differential(
-                ref_u, t_zone[n:], ref_l, out[:n], out[n:], cp.reference_max_K, half)
-            can_lower = rules.can_raise_differential(
-                ref_l, t_zone[:n], ref_u, out[n:], out[:n], cp.reference_max_K, half)
-            self.integral_K = rules.integral_update(
-                self.integral_K, rate, cp.sample_period_s, can_raise, can_lower,
-                cp.integral_limit_K)
+            used = self.check.update(t_zone, self.heater_on if drawing is None else drawing,
+                                     time_s)
+        flagged = self.sensor_flagged
+        blanket = t_zone if t_blanket_K is None else np.asarray(t_blanket_K, float)
+        feedback = self.heater_on if drawing is None else np.asarray(drawing, bool)
+        settings = (cp.mode, bool(cp.accommodation and drawing is not None),
+                    bool(cp.isolation), integrating, cutout, 0.5 * cp.inner_offset_K,
+                    0.5 * cp.hysteresis_K, cp.reference_min_K, cp.reference_max_K,
+                    cp.blanket_limit_K, cp.sample_period_s, cp.integral_limit_K)
+        # new arrays for what callers hold on to (the commands before, the contactors)
+        self.heater_on, self.isolate = self.heater_on.copy(), self.isolate.copy()
+        states = (self.heater_on, self.heater_on_before, self.fault_kind,
+                  self.detection_time_s, self.isolate, self.references, self.cooled_to,
+                  self.base, self.integral_K, self.correction_K, self.closings)
+        # without the check the readings are used as given and the rows are not read
+        rows = self._reading_rows if self.check is not None else control
+        run_by_run(controller_sample, states, (used, t_zone, blanket, feedback, flagged,
+                                               control),
+                   rows, cp.hold_profile_K.tolist(), settings, time_s)
+        self.readings_used_K = used
         return self.heater_on
 
-    def _validated(self, t_zone, y_est_m, correction_K, integral_rate_K_per_s, drawing,
-                   time_s):
-        """The thermocouple check: the readings with the flagged ones replaced by the
-        observer's estimate, and the deflection estimate (or the corrections made from
-        it) moved by what the replacement changes (the estimate is linear in them)."""
-        drawing = self.heater_on if drawing is None else drawing
-        validated = self.check.update(t_zone, drawing, time_s)
-        if not self.check.suspect.any():
-            return t_zone, y_est_m, correction_K, integral_rate_K_per_s
-        moved = self._estimate_map @ (validated - t_zone)  # [m] at the zone stations
-        if y_est_m is not None:
-            y_est_m = y_est_m + moved
-        if correction_K is not None:
-            correction_K = correction_K - self.cp.gain_matrix @ moved
-        if integral_rate_K_per_s is not None:
-            integral_rate_K_per_s = integral_rate_K_per_s - self.cp.integral_matrix @ moved
-        return validated, y_est_m, correction_K, integral_rate_K_per_s
+    def _control_rows(self, y_est_m, correction_K, integral_rate_K_per_s):
+        """``(control, integrating)``: ``K e`` [K] over ``K_i e`` [K/s],
+        ``(2 n, n_runs)``, and whether the integral moves at this sample."""
+        cp, n = self.cp, self.cp.n_zones_per_half
+        control = np.zeros((2 * n, self.n_runs))
+        if cp.mode != MODE_FULL:
+            return control, False
+        if correction_K is None and y_est_m is None:
+            raise ValueError("MODE_FULL needs the deflection estimate y_est_m or "
+                             "correction_K")
+        error = None if y_est_m is None else cp.desired_deflection - y_est_m
+        control[:n] = cp.gain_matrix @ error if correction_K is None else correction_K
+        rate = integral_rate_K_per_s
+        if rate is None and error is not None and cp.has_integral:
+            rate = cp.integral_matrix @ error
+        if rate is not None and cp.has_integral:
+            control[n:] = rate
+        return control, bool(rate is not None and cp.has_integral)
 
     @cached_property
-    def _estimate_map(self) -> np.ndarray:
+    def _reading_rows(self) -> np.ndarray:
+        """What a zone reading's change adds to the control rows, ``-[K; K_i] E``,
+        ``(2 n, 2 n)`` (:class:`~turbineshell.core.closed_loop.OutputMap`'s
+        ``reading_rows``)."""
         n = self.cp.n_zones_per_half
-        return DeflectionModel(ShellParameters(n_zones_per_half=n)).zone_estimate_map(n)
+        estimate = DeflectionModel(ShellParameters(n_zones_per_half=n)).zone_estimate_map(n)
+        return -np.concatenate([self.cp.gain_matrix, self.cp.integral_matrix]) @ estimate
 
     @property
     def sensor_flagged(self) -> np.ndarray:
@@ -348,29 +357,6 @@ class CascadedController:
         if self.check is None:
             return np.full(self.heater_on.shape, np.nan)
         return self.check.detection_time_s
-
-    def _correction(self, y_est_m, correction_K, integral_rate_K_per_s):
-        """``(c, K_i e)``: what the references add to (upper) and subtract from (lower)
-        the base [K] (:func:`_correction` plus the integral), and the integral's rate
-        [K/s] (None without integral action)."""
-        cp = self.cp
-        correction = _correction(cp, y_est_m, correction_K)
-        if cp.mode != MODE_FULL or not cp.has_integral:
-            return correction, None
-        if integral_rate_K_per_s is None and y_est_m is not None:
-            integral_rate_K_per_s = cp.integral_matrix @ (cp.desired_deflection - y_est_m)
-        return correction + self.integral_K, integral_rate_K_per_s
-
-    def _latch_faults(self, drawing: np.ndarray, time_s: float) -> None:
-        """Flag the zones whose power feedback contradicts the held command (latched)."""
-        fresh = self.fault_kind == FAULT_NONE
-        failed = rules.feedback_failed(self.heater_on, self.heater_on_before, drawing) & fresh
-        stuck = rules.feedback_stuck(self.heater_on, self.heater_on_before, drawing) & fresh
-        self.fault_kind[failed] = FAULT_FAILED
-        self.fault_kind[stuck] = FAULT_STUCK
-        self.detection_time_s[failed | stuck] = time_s
-        if self.cp.isolation:
-            self.isolate = self.fault_kind == FAULT_STUCK
 
 
 def thermocouple_check(cp: ControllerParameters, n_runs: int = 1) -> ThermocoupleCheck:

@@ -13,10 +13,10 @@ from functools import cached_property
 import numpy as np
 
 from ..parameters import HotShutdownProfile, ShellParameters
+from ..sample import MODE_FULL, MODE_INNER, MODE_OFF
 from ..units import ZERO_CELSIUS_K, celsius_to_kelvin
 from ..validation import check_fields, check_int_range, check_range, check_vector
 
-MODE_OFF, MODE_INNER, MODE_FULL = 0, 1, 2
 #: ``blanket_limit_K`` that means "no over-temperature cutout" [K].
 BLANKET_LIMIT_OFF_K = 1.0e4
 MODE_NAMES = {"off": MODE_OFF, "inner": MODE_INNER, "full": MODE_FULL}

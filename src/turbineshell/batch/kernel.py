@@ -1,0 +1,345 @@
+"""The compiled kernel of the batch engine (see :mod:`turbineshell.batch`): the closed
+loop of every run, run by run, compiled by numba once per layout."""
+
+from __future__ import annotations
+
+import functools
+import types
+
+import numba
+import numpy as np
+
+from ..core import rules, sample
+from . import _products
+from .codegen import EXACT_OUT_ROWS, EXACT_STEP_ROWS, OUT_BLOCK, STEP_BLOCK
+
+
+def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control: int):
+    """The kernel for ``nz`` zones, ``n_diff`` node differentials, ``n_st`` stations,
+    ``n_temperatures`` states and ``n_control`` controller rows of the output map
+    (``n`` without integral action, ``2 n`` with), which it holds as constants: its
+    short loops then unroll and vectorise (10 % faster than with the sizes read from
+    the arrays), and the default layout's products skip their padding rows. numba
+    caches one machine code per layout."""
+    exact_step = n_temperatures == EXACT_STEP_ROWS <= STEP_BLOCK
+    n_out_rows = n_control + n_st
+    exact_out = n_out_rows in EXACT_OUT_ROWS and n_out_rows <= OUT_BLOCK
+    out_exact = _out_exact[n_out_rows] if exact_out else _out_product
+    integrating = n_control > nz // 2
+    effective_heater, thermocouple_reading = _rules["effective_heater"], \
+        _rules["thermocouple_reading"]
+    controller_sample, observer_test, substitute = (
+        _samples["controller_sample"], _samples["observer_test"], _samples["substitute"])
+
+    def kernel(plant, layout, control, timing, results, sensing):
+        """Closed loop of every run, run by run (compiled by numba; see the module docstring).
+
+        Five tuples, named by what they hold (see :func:`simulate_batch`, which packs them):
+        ``plant = (step_t, gam_t, group, pass_, on, x0, seg_ptr, seg_start)``,
+        ``layout = (zones, diffs,
+        blanket0)``, ``control = (out_t, offset, hold, mode, half_band, inner_corr,
+        ref_min, ref_max, logic, blanket_limit, integral_limit)``, ``timing = (n_steps,
+        sample_every, dt_s)`` and the outputs it fills, ``results = (y_max, y_min,
+        blanket_max, relay_operations, on_steps, fault_kind, detection_s, rec_t,
+        rec_cmd)``.
+
+        Run ``r``'s stretches are ``seg_ptr[r]`` to ``seg_ptr[r + 1] - 1``; stretch ``s``
+        starts at step ``seg_start[s]`` with system ``group[s]`` and the input masks
+        ``pass_[s]``, ``on[s]``, and ``on_steps[s]`` counts its heater steps; ``x0[r]`` is
+        run ``r``'s initial state. System ``g`` is ``step_t[g]``, the columns of
+        ``[Phi | gamma]`` in blocks of :data:`STEP_BLOCK` rows,
+        ``(n_blocks, n_temperatures + 1, STEP_BLOCK)`` (zero rows pad the last block;
+        row ``n_temperatures`` is the identity on the constant 1), and
+        ``gam_t[g]``, the heater columns of ``Gamma`` as rows in the same blocks,
+        ``(n_blocks, n_zones, STEP_BLOCK)``: a step is one product plus one row per heater
+        that is on. ``out_t`` maps the node differentials ``T_u,i - T_l,i`` (``i`` in
+        node order) to the outer-loop correction ``K e`` (first ``n``), with integral
+        action ``K_i e`` (next ``n``), then the true deflection (``n_stations``), in
+        blocks of :data:`OUT_BLOCK` outputs, ``(n_blocks, n_differentials, OUT_BLOCK)``.
+        ``zones = (upper, lower)``: state index of zone 1 and of zone n + 1 (zones of a
+        half are consecutive states), ``diffs`` the same for node 0 of each half.
+        ``logic = (accommodation, isolation acting)``. Arrays are run-major:
+        ``(n_runs, ...)``. The control rules are :mod:`turbineshell.core.rules`.
+
+        ``sensing = (s_mode, s_onset, s_bias, s_drift, s_any, checking, ob_phi, ob_gam,
+        ob_gain, ob_c, ob_x0, n_dist, ob_mt, ob_heat, ob_gain_t, thresholds, persistence,
+        jumps, flat_tol, flat_n, read_min, read_max, est_rows, open_K, sensor_s,
+        residual_max)``: the thermocouple faults
+        per run and zone (:class:`~turbineshell.core.sensors.SensorFaults`), whether the
+        controller checks its thermocouples, the observer's matrices
+        (:func:`~turbineshell.core.observer.observer_design`, ``ob_gam``'s last column
+        the ambient input; its last ``n_dist`` states the zones' disturbances, stepped
+        by their structure, not by the dense matrix; ``ob_mt``, ``ob_heat`` and
+        ``ob_gain_t`` the same prediction and gain in the blocked layout of the plant's
+        step and output products), the test's settings, ``est_rows``
+        what a reading's change adds to the controller rows (``-[K; K_i] E``), the
+        open-circuit reading, and the outputs: when each thermocouple was flagged [s]
+        and its largest |residual| [K].
+        The order is :class:`~turbineshell.core.observer.ThermocoupleCheck.update`'s.
+        """
+        step_t, gam_t, group, pass_, on, x0, seg_ptr, seg_start = plant
+        zones, diffs, blanket0 = layout
+        (out_t, offset, hold, mode, half_band, inner_corr, ref_min, ref_max, logic,
+         blanket_limit, integral_limit) = control
+        n_steps, sample_every, dt_s = timing
+        (y_max, y_min, blanket_max, relay_operations, on_steps, fault_kind, detection_s,
+         rec_t, rec_cmd) = results
+        (s_mode, s_onset, s_bias, s_drift, s_any, checking, ob_phi, ob_gam, ob_gain, ob_c,
+         ob_x0, n_dist, ob_mt, ob_heat, ob_gain_t, thresholds, persistence, jumps, flat_tol,
+         flat_n, read_min, read_max, est_rows, open_K, sensor_s, residual_max) = sensing
+        n = nz // 2
+        n_runs, nt = x0.shape
+        n_blocks = step_t.shape[1]
+        rows = n_blocks * STEP_BLOCK
+        n_out = out_t.shape[0] * OUT_BLOCK
+        record = rec_t.shape[1] > 0
+        accommodating, isolating = logic[0], logic[1]
+        period = sample_every * dt_s
+        x = np.zeros(max(rows, nt + 1))
+        xn = np.zeros(rows)
+        d = np.empty(n_diff)
+        out = np.zeros(n_out)
+        cmd = np.zeros(nz, np.bool_)
+        before = np.zeros(nz, np.bool_)  # the commands of the sample before the last
+        eff = np.zeros(nz, np.bool_)  # energised over the last step: the power feedback
+        isolated = np.zeros(nz, np.bool_)
+        active = np.zeros(nz, np.int64)
+        zone_ops = np.zeros(nz, np.int64)
+        heated = np.zeros(nz, np.int64)
+        bz = np.empty(nz)
+        refs = np.empty(nz)
+        tz = np.empty(nz)
+        cooled = np.empty(n)
+        corr = np.empty(n)
+        integral = np.zeros(n)
+        ymax = np.empty(n_st)
+        ymin = np.empty(n_st)
+        zu, zl, du, dl = zones[0], zones[1], diffs[0], diffs[1]
+        # the thermocouples: readings, what the controller uses, the observer
+        reading = np.empty(nz)
+        used = np.empty(nz)
+        frozen = np.zeros(nz)
+        no = ob_phi.shape[0]  # observer states: the temperatures, and any disturbances
+        nt_ob = no - n_dist
+        blocked_ob = checking and nt_ob == EXACT_STEP_ROWS
+        xt = np.ones(nt_ob + 1)  # the temperatures and the constant 1 of the blocked step
+        gain_out = np.zeros(ob_gain_t.shape[0] * OUT_BLOCK)
+        xh = np.empty(no)
+        prior = np.empty(no)
+        innovation = np.empty(nz)
+        last_e = np.zeros(nz)
+        over = np.zeros(nz, np.int64)
+        flat = np.zeros(nz, np.int64)
+        previous = np.empty(nz)
+        tc_flag = np.zeros(nz, np.bool_)
+        suspect = np.zeros(nz, np.bool_)
+        jump_max = np.zeros(nz)
+        predicted = np.empty(nz)
+        base = np.empty(n)
+        control_rows = np.empty(n_control)
+        ctl_settings = (mode, accommodating, isolating, integrating, True, inner_corr,
+                        half_band, ref_min, ref_max, blanket_limit, period, integral_limit)
+        ob_settings = (thresholds, jumps, persistence, flat_tol, flat_n, read_min, read_max)
+        for r in range(n_runs):
+            seg, last_seg = seg_ptr[r], seg_ptr[r + 1] - 1  # the run's first stretch
+            next_start = seg_start[seg + 1] if seg < last_seg else n_steps + 1
+            phi_t, gam = step_t[group[seg]], gam_t[group[seg]]
+            x[:nt] = x0[r]
+            x[nt] = 1.0
+            bz[:] = -np.inf
+            cmd[:] = False
+            before[:] = False
+            eff[:] = False
+            isolated[:] = False
+            zone_ops[:] = 0
+            heated[:] = 0
+            cooled[:] = np.inf
+            integral[:] = 0.0
+            ymax[:] = -np.inf
+            ymin[:] = np.inf
+            n_active = 0
+            countdown = 0
+            switched = True  # build the list at the first sample
+            faulty_tc = s_any[r]
+            xh[:] = ob_x0
+            started = False
+            over[:] = 0
+            flat[:] = 0
+            previous[:] = np.nan
+            last_e[:] = 0.0
+            tc_flag[:] = False
+            suspect[:] = False
+            jump_max[:] = 0.0
+            ctl_state = (cmd, before, fault_kind[r], detection_s[r], isolated, refs, cooled,
+                         base, integral, corr, zone_ops)
+            ob_state = (last_e, residual_max[r], jump_max, over, flat, previous, tc_flag,
+                        suspect, sensor_s[r], innovation)
+            for k in range(n_steps + 1):
+                if k == next_start:  # a fault sets in: the next stretch's plant and inputs
+                    on_steps[seg] = heated
+                    heated[:] = 0
+                    seg += 1
+                    next_start = seg_start[seg + 1] if seg < last_seg else n_steps + 1
+                    phi_t, gam = step_t[group[seg]], gam_t[group[seg]]
+                    switched = True
+                # node differentials; from them the controller rows (out[:n_control]) and
+                # the true deflection (out[n_control:]), whose extremes are the metrics
+                for m in range(n_diff):
+                    d[m] = x[du + m] - x[dl + m]
+                if exact_out:
+                    out_exact(out_t[0], d, out)
+                else:
+                    for b in range(out_t.shape[0]):
+                        _out_product(out_t[b], d, out[b * OUT_BLOCK:])
+                for s in range(n_st):
+                    ymax[s] = max(ymax[s], out[n_control + s])
+                    ymin[s] = min(ymin[s], out[n_control + s])
+                for z in range(nz):
+                    bz[z] = max(bz[z], x[blanket0 + z])
+                if record:
+                    for i in range(nt):
+                        rec_t[r, k, i] = x[i]
+                if k == n_steps:
+                    break
+                if faulty_tc:  # a stuck thermocouple freezes at its onset step
+                    for z in range(nz):
+                        if s_mode[r, z] == 2 and s_onset[r, z] == k:
+                            frozen[z] = x[zu + z] if z < n else x[zl + z - n]
+                if countdown == 0:  # a controller sample (a counter: no division per step)
+                    countdown = sample_every
+                    for j in range(n):
+                        tz[j] = x[zu + j]
+                        tz[n + j] = x[zl + j]
+                    for z in range(nz):
+                        reading[z] = tz[z]
+                        if faulty_tc:
+                            reading[z] = thermocouple_reading(
+                                tz[z], s_mode[r, z], (k - s_onset[r, z]) * dt_s, frozen[z],
+                                s_bias[r, z], s_drift[r, z], open_K)
+                        used[z] = reading[z]
+                    if checking:  # predict, test, update (ThermocoupleCheck.update)
+                        if started:
+                            # the temperatures' block of Phi, then the disturbances (which
+                            # stay) added at their zone elements: the augmented matrix's
+                            # structure (with_disturbances), without its zeros
+                            if blocked_ob:  # the plant's register-blocked step, same layout
+                                xt[:nt_ob] = xh[:nt_ob]
+                                _step_exact(ob_mt, ob_heat, active, n_active, xt, prior)
+                            else:
+                                for i in range(nt_ob):
+                                    acc = ob_gam[i, nz]
+                                    for q in range(nt_ob):
+                                        acc += ob_phi[i, q] * xh[q]
+                                    for a in range(n_active):
+                                        acc += ob_gam[i, active[a]]
+                                    prior[i] = acc
+                            for i in range(nt_ob, no):
+                                prior[i] = xh[i]
+                                prior[ob_c[i - nt_ob]] += xh[i]
+                        else:
+                            prior[:] = xh
+                            started = True
+                        for z in range(nz):
+                            predicted[z] = prior[ob_c[z]]
+                        observer_test(ob_state, reading, predicted, ob_settings, k * dt_s)
+                        if blocked_ob:  # xh = prior + L e, L in blocks of OUT_BLOCK rows
+                            for b in range(ob_gain_t.shape[0]):
+                                _out_product(ob_gain_t[b], innovation, gain_out[b * OUT_BLOCK:])
+                            for i in range(no):
+                                xh[i] = prior[i] + gain_out[i]
+                        else:
+                            for i in range(no):
+                                acc = prior[i]
+                                for z in range(nz):
+                                    acc += ob_gain[i, z] * innovation[z]
+                                xh[i] = acc
+                        substitute((used,), reading, xh, suspect, ob_c)
+                    # the controller's sample (CascadedController.execute's), on the
+                    # control rows K e (and K_i e) of the true temperatures
+                    for i in range(n_control):
+                        control_rows[i] = out[i] + offset[i]
+                    switched |= controller_sample(
+                        ctl_state, used, tz, x[blanket0:blanket0 + nz], eff, tc_flag,
+                        control_rows,
+                        est_rows, hold, ctl_settings, k * dt_s)
+                countdown -= 1
+                # the effective inputs as the list of heaters that are energised; it
+                # changes only when a relay switches (a few steps in a hundred) or a
+                # fault sets in
+                if switched:
+                    switched = False
+                    n_active = 0
+                    for z in range(nz):
+                        eff[z] = effective_heater(cmd[z], pass_[seg, z], on[seg, z],
+                                                  isolated[z])
+                        if eff[z]:
+                            active[n_active] = z
+                            n_active += 1
+                if record:
+                    for z in range(nz):
+                        rec_cmd[r, k, z] = cmd[z]
+                for q in range(n_active):
+                    heated[active[q]] += 1
+                # the exact step: in place when one block holds the state
+                if exact_step:  # rows 0..nt-1 only: x[nt] = 1 is past them
+                    _step_exact(phi_t[0], gam[0], active, n_active, x, x)
+                elif n_blocks == 1:
+                    _step(phi_t[0], gam[0], active, n_active, x, x)
+                else:
+                    for b in range(n_blocks):
+                        _step(phi_t[b], gam[b], active, n_active, x, xn[b * STEP_BLOCK:])
+                    x[:rows] = xn
+            for s in range(n_st):
+                y_max[r, s] = ymax[s]
+                y_min[r, s] = ymin[s]
+            blanket_max[r] = bz.max()
+            relay_operations[r] = zone_ops
+            on_steps[seg] = heated
+
+    return kernel
+
+
+# Compiled lazily, at the first call; numba caches the machine code next to these files.
+# The products need the superword-level vectoriser (off in numba by default) to pack
+# their named accumulators into vector registers: twice as fast, same sums in the same
+# order. It is a compile-time switch of this process's numba.
+numba.config.SLP_VECTORIZE = 1
+_JIT = dict(cache=True, nogil=True, boundscheck=False, fastmath={"contract"})
+# (a stale products module still imports, so that `python -m turbineshell.batch` can
+# regenerate it after a change of the block sizes)
+_step, _step_exact, _out_product = (
+    numba.njit(**_JIT)(getattr(_products, name, lambda: None)) for name in (
+        f"step_{STEP_BLOCK}", f"step_{EXACT_STEP_ROWS}", f"product_{OUT_BLOCK}"))
+_out_exact = {rows: numba.njit(**_JIT)(getattr(_products, f"product_{rows}", lambda: None))
+              for rows in EXACT_OUT_ROWS}
+#: The control rules, compiled from the very functions the controller calls on arrays.
+_rules = {name: numba.njit(**_JIT)(getattr(rules, name)) for name in (
+    "relay", "reference_pair", "zone_command", "blanket_permits", "effective_heater",
+    "feedback_failed", "feedback_stuck", "can_raise_differential", "integral_update",
+    "thermocouple_reading", "residual_count", "flatline_count", "sensor_flag")}
+
+
+def _compiled(function):
+    """``function`` of :mod:`turbineshell.core.sample` compiled by numba, the rules it
+    calls resolved to their compiled versions (the core does not import numba)."""
+    namespace = {**function.__globals__,
+                 **{name: _rules[name] for name in _rules if name in function.__globals__}}
+    clone = types.FunctionType(function.__code__, namespace, function.__name__,
+                               function.__defaults__)
+    clone.__qualname__, clone.__module__ = function.__qualname__, function.__module__
+    # inlined into the kernel (numba IR): a call would pass the sample's two dozen
+    # arrays field by field at every sample (measured: robust 30.4 -> 25.2 cooldowns/s
+    # called, 28.3 inlined; the paper's 74.4 -> 57.6 called, 63.5 inlined)
+    return numba.njit(inline="always", **_JIT)(clone)
+
+
+#: The controller's sample and its thermocouple test, the very functions the controller
+#: FMU and the in-process loop run (:mod:`turbineshell.core.sample`).
+_samples = {name: _compiled(getattr(sample, name))
+            for name in ("controller_sample", "observer_test", "substitute")}
+
+
+@functools.lru_cache(maxsize=8)
+def kernel_for(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control: int):
+    """The compiled kernel for a layout (see :func:`_make_kernel`)."""
+    return numba.njit(**_JIT)(_make_kernel(nz, n_diff, n_st, n_temperatures, n_control))

@@ -1,0 +1,292 @@
+r"""One sample of the cascaded controller and of its thermocouple check, written once.
+
+:func:`controller_sample` (the relays, the references, the latches, the integral)
+and :func:`observer_test` (the residual test of the thermocouple check) are the
+order of a sample: which rule of :mod:`turbineshell.core.rules` runs when, on what.
+They take the arrays of *one run* (zone arrays ``(2 n,)``, station arrays ``(n,)``)
+and update its states in place, in plain loops over zones and stations with
+scalar arithmetic only, so that:
+
+- :class:`~turbineshell.core.controller.CascadedController` (the controller FMU and
+  the in-process loop) and :class:`~turbineshell.core.observer.ThermocoupleCheck`
+  call them as they stand, once per run (column views of their ``(2 n, n_runs)``
+  states);
+- the campaign kernel (:mod:`turbineshell.batch`) compiles these very functions with
+  numba, with the rules they call compiled too, and calls them once per run and
+  sample.
+
+Between the two halves of the check sits the observer's linear algebra (predict,
+update), which each engine does its own way (a dense product over runs, or the
+kernel's register-blocked one): :func:`observer_test` takes the prediction at the
+thermocouples and gives the innovation to feed back; :func:`substitute` then puts the
+posterior estimate in place of each suspect reading.
+
+Zone ``z`` of station ``j``: upper zone ``j``, lower zone ``n + j`` (zones 1..n upper
+from the turbine end, n+1..2n lower; 17 under 7 for n = 10).
+"""
+
+from __future__ import annotations
+
+from .rules import (
+    blanket_permits,
+    can_raise_differential,
+    feedback_failed,
+    feedback_stuck,
+    flatline_count,
+    integral_update,
+    reference_pair,
+    relay,
+    residual_count,
+    sensor_flag,
+    zone_command,
+)
+
+#: Latched heater fault of a zone (``CascadedController.fault_kind``).
+FAULT_NONE, FAULT_FAILED, FAULT_STUCK = 0, 1, 2
+#: Controller modes (``ControllerParameters.mode``): heaters never on (the uncontrolled
+#: baseline); relays on the base references plus a fixed differential; both loops.
+MODE_OFF, MODE_INNER, MODE_FULL = 0, 1, 2
+
+
+def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, control_K,
+                      reading_rows, hold_K, settings, time_s):
+    """One controller sample of one run, its states updated in place.
+
+    In order: the running minimum of each station's cooler zone and the base
+    reference ``max(cooled, hold)``; not ``MODE_OFF``: the heater faults the power
+    feedback contradicts, latched (the contactor of a stuck relay opened when
+    isolating); the corrections; the references (``rules.reference_pair``, a zone
+    out of the allocation when it has a latched heater or thermocouple fault); the
+    relays through the blanket cutout (``rules.zone_command``); the outer loop's
+    integral (``rules.integral_update``). ``MODE_OFF``: every command off, the
+    references at their minimum.
+
+    Parameters
+    ----------
+    state : tuple of ndarray
+        ``(cmd, before, kind, detected_s, isolate, refs, cooled, base, integral,
+        correction, closings)``, updated: the zone commands (held in, this sample's
+        out; bool), the commands of the sample before (bool), the latched heater fault
+        per zone (``FAULT_*``), its detection time [s], the isolation contactors
+        commanded open (bool), the zone references [K], per station the lowest
+        reading of its cooler zone so far [K], the base reference [K], the integral
+        [K] and the correction ``c`` of this sample [K], and per zone the relay
+        closings so far (int).
+    used_K : ndarray, shape (2 n,)
+        The zone readings the controller uses (suspect thermocouples replaced) [K].
+    basis_K : ndarray, shape (2 n,)
+        The zone temperatures ``control_K`` was computed from [K]: where ``used_K``
+        differs, the control rows move by ``reading_rows (used - basis)``.
+    blanket_K : ndarray, shape (2 n,)
+        Blanket thermocouples [K] (read when the cutout is on).
+    drawing : ndarray of bool, shape (2 n,)
+        Power feedback over the last step (read when accommodating).
+    tc_flagged : ndarray of bool, shape (2 n,)
+        Zones with a flagged thermocouple.
+    control_K : ndarray, shape (n_control,)
+        ``K e`` [K], then (integral action) ``K_i e`` [K/s], ``e = y_des - y_est``
+        from ``basis_K`` (read in ``MODE_FULL``).
+    reading_rows : ndarray, shape (n_control, 2 n)
+        What a zone reading's change adds to the control rows, ``-[K; K_i] E``.
+    hold_K : ndarray, shape (n,)
+        The hold profile [K].
+    settings : tuple
+        ``(mode, accommodating, isolating, integrating, blanket_cutout, inner_K,
+        half_band_K, ref_min_K, ref_max_K, blanket_limit_K, period_s,
+        integral_limit_K)``: the mode (``MODE_*``); whether to latch heater faults,
+        open the contactors of stuck relays, integrate, apply the blanket cutout; the
+        fixed correction of ``MODE_INNER`` [K]; half the relay band [K]; the limits of
+        a reference [K]; the cutout limit [K]; the sample period [s]; the integral's
+        bound [K].
+    time_s : float
+        Time of the sample [s], recorded as the detection time of a new fault.
+
+    Returns
+    -------
+    bool
+        Whether a command or a contactor changed (the plant's inputs may differ).
+    """
+    cmd, before, kind, detected_s, isolate, refs, cooled, base, integral, correction, \
+        closings = state
+    mode, accommodating, isolating, integrating, blanket_cutout, inner_K, half_band_K, \
+        ref_min_K, ref_max_K, blanket_limit_K, period_s, integral_limit_K = settings
+    n = len(cooled)
+    nz = 2 * n
+    for j in range(n):
+        cooled[j] = min(cooled[j], used_K[j], used_K[n + j])
+        base[j] = max(cooled[j], hold_K[j])
+    switched = False
+    if mode == MODE_OFF:
+        for z in range(nz):
+            switched |= cmd[z]
+            cmd[z] = False
+            refs[z] = ref_min_K
+        return switched
+    if accommodating:  # either rule needs the feedback to differ from the command
+        for z in range(nz):
+            if kind[z] == FAULT_NONE and drawing[z] != cmd[z]:
+                failed = feedback_failed(cmd[z], before[z], drawing[z])
+                stuck = feedback_stuck(cmd[z], before[z], drawing[z])
+                if failed or stuck:
+                    kind[z] = FAULT_FAILED if failed else FAULT_STUCK
+                    detected_s[z] = time_s
+                    if stuck and isolating:
+                        isolate[z] = True
+                        switched = True
+    moved = False  # the estimate from what is used, where that is not the basis
+    if mode == MODE_FULL:
+        for z in range(nz):
+            moved |= used_K[z] != basis_K[z]
+        for j in range(n):
+            c = control_K[j] + integral[j]
+            if moved:
+                for z in range(nz):
+                    c += reading_rows[j, z] * (used_K[z] - basis_K[z])
+            correction[j] = c
+    else:
+        for j in range(n):
+            correction[j] = inner_K
+    for j in range(n):
+        refs[j], refs[n + j] = reference_pair(
+            base[j], correction[j], (kind[j] != FAULT_NONE) | tc_flagged[j],
+            (kind[n + j] != FAULT_NONE) | tc_flagged[n + j], ref_min_K, ref_max_K)
+    for z in range(nz):
+        held = cmd[z]
+        before[z] = held
+        permitted = True
+        if blanket_cutout:
+            permitted = blanket_permits(blanket_K[z], blanket_limit_K)
+        new = zone_command(relay(held, used_K[z], refs[z], half_band_K), permitted,
+                           (kind[z] != FAULT_NONE) | tc_flagged[z])
+        if new != held:
+            switched = True
+            if new:
+                closings[z] += 1
+        cmd[z] = new
+    if integrating and mode == MODE_FULL:
+        for j in range(n):
+            rate = control_K[n + j]
+            if moved:
+                for z in range(nz):
+                    rate += reading_rows[n + j, z] * (used_K[z] - basis_K[z])
+            out_u = (kind[j] != FAULT_NONE) | tc_flagged[j]
+            out_l = (kind[n + j] != FAULT_NONE) | tc_flagged[n + j]
+            # only the authority in the direction of the step matters
+            can_raise = rate > 0.0 and can_raise_differential(
+                refs[j], used_K[n + j], refs[n + j], out_u, out_l, ref_max_K, half_band_K)
+            can_lower = rate < 0.0 and can_raise_differential(
+                refs[n + j], used_K[j], refs[j], out_l, out_u, ref_max_K, half_band_K)
+            integral[j] = integral_update(integral[j], rate, period_s, can_raise,
+                                          can_lower, integral_limit_K)
+    return switched
+
+
+def observer_test(state, reading_K, predicted_K, settings, time_s):
+    """The thermocouple check's test of one sample of one run, its states updated in
+    place: each zone's residual against the observer's prediction, its counts, the
+    latched flag (``rules.sensor_flag``) and whether it is suspect (flagged, or over
+    its threshold, or unmoved, at this sample), and the innovation the observer takes
+    (zero where suspect: innovation gating).
+
+    Parameters
+    ----------
+    state : tuple of ndarray
+        ``(residual, residual_max, jump_max, over, flat, previous, flagged, suspect,
+        detected_s, innovation)``, updated: the residual [K] (of the sample before
+        in, of this one out), its largest magnitude so far [K], the largest change of
+        the residual between samples so far [K], the samples running over the
+        threshold and unmoved (int), the reading of the sample before [K], the latched
+        flag and the suspect mark (bool), the flag's time [s], the innovation [K].
+    reading_K : ndarray, shape (2 n,)
+        The zone thermocouples' readings [K].
+    predicted_K : ndarray, shape (2 n,)
+        The observer's prediction at the thermocouples [K].
+    settings : tuple
+        ``(thresholds_K, jumps_K, persistence, flatline_K, flatline_samples,
+        reading_min_K, reading_max_K)`` (:class:`~turbineshell.core.observer.ThermocoupleCheck`).
+    time_s : float
+        Time of the sample [s], recorded when a thermocouple is flagged.
+
+    Returns
+    -------
+    bool
+        Whether any thermocouple is suspect.
+    """
+    residual, residual_max, jump_max, over, flat, previous, flagged, suspect, detected_s, \
+        innovation = state
+    thresholds_K, jumps_K, persistence, flatline_K, flatline_samples, reading_min_K, \
+        reading_max_K = settings
+    any_suspect = False
+    for z in range(len(reading_K)):
+        reading = reading_K[z]
+        e = reading - predicted_K[z]
+        residual_max[z] = max(residual_max[z], abs(e))
+        jump_max[z] = max(jump_max[z], abs(e - residual[z]))
+        over[z] = residual_count(over[z], e, thresholds_K[z])
+        flat[z] = flatline_count(flat[z], reading, previous[z], flatline_K)
+        previous[z] = reading
+        flag = sensor_flag(flagged[z], over[z], persistence, e, residual[z], jumps_K[z],
+                           flat[z], flatline_samples, reading, reading_min_K, reading_max_K)
+        residual[z] = e
+        if flag and not flagged[z]:
+            detected_s[z] = time_s
+        flagged[z] = flag
+        doubt = flag or over[z] > 0 or flat[z] > 0
+        suspect[z] = doubt
+        innovation[z] = 0.0 if doubt else e
+        any_suspect |= doubt
+    return any_suspect
+
+
+def substitute(state, reading_K, estimate_K, suspect, sensor_state):
+    """The readings the controller uses: each suspect thermocouple's replaced by the
+    observer's posterior estimate at its zone, the others as read [K] (in place).
+
+    Parameters
+    ----------
+    state : tuple of ndarray
+        ``(used,)``, out: the readings used [K], shape ``(2 n,)``.
+    reading_K : ndarray, shape (2 n,)
+        The readings [K].
+    estimate_K : ndarray, shape (n_states,)
+        The observer's posterior state estimate [K].
+    suspect : ndarray of bool, shape (2 n,)
+        The suspect thermocouples (:func:`observer_test`).
+    sensor_state : ndarray of int, shape (2 n,)
+        The estimate's state index of each zone thermocouple.
+    """
+    (used_K,) = state
+    for z in range(len(reading_K)):
+        used_K[z] = estimate_K[sensor_state[z]] if suspect[z] else reading_K[z]
+
+
+def run_by_run(function, states, columns, *shared):
+    """Call a sample function of this module once per run of a batch held in numpy
+    arrays with a trailing runs axis: each run's columns as Python lists (scalar
+    arithmetic on lists is several times faster in the interpreter than on numpy
+    elements), its states written back after the call.
+
+    Parameters
+    ----------
+    function : callable
+        :func:`controller_sample` or :func:`observer_test` (states first, then the
+        per-run inputs, then the shared ones).
+    states : sequence of ndarray, each shape (m, n_runs)
+        The states the function updates, in its order.
+    columns : sequence of ndarray, each shape (m, n_runs)
+        The per-run inputs, in its order.
+    *shared
+        The inputs common to every run, passed as they are.
+
+    Returns
+    -------
+    list
+        The function's result per run.
+    """
+    results = []
+    for r in range(states[0].shape[1]):
+        lists = [a[:, r].tolist() for a in states]
+        results.append(function(lists, *(a[:, r].tolist() for a in columns), *shared))
+        for a, values in zip(states, lists, strict=True):
+            a[:, r] = values
+    return results
