@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from turbineshell.core import preset
+from turbineshell.core import PlantConditions, preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import FAULT_FAILED, FAULT_STUCK, MODE_FULL, controller_preset
 from turbineshell.core.sensors import TC_OFFSET, TC_OPEN, TC_STUCK
@@ -146,6 +146,27 @@ def test_the_kernel_takes_the_schedules_as_the_loop_does():
         np.testing.assert_array_equal(got.fault_kind[:, i], loop.fault_kind[:, 0])
         np.testing.assert_allclose(got.mid_max_m[i], loop.mid_max_m[0], rtol=1e-9)
 
+
+
+@pytest.mark.slow
+def test_a_campaign_row_with_an_onset_reaches_the_kernel_with_it():
+    """run_batch hands the kernel the schedules, not their t = 0 columns: a stuck relay
+    from 1 h is latched after 1 h, as in the loop given the same schedule; the loop
+    engine of run_batch refuses it instead of dropping the onset."""
+    from turbineshell.batch import simulate_batch
+    from turbineshell.scenarios import run_batch
+
+    p, profile = preset()
+    cp = controller_preset("robust")
+    late = StudyRow("late", "stuck_on", 1, onset_s=3600.0)
+    kw = dict(duration_s=3 * 3600.0, dt_s=DT)
+    m = run_batch(p, profile, cp, [(late, 6, 0)], 1, engine=simulate_batch, **kw)
+    schedule = late.schedule(late.combination(6), DT)
+    loop, _ = simulate(p, profile, cp, PlantConditions(), faults=schedule, **kw)
+    assert m["first_detection_s"][0] == np.nanmin(loop.detection_time_s) >= 3600.0
+    assert m["relay_operations_total"][0] == loop.relay_operations.sum()
+    with pytest.raises(ValueError, match="after t = 0"):
+        run_batch(p, profile, cp, [(late, 6, 0)], 1, **kw)
 
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", ["robust", "paper"])

@@ -249,7 +249,8 @@ def test_sensor_rows_key_their_onset_and_keep_old_keys():
     row = StudyRow("b", "tc_bias", k=1, factor=-5.0, onset_s=18000.0)
     assert len(scenario_key(row, 0)) == 5
     assert scenario_key(StudyRow("f", "failed", k=1), 3) == (0, 1, 4607182418800017408, 3)
-    with pytest.raises(ValueError, match="only thermocouple rows"):
-        StudyRow("f", "failed", k=1, onset_s=3600.0)
+    late = StudyRow("f", "failed", k=1, onset_s=3600.0)  # any row: the kernel takes onsets
+    assert scenario_key(late, 3)[:4] == scenario_key(StudyRow("f", "failed", k=1), 3)
+    assert len(scenario_key(late, 3)) == 5
     assert variability(1, 1, 20, key=scenario_key(row, 0)) != variability(
         1, 1, 20, key=scenario_key(StudyRow("b", "tc_bias", k=1, factor=-5.0), 0))

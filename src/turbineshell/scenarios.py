@@ -171,10 +171,6 @@ class StudyRow:
             check_range(f"row {self.name!r}: factor", self.factor, 1e-3, 1e4)
         check_int_range(f"row {self.name!r}: draws", self.draws, 0, 100000)
         check_range(f"row {self.name!r}: onset_s", self.onset_s, 0.0, 1e9)
-        if self.onset_s and self.kind not in SENSOR_ROW_KINDS:
-            raise ValueError(f"row {self.name!r}: onset_s = {self.onset_s!r}: only thermocouple "
-                             f"rows ({', '.join(SENSOR_ROW_KINDS)}) take an onset; heater and "
-                             "plant faults of a campaign start at t = 0 (run.py takes any)")
 
     @property
     def n_combinations(self) -> int:
@@ -393,10 +389,11 @@ def run_batch(
     ``sub_batch`` runs at a time (a multiple of ``BATCH_PAD``, so the results do
     not depend on it).
 
-    ``engine`` may instead be a function with :func:`simulate`'s signature for
-    faults fixed from ``t = 0`` that steps each run on its own, e.g.
-    :func:`turbineshell.batch.simulate_batch` (compiled; what the campaign uses):
-    then the batch is neither padded nor split.
+    ``engine`` may instead be :func:`turbineshell.batch.simulate_batch` (compiled; what
+    the campaign uses), or a function with its signature, given the scenarios'
+    schedules (``faults=``): every fault at its onset, the batch neither padded nor
+    split. The default loop takes heater and plant faults from ``t = 0`` only (a
+    schedule with a later one is refused) and thermocouple faults at their onsets.
 
     ``bases`` may give the scenarios' variability draws, one per scenario, as
     computed above (a caller that also stores them draws them once); they are
@@ -444,18 +441,25 @@ def run_batch(
         bases = list(bases) + [bases[-1]] * pad
     # one schedule per scenario: the plant, its inputs, the sensors, the latches
     columns = batch_columns(schedules, bases, dt_s)
-    conds, overrides, sensors = (columns.conditions, columns.input_override,
-                                 columns.sensor_faults)
+    sensors = columns.sensor_faults
     parts = []
-    if engine is not None:
-        summary, _ = engine(params, profile, controller, conds, duration_s=duration_s,
-                            dt_s=dt_s, input_override=overrides, sensor_faults=sensors)
+    if engine is not None:  # the schedules themselves: every fault at its onset
+        summary, _ = engine(params, profile, controller, bases, duration_s=duration_s,
+                            dt_s=dt_s, faults=schedules)
         parts.append(summary)
-    for part in _balanced_parts(len(conds), sub_batch) if engine is None else ():
-        summary, _ = simulate(params, profile, controller, conds[part], duration_s=duration_s,
-                              dt_s=dt_s, input_override=overrides[:, part], track_hold=False,
-                              gemm_groups=1, sensor_faults=sensors.columns(part))
-        parts.append(summary)
+    else:  # the loop takes a batch's plants and forced inputs from t = 0 only
+        late = next((s for s in schedules if not s.from_start), None)
+        if late is not None:
+            raise ValueError(f"faults {' '.join(late.specs)!r} set in after t = 0: the "
+                             "loop engine of run_batch takes heater and plant faults from "
+                             "t = 0 (engine=simulate_batch takes onsets)")
+        conds, overrides = columns.conditions, columns.input_override
+        for part in _balanced_parts(len(conds), sub_batch):
+            summary, _ = simulate(params, profile, controller, conds[part],
+                                  duration_s=duration_s, dt_s=dt_s,
+                                  input_override=overrides[:, part], track_hold=False,
+                                  gemm_groups=1, sensor_faults=sensors.columns(part))
+            parts.append(summary)
     summary = LoopSummary(**{
         name: np.concatenate([getattr(p, name) for p in parts], axis=-1)
         for name in ("mid_max_m", "mid_min_m", "abs_max_m", "relay_operations", "blanket_max_K",

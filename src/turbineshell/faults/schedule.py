@@ -322,25 +322,29 @@ class BatchColumns:
 
     Attributes
     ----------
-    conditions : list of PlantConditions
-        Each run's plant at t = 0, its base with its faults.
-    input_override : ndarray of int, shape (n_zones, n_runs)
-        The forced inputs (:attr:`FaultSchedule.forced_input`), -1 where none.
+    segments : list of list of (int, PlantConditions, ndarray)
+        Each run's stretches (:meth:`FaultSchedule.segments`): its plant and forced
+        inputs from each onset on.
     sensor_faults : SensorFaults
         The thermocouple faults, healthy columns where none.
     expected_latch : ndarray of int8, shape (n_zones, n_runs)
         The expected latches (:attr:`FaultSchedule.expected_latch`).
-    segments : list of list of (int, PlantConditions, ndarray)
-        Each run's stretches (:meth:`FaultSchedule.segments`): its plant and forced
-        inputs from each onset on (``conditions`` and ``input_override`` are the
-        first stretch's).
     """
 
-    conditions: list
-    input_override: np.ndarray
+    segments: list
     sensor_faults: SensorFaults
     expected_latch: np.ndarray
-    segments: list
+
+    @property
+    def conditions(self) -> list:
+        """Each run's plant at t = 0 (its first stretch's), its base with its faults."""
+        return [run[0][1] for run in self.segments]
+
+    @property
+    def input_override(self) -> np.ndarray:
+        """The inputs forced from t = 0 (the first stretch's), ``(n_zones, n_runs)``, -1
+        where none."""
+        return np.array([run[0][2] for run in self.segments]).T
 
 
 def batch_columns(schedules, bases, dt_s: float) -> BatchColumns:
@@ -381,10 +385,7 @@ def batch_columns(schedules, bases, dt_s: float) -> BatchColumns:
             for a, name in zip(arrays, ("mode", "onset_step", "bias_K", "drift_K_per_s"),
                                strict=True):
                 a[:, i] = getattr(column, name)[:, 0]
-    segments = [s.segments(b) for s, b in zip(schedules, bases, strict=True)]
     return BatchColumns(
-        conditions=[run[0][1] for run in segments],
-        input_override=np.array([run[0][2] for run in segments]).T,
+        segments=[s.segments(b) for s, b in zip(schedules, bases, strict=True)],
         sensor_faults=SensorFaults(*arrays),
-        expected_latch=np.array([s.expected_latch for s in schedules]).T,
-        segments=segments)
+        expected_latch=np.array([s.expected_latch for s in schedules]).T)
