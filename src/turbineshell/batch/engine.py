@@ -20,8 +20,8 @@ from .kernel import kernel_for
 from .operands import check_operands, output_blocks, step_blocks, zone_starts
 
 #: Runs whose systems are built and stepped together, which bounds a batch's memory
-#: (a 3,098-scenario chunk in one pass: 461 MB peak RSS per worker; in passes of 256:
-#: 259 MB; benchmarks/bench_campaign.py, 2026-12-14).
+#: (a 3,098-scenario chunk in passes of 256: 399 MB peak RSS per worker,
+#: docs/benchmarks/campaign_robust.json).
 RUNS_PER_PASS = 256
 
 
