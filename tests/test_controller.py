@@ -141,12 +141,13 @@ def test_robust_controller_latches_a_failed_heater_and_hands_over_its_station():
     """Zone 15 commanded on for two samples draws nothing: latched failed at the second
     sample (detection time recorded), commanded off for good, and upper zone 5 then
     carries the station's whole correction; no other zone is flagged. (The thermocouple
-    check off: these held synthetic readings contradict its observer; test_sensors.py.)"""
+    check off: these held synthetic readings contradict its observer; test_sensors.py.
+    The blankets at their zones' temperatures hold no heat the correction counts.)"""
     cp = controller_preset(sensor_check=False)
     ctrl = CascadedController(cp)
     t = np.full((20, 1), 600.0)
     t[14] = 540.0  # zone 15 cold: its relay closes
-    blanket = np.full((20, 1), 700.0)
+    blanket = t.copy()
     y = np.full((10, 1), 2e-5)  # hog: upper references down, lower up
     drawing = np.zeros((20, 1), bool)
     for time_s in (0.0, 60.0, 120.0):

@@ -216,12 +216,13 @@ def test_libcosim_against_the_gauss_seidel_master_is_the_one_step_delay(fmus, st
     In libcosim the plant's input over step k+1 is the command the controller
     returned from step k (zone 7 from 50 h excepted: forced on, then isolated); in
     the Gauss-Seidel master it is the command of the same step. The default
-    (robust) controller is sensitive to that delay: a relay pulse then lasts at
-    least two steps, twice the heat per pulse, and its integrators wander.
-    Measured over 300 h on d11 (systems/README.md): mid-span peak-to-peak 56.4 %
-    against 22.1 % of the uncontrolled peak, zone temperatures within 89.9 K; both
-    latch zone 7 as stuck closed at 50.017 h. Asserted: within 45 points and 120 K
-    (regression bounds around the measurement, not a specification).
+    (robust) controller learns that latency from the power feedback and compensates
+    it (docs/controller.md, Exchange order). Measured over 300 h on d11
+    (systems/README.md): mid-span peak-to-peak 12.93 % in both, zone temperatures
+    within 14.3 K; both latch zone 7 as stuck closed at 50.017 h. Asserted: the
+    peak-to-peak within 10 % of the master's (issue 23's requirement) and the zone
+    temperatures within 25 K. (The design before the compensation: 56.4 % against
+    22.1 %, 89.9 K.)
     """
     lc = stuck_on_7
     gs = run_cosimulation(fmus, duration_s=N_STEPS * DT_S, dt_s=DT_S, record_every=1,
@@ -245,8 +246,8 @@ def test_libcosim_against_the_gauss_seidel_master_is_the_one_step_delay(fmus, st
     mid_lc, mid_gs = lc.deflection_m()[:, -1], gs.deflection_m[..., 0][:, -1]
     ppk_lc = 100 * (mid_lc.max() - mid_lc.min()) / peak
     ppk_gs = 100 * (mid_gs.max() - mid_gs.min()) / peak
-    assert abs(ppk_lc - ppk_gs) <= 45.0, (ppk_lc, ppk_gs)
-    assert np.abs(lc.zone_K - gs.zone_K[..., 0]).max() <= 120.0
+    assert abs(ppk_lc - ppk_gs) <= 0.10 * ppk_gs, (ppk_lc, ppk_gs)
+    assert np.abs(lc.zone_K - gs.zone_K[..., 0]).max() <= 25.0
 
 
 @pytest.mark.slow

@@ -86,10 +86,12 @@ class CascadedShellController(GuardedSlave):
         self.vr_natural, self.vr_desired = vr["natural_profile"], vr["y_desired"]
         self.vr_gain, self.vr_integral = vr["gain"], vr["integral_gain"]
         self.vr_accommodation, self.vr_isolation = vr["accommodation"], vr["isolation"]
+        self.vr_latency = vr["latency_compensation"]
         self.vr_threshold, self.vr_jump = vr["tc_threshold"], vr["tc_jump"]
         self.vr_persistence = vr["residual_persistence"]
         self.vr_flatline = vr["flatline_samples"]
         self.vr_sensor_check = vr["sensor_check"]
+        self.vr_end_cells = vr["end_cell_inference"]
         self.vr_heater_power = vr["heater_power_W"]
         self.vr_tunables = slice(self.vr_mode, self.vr_flatline + 1)
         self.ctrl: CascadedController | None = None
@@ -113,11 +115,13 @@ class CascadedShellController(GuardedSlave):
             integral_gain_K_per_m_s=tuple(v[self.vr_integral].tolist()),
             accommodation=bool(v[self.vr_accommodation]),
             isolation=bool(v[self.vr_isolation]),
+            latency_compensation=bool(v[self.vr_latency]),
             residual_threshold_K=tuple(v[self.vr_threshold].tolist()),
             jump_threshold_K=tuple(v[self.vr_jump].tolist()),
             residual_persistence=int(v[self.vr_persistence]),
             flatline_samples=int(v[self.vr_flatline]),
             sensor_check=bool(v[self.vr_sensor_check]),
+            end_cell_inference=bool(v[self.vr_end_cells]),
             **read_scalar_fields(self, self.vr_scalars),
         )
 

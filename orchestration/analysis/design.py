@@ -5,11 +5,17 @@
 What it decides, from the plant model (the compiled campaign kernel on the
 physics core, the same closed loop the FMUs run):
 
-1. **The relay band**, from the relay budget: the widest band of
-   :data:`BANDS` whose nominal 300 h cooldown stays at or below 22 % of the
-   uncontrolled peak, provided its relay operations stay within 1.5x those of
-   the paper's controller. The ripple of the relays is the floor of every row:
-   each 60 s pulse of a 34 kW heater puts ~2 MJ into an element.
+1. **The relay band and the prediction gain**, from the relay budget: every band
+   of :data:`BANDS` with every prediction gain of :data:`GAINS` (how much of the
+   heat held in the blankets the outer loop's proportional part counts,
+   :func:`turbineshell.core.rules.committed_temperature`) on the nominal 300 h
+   cooldown and :data:`NOMINAL_DRAWS` variability draws of it. Chosen: the pair
+   with the lowest median peak-to-peak over the draws among those whose relay
+   operations, nominal and in every draw, stay within 1.5x the paper's
+   controller's nominal ones. The relays' ripple is the floor of every row: each
+   60 s pulse of a 34 kW heater puts ~2 MJ into an element, and a deflection
+   estimate that sees a pulse only once the blanket has passed it on keeps the
+   relays of a half switching together.
 2. **The integral gain matrix K_i**, structure and rate: every structure of
    :data:`turbineshell.core.controller.INTEGRAL_STRUCTURES` (diagonal, the one
    or two strongest modes of the station sensitivity S, Tikhonov-regularised
@@ -21,6 +27,10 @@ physics core, the same closed loop the FMUs run):
    candidate is the mean over the rows of each row's worst case relative to the
    paper's Table 1 value (``worst % / paper %``, 1 = at the table); the lowest
    score wins.
+3. **The exchange order**, verified: the chosen design through the three FMUs
+   (fmpy), nominal and with a relay stuck closed from 50 h, with the commands
+   reaching the plant in the step they are computed for (Gauss-Seidel, the
+   project's master) and one step late (Jacobi, libcosim's order).
 
 It writes ``controller-design.md`` and ``controller-design.csv`` to ``--out``
 and exits 1 if the winner is not :data:`turbineshell.core.controller.ROBUST_DESIGN`
@@ -40,7 +50,15 @@ import numpy as np
 
 EXIT_OK, EXIT_CHANGED, EXIT_USAGE = 0, 1, 2
 #: Relay bands studied [K].
-BANDS = (2.0, 1.5, 1.0, 0.5)
+BANDS = (2.0, 1.75, 1.5, 1.25, 1.0)
+#: Prediction gains studied [-] (0: the reading alone; 1: all the heat the blanket holds).
+GAINS = (0.0, 1.0, 1.5, 2.0, 2.5, 3.0)
+#: Variability draws of the nominal cooldown in the band and gain study.
+NOMINAL_DRAWS = 20
+#: The relay budget: relay operations at most this multiple of the paper's, nominal.
+RELAY_BUDGET = 1.5
+#: The exchange-order check: (name, faults) through the FMUs in both schemes.
+EXCHANGE_CASES = (("nominal", ()), ("stuck_on:7@50h", ("stuck_on:7@50h",)))
 #: Integral rates studied [K/(mm h)].
 RATES = (30.0, 100.0, 300.0, 1000.0)
 #: The design set: (row name, kind, k, factor, paper %, adjacent only). "Adjacent" rows
@@ -119,6 +137,13 @@ def worst_ratio(result: dict[str, dict]) -> float:
 
 def nominal_ops(cp, params, profile, peak_m) -> tuple[float, int]:
     """Peak-to-peak [%] and relay operations of the nominal 300 h cooldown."""
+    pct, total, _ = nominal_run(cp, params, profile, peak_m)
+    return pct, total
+
+
+def nominal_run(cp, params, profile, peak_m) -> tuple[float, int, float]:
+    """Peak-to-peak [%], relay operations and the busiest zone's relay operations per
+    day of the nominal 300 h cooldown."""
     from turbineshell.batch import simulate_batch
     from turbineshell.core import PlantConditions
     from turbineshell.core.results import reported_metrics
@@ -127,11 +152,84 @@ def nominal_ops(cp, params, profile, peak_m) -> tuple[float, int]:
     summary, _ = simulate_batch(params, profile, cp, [PlantConditions()],
                                 duration_s=COOLDOWN_S)
     metrics = reported_metrics(summary, 0, peak_m, COOLDOWN_S)
-    return metrics["peak_to_peak_pct"], metrics["relay_operations_total"]
+    return (metrics["peak_to_peak_pct"], metrics["relay_operations_total"],
+            metrics["relay_operations_per_zone_per_day_max"])
 
 
-def run_study(draws: int, log=print):
-    """Score every candidate gain design over the design set; returns the study."""
+def nominal_draws(cp, params, profile, peak_m, draws: int) -> tuple[np.ndarray, np.ndarray]:
+    """Peak-to-peak [%] and relay operations of ``draws`` variability draws of the
+    nominal cooldown (the design set's seed)."""
+    from turbineshell.batch import simulate_batch
+    from turbineshell.core.units import percent_of
+    from turbineshell.scenarios import StudyRow, run_batch
+
+    row = StudyRow(name="nominal", kind="loss_lower", k=0, factor=1.0, draws=draws,
+                   paper_pct=22.0)
+    m = run_batch(params, profile, cp, [(row, 0, d) for d in range(1, draws + 1)], SEED,
+                  engine=simulate_batch)
+    return percent_of(m["peak_to_peak_m"], peak_m), m["relay_operations_total"]
+
+
+def band_and_gain(params, profile, peak_m, paper_total: int, log=print) -> list[dict]:
+    """Stage 1: every band of :data:`BANDS` with every gain of :data:`GAINS`, nominal
+    and over :data:`NOMINAL_DRAWS` draws (see the module docstring)."""
+    from turbineshell.core.controller import ROBUST_DESIGN
+
+    out = []
+    for gain in GAINS:
+        for band in BANDS:
+            cp = replace(ROBUST_DESIGN, hysteresis_K=band, prediction_gain=gain
+                         ).parameters(params)
+            pct, total, busiest = nominal_run(cp, params, profile, peak_m)
+            draw_pct, draw_ops = nominal_draws(cp, params, profile, peak_m, NOMINAL_DRAWS)
+            entry = {"band_K": band, "gain": gain, "nominal_pct": pct,
+                     "relay_operations_total": total,
+                     "relay_operations_ratio": total / paper_total,
+                     "busiest_zone_per_day": busiest,
+                     "draws_median_pct": float(np.median(draw_pct)),
+                     "draws_worst_pct": float(draw_pct.max()),
+                     "draws_max_ratio": float(draw_ops.max()) / paper_total}
+            entry["within_budget"] = max(entry["relay_operations_ratio"],
+                                         entry["draws_max_ratio"]) <= RELAY_BUDGET
+            out.append(entry)
+            log(f"gain {gain:g}, band {band:g} K: nominal {pct:.1f} % at "
+                f"{entry['relay_operations_ratio']:.2f}x the paper's relay operations; "
+                f"draws median {entry['draws_median_pct']:.1f} %, worst "
+                f"{entry['draws_worst_pct']:.1f} %, operations up to "
+                f"{entry['draws_max_ratio']:.2f}x")
+    return out
+
+
+def exchange_order(cp, peak_m, log=print) -> list[dict]:
+    """Stage 3: ``cp`` through the three FMUs, :data:`EXCHANGE_CASES` under both exchange
+    schemes: peak-to-peak [%] and relay operations of each."""
+    from orchestration.case.study import controller_fmu_parameters
+    from orchestration.cosim.master import SCHEMES, run_cosimulation
+    from orchestration.interop.fmus import ensure_built
+    from turbineshell.core.units import COOLDOWN_S, percent_of
+    from turbineshell.faults import parse_faults
+
+    fmus = ensure_built()
+    out = []
+    for name, specs in EXCHANGE_CASES:
+        entry = {"case": name}
+        for scheme in SCHEMES:
+            trajectory = run_cosimulation(fmus, duration_s=COOLDOWN_S, dt_s=60.0,
+                                          controller_parameters=controller_fmu_parameters(cp),
+                                          faults=parse_faults(specs), scheme=scheme)
+            mid = trajectory.deflection_m[:, -1, 0]
+            entry[scheme] = {"pct": float(percent_of(mid.max() - mid.min(), peak_m)),
+                             "relay_operations_total": int(trajectory.relay_operations.sum())}
+        entry["jacobi_vs_gauss_seidel"] = (entry["jacobi"]["pct"]
+                                           / entry["gauss-seidel"]["pct"] - 1.0)
+        out.append(entry)
+        log(f"{name}: Gauss-Seidel {entry['gauss-seidel']['pct']:.1f} %, Jacobi "
+            f"{entry['jacobi']['pct']:.1f} % ({100 * entry['jacobi_vs_gauss_seidel']:+.1f} %)")
+    return out
+
+
+def run_study(draws: int, log=print, schemes: bool = True):
+    """Score every candidate design over the design set; returns the study."""
     from turbineshell.core import preset
     from turbineshell.core.closed_loop import uncontrolled_peak_m
     from turbineshell.core.controller import (
@@ -144,33 +242,28 @@ def run_study(draws: int, log=print):
     peak = uncontrolled_peak_m(params, profile)
     paper_pct, paper_total = nominal_ops(controller_preset("paper"), params, profile, peak)
     log(f"paper controller, nominal: {paper_pct:.1f} %, {paper_total} relay operations")
-    bands = []
-    for band in BANDS:
-        cp = replace(ROBUST_DESIGN, hysteresis_K=band).parameters(params)
-        pct, total = nominal_ops(cp, params, profile, peak)
-        bands.append({"band_K": band, "nominal_pct": pct, "relay_operations_total": total,
-                      "relay_operations_ratio": total / paper_total})
-        log(f"band {band:g} K: nominal {pct:.1f} %, {total} relay operations "
-            f"({total / paper_total:.2f}x the paper's)")
-    within = [b for b in bands if b["relay_operations_ratio"] <= 1.5]
-    met = [b for b in within if b["nominal_pct"] <= 22.0]
-    chosen_band = (met[0] if met else min(within, key=lambda b: b["nominal_pct"]))["band_K"]
-    log(f"chosen band: {chosen_band:g} K")
+    bands = band_and_gain(params, profile, peak, paper_total, log)
+    within = [b for b in bands if b["within_budget"]]
+    chosen = min(within, key=lambda b: b["draws_median_pct"])
+    chosen_band, chosen_gain = chosen["band_K"], chosen["gain"]
+    log(f"chosen: band {chosen_band:g} K, prediction gain {chosen_gain:g}")
     rows = design_rows(draws)
     candidates = []
     for structure in INTEGRAL_STRUCTURES:
         for rate in RATES:
             design = replace(ROBUST_DESIGN, structure=structure, integral_rate_K_per_mm_h=rate,
-                             hysteresis_K=chosen_band)
+                             hysteresis_K=chosen_band, prediction_gain=chosen_gain)
             t0 = time.perf_counter()
             result = evaluate(design.parameters(params), rows, params, profile, peak)
             candidates.append((design, result, score(result)))
             log(f"{structure:13s} {rate:5g} K/(mm h): score {score(result):.3f}, worst row "
                 f"{worst_ratio(result):.2f} ({time.perf_counter() - t0:.0f} s)")
     best = min(candidates, key=lambda c: c[2])
+    exchange = exchange_order(best[0].parameters(params), peak, log) if schemes else []
     return {"paper_nominal_pct": paper_pct, "paper_relay_operations_total": paper_total,
-            "bands": bands,
-            "chosen_band": chosen_band, "candidates": candidates, "best": best,
+            "bands": bands, "chosen": chosen,
+            "chosen_band": chosen_band, "chosen_gain": chosen_gain,
+            "candidates": candidates, "best": best, "exchange": exchange,
             "preset": ROBUST_DESIGN, "rows": rows}
 
 
@@ -181,11 +274,11 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
     csv_path = out / "controller-design.csv"
     with open(csv_path, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["structure", "rate_K_per_mm_h", "band_K", "score", *(
+        w.writerow(["structure", "rate_K_per_mm_h", "band_K", "prediction_gain", "score", *(
             f"{n} {k}" for n in names for k in CSV_METRICS)])
         for design, result, s in study["candidates"]:
             w.writerow([design.structure, design.integral_rate_K_per_mm_h,
-                        design.hysteresis_K, f"{s:.4f}", *(
+                        design.hysteresis_K, design.prediction_gain, f"{s:.4f}", *(
                             f"{result[n][k]:.2f}" for n in names
                             for k in CSV_METRICS)])
     best, result, best_score = study["best"]
@@ -197,25 +290,44 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
         "The study runs the compiled campaign kernel on the physics core (the closed loop",
         "the FMUs run) over a design set drawn with its own seed, not the campaign's.",
         "",
-        "## Relay band, from the relay budget",
+        "## Relay band and prediction gain, from the relay budget",
         "",
         f"The paper's controller (2 K band) in the nominal 300 h cooldown: "
         f"{study['paper_nominal_pct']:.1f} % of the uncontrolled peak, "
         f"{study['paper_relay_operations_total']} relay operations.",
         "",
-        "| band K | nominal % | relay operations | × paper's |",
-        "|---|---|---|---|",
+        "The prediction gain is how much of the heat each blanket holds above its element",
+        "the outer loop's proportional part counts as already in the element",
+        "(`turbineshell.core.rules.committed_temperature`; 0: the reading alone, as the",
+        "paper). Each pair on the nominal cooldown and "
+        f"{NOMINAL_DRAWS} variability draws of it:",
+        "",
+        "| gain | band K | nominal % | relay operations | × paper's | busiest zone /day "
+        "| draws median % | draws worst % | draws × paper's, max |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for b in study["bands"]:
-        lines.append(f"| {b['band_K']:g} | {b['nominal_pct']:.1f} | "
-                     f"{b['relay_operations_total']} | {b['relay_operations_ratio']:.2f} |")
+        mark = "" if b["within_budget"] else " (over budget)"
+        lines.append(f"| {b['gain']:g} | {b['band_K']:g} | {b['nominal_pct']:.1f} | "
+                     f"{b['relay_operations_total']} | {b['relay_operations_ratio']:.2f} | "
+                     f"{b['busiest_zone_per_day']:.0f} | {b['draws_median_pct']:.1f} | "
+                     f"{b['draws_worst_pct']:.1f} | {b['draws_max_ratio']:.2f}{mark} |")
+    chosen = study["chosen"]
     lines += [
         "",
-        f"Chosen: **{study['chosen_band']:g} K**, the widest band whose nominal cooldown is",
-        "at or below 22 % within 1.5× the paper's relay operations. The relays' ripple is the",
-        "floor of every row: one 60 s pulse of a 34 kW heater puts about 2 MJ into an",
-        "element (1.2 K on an upper one, 0.6 K on a lower one) and the mid-span deflection",
-        "moves with every pulse, while its two-hour mean stays within a few per cent.",
+        f"Chosen: **band {study['chosen_band']:g} K, prediction gain "
+        f"{study['chosen_gain']:g}**, the lowest median over the draws among the pairs",
+        f"whose relay operations, nominal and in every draw, stay within {RELAY_BUDGET:g}×",
+        f"the paper's: nominal {chosen['nominal_pct']:.1f} % at "
+        f"{chosen['relay_operations_ratio']:.2f}× (at most "
+        f"{chosen['draws_max_ratio']:.2f}× over the draws; the busiest zone "
+        f"{chosen['busiest_zone_per_day']:.0f} operations per day).",
+        "Without the prediction (gain 0) the relays of a half switch together: a pulse",
+        "shows in the deflection estimate only as the blanket passes it on, minutes later,",
+        "when the references have moved by more than the band (50 K/mm on the pulse's",
+        "excursion) and the other half's relays answer; the mid-span follows that limit",
+        "cycle while its two-hour mean stays within a few per cent. Counting the heat the",
+        "blankets hold shows a pulse when it is sent.",
         "",
         "## Integral gain: structure and rate",
         "",
@@ -256,6 +368,28 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
         "most. The remaining limits are in `docs/controller.md`.",
         "",
     ]
+    if study["exchange"]:
+        lines += [
+            "## Exchange order",
+            "",
+            "The chosen design through the three FMUs (fmpy, 300 h, 60 s steps), with the",
+            "commands reaching the plant in the step they are computed for (Gauss-Seidel,",
+            "the project's master) and one step late with the estimate one step old",
+            "(Jacobi, libcosim's order). The controller learns the latency from the power",
+            "feedback (`turbineshell.core.rules.latency_vote`) and counts the pulse still",
+            "to come; it moves an estimate computed from the last sample's readings to",
+            "this sample's.",
+            "",
+            "| case | Gauss-Seidel % | relay operations | Jacobi % | relay operations "
+            "| Jacobi vs Gauss-Seidel |",
+            "|---|---|---|---|---|---|",
+        ]
+        for e in study["exchange"]:
+            gs, jc = e["gauss-seidel"], e["jacobi"]
+            lines.append(f"| {e['case']} | {gs['pct']:.1f} | {gs['relay_operations_total']} | "
+                         f"{jc['pct']:.1f} | {jc['relay_operations_total']} | "
+                         f"{100 * e['jacobi_vs_gauss_seidel']:+.1f} % |")
+        lines.append("")
     md_path = out / "controller-design.md"
     md_path.write_text("\n".join(lines))
     return [md_path, csv_path]
@@ -287,8 +421,7 @@ def main(argv=None) -> int:
     for path in write(study, args.out, command):
         print(path)
     best = study["best"][0]
-    if best != replace(study["preset"], hysteresis_K=study["chosen_band"]) or \
-            study["chosen_band"] != study["preset"].hysteresis_K:
+    if best != study["preset"]:
         print(f"the study's best is {best}, not ROBUST_DESIGN = {study['preset']}: update "
               "turbineshell.core.controller.ROBUST_DESIGN", file=sys.stderr)
         return EXIT_CHANGED

@@ -240,6 +240,8 @@ def controller_fmu_parameters(cp: ControllerParameters) -> dict:
 
     n = cp.n_zones_per_half
     params = {"mode": cp.mode, "accommodation": cp.accommodation, "isolation": cp.isolation,
+              "latency_compensation": cp.latency_compensation,
+              "end_cell_inference": cp.end_cell_inference,
               "sensor_check": cp.sensor_check, "residual_persistence": cp.residual_persistence,
               "flatline_samples": cp.flatline_samples}
     params.update(dict(scalar_fields(cp)))

@@ -38,7 +38,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         ``plant = (step_t, gam_t, group, pass_, on, x0, seg_ptr, seg_start)``,
         ``layout = (zones, diffs,
         blanket0)``, ``control = (out_t, offset, hold, mode, half_band, inner_corr,
-        ref_min, ref_max, logic, blanket_limit, integral_limit)``, ``timing = (n_steps,
+        ref_min, ref_max, logic, blanket_limit, integral_limit, prediction_gain,
+        compensating, shares, rise_limit, pulses, decay, inferring)``, ``timing = (n_steps,
         sample_every, dt_s)`` and the outputs it fills, ``results = (y_max, y_min,
         blanket_max, relay_operations, on_steps, fault_kind, detection_s, rec_t,
         rec_cmd)``.
@@ -63,8 +64,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
 
         ``sensing = (s_mode, s_onset, s_bias, s_drift, s_any, checking, ob_phi, ob_gam,
         ob_gain, ob_c, ob_x0, n_dist, ob_mt, ob_heat, ob_gain_t, thresholds, persistence,
-        jumps, flat_tol, flat_n, read_min, read_max, est_rows, open_K, sensor_s,
-        residual_max)``: the thermocouple faults
+        jumps, flat_tol, flat_n, read_min, read_max, est_rows, open_K, tie_state, tie_zone,
+        tie_share, end_cells, end_rows, sensor_s, residual_max)``: the thermocouple faults
         per run and zone (:class:`~turbineshell.core.sensors.SensorFaults`), whether the
         controller checks its thermocouples, the observer's matrices
         (:func:`~turbineshell.core.observer.observer_design`, ``ob_gam``'s last column
@@ -72,21 +73,25 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         by their structure, not by the dense matrix; ``ob_mt``, ``ob_heat`` and
         ``ob_gain_t`` the same prediction and gain in the blocked layout of the plant's
         step and output products), the test's settings, ``est_rows``
-        what a reading's change adds to the controller rows (``-[K; K_i] E``), the
-        open-circuit reading, and the outputs: when each thermocouple was flagged [s]
-        and its largest |residual| [K].
+        what a reading's change adds to the controller rows (``-[K; K_i] E``, flat), the
+        open-circuit reading, the end cells' ties to their zones' disturbances
+        (:func:`~turbineshell.core.observer.end_cell_ties`), the end cells' states and
+        what their differentials add to the controller rows (flat), and the outputs:
+        when each thermocouple was flagged [s] and its largest |residual| [K].
         The order is :class:`~turbineshell.core.observer.ThermocoupleCheck.update`'s.
         """
         step_t, gam_t, group, pass_, on, x0, seg_ptr, seg_start = plant
         zones, diffs, blanket0 = layout
         (out_t, offset, hold, mode, half_band, inner_corr, ref_min, ref_max, logic,
-         blanket_limit, integral_limit) = control
+         blanket_limit, integral_limit, prediction_gain, compensating, shares, rise_limit,
+         pulses, decay, inferring) = control
         n_steps, sample_every, dt_s = timing
         (y_max, y_min, blanket_max, relay_operations, on_steps, fault_kind, detection_s,
          rec_t, rec_cmd) = results
         (s_mode, s_onset, s_bias, s_drift, s_any, checking, ob_phi, ob_gam, ob_gain, ob_c,
          ob_x0, n_dist, ob_mt, ob_heat, ob_gain_t, thresholds, persistence, jumps, flat_tol,
-         flat_n, read_min, read_max, est_rows, open_K, sensor_s, residual_max) = sensing
+         flat_n, read_min, read_max, est_rows, open_K, tie_state, tie_zone, tie_share,
+         end_cells, end_rows, sensor_s, residual_max) = sensing
         n = nz // 2
         n_runs, nt = x0.shape
         n_blocks = step_t.shape[1]
@@ -137,8 +142,13 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         predicted = np.empty(nz)
         base = np.empty(n)
         control_rows = np.empty(n_control)
+        votes = np.zeros(1, np.int64)
+        committed = np.empty(nz)
+        ends = np.zeros(4)  # the observer's end cells (read when inferring them)
         ctl_settings = (mode, accommodating, isolating, integrating, True, inner_corr,
-                        half_band, ref_min, ref_max, blanket_limit, period, integral_limit)
+                        half_band, ref_min, ref_max, blanket_limit, period, integral_limit,
+                        prediction_gain, compensating, shares, rise_limit, pulses,
+                        decay, inferring)
         ob_settings = (thresholds, jumps, persistence, flat_tol, flat_n, read_min, read_max)
         for r in range(n_runs):
             seg, last_seg = seg_ptr[r], seg_ptr[r + 1] - 1  # the run's first stretch
@@ -170,8 +180,9 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
             tc_flag[:] = False
             suspect[:] = False
             jump_max[:] = 0.0
+            votes[0] = 0
             ctl_state = (cmd, before, fault_kind[r], detection_s[r], isolated, refs, cooled,
-                         base, integral, corr, zone_ops)
+                         base, integral, corr, zone_ops, votes, committed)
             ob_state = (last_e, residual_max[r], jump_max, over, flat, previous, tc_flag,
                         suspect, sensor_s[r], innovation)
             for k in range(n_steps + 1):
@@ -236,6 +247,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                             for i in range(nt_ob, no):
                                 prior[i] = xh[i]
                                 prior[ob_c[i - nt_ob]] += xh[i]
+                            for t in range(tie_state.shape[0]):  # the end cells' shares
+                                prior[tie_state[t]] += tie_share[t] * xh[nt_ob + tie_zone[t]]
                         else:
                             prior[:] = xh
                             started = True
@@ -254,14 +267,16 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                                     acc += ob_gain[i, z] * innovation[z]
                                 xh[i] = acc
                         substitute((used,), reading, xh, suspect, ob_c)
+                        for e in range(4):
+                            ends[e] = xh[end_cells[e]]
                     # the controller's sample (CascadedController.execute's), on the
                     # control rows K e (and K_i e) of the true temperatures
                     for i in range(n_control):
                         control_rows[i] = out[i] + offset[i]
                     switched |= controller_sample(
                         ctl_state, used, tz, x[blanket0:blanket0 + nz], eff, tc_flag,
-                        control_rows,
-                        est_rows, hold, ctl_settings, k * dt_s)
+                        control_rows, ends, est_rows, end_rows, hold, ctl_settings,
+                        k * dt_s)
                 countdown -= 1
                 # the effective inputs as the list of heaters that are energised; it
                 # changes only when a relay switches (a few steps in a hundred) or a
@@ -316,6 +331,7 @@ _out_exact = {rows: numba.njit(**_JIT)(getattr(_products, f"product_{rows}", lam
 _rules = {name: numba.njit(**_JIT)(getattr(rules, name)) for name in (
     "relay", "reference_pair", "zone_command", "blanket_permits", "effective_heater",
     "feedback_failed", "feedback_stuck", "can_raise_differential", "integral_update",
+    "committed_temperature", "latency_vote",
     "thermocouple_reading", "residual_count", "flatline_count", "sensor_flag")}
 
 

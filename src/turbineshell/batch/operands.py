@@ -8,9 +8,10 @@ import numpy as np
 
 from ..core.closed_loop import OutputMap
 from ..core.controller import ControllerParameters, thermocouple_check
-from ..core.observer import with_disturbances
+from ..core.observer import end_cell_ties, with_disturbances
+from ..core.parameters import ShellParameters
 from ..core.sensors import TC_OPEN_READING_K
-from ..core.thermal import ThermalModel
+from ..core.thermal import StateLayout, ThermalModel
 from .codegen import OUT_BLOCK, STEP_BLOCK
 
 
@@ -51,14 +52,21 @@ def check_operands(controller: ControllerParameters, nt: int, nz: int,
     thermocouple_check`, the same design), ``-[K; K_i] E`` (the output map's
     ``reading_rows``) and the open reading."""
     cp = controller
-    est_rows = np.ascontiguousarray(outputs.reading_rows)
+    est_rows = np.ascontiguousarray(outputs.reading_rows).ravel()  # flat, as the sample reads it
+    n = nz // 2
+    lay = StateLayout(n)
+    end_rows = np.ascontiguousarray(outputs.end_rows).ravel()
     n_dist = 0
+    ties = end_cell_ties(ShellParameters(n_zones_per_half=n)) if cp.end_cell_inference else ()
+    tie_state = np.array([t[0] for t in ties], np.int64)
+    tie_zone = np.array([t[1] for t in ties], np.int64)
+    tie_share = np.array([t[2] for t in ties], float)
     if cp.sensor_check:
         d = thermocouple_check(cp).design
         phi, gam, gain, c, x0 = d.phi, d.gamma, d.gain, d.c, d.initial
         n_dist = d.n_states - nt
         if n_dist:  # the kernel steps the disturbances by this structure
-            expected, _, _ = with_disturbances(phi[:nt, :nt], gam[:nt], c)
+            expected, _, _ = with_disturbances(phi[:nt, :nt], gam[:nt], c, ties)
             if not np.array_equal(phi, expected) or gam[nt:].any():
                 raise ValueError("the observer's disturbance states are not "
                                  "with_disturbances' structure")
@@ -80,7 +88,8 @@ def check_operands(controller: ControllerParameters, nt: int, nz: int,
             np.asarray(cp.residual_threshold_K, float), int(cp.residual_persistence),
             np.asarray(cp.jump_threshold_K, float), float(cp.flatline_K),
             int(cp.flatline_samples), float(cp.reading_min_K),
-            float(cp.reading_max_K), est_rows, TC_OPEN_READING_K)
+            float(cp.reading_max_K), est_rows, TC_OPEN_READING_K, tie_state, tie_zone,
+            tie_share, np.asarray(lay.end_cells, np.int64), end_rows)
 
 
 def step_blocks(model: ThermalModel, dt_s: float):

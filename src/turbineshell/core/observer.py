@@ -58,7 +58,14 @@ from scipy.linalg import solve_discrete_are
 
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
 from .sample import observer_test, run_by_run, substitute
-from .thermal import StateLayout, ThermalModel, continuous_system, discretise
+from .thermal import (
+    StateLayout,
+    ThermalModel,
+    conductances,
+    continuous_system,
+    discretise,
+    heat_capacities,
+)
 
 
 @dataclass(frozen=True)
@@ -137,10 +144,39 @@ def kalman_gain(phi: np.ndarray, c_rows: np.ndarray, q_K, r_K: float):
     return np.linalg.solve(S, C @ P).T, P
 
 
-def with_disturbances(phi: np.ndarray, gamma: np.ndarray, c: np.ndarray):
+def end_cell_ties(params: ShellParameters) -> tuple[tuple[int, int, float], ...]:
+    """``((end cell state, zone, share), ...)``: each unheated end half-cell takes its
+    neighbouring zone's disturbance times ``share`` (upper node 0 zone 1, upper node
+    n + 1 zone n, lower node 0 zone n + 1, lower node n + 1 zone 2 n; zones from 0).
+
+    The share is what a change of the half's losses does to the end cell against its
+    neighbour, from the nominal conductances alone: a disturbance per sample is a heat
+    flow over a heat capacity, and a loss factor scales the end cell's loss
+    conductance to ambient ``g_end`` as it scales the zone's, through its blanket,
+    ``g_z``; so ``share = (g_end / C_end) / (g_z / C_z)`` (the temperatures above
+    ambient taken equal).
+
+    Parameters
+    ----------
+    params : ShellParameters
+    """
+    lay = StateLayout(params.n_zones_per_half)
+    n = params.n_zones_per_half
+    _, g_amb = conductances(params, PlantConditions(n_zones=lay.n_zones))
+    cap = heat_capacities(params)
+    ties = []
+    for end, zone in zip(lay.end_cells.tolist(), (0, n - 1, n, 2 * n - 1), strict=True):
+        element, blanket = lay.zone_nodes[zone], lay.blankets.start + zone
+        ties.append((end, zone, float((g_amb[end] / cap[end])
+                                      / (g_amb[blanket] / cap[element]))))
+    return tuple(ties)
+
+
+def with_disturbances(phi: np.ndarray, gamma: np.ndarray, c: np.ndarray, ties=()):
     """``(Phi, Gamma, c)`` of the model augmented with one constant disturbance per
     zone thermocouple: ``d_z`` [K per sample] added to the element under zone ``z`` at
-    every sample, ``d+ = d`` (a random walk in the filter).
+    every sample, ``d+ = d`` (a random walk in the filter); with ``ties``, also
+    ``share d_z`` to the unmeasured state each names (:func:`end_cell_ties`).
 
     Parameters
     ----------
@@ -150,12 +186,16 @@ def with_disturbances(phi: np.ndarray, gamma: np.ndarray, c: np.ndarray):
         Input map over one sample.
     c : ndarray of int
         The element under each zone thermocouple (the measured states).
+    ties : sequence of (int, int, float)
+        ``(state, zone, share)``: the state takes ``share`` of zone ``zone``'s disturbance.
     """
     nT, m = phi.shape[0], len(c)
     phi_a = np.zeros((nT + m, nT + m))
     phi_a[:nT, :nT] = phi
     phi_a[nT:, nT:] = np.eye(m)
     phi_a[c, nT + np.arange(m)] = 1.0
+    for state, zone, share in ties:
+        phi_a[state, nT + zone] = share
     gamma_a = np.zeros((nT + m, gamma.shape[1]))
     gamma_a[:nT] = gamma
     return phi_a, gamma_a, c
@@ -164,18 +204,22 @@ def with_disturbances(phi: np.ndarray, gamma: np.ndarray, c: np.ndarray):
 @lru_cache(maxsize=16)
 def observer_design(params: ShellParameters, profile: HotShutdownProfile,
                     sample_period_s: float, q_K: float, r_K: float,
-                    q_disturbance_K: float = 0.0) -> ObserverDesign:
+                    q_disturbance_K: float = 0.0, end_ties: bool = False) -> ObserverDesign:
     """The observer of :mod:`this module <turbineshell.core.observer>` (cached: one
     design per parameter set); with ``q_disturbance_K > 0`` the model carries a
     disturbance per zone (:func:`with_disturbances`) with that process noise [K per
     sample], learned while the zone's thermocouple is healthy and kept once it is
-    flagged."""
+    flagged; with ``end_ties`` the end cells take their neighbours' disturbances
+    (:func:`end_cell_ties`), so that their estimates follow what is learned."""
     phi, gamma, c = nominal_model(params, sample_period_s)
     nT = phi.shape[0]
     initial = ThermalModel(params).initial_state(profile)[:nT, 0]
     q = np.full(nT, q_K)
+    if end_ties and q_disturbance_K <= 0.0:
+        raise ValueError("end_ties needs disturbance states: q_disturbance_K > 0")
     if q_disturbance_K > 0.0:
-        phi, gamma, c = with_disturbances(phi, gamma, c)
+        ties = end_cell_ties(params) if end_ties else ()
+        phi, gamma, c = with_disturbances(phi, gamma, c, ties)
         q = np.concatenate([q, np.full(len(c), q_disturbance_K)])
         initial = np.concatenate([initial, np.zeros(len(c))])
     gain, P = kalman_gain(phi, c, q, r_K)

@@ -145,6 +145,72 @@ def reference_pair(base_K, correction_K, upper_out, lower_out, ref_min_K, ref_ma
     return (min(max(upper, ref_min_K), ref_max_K), min(max(lower, ref_min_K), ref_max_K))
 
 
+def committed_temperature(t_zone_K, t_blanket_K, blanket_share, rise_limit_K, gain,
+                          ahead, pending, pulse_K, decay):
+    """The temperature a zone is heading for with the heat already committed to it [K]:
+    its reading plus ``gain`` times the heat its blanket holds above (or below) the
+    element, as a temperature of the element; ``ahead``, the same one sample later,
+    with a command sent but not yet applied (``pending``: a master that delivers
+    commands one step late) acting over that sample.
+
+    The blanket's heat is ``C_b (T_b - T)``, the element's share of it ``C_b / C_e``; the
+    difference ``D = T_b - T`` is bounded by ``rise_limit_K``, the most a healthy blanket
+    rises over its element at full power (``P / G_c``), so that a blanket behind an air
+    gap, which passes little of its heat on, or a failed blanket thermocouple, counts no
+    more than a healthy blanket can hold. One sample ahead, the pair's energy grows by
+    the pulse, ``T + s D`` by ``pulse_K``, and ``D`` relaxes to ``decay D`` plus
+    ``(1 - decay)`` of the full-power rise if heated (``decay = exp(-T / tau_b)``); the
+    committed temperature of that state is ``T + s D + pulse + (gain - 1) s D'``.
+    Scalars only (the builtin ``min`` / ``max``).
+
+    Parameters
+    ----------
+    t_zone_K : float
+        The zone reading used [K].
+    t_blanket_K : float
+        The blanket thermocouple [K].
+    blanket_share : float
+        Blanket over element heat capacity ``s = C_b / C_e`` [-].
+    rise_limit_K : float
+        Bound of ``|T_b - T|``, the full-power rise ``P / G_c`` [K].
+    gain : float
+        How much of the blanket's heat counts [-] (0: none, the element's own
+        temperature; 1: all of it).
+    ahead : bool
+        One sample ahead (the commands arrive one step late).
+    pending : bool
+        The command acting over that sample: heater on.
+    pulse_K : float
+        What one sample period of heater power adds to the pair, ``P T / C_e`` [K].
+    decay : float
+        What remains of a blanket's rise over its element after one sample [-].
+    """
+    held = min(max(t_blanket_K - t_zone_K, -rise_limit_K), rise_limit_K)
+    if not ahead:
+        return t_zone_K + gain * blanket_share * held
+    later = decay * held + (1.0 - decay) * pending * rise_limit_K
+    return (t_zone_K + blanket_share * held + pending * pulse_K
+            + (gain - 1.0) * blanket_share * later)
+
+
+def latency_vote(command_held, command_before, drawing):
+    """What one zone's power feedback says about the command latency: ``+1`` when it
+    followed the command of the last sample (the commands reach the plant in the step
+    they are computed for: Gauss-Seidel), ``-1`` when it followed the one before (one
+    step late: Jacobi), 0 when the two commands agree and it cannot tell (ints, the
+    shape of the inputs).
+
+    Parameters
+    ----------
+    command_held, command_before : ndarray of bool
+        The commands of the last sample and of the sample before.
+    drawing : ndarray of bool
+        Power feedback over the last step.
+    """
+    differ = command_held ^ command_before
+    return differ * ((drawing == command_held) * 1 - (drawing == command_before) * 1)
+
+
 def can_raise_differential(ref_upper_K, t_lower_K, ref_lower_K, upper_out, lower_out,
                            ref_max_K, half_band_K):
     """Whether station ``j`` can still raise ``T_u - T_l``: its upper zone can be

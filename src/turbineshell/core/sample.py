@@ -30,10 +30,12 @@ from __future__ import annotations
 from .rules import (
     blanket_permits,
     can_raise_differential,
+    committed_temperature,
     feedback_failed,
     feedback_stuck,
     flatline_count,
     integral_update,
+    latency_vote,
     reference_pair,
     relay,
     residual_count,
@@ -49,29 +51,35 @@ MODE_OFF, MODE_INNER, MODE_FULL = 0, 1, 2
 
 
 def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, control_K,
-                      reading_rows, hold_K, settings, time_s):
+                      ends_K, reading_rows, end_rows, hold_K, settings, time_s):
     """One controller sample of one run, its states updated in place.
 
     In order: the running minimum of each station's cooler zone and the base
-    reference ``max(cooled, hold)``; not ``MODE_OFF``: the heater faults the power
-    feedback contradicts, latched (the contactor of a stuck relay opened when
-    isolating); the corrections; the references (``rules.reference_pair``, a zone
-    out of the allocation when it has a latched heater or thermocouple fault); the
-    relays through the blanket cutout (``rules.zone_command``); the outer loop's
-    integral (``rules.integral_update``). ``MODE_OFF``: every command off, the
-    references at their minimum.
+    reference ``max(cooled, hold)``; not ``MODE_OFF``: with latency compensation, the
+    power feedback's votes on whether the commands reach the plant one step late
+    (``rules.latency_vote``); the heater faults the power feedback contradicts, latched
+    (the contactor of a stuck relay opened when isolating); the corrections, their
+    proportional part on the committed temperatures (``rules.committed_temperature``:
+    the heat held in the blankets, and a pulse not yet applied), the integral's rate on
+    the readings; the references (``rules.reference_pair``, a zone out of the allocation
+    when it has a latched heater or thermocouple fault); the relays through the blanket
+    cutout (``rules.zone_command``), each on its reading plus a pulse not yet applied;
+    the outer loop's integral (``rules.integral_update``). ``MODE_OFF``: every command
+    off, the references at their minimum.
 
     Parameters
     ----------
     state : tuple of ndarray
         ``(cmd, before, kind, detected_s, isolate, refs, cooled, base, integral,
-        correction, closings)``, updated: the zone commands (held in, this sample's
-        out; bool), the commands of the sample before (bool), the latched heater fault
-        per zone (``FAULT_*``), its detection time [s], the isolation contactors
-        commanded open (bool), the zone references [K], per station the lowest
-        reading of its cooler zone so far [K], the base reference [K], the integral
-        [K] and the correction ``c`` of this sample [K], and per zone the relay
-        closings so far (int).
+        correction, closings, votes, committed)``, updated: the zone commands (held in,
+        this sample's out; bool), the commands of the sample before (bool), the latched
+        heater fault per zone (``FAULT_*``), its detection time [s], the isolation
+        contactors commanded open (bool), the zone references [K], per station the
+        lowest reading of its cooler zone so far [K], the base reference [K], the
+        integral [K] and the correction ``c`` of this sample [K], per zone the relay
+        closings so far (int), the latency votes so far (one int: negative, the
+        commands arrive one step late) and per zone the committed temperature of this
+        sample [K].
     used_K : ndarray, shape (2 n,)
         The zone readings the controller uses (suspect thermocouples replaced) [K].
     basis_K : ndarray, shape (2 n,)
@@ -86,18 +94,33 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
     control_K : ndarray, shape (n_control,)
         ``K e`` [K], then (integral action) ``K_i e`` [K/s], ``e = y_des - y_est``
         from ``basis_K`` (read in ``MODE_FULL``).
-    reading_rows : ndarray, shape (n_control, 2 n)
-        What a zone reading's change adds to the control rows, ``-[K; K_i] E``.
+    ends_K : ndarray, shape (4,)
+        The observer's estimates of the end cells [K]: upper node 0, upper node
+        n + 1, lower node 0, lower node n + 1 (read when inferring them).
+    reading_rows : sequence of float, length n_control * 2 n
+        What a zone reading's change adds to the control rows, ``-[K; K_i] E``, row by
+        row (flat: indexed alike as a list in the interpreter and an array in numba).
+    end_rows : sequence of float, length n_control * 2
+        What the end cells' differentials (node 0, node n + 1) add to the control rows,
+        ``-[K; K_i] M_end``, row by row: the estimate takes each end cell equal to its
+        neighbouring zone, so inferring them adds these rows times the difference.
     hold_K : ndarray, shape (n,)
         The hold profile [K].
     settings : tuple
         ``(mode, accommodating, isolating, integrating, blanket_cutout, inner_K,
         half_band_K, ref_min_K, ref_max_K, blanket_limit_K, period_s,
-        integral_limit_K)``: the mode (``MODE_*``); whether to latch heater faults,
-        open the contactors of stuck relays, integrate, apply the blanket cutout; the
-        fixed correction of ``MODE_INNER`` [K]; half the relay band [K]; the limits of
-        a reference [K]; the cutout limit [K]; the sample period [s]; the integral's
-        bound [K].
+        integral_limit_K, prediction_gain, compensating, shares, rise_limit_K,
+        pulses_K, decay, inferring)``: the mode (``MODE_*``); whether to latch heater
+        faults, open the contactors of stuck relays, integrate, apply the blanket cutout;
+        the fixed correction of ``MODE_INNER`` [K]; half the relay band [K]; the limits of a
+        reference [K]; the cutout limit [K]; the sample period [s]; the integral's
+        bound [K]; how much of the blankets' heat the correction counts [-]; whether to
+        learn and compensate the command latency; the blanket-to-element heat capacity
+        ratio of an upper and a lower zone ``(C_b / C_e,u, C_b / C_e,l)`` [-]; the bound
+        of a blanket's counted rise [K]; one sample period of heater power in an upper
+        and a lower element ``(P T / C_e,u, P T / C_e,l)`` [K]; what remains of a
+        blanket's rise over its element after one sample [-]; whether the end cells
+        are the observer's (``ends_K``) rather than their neighbours.
     time_s : float
         Time of the sample [s], recorded as the detection time of a new fault.
 
@@ -107,9 +130,11 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         Whether a command or a contactor changed (the plant's inputs may differ).
     """
     cmd, before, kind, detected_s, isolate, refs, cooled, base, integral, correction, \
-        closings = state
+        closings, votes, committed = state
     mode, accommodating, isolating, integrating, blanket_cutout, inner_K, half_band_K, \
-        ref_min_K, ref_max_K, blanket_limit_K, period_s, integral_limit_K = settings
+        ref_min_K, ref_max_K, blanket_limit_K, period_s, integral_limit_K, \
+        prediction_gain, compensating, shares, rise_limit_K, pulses_K, decay, \
+        inferring = settings
     n = len(cooled)
     nz = 2 * n
     for j in range(n):
@@ -122,6 +147,12 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
             cmd[z] = False
             refs[z] = ref_min_K
         return switched
+    late = False  # the commands reach the plant one step late: the held one is pending
+    if compensating:
+        for z in range(nz):
+            if kind[z] == FAULT_NONE:  # a heater fault is no evidence of the exchange
+                votes[0] += latency_vote(cmd[z], before[z], drawing[z])
+        late = votes[0] < 0
     if accommodating:  # either rule needs the feedback to differ from the command
         for z in range(nz):
             if kind[z] == FAULT_NONE and drawing[z] != cmd[z]:
@@ -135,13 +166,24 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
                         switched = True
     moved = False  # the estimate from what is used, where that is not the basis
     if mode == MODE_FULL:
+        leading = False  # the proportional part on other temperatures than the basis
         for z in range(nz):
             moved |= used_K[z] != basis_K[z]
+            half = 0 if z < n else 1
+            committed[z] = committed_temperature(
+                used_K[z], blanket_K[z], shares[half], rise_limit_K, prediction_gain,
+                late, cmd[z], pulses_K[half], decay)
+            leading |= committed[z] != basis_K[z]
+        left = right = 0.0  # the end cells' differentials less the estimate's
+        if inferring:
+            left = (ends_K[0] - ends_K[2]) - (committed[0] - committed[n])
+            right = (ends_K[1] - ends_K[3]) - (committed[n - 1] - committed[nz - 1])
         for j in range(n):
-            c = control_K[j] + integral[j]
-            if moved:
+            c = control_K[j] + integral[j] + end_rows[2 * j] * left \
+                + end_rows[2 * j + 1] * right
+            if leading:
                 for z in range(nz):
-                    c += reading_rows[j, z] * (used_K[z] - basis_K[z])
+                    c += reading_rows[j * nz + z] * (committed[z] - basis_K[z])
             correction[j] = c
     else:
         for j in range(n):
@@ -156,7 +198,13 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         permitted = True
         if blanket_cutout:
             permitted = blanket_permits(blanket_K[z], blanket_limit_K)
-        new = zone_command(relay(held, used_K[z], refs[z], half_band_K), permitted,
+        temperature = used_K[z]
+        if late:  # the element one sample on, the held command's pulse still to come
+            half = 0 if z < n else 1
+            temperature = committed_temperature(used_K[z], blanket_K[z], shares[half],
+                                                rise_limit_K, 0.0, True, held,
+                                                pulses_K[half], decay)
+        new = zone_command(relay(held, temperature, refs[z], half_band_K), permitted,
                            (kind[z] != FAULT_NONE) | tc_flagged[z])
         if new != held:
             switched = True
@@ -164,11 +212,16 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
                 closings[z] += 1
         cmd[z] = new
     if integrating and mode == MODE_FULL:
+        left = right = 0.0
+        if inferring:
+            left = (ends_K[0] - ends_K[2]) - (used_K[0] - used_K[n])
+            right = (ends_K[1] - ends_K[3]) - (used_K[n - 1] - used_K[nz - 1])
         for j in range(n):
-            rate = control_K[n + j]
+            rate = control_K[n + j] + end_rows[2 * (n + j)] * left \
+                + end_rows[2 * (n + j) + 1] * right
             if moved:
                 for z in range(nz):
-                    rate += reading_rows[n + j, z] * (used_K[z] - basis_K[z])
+                    rate += reading_rows[(n + j) * nz + z] * (used_K[z] - basis_K[z])
             out_u = (kind[j] != FAULT_NONE) | tc_flagged[j]
             out_l = (kind[n + j] != FAULT_NONE) | tc_flagged[n + j]
             # only the authority in the direction of the step matters

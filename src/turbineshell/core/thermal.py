@@ -129,6 +129,13 @@ class StateLayout:
         n, nn = self.n_zones_per_half, self.nodes_per_half
         return np.concatenate([np.arange(1, n + 1), nn + np.arange(1, n + 1)])
 
+    @cached_property
+    def end_cells(self) -> np.ndarray:
+        """State indices of the unheated end half-cells: upper node 0, upper node n + 1,
+        lower node 0, lower node n + 1."""
+        nn = self.nodes_per_half
+        return np.array([0, nn - 1, nn, 2 * nn - 1])
+
 
 def heat_capacities(p: ShellParameters) -> np.ndarray:
     """Heat capacity of every temperature node, in state order [J/K].

@@ -533,6 +533,10 @@ CONTROLLER = FmuPorts("CascadedShellController", [
         ("isolation", "isolation", None, "-",
          "Open a zone's isolation contactor when its relay is detected stuck closed (needs "
          "accommodation)", _NOMINAL.isolation),
+        ("latency_compensation", "latency_compensation", None, "-",
+         "Learn from the power feedback whether the commands reach the plant one step late "
+         "(a Jacobi master) and count the pending pulse (false: the paper)",
+         _NOMINAL.latency_compensation),
     ),
     *_tunable(
         "Real",
@@ -558,6 +562,10 @@ CONTROLLER = FmuPorts("CascadedShellController", [
         ("sensor_check", "sensor_check", None, "-",
          "Check the zone thermocouples against the observer and use its estimate for the "
          "faulty ones (false: the paper)", _NOMINAL.sensor_check),
+        ("end_cell_inference", "end_cell_inference", None, "-",
+         "Take the end cells in the deflection estimate from the observer, whose end cells "
+         "follow their neighbouring zones' learned disturbances (false: equal to their "
+         "neighbours, the paper; needs sensor_check)", _NOMINAL.end_cell_inference),
     ),
     *_fixed(
         "Real",

@@ -102,12 +102,16 @@ class RobustDesign:
         Relay band [K].
     proportional_K_per_mm : float
         Diagonal proportional gain [K/mm] (the paper's 50).
+    prediction_gain : float
+        How much of the blankets' heat the proportional part counts
+        (:attr:`ControllerParameters.prediction_gain`) [-].
     """
 
     structure: str = "midspan-4"
     integral_rate_K_per_mm_h: float = 300.0
-    hysteresis_K: float = 1.0
+    hysteresis_K: float = 1.5
     proportional_K_per_mm: float = 50.0
+    prediction_gain: float = 1.5
 
     def __post_init__(self):
         if self.structure not in INTEGRAL_STRUCTURES:
@@ -116,6 +120,8 @@ class RobustDesign:
         check_range("integral_rate_K_per_mm_h", self.integral_rate_K_per_mm_h, 0.0, 1e5)
         check_range("hysteresis_K", self.hysteresis_K, 0.0, 100.0)
         check_range("proportional_K_per_mm", self.proportional_K_per_mm, 0.0, 1e5)
+        check_range("prediction_gain", self.prediction_gain,
+                    *ControllerParameters.RANGES["prediction_gain"])
 
     def parameters(self, params: ShellParameters | None = None, **overrides
                    ) -> ControllerParameters:
@@ -143,8 +149,15 @@ class RobustDesign:
             sensor_check=True,
             observer_disturbance_K=ROBUST_OBSERVER_DISTURBANCE_K,
             jump_threshold_K=ROBUST_JUMP_THRESHOLDS_K,
+            prediction_gain=self.prediction_gain,
+            latency_compensation=True,
+            end_cell_inference=True,
         )
-        return ControllerParameters(**(fields | overrides))
+        merged = fields | overrides
+        if "end_cell_inference" not in overrides:  # the end cells come from the observer
+            merged["end_cell_inference"] = bool(merged["sensor_check"]
+                                                and merged["observer_disturbance_K"] > 0.0)
+        return ControllerParameters(**merged)
 
 
 #: Process noise of the robust controller's observer disturbances [K per sample]

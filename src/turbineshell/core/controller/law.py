@@ -85,6 +85,7 @@ from ..deflection import DeflectionModel
 from ..observer import ThermocoupleCheck, observer_design
 from ..parameters import HotShutdownProfile, ShellParameters
 from ..sample import FAULT_NONE, controller_sample, run_by_run
+from ..thermal import StateLayout
 from .parameters import BLANKET_LIMIT_OFF_K, MODE_FULL, ControllerParameters
 
 
@@ -209,7 +210,8 @@ class CascadedController:
     #: everything else follows from ``cp``).
     STATE_FIELDS = ("heater_on", "heater_on_before", "references", "cooled_to", "base",
                     "integral_K", "fault_kind", "detection_time_s", "isolate",
-                    "readings_used_K", "closings", "correction_K")
+                    "readings_used_K", "closings", "correction_K", "latency_votes",
+                    "committed_K", "previous_reading_K")
 
     def __init__(self, cp: ControllerParameters, n_runs: int = 1):
         self.cp = cp
@@ -233,6 +235,13 @@ class CascadedController:
         self.check = thermocouple_check(cp, n_runs) if cp.sensor_check else None
         #: the readings the relays and the outer loop used at the last sample [K]
         self.readings_used_K = np.zeros((2 * n, n_runs))
+        #: the power feedback's votes on the command latency (negative: one step late)
+        self.latency_votes = np.zeros((1, n_runs), dtype=np.int64)
+        #: the committed temperatures of the last sample [K] (rules.committed_temperature)
+        self.committed_K = np.zeros((2 * n, n_runs))
+        #: the zone readings of the last sample [K] (NaN: none yet): the basis of an
+        #: estimate that a Jacobi master delivers one step late
+        self.previous_reading_K = np.full((2 * n, n_runs), np.nan)
 
     def retune(self, cp: ControllerParameters) -> None:
         """Take new tunable parameters during a run, keeping every state (the relays,
@@ -246,7 +255,8 @@ class CascadedController:
             The new parameters.
         """
         self.cp = cp
-        self.__dict__.pop("_reading_rows", None)  # the gains may have changed
+        for name in ("_reading_rows", "_reading_rows_flat", "_end_rows_flat"):  # new gains
+            self.__dict__.pop(name, None)
         if self.check is not None:
             self.check.retune(cp.residual_threshold_K, cp.residual_persistence,
                               cp.reading_min_K, cp.reading_max_K, cp.flatline_K,
@@ -298,22 +308,45 @@ class CascadedController:
         flagged = self.sensor_flagged
         blanket = t_zone if t_blanket_K is None else np.asarray(t_blanket_K, float)
         feedback = self.heater_on if drawing is None else np.asarray(drawing, bool)
+        shares, rise_limit, pulses, decay = cp.blanket_heat
         settings = (cp.mode, bool(cp.accommodation and drawing is not None),
                     bool(cp.isolation), integrating, cutout, 0.5 * cp.inner_offset_K,
                     0.5 * cp.hysteresis_K, cp.reference_min_K, cp.reference_max_K,
-                    cp.blanket_limit_K, cp.sample_period_s, cp.integral_limit_K)
+                    cp.blanket_limit_K, cp.sample_period_s, cp.integral_limit_K,
+                    cp.prediction_gain, bool(cp.latency_compensation and drawing is not None),
+                    shares, rise_limit, pulses, decay, cp.end_cell_inference)
+        ends = (self.check.estimate_K[StateLayout(cp.n_zones_per_half).end_cells]
+                if cp.end_cell_inference else np.zeros((4, self.n_runs)))
+        # the paper's controller takes its estimate as it comes, whatever the exchange
+        basis = (self._basis(t_zone, y_est_m)
+                 if cp.latency_compensation and correction_K is None else t_zone)
         # new arrays for what callers hold on to (the commands before, the contactors)
         self.heater_on, self.isolate = self.heater_on.copy(), self.isolate.copy()
         states = (self.heater_on, self.heater_on_before, self.fault_kind,
                   self.detection_time_s, self.isolate, self.references, self.cooled_to,
-                  self.base, self.integral_K, self.correction_K, self.closings)
-        # without the check the readings are used as given and the rows are not read
-        rows = self._reading_rows if self.check is not None else control
-        run_by_run(controller_sample, states, (used, t_zone, blanket, feedback, flagged,
-                                               control),
-                   rows, cp.hold_profile_K.tolist(), settings, time_s)
+                  self.base, self.integral_K, self.correction_K, self.closings,
+                  self.latency_votes, self.committed_K)
+        # the rows are read where the readings used or the committed temperatures
+        # differ from the basis of the control rows
+        run_by_run(controller_sample, states, (used, basis, blanket, feedback, flagged,
+                                               control, ends),
+                   self._reading_rows_flat, self._end_rows_flat, cp.hold_profile_K.tolist(),
+                   settings, time_s)
         self.readings_used_K = used
+        self.previous_reading_K = t_zone.copy()
         return self.heater_on
+
+    def _basis(self, t_zone, y_est_m):
+        """The zone readings the estimate ``y_est_m`` was computed from [K]: this sample's,
+        or the last sample's where those match it better (a Jacobi master gives the
+        controller the estimator's output of the step before). The control rows are
+        moved from there to what the controller uses."""
+        if y_est_m is None or np.isnan(self.previous_reading_K).any():
+            return t_zone
+        estimate = self._estimate_map
+        now = np.abs(estimate @ t_zone - y_est_m).max(axis=0)
+        before = np.abs(estimate @ self.previous_reading_K - y_est_m).max(axis=0)
+        return np.where(before < now, self.previous_reading_K, t_zone)
 
     def _control_rows(self, y_est_m, correction_K, integral_rate_K_per_s):
         """``(control, integrating)``: ``K e`` [K] over ``K_i e`` [K/s],
@@ -335,13 +368,33 @@ class CascadedController:
         return control, bool(rate is not None and cp.has_integral)
 
     @cached_property
+    def _estimate_map(self) -> np.ndarray:
+        """The deflection estimator's map ``E`` [m/K], ``(n, 2 n)``."""
+        n = self.cp.n_zones_per_half
+        return DeflectionModel(ShellParameters(n_zones_per_half=n)).zone_estimate_map(n)
+
+    @cached_property
     def _reading_rows(self) -> np.ndarray:
         """What a zone reading's change adds to the control rows, ``-[K; K_i] E``,
         ``(2 n, 2 n)`` (:class:`~turbineshell.core.closed_loop.OutputMap`'s
         ``reading_rows``)."""
+        return -np.concatenate([self.cp.gain_matrix, self.cp.integral_matrix]) \
+            @ self._estimate_map
+
+    @cached_property
+    def _end_rows_flat(self) -> list[float]:
+        """What the end cells' differentials (node 0, node n + 1) add to the control rows,
+        ``-[K; K_i] M_end``, ``(2 n, 2)`` row by row."""
         n = self.cp.n_zones_per_half
-        estimate = DeflectionModel(ShellParameters(n_zones_per_half=n)).zone_estimate_map(n)
-        return -np.concatenate([self.cp.gain_matrix, self.cp.integral_matrix]) @ estimate
+        node_map = DeflectionModel(ShellParameters(n_zones_per_half=n)).node_map[:n]
+        rows = -np.concatenate([self.cp.gain_matrix, self.cp.integral_matrix]) \
+            @ node_map[:, [0, n + 1]]
+        return rows.ravel().tolist()
+
+    @cached_property
+    def _reading_rows_flat(self) -> list[float]:
+        """:attr:`_reading_rows` row by row, as the sample indexes it."""
+        return self._reading_rows.ravel().tolist()
 
     @property
     def sensor_flagged(self) -> np.ndarray:
@@ -372,7 +425,7 @@ def thermocouple_check(cp: ControllerParameters, n_runs: int = 1) -> Thermocoupl
     params = ShellParameters(n_zones_per_half=cp.n_zones_per_half)
     design = observer_design(params, HotShutdownProfile(), cp.sample_period_s,
                              cp.observer_process_noise_K, cp.observer_sensor_noise_K,
-                             cp.observer_disturbance_K)
+                             cp.observer_disturbance_K, cp.end_cell_inference)
     return ThermocoupleCheck(design, cp.residual_threshold_K, cp.residual_persistence,
                              cp.reading_min_K, cp.reading_max_K, n_runs, cp.flatline_K,
                              cp.flatline_samples, cp.jump_threshold_K, cp.sample_period_s)

@@ -7,6 +7,7 @@ are in :mod:`turbineshell.core.controller.designs`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -117,6 +118,21 @@ class ControllerParameters:
         A zone reading that moves by no more than this between samples [K] ...
     flatline_samples : int
         ... for this many samples running is frozen, and flagged [-].
+    prediction_gain : float
+        How much of the heat each blanket holds above (or below) its element the
+        outer loop's proportional part counts as already in the element [-]
+        (:func:`~turbineshell.core.rules.committed_temperature`; 0: none, the paper).
+        A lead: a relay pulse shows in the deflection estimate when it is sent, not
+        minutes later when the blanket has passed it on.
+    latency_compensation : bool
+        Learn from the power feedback whether the commands reach the plant one step
+        late (a Jacobi master, libcosim) and then count the pending pulse in the
+        relays and the correction (false: the paper).
+    end_cell_inference : bool
+        Take the unheated end cells' temperatures in the deflection estimate from the
+        observer, whose end cells follow their neighbouring zones' learned
+        disturbances (:func:`~turbineshell.core.observer.end_cell_ties`), instead of
+        equal to their neighbours (needs ``sensor_check`` and disturbance states).
     """
 
     n_zones_per_half: int = 10
@@ -148,6 +164,9 @@ class ControllerParameters:
     reading_max_K: float = 1400.0
     flatline_K: float = 0.0
     flatline_samples: int = 10
+    prediction_gain: float = 0.0
+    latency_compensation: bool = False
+    end_cell_inference: bool = False
 
     DEFAULT_GAIN_K_PER_M = 50.0e3
     #: Allowed closed range of every scalar field (also the FMU parameter ranges);
@@ -169,6 +188,7 @@ class ControllerParameters:
         "reading_min_K": (0.0, 2000.0),
         "reading_max_K": (0.0, 2000.0),
         "flatline_K": (0.0, 100.0),
+        "prediction_gain": (0.0, 10.0),
     }
     #: Allowed range of each residual threshold [K]; the largest never acts.
     THRESHOLD_RANGE_K = (0.0, 1000.0)
@@ -220,11 +240,17 @@ class ControllerParameters:
         check_int_range("residual_persistence", self.residual_persistence, 1, 10_000)
         check_int_range("flatline_samples", self.flatline_samples, 1, 10_000_000)
         check_range("reading_max_K", self.reading_max_K, self.reading_min_K, 2000.0)
-        for name in ("accommodation", "isolation", "sensor_check"):
+        for name in ("accommodation", "isolation", "sensor_check", "latency_compensation",
+                     "end_cell_inference"):
             value = getattr(self, name)
             if value not in (0, 1, True, False):
                 raise ValueError(f"{name} = {value!r} must be a bool (0 or 1)")
             object.__setattr__(self, name, bool(value))
+        if self.end_cell_inference and not (self.sensor_check
+                                            and self.observer_disturbance_K > 0.0):
+            raise ValueError("end_cell_inference = True needs sensor_check = True and "
+                             f"observer_disturbance_K > 0 (it is {self.observer_disturbance_K!r}"
+                             "): the end cells follow the observer's learned disturbances")
         if self.isolation and not self.accommodation:
             raise ValueError("isolation = True needs accommodation = True (the contactor "
                              "opens on a detected stuck-closed relay)")
@@ -262,3 +288,22 @@ class ControllerParameters:
     def desired_deflection(self) -> np.ndarray:
         """Desired deflection as a column ``(n, 1)`` [m]."""
         return np.asarray(self.desired_deflection_m)[:, None]
+
+    @cached_property
+    def blanket_heat(self) -> tuple[tuple[float, float], float, tuple[float, float], float]:
+        """``(shares, rise_limit_K, pulses_K, decay)`` of the controller's model of the
+        plant (the nominal ``d11``, as the observer's): the blanket-to-element heat
+        capacity ratio of an upper and a lower zone [-], the full-power rise of a healthy
+        blanket over its element ``P / G_c`` [K], one sample period of heater power in an
+        upper and a lower element ``P T / C_e`` [K], and what remains of a blanket's rise
+        after one sample, ``exp(-T G_c / C_b)`` [-]
+        (:func:`~turbineshell.core.rules.committed_temperature`)."""
+        p = ShellParameters(n_zones_per_half=self.n_zones_per_half)
+        element = p.specific_heat_J_per_kg_K * p.element_length_m
+        capacities = (p.mass_per_length_upper_kg_per_m * element,
+                      p.mass_per_length_lower_kg_per_m * element)
+        shares = tuple(p.blanket_heat_capacity_J_per_K / c for c in capacities)
+        pulses = tuple(p.heater_power_W * self.sample_period_s / c for c in capacities)
+        g = p.blanket_contact_conductance_W_per_K
+        decay = math.exp(-self.sample_period_s * g / p.blanket_heat_capacity_J_per_K)
+        return shares, p.heater_power_W / g, pulses, decay
