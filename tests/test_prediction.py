@@ -183,3 +183,13 @@ def test_an_estimate_of_the_last_samples_readings_is_brought_to_this_ones():
                          time_s=60.0)
         same = np.allclose(late.correction_K, current.correction_K, rtol=0, atol=1e-9)
         assert same == compensating
+
+
+def test_end_cells_are_inferred_only_with_the_observers_disturbances():
+    """The robust preset infers them; without the thermocouple check (or its disturbance
+    states) there is nothing to infer from and the end cells stay equal to their
+    neighbours, as in the paper's controller."""
+    assert controller_preset().infers_end_cells
+    assert not controller_preset(sensor_check=False).infers_end_cells
+    assert not controller_preset(observer_disturbance_K=0.0).infers_end_cells
+    assert not controller_preset("paper").infers_end_cells

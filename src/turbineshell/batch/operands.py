@@ -57,7 +57,7 @@ def check_operands(controller: ControllerParameters, nt: int, nz: int,
     lay = StateLayout(n)
     end_rows = np.ascontiguousarray(outputs.end_rows).ravel()
     n_dist = 0
-    ties = end_cell_ties(ShellParameters(n_zones_per_half=n)) if cp.end_cell_inference else ()
+    ties = end_cell_ties(ShellParameters(n_zones_per_half=n)) if cp.infers_end_cells else ()
     tie_state = np.array([t[0] for t in ties], np.int64)
     tie_zone = np.array([t[1] for t in ties], np.int64)
     tie_share = np.array([t[2] for t in ties], float)

@@ -153,11 +153,7 @@ class RobustDesign:
             latency_compensation=True,
             end_cell_inference=True,
         )
-        merged = fields | overrides
-        if "end_cell_inference" not in overrides:  # the end cells come from the observer
-            merged["end_cell_inference"] = bool(merged["sensor_check"]
-                                                and merged["observer_disturbance_K"] > 0.0)
-        return ControllerParameters(**merged)
+        return ControllerParameters(**(fields | overrides))
 
 
 #: Process noise of the robust controller's observer disturbances [K per sample]

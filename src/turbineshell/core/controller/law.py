@@ -314,9 +314,9 @@ class CascadedController:
                     0.5 * cp.hysteresis_K, cp.reference_min_K, cp.reference_max_K,
                     cp.blanket_limit_K, cp.sample_period_s, cp.integral_limit_K,
                     cp.prediction_gain, bool(cp.latency_compensation and drawing is not None),
-                    shares, rise_limit, pulses, decay, cp.end_cell_inference)
+                    shares, rise_limit, pulses, decay, cp.infers_end_cells)
         ends = (self.check.estimate_K[StateLayout(cp.n_zones_per_half).end_cells]
-                if cp.end_cell_inference else np.zeros((4, self.n_runs)))
+                if cp.infers_end_cells else np.zeros((4, self.n_runs)))
         # the paper's controller takes its estimate as it comes, whatever the exchange
         basis = (self._basis(t_zone, y_est_m)
                  if cp.latency_compensation and correction_K is None else t_zone)
@@ -425,7 +425,7 @@ def thermocouple_check(cp: ControllerParameters, n_runs: int = 1) -> Thermocoupl
     params = ShellParameters(n_zones_per_half=cp.n_zones_per_half)
     design = observer_design(params, HotShutdownProfile(), cp.sample_period_s,
                              cp.observer_process_noise_K, cp.observer_sensor_noise_K,
-                             cp.observer_disturbance_K, cp.end_cell_inference)
+                             cp.observer_disturbance_K, cp.infers_end_cells)
     return ThermocoupleCheck(design, cp.residual_threshold_K, cp.residual_persistence,
                              cp.reading_min_K, cp.reading_max_K, n_runs, cp.flatline_K,
                              cp.flatline_samples, cp.jump_threshold_K, cp.sample_period_s)

@@ -132,7 +132,8 @@ class ControllerParameters:
         Take the unheated end cells' temperatures in the deflection estimate from the
         observer, whose end cells follow their neighbouring zones' learned
         disturbances (:func:`~turbineshell.core.observer.end_cell_ties`), instead of
-        equal to their neighbours (needs ``sensor_check`` and disturbance states).
+        equal to their neighbours; it acts only with ``sensor_check`` and disturbance
+        states (``observer_disturbance_K > 0``): :attr:`infers_end_cells`.
     """
 
     n_zones_per_half: int = 10
@@ -246,11 +247,6 @@ class ControllerParameters:
             if value not in (0, 1, True, False):
                 raise ValueError(f"{name} = {value!r} must be a bool (0 or 1)")
             object.__setattr__(self, name, bool(value))
-        if self.end_cell_inference and not (self.sensor_check
-                                            and self.observer_disturbance_K > 0.0):
-            raise ValueError("end_cell_inference = True needs sensor_check = True and "
-                             f"observer_disturbance_K > 0 (it is {self.observer_disturbance_K!r}"
-                             "): the end cells follow the observer's learned disturbances")
         if self.isolation and not self.accommodation:
             raise ValueError("isolation = True needs accommodation = True (the contactor "
                              "opens on a detected stuck-closed relay)")
@@ -288,6 +284,14 @@ class ControllerParameters:
     def desired_deflection(self) -> np.ndarray:
         """Desired deflection as a column ``(n, 1)`` [m]."""
         return np.asarray(self.desired_deflection_m)[:, None]
+
+    @cached_property
+    def infers_end_cells(self) -> bool:
+        """Whether the end cells are the observer's: ``end_cell_inference`` with the
+        thermocouple check and its disturbance states on (without them there is nothing
+        to infer from, and the end cells stay equal to their neighbours)."""
+        return bool(self.end_cell_inference and self.sensor_check
+                    and self.observer_disturbance_K > 0.0)
 
     @cached_property
     def blanket_heat(self) -> tuple[tuple[float, float], float, tuple[float, float], float]:
