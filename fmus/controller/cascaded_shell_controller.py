@@ -60,6 +60,7 @@ class CascadedShellController(GuardedSlave):
     )
     state_nonfinite = frozenset({
         "_seen", "ctrl.cooled_to", "ctrl.base", "ctrl.detection_time_s",
+        "ctrl.previous_reading_K",
         "ctrl.check.previous_K", "ctrl.check.detection_time_s", "ctrl.check._last_time_s",
     })
 

@@ -9,7 +9,7 @@ import numpy as np
 from ..core.closed_loop import OutputMap
 from ..core.controller import ControllerParameters, thermocouple_check
 from ..core.observer import end_cell_ties, with_disturbances
-from ..core.parameters import ShellParameters
+from ..core.parameters import nominal_plant
 from ..core.sensors import TC_OPEN_READING_K
 from ..core.thermal import StateLayout, ThermalModel
 from .codegen import OUT_BLOCK, STEP_BLOCK
@@ -57,7 +57,7 @@ def check_operands(controller: ControllerParameters, nt: int, nz: int,
     lay = StateLayout(n)
     end_rows = np.ascontiguousarray(outputs.end_rows).ravel()
     n_dist = 0
-    ties = end_cell_ties(ShellParameters(n_zones_per_half=n)) if cp.infers_end_cells else ()
+    ties = end_cell_ties(nominal_plant(n)) if cp.ties_end_cells else ()
     tie_state = np.array([t[0] for t in ties], np.int64)
     tie_zone = np.array([t[1] for t in ties], np.int64)
     tie_share = np.array([t[2] for t in ties], float)

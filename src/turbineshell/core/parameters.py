@@ -221,6 +221,26 @@ class ShellParameters:
         return np.arange(self.n_zones_per_half + 2) * self.element_length_m
 
 
+def nominal_plant(n_zones_per_half: int = 10) -> ShellParameters:
+    """The nominal ``d11`` plant with ``n_zones_per_half`` zones per half: the
+    controller's model of the plant (its observer, its blanket heat, its deflection
+    map). The lower loss profile, given per station, is resampled along the span for
+    another ``n``.
+
+    Parameters
+    ----------
+    n_zones_per_half : int
+        Zones per half ``n`` [-].
+    """
+    base = ShellParameters()
+    if n_zones_per_half == base.n_zones_per_half:
+        return base
+    old = np.linspace(0.0, 1.0, base.n_zones_per_half)
+    profile = np.interp(np.linspace(0.0, 1.0, n_zones_per_half), old, base.lower_loss_profile)
+    return replace(base, n_zones_per_half=n_zones_per_half,
+                   lower_loss_profile=tuple(float(v) for v in profile))
+
+
 def _uniform(n: int, value: float) -> tuple[float, ...]:
     return (value,) * n
 

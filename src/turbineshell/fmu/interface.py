@@ -537,6 +537,10 @@ CONTROLLER = FmuPorts("CascadedShellController", [
          "Learn from the power feedback whether the commands reach the plant one step late "
          "(a Jacobi master) and count the pending pulse (false: the paper)",
          _NOMINAL.latency_compensation),
+        ("end_cell_inference", "end_cell_inference", None, "-",
+         "Take the end cells in the deflection estimate from the observer, whose end cells "
+         "follow their neighbouring zones' learned disturbances (false: equal to their "
+         "neighbours, the paper; acts with sensor_check)", _NOMINAL.end_cell_inference),
     ),
     *_tunable(
         "Real",
@@ -562,10 +566,6 @@ CONTROLLER = FmuPorts("CascadedShellController", [
         ("sensor_check", "sensor_check", None, "-",
          "Check the zone thermocouples against the observer and use its estimate for the "
          "faulty ones (false: the paper)", _NOMINAL.sensor_check),
-        ("end_cell_inference", "end_cell_inference", None, "-",
-         "Take the end cells in the deflection estimate from the observer, whose end cells "
-         "follow their neighbouring zones' learned disturbances (false: equal to their "
-         "neighbours, the paper; needs sensor_check)", _NOMINAL.end_cell_inference),
     ),
     *_fixed(
         "Real",

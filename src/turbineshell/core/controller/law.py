@@ -83,7 +83,7 @@ import numpy as np
 from .. import rules
 from ..deflection import DeflectionModel
 from ..observer import ThermocoupleCheck, observer_design
-from ..parameters import HotShutdownProfile, ShellParameters
+from ..parameters import HotShutdownProfile, nominal_plant
 from ..sample import FAULT_NONE, controller_sample, run_by_run
 from ..thermal import StateLayout
 from .parameters import BLANKET_LIMIT_OFF_K, MODE_FULL, ControllerParameters
@@ -371,7 +371,7 @@ class CascadedController:
     def _estimate_map(self) -> np.ndarray:
         """The deflection estimator's map ``E`` [m/K], ``(n, 2 n)``."""
         n = self.cp.n_zones_per_half
-        return DeflectionModel(ShellParameters(n_zones_per_half=n)).zone_estimate_map(n)
+        return DeflectionModel(nominal_plant(n)).zone_estimate_map(n)
 
     @cached_property
     def _reading_rows(self) -> np.ndarray:
@@ -386,7 +386,7 @@ class CascadedController:
         """What the end cells' differentials (node 0, node n + 1) add to the control rows,
         ``-[K; K_i] M_end``, ``(2 n, 2)`` row by row."""
         n = self.cp.n_zones_per_half
-        node_map = DeflectionModel(ShellParameters(n_zones_per_half=n)).node_map[:n]
+        node_map = DeflectionModel(nominal_plant(n)).node_map[:n]
         rows = -np.concatenate([self.cp.gain_matrix, self.cp.integral_matrix]) \
             @ node_map[:, [0, n + 1]]
         return rows.ravel().tolist()
@@ -422,10 +422,10 @@ def thermocouple_check(cp: ControllerParameters, n_runs: int = 1) -> Thermocoupl
     n_runs : int
         Runs of the batch the check follows.
     """
-    params = ShellParameters(n_zones_per_half=cp.n_zones_per_half)
+    params = nominal_plant(cp.n_zones_per_half)
     design = observer_design(params, HotShutdownProfile(), cp.sample_period_s,
                              cp.observer_process_noise_K, cp.observer_sensor_noise_K,
-                             cp.observer_disturbance_K, cp.infers_end_cells)
+                             cp.observer_disturbance_K, cp.ties_end_cells)
     return ThermocoupleCheck(design, cp.residual_threshold_K, cp.residual_persistence,
                              cp.reading_min_K, cp.reading_max_K, n_runs, cp.flatline_K,
                              cp.flatline_samples, cp.jump_threshold_K, cp.sample_period_s)

@@ -13,7 +13,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ..parameters import HotShutdownProfile, ShellParameters
+from ..parameters import HotShutdownProfile, ShellParameters, nominal_plant
 from ..sample import MODE_FULL, MODE_INNER, MODE_OFF
 from ..units import ZERO_CELSIUS_K, celsius_to_kelvin
 from ..validation import check_fields, check_int_range, check_range, check_vector
@@ -286,12 +286,19 @@ class ControllerParameters:
         return np.asarray(self.desired_deflection_m)[:, None]
 
     @cached_property
+    def ties_end_cells(self) -> bool:
+        """Whether the observer's end cells follow their neighbouring zones' learned
+        disturbances: whenever it has disturbance states (the thermocouple check on,
+        ``observer_disturbance_K > 0``), so that ``end_cell_inference`` can be switched
+        during a run without a new observer."""
+        return bool(self.sensor_check and self.observer_disturbance_K > 0.0)
+
+    @cached_property
     def infers_end_cells(self) -> bool:
         """Whether the end cells are the observer's: ``end_cell_inference`` with the
-        thermocouple check and its disturbance states on (without them there is nothing
-        to infer from, and the end cells stay equal to their neighbours)."""
-        return bool(self.end_cell_inference and self.sensor_check
-                    and self.observer_disturbance_K > 0.0)
+        observer's ties (:attr:`ties_end_cells`; without them there is nothing to infer
+        from, and the end cells stay equal to their neighbours)."""
+        return bool(self.end_cell_inference and self.ties_end_cells)
 
     @cached_property
     def blanket_heat(self) -> tuple[tuple[float, float], float, tuple[float, float], float]:
@@ -302,7 +309,7 @@ class ControllerParameters:
         upper and a lower element ``P T / C_e`` [K], and what remains of a blanket's rise
         after one sample, ``exp(-T G_c / C_b)`` [-]
         (:func:`~turbineshell.core.rules.committed_temperature`)."""
-        p = ShellParameters(n_zones_per_half=self.n_zones_per_half)
+        p = nominal_plant(self.n_zones_per_half)
         element = p.specific_heat_J_per_kg_K * p.element_length_m
         capacities = (p.mass_per_length_upper_kg_per_m * element,
                       p.mass_per_length_lower_kg_per_m * element)
