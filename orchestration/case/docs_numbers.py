@@ -129,10 +129,14 @@ def sensors_readme(paper: dict, robust: dict) -> str:
     single = max(_pct(_worst_row(robust, SENSOR_KINDS[k][0])) for k in ABRUPT_SINGLE)
     pair = _pct(_worst_row(robust, SENSOR_KINDS["two open (190 pairs)"][0]))
     target = float(robust["1 open @5h"]["paper_pct"])
+    side = "above" if nominal > target else "at or below"
+    within = ("every single abrupt fault within the paper's row" if single <= target else
+              f"the worst single abrupt fault {single - target:.1f} points above the "
+              "paper's row")
     lines += ["", f"A single abrupt fault costs `robust` at most {single - nominal:.1f} points "
               f"over its own fault-free worst under the same variability ({nominal:.1f} %, "
-              f"itself above the paper's {target:g} %), a pair of open thermocouples "
-              f"{pair - nominal:.1f}."]
+              f"itself {side} the paper's {target:g} %; {within}), a pair of open "
+              f"thermocouples {pair - nominal:.1f}."]
     return "\n".join(lines)
 
 

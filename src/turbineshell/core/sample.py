@@ -167,12 +167,15 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
     moved = False  # the estimate from what is used, where that is not the basis
     if mode == MODE_FULL:
         leading = False  # the proportional part on other temperatures than the basis
+        predicting = prediction_gain != 0.0 or late  # else the committed are the readings
         for z in range(nz):
             moved |= used_K[z] != basis_K[z]
-            half = 0 if z < n else 1
-            committed[z] = committed_temperature(
-                used_K[z], blanket_K[z], shares[half], rise_limit_K, prediction_gain,
-                late, cmd[z], pulses_K[half], decay)
+            committed[z] = used_K[z]
+            if predicting:
+                half = 0 if z < n else 1
+                committed[z] = committed_temperature(
+                    used_K[z], blanket_K[z], shares[half], rise_limit_K, prediction_gain,
+                    late, cmd[z], pulses_K[half], decay)
             leading |= committed[z] != basis_K[z]
         left = right = 0.0  # the end cells' differentials less the estimate's
         if inferring:
