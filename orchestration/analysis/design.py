@@ -135,12 +135,6 @@ def worst_ratio(result: dict[str, dict]) -> float:
     return max(r["worst_pct"] / r["paper_pct"] for r in result.values())
 
 
-def nominal_ops(cp, params, profile, peak_m) -> tuple[float, int]:
-    """Peak-to-peak [%] and relay operations of the nominal 300 h cooldown."""
-    pct, total, _ = nominal_run(cp, params, profile, peak_m)
-    return pct, total
-
-
 def nominal_run(cp, params, profile, peak_m) -> tuple[float, int, float]:
     """Peak-to-peak [%], relay operations and the busiest zone's relay operations per
     day of the nominal 300 h cooldown."""
@@ -240,7 +234,8 @@ def run_study(draws: int, log=print, schemes: bool = True):
 
     params, profile = preset()
     peak = uncontrolled_peak_m(params, profile)
-    paper_pct, paper_total = nominal_ops(controller_preset("paper"), params, profile, peak)
+    paper_pct, paper_total, _ = nominal_run(controller_preset("paper"), params, profile,
+                                            peak)
     log(f"paper controller, nominal: {paper_pct:.1f} %, {paper_total} relay operations")
     bands = band_and_gain(params, profile, peak, paper_total, log)
     within = [b for b in bands if b["within_budget"]]

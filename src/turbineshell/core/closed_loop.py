@@ -376,7 +376,7 @@ class OutputMap:
         self.reading_rows = -np.concatenate(gains) @ estimate_map
         #: what the end cells' differentials (node 0, node n + 1) add to the controller
         #: rows, -[K; K_i] M_end (n_control, 2): the end cells inferred, not padded
-        self.end_rows = -np.concatenate(gains) @ defl.node_map[:n, [0, nn - 1]]
+        self.end_rows = -np.concatenate(gains) @ defl.end_cell_map(n)
         control = np.zeros((self.n_control, n + 2))
         control[:, :n] = -np.concatenate(gains) @ estimate_map[:, :n]
         self.matrix = np.concatenate([control, defl.node_map[:, self.node_of_row]])

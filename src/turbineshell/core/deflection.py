@@ -212,6 +212,20 @@ class DeflectionModel:
         upper, lower = self.nodes_from_zones(np.eye(2 * n), n)
         return self.node_map[:n] @ (upper - lower)
 
+    def end_cell_map(self, n_zones_per_half: int) -> np.ndarray:
+        """``M_end`` [m/K], ``(n, 2)``: deflection at the zone stations per kelvin of the
+        unheated end half-cells' differentials ``T_u - T_l`` (node 0, node n + 1), the
+        columns :meth:`zone_estimate_map` fills by taking each end cell equal to its
+        neighbour (:meth:`nodes_from_zones`).
+
+        Parameters
+        ----------
+        n_zones_per_half : int
+            Zones per half ``n`` [-].
+        """
+        n = n_zones_per_half
+        return self.node_map[:n, [0, n + 1]]
+
     def station_sensitivity(self, n_zones_per_half: int) -> np.ndarray:
         """``S`` [m/K], ``(n, n)``: estimated deflection at the stations per kelvin of
         outer-loop correction ``c_j`` (upper zone ``+c_j``, lower zone ``-c_j``).

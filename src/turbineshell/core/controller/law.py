@@ -76,7 +76,7 @@ Arrays carry a trailing runs axis, e.g. zone temperatures ``(2 n, n_runs)``.
 
 from __future__ import annotations
 
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -370,8 +370,8 @@ class CascadedController:
     @cached_property
     def _estimate_map(self) -> np.ndarray:
         """The deflection estimator's map ``E`` [m/K], ``(n, 2 n)``."""
-        n = self.cp.n_zones_per_half
-        return DeflectionModel(nominal_plant(n)).zone_estimate_map(n)
+        return _deflection(self.cp.n_zones_per_half).zone_estimate_map(
+            self.cp.n_zones_per_half)
 
     @cached_property
     def _reading_rows(self) -> np.ndarray:
@@ -385,10 +385,8 @@ class CascadedController:
     def _end_rows_flat(self) -> list[float]:
         """What the end cells' differentials (node 0, node n + 1) add to the control rows,
         ``-[K; K_i] M_end``, ``(2 n, 2)`` row by row."""
-        n = self.cp.n_zones_per_half
-        node_map = DeflectionModel(nominal_plant(n)).node_map[:n]
         rows = -np.concatenate([self.cp.gain_matrix, self.cp.integral_matrix]) \
-            @ node_map[:, [0, n + 1]]
+            @ _deflection(self.cp.n_zones_per_half).end_cell_map(self.cp.n_zones_per_half)
         return rows.ravel().tolist()
 
     @cached_property
@@ -410,6 +408,12 @@ class CascadedController:
         if self.check is None:
             return np.full(self.heater_on.shape, np.nan)
         return self.check.detection_time_s
+
+
+@lru_cache(maxsize=8)
+def _deflection(n_zones_per_half: int) -> DeflectionModel:
+    """The deflection model of the controller's plant (the estimator's), once per ``n``."""
+    return DeflectionModel(nominal_plant(n_zones_per_half))
 
 
 def thermocouple_check(cp: ControllerParameters, n_runs: int = 1) -> ThermocoupleCheck:

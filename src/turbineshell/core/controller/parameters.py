@@ -15,6 +15,7 @@ import numpy as np
 
 from ..parameters import HotShutdownProfile, ShellParameters, nominal_plant
 from ..sample import MODE_FULL, MODE_INNER, MODE_OFF
+from ..thermal import StateLayout, heat_capacities
 from ..units import ZERO_CELSIUS_K, celsius_to_kelvin
 from ..validation import check_fields, check_int_range, check_range, check_vector
 
@@ -310,9 +311,9 @@ class ControllerParameters:
         after one sample, ``exp(-T G_c / C_b)`` [-]
         (:func:`~turbineshell.core.rules.committed_temperature`)."""
         p = nominal_plant(self.n_zones_per_half)
-        element = p.specific_heat_J_per_kg_K * p.element_length_m
-        capacities = (p.mass_per_length_upper_kg_per_m * element,
-                      p.mass_per_length_lower_kg_per_m * element)
+        zones = StateLayout(self.n_zones_per_half).zone_nodes
+        heat = heat_capacities(p)
+        capacities = (float(heat[zones[0]]), float(heat[zones[-1]]))  # upper, lower element
         shares = tuple(p.blanket_heat_capacity_J_per_K / c for c in capacities)
         pulses = tuple(p.heater_power_W * self.sample_period_s / c for c in capacities)
         g = p.blanket_contact_conductance_W_per_K
