@@ -142,8 +142,10 @@ def test_robust_controller_latches_a_failed_heater_and_hands_over_its_station():
     sample (detection time recorded), commanded off for good, and upper zone 5 then
     carries the station's whole correction; no other zone is flagged. (The thermocouple
     check off: these held synthetic readings contradict its observer; test_sensors.py.
-    The blankets at their zones' temperatures hold no heat the correction counts.)"""
-    cp = controller_preset(sensor_check=False)
+    The blankets at their zones' temperatures hold no heat the correction counts. The
+    station-by-station loop throughout: test_allocation.py has the mid-span loop that
+    takes over a latched fault.)"""
+    cp = controller_preset(sensor_check=False, allocation_rate_per_s=0.0)
     ctrl = CascadedController(cp)
     t = np.full((20, 1), 600.0)
     t[14] = 540.0  # zone 15 cold: its relay closes

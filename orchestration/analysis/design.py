@@ -27,7 +27,19 @@ physics core, the same closed loop the FMUs run):
    candidate is the mean over the rows of each row's worst case relative to the
    paper's Table 1 value (``worst % / paper %``, 1 = at the table); the lowest
    score wins.
-3. **The exchange order**, verified: the chosen design through the three FMUs
+3. **The outer loop under lost authority**: with the chosen K_i, every integral rate
+   of :data:`ALLOCATION_RATES` with every proportional gain of
+   :data:`ALLOCATION_GAINS` of the loop on the mid-span that takes over once a zone
+   is out of the allocation (:attr:`ControllerParameters.allocation_rate_per_h`),
+   on the same design set, beside the station-by-station loop alone (rate 0).
+   Admissible: a pair whose median relay operations in every design row stay
+   within the relay budget, or within what the station loop already takes in that
+   row where that is more (the mid-span's proportional part chatters the relays
+   at high gain), and whose largest deflection at any station, worst over each
+   row, stays within :data:`STATION_DEFLECTION_MARGIN` of the station loop's: the
+   mid-span is Table 1's measure, the clearance is every station's. Chosen: the
+   lowest score among the admissible, the station loop if none is.
+4. **The exchange order**, verified: the chosen design through the three FMUs
    (fmpy), nominal and with a relay stuck closed from 50 h, with the commands
    reaching the plant in the step they are computed for (Gauss-Seidel, the
    project's master) and one step late (Jacobi, libcosim's order).
@@ -57,6 +69,13 @@ GAINS = (0.0, 1.0, 1.5, 2.0, 2.5, 3.0)
 NOMINAL_DRAWS = 20
 #: The relay budget: relay operations at most this multiple of the paper's, nominal.
 RELAY_BUDGET = 1.5
+#: Integral rates [1/h] and proportional gains [-] of the mid-span loop under lost
+#: authority studied.
+ALLOCATION_RATES = (5.0, 10.0, 20.0, 40.0)
+ALLOCATION_GAINS = (2.0, 4.0, 8.0)
+#: How much more than the station loop's the largest deflection at any station of a
+#: loop under lost authority may be, worst over each design row [-].
+STATION_DEFLECTION_MARGIN = 1.1
 #: The exchange-order check: (name, faults) through the FMUs in both schemes.
 EXCHANGE_CASES = (("nominal", ()), ("stuck_on:7@50h", ("stuck_on:7@50h",)))
 #: Integral rates studied [K/(mm h)].
@@ -116,6 +135,8 @@ def evaluate(cp, rows, params, profile, peak_m) -> dict[str, dict]:
     for row, _ in rows:
         sel = names == row.name
         out[row.name] = {"worst_pct": float(ppk[sel].max()),
+                         "worst_station_pct": float(percent_of(m["abs_max_m"][sel],
+                                                               peak_m).max()),
                          "median_pct": float(np.median(ppk[sel])),
                          "median_relay_operations_total": float(
                              np.median(m["relay_operations_total"][sel])),
@@ -222,6 +243,36 @@ def exchange_order(cp, peak_m, log=print) -> list[dict]:
     return out
 
 
+def allocation_grid(design, rows, params, profile, peak_m, paper_total: int, log=print
+                    ) -> list[tuple]:
+    """Stage 3: the station loop alone and the mid-span loop under lost authority at
+    every rate of :data:`ALLOCATION_RATES` with every gain of :data:`ALLOCATION_GAINS`,
+    on ``design``: ``[(design, result, score, admissible)]``, the station loop first."""
+    station = replace(design, allocation_rate_per_h=0.0, allocation_proportional=0.0)
+    base = evaluate(station.parameters(params), rows, params, profile, peak_m)
+    # a row's budget: the relay budget, or what the station loop already takes there
+    budget = {name: max(RELAY_BUDGET * paper_total, r["median_relay_operations_total"])
+              for name, r in base.items()}
+    out = [(station, base, score(base), True)]
+    log(f"station loop alone: score {score(base):.3f}, largest station deflection "
+        f"{max(r['worst_station_pct'] for r in base.values()):.1f} %")
+    for rate in ALLOCATION_RATES:
+        for gain in ALLOCATION_GAINS:
+            candidate = replace(design, allocation_rate_per_h=rate,
+                                allocation_proportional=gain)
+            result = evaluate(candidate.parameters(params), rows, params, profile, peak_m)
+            ops = max(r["median_relay_operations_total"] / budget[name]
+                      for name, r in result.items())
+            bow = max(r["worst_station_pct"] / base[name]["worst_station_pct"]
+                      for name, r in result.items())
+            out.append((candidate, result, score(result),
+                        ops <= 1.0 and bow <= STATION_DEFLECTION_MARGIN))
+            log(f"allocation {rate:g}/h, gain {gain:g}: score {score(result):.3f}, median "
+                f"relay operations up to {ops:.2f}x a row's budget, station deflection up "
+                f"to {bow:.2f}x the station loop's")
+    return out
+
+
 def run_study(draws: int, log=print, schemes: bool = True):
     """Score every candidate design over the design set; returns the study."""
     from turbineshell.core import preset
@@ -253,12 +304,15 @@ def run_study(draws: int, log=print, schemes: bool = True):
             candidates.append((design, result, score(result)))
             log(f"{structure:13s} {rate:5g} K/(mm h): score {score(result):.3f}, worst row "
                 f"{worst_ratio(result):.2f} ({time.perf_counter() - t0:.0f} s)")
-    best = min(candidates, key=lambda c: c[2])
+    best_ki = min(candidates, key=lambda c: c[2])
+    allocations = allocation_grid(best_ki[0], rows, params, profile, peak, paper_total, log)
+    best = min((a for a in allocations if a[3]), key=lambda c: c[2])[:3]
     exchange = exchange_order(best[0].parameters(params), peak, log) if schemes else []
     return {"paper_nominal_pct": paper_pct, "paper_relay_operations_total": paper_total,
             "bands": bands, "chosen": chosen,
             "chosen_band": chosen_band, "chosen_gain": chosen_gain,
-            "candidates": candidates, "best": best, "exchange": exchange,
+            "candidates": candidates, "best_ki": best_ki, "allocations": allocations,
+            "best": best, "exchange": exchange,
             "preset": ROBUST_DESIGN, "rows": rows}
 
 
@@ -269,13 +323,18 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
     csv_path = out / "controller-design.csv"
     with open(csv_path, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["structure", "rate_K_per_mm_h", "band_K", "prediction_gain", "score", *(
-            f"{n} {k}" for n in names for k in CSV_METRICS)])
-        for design, result, s in study["candidates"]:
-            w.writerow([design.structure, design.integral_rate_K_per_mm_h,
-                        design.hysteresis_K, design.prediction_gain, f"{s:.4f}", *(
-                            f"{result[n][k]:.2f}" for n in names
-                            for k in CSV_METRICS)])
+        w.writerow(["stage", "structure", "rate_K_per_mm_h", "band_K", "prediction_gain",
+                    "allocation_rate_per_h", "allocation_proportional", "score", *(
+                        f"{n} {k}" for n in names for k in CSV_METRICS)])
+        stages = [("integral", c) for c in study["candidates"]] + [
+            ("allocation", a[:3]) for a in study["allocations"]]
+        for stage, (design, result, s) in stages:
+            w.writerow([stage, design.structure, design.integral_rate_K_per_mm_h,
+                        design.hysteresis_K, design.prediction_gain,
+                        design.allocation_rate_per_h, design.allocation_proportional,
+                        f"{s:.4f}", *(f"{result[n][k]:.2f}" for n in names
+                                      for k in CSV_METRICS)])
+    best_ki, result_ki, score_ki = study["best_ki"]
     best, result, best_score = study["best"]
     lines = [
         "# Design of the `robust` controller's outer loop",
@@ -342,12 +401,12 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
                      + " | ".join(f"{res[n]['worst_pct']:.1f}" for n in names) + " |")
     lines += [
         "",
-        f"Best: **{best.structure}, {best.integral_rate_K_per_mm_h:g} K/(mm h)** "
-        f"(score {best_score:.3f}); median relay operations per row: "
-        + ", ".join(f"{n} {result[n]['median_relay_operations_total']:.0f}" for n in names)
-        + ".",
-        f"False alarms of the fault detection over the design set: "
-        f"{sum(r['false_alarms'] for r in result.values())}.",
+        f"Best: **{best_ki.structure}, {best_ki.integral_rate_K_per_mm_h:g} K/(mm h)** "
+        f"(score {score_ki:.3f}, with the preset's loop under lost authority, "
+        f"{best_ki.allocation_rate_per_h:g}/h and gain {best_ki.allocation_proportional:g}"
+        " (0: none)); median relay operations per row: "
+        + ", ".join(f"{n} {result_ki[n]['median_relay_operations_total']:.0f}"
+                    for n in names) + ".",
         "",
         "Reading the table: S (the estimated deflection at the ten stations per kelvin of",
         "correction) has singular values from 0.06 to below 0.001 mm/K. Inverting only its",
@@ -361,6 +420,45 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
         "leave alone station errors that cannot all be cancelled once a run of adjacent",
         "zones has failed, instead of fighting over them: the adjacent-failure rows fall",
         "most. The remaining limits are in `docs/controller.md`.",
+        "",
+        "## The outer loop under lost authority",
+        "",
+        "Once a zone is out of the allocation (a latched heater or thermocouple fault),",
+        "the station-by-station loop asks for deflections at every station that the",
+        "stations left cannot all give, and compromises on the mid-span. The loop that",
+        "takes over acts on the estimated mid-span error alone, proportional part and",
+        "integral, shared among the stations that can still move their differential its",
+        "way by their leverage on the mid-span (`turbineshell.core.rules.allocation_share`;",
+        "the other stations' integrals hold). Each pair with the K_i above, on the same",
+        "design set, beside the station loop alone (rate 0). Admissible: the relay budget",
+        f"on every row's median relay operations ({RELAY_BUDGET:g}× the paper's nominal "
+        f"{study['paper_relay_operations_total']}, or the station loop's own median in",
+        "that row where that is more), and the largest deflection at any station, worst",
+        f"over each row, within {STATION_DEFLECTION_MARGIN:g}× the station loop's: Table 1",
+        "measures the mid-span, the clearance is every station's.",
+        "",
+        "| rate 1/h | gain | score | worst row | median relay operations, max "
+        "| largest deflection at a station, % | admissible | " + " | ".join(names) + " |",
+        "|---|---|---|---|---|---|---|" + "---|" * len(names),
+    ]
+    for design, res, s, admissible in sorted(study["allocations"], key=lambda c: c[2]):
+        busiest = max(r["median_relay_operations_total"] for r in res.values())
+        bow = max(r["worst_station_pct"] for r in res.values())
+        lines.append(f"| {design.allocation_rate_per_h:g} | {design.allocation_proportional:g} "
+                     f"| {s:.3f} | {worst_ratio(res):.2f} | {busiest:.0f} | {bow:.1f} | "
+                     f"{'yes' if admissible else 'no'} | "
+                     + " | ".join(f"{res[n]['worst_pct']:.1f}" for n in names) + " |")
+    lines += [
+        "",
+        ("Chosen: **the station loop alone** (no candidate admissible)"
+         if best.allocation_rate_per_h == 0 else
+         f"Chosen: **{best.allocation_rate_per_h:g}/h, gain "
+         f"{best.allocation_proportional:g}**")
+        + f" (score {best_score:.3f}); median relay operations per row: "
+        + ", ".join(f"{n} {result[n]['median_relay_operations_total']:.0f}" for n in names)
+        + ".",
+        f"False alarms of the fault detection over the design set: "
+        f"{sum(r['false_alarms'] for r in result.values())}.",
         "",
     ]
     if study["exchange"]:

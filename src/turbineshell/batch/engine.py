@@ -25,6 +25,13 @@ from .operands import check_operands, output_blocks, step_blocks, zone_starts
 RUNS_PER_PASS = 256
 
 
+def _allocation(controller):
+    """The controller's outer loop on the mid-span under lost authority, as the kernel
+    takes it (its mid-span map as an array)."""
+    rate, proportional, midspan_map = controller.allocation
+    return rate, proportional, np.array(midspan_map)
+
+
 @dataclass
 class BatchRecord:
     """Per-step record of a (small) batch, for checks.
@@ -146,7 +153,8 @@ def simulate_batch(
                    controller.reference_min_K, controller.reference_max_K, logic,
                    controller.blanket_limit_K, controller.integral_limit_K,
                    controller.prediction_gain, controller.latency_compensation,
-                   *controller.blanket_heat, controller.infers_end_cells)
+                   *controller.blanket_heat, controller.infers_end_cells,
+                   *_allocation(controller))
         results = (y_max[part], y_min[part], blanket_max[part], relay_operations[part],
                    on_steps, fault_kind[part], detection_s[part], rec_t[part],
                    rec_cmd[part])

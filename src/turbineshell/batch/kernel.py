@@ -39,7 +39,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         ``layout = (zones, diffs,
         blanket0)``, ``control = (out_t, offset, hold, mode, half_band, inner_corr,
         ref_min, ref_max, logic, blanket_limit, integral_limit, prediction_gain,
-        compensating, shares, rise_limit, pulses, decay, inferring)``, ``timing = (n_steps,
+        compensating, shares, rise_limit, pulses, decay, inferring, allocation_rate,
+        allocation_p, midspan_map)``, ``timing = (n_steps,
         sample_every, dt_s)`` and the outputs it fills, ``results = (y_max, y_min,
         blanket_max, relay_operations, on_steps, fault_kind, detection_s, rec_t,
         rec_cmd)``.
@@ -84,7 +85,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         zones, diffs, blanket0 = layout
         (out_t, offset, hold, mode, half_band, inner_corr, ref_min, ref_max, logic,
          blanket_limit, integral_limit, prediction_gain, compensating, shares, rise_limit,
-         pulses, decay, inferring) = control
+         pulses, decay, inferring, allocation_rate, allocation_p, midspan_map) = control
         n_steps, sample_every, dt_s = timing
         (y_max, y_min, blanket_max, relay_operations, on_steps, fault_kind, detection_s,
          rec_t, rec_cmd) = results
@@ -148,7 +149,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         ctl_settings = (mode, accommodating, isolating, integrating, True, inner_corr,
                         half_band, ref_min, ref_max, blanket_limit, period, integral_limit,
                         prediction_gain, compensating, shares, rise_limit, pulses,
-                        decay, inferring)
+                        decay, inferring, allocation_rate, allocation_p, midspan_map)
         ob_settings = (thresholds, jumps, persistence, flat_tol, flat_n, read_min, read_max)
         for r in range(n_runs):
             seg, last_seg = seg_ptr[r], seg_ptr[r + 1] - 1  # the run's first stretch
@@ -331,15 +332,16 @@ _out_exact = {rows: numba.njit(**_JIT)(getattr(_products, f"product_{rows}", lam
 _rules = {name: numba.njit(**_JIT)(getattr(rules, name)) for name in (
     "relay", "reference_pair", "zone_command", "blanket_permits", "effective_heater",
     "feedback_failed", "feedback_stuck", "can_raise_differential", "integral_update",
-    "committed_temperature", "latency_vote",
+    "committed_temperature", "latency_vote", "allocation_share",
     "thermocouple_reading", "residual_count", "flatline_count", "sensor_flag")}
 
 
 def _compiled(function):
     """``function`` of :mod:`turbineshell.core.sample` compiled by numba, the rules it
     calls resolved to their compiled versions (the core does not import numba)."""
+    compiled = _rules | _helpers
     namespace = {**function.__globals__,
-                 **{name: _rules[name] for name in _rules if name in function.__globals__}}
+                 **{name: compiled[name] for name in compiled if name in function.__globals__}}
     clone = types.FunctionType(function.__code__, namespace, function.__name__,
                                function.__defaults__)
     clone.__qualname__, clone.__module__ = function.__qualname__, function.__module__
@@ -349,6 +351,10 @@ def _compiled(function):
     return numba.njit(inline="always", **_JIT)(clone)
 
 
+#: The sample's own helpers, compiled before the samples that call them.
+_helpers: dict = {}
+for _name in ("_can_move", "_midspan_error", "_leverage_squares"):  # callees first
+    _helpers[_name] = _compiled(getattr(sample, _name))
 #: The controller's sample and its thermocouple test, the very functions the controller
 #: FMU and the in-process loop run (:mod:`turbineshell.core.sample`).
 _samples = {name: _compiled(getattr(sample, name))

@@ -28,6 +28,7 @@ from the turbine end, n+1..2n lower; 17 under 7 for n = 10).
 from __future__ import annotations
 
 from .rules import (
+    allocation_share,
     blanket_permits,
     can_raise_differential,
     committed_temperature,
@@ -64,8 +65,13 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
     the readings; the references (``rules.reference_pair``, a zone out of the allocation
     when it has a latched heater or thermocouple fault); the relays through the blanket
     cutout (``rules.zone_command``), each on its reading plus a pulse not yet applied;
-    the outer loop's integral (``rules.integral_update``). ``MODE_OFF``: every command
-    off, the references at their minimum.
+    the outer loop's integral (``rules.integral_update``). Under lost authority (a zone
+    with a latched heater or thermocouple fault, and an allocation rate set) both the
+    correction's proportional part and the integral's rate act on the estimated
+    mid-span error alone, shared among the stations that can still move their
+    differential its way in proportion to their leverage on the mid-span
+    (``rules.allocation_share``); the other stations' integrals hold. ``MODE_OFF``:
+    every command off, the references at their minimum.
 
     Parameters
     ----------
@@ -110,9 +116,10 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         ``(mode, accommodating, isolating, integrating, blanket_cutout, inner_K,
         half_band_K, ref_min_K, ref_max_K, blanket_limit_K, period_s,
         integral_limit_K, prediction_gain, compensating, shares, rise_limit_K,
-        pulses_K, decay, inferring)``: the mode (``MODE_*``); whether to latch heater
-        faults, open the contactors of stuck relays, integrate, apply the blanket cutout;
-        the fixed correction of ``MODE_INNER`` [K]; half the relay band [K]; the limits of a
+        pulses_K, decay, inferring, allocation_rate_per_s, allocation_proportional,
+        midspan_map)``: the mode (``MODE_*``); whether to latch heater faults, open the
+        contactors of stuck relays, integrate, apply the blanket cutout; the fixed
+        correction of ``MODE_INNER`` [K]; half the relay band [K]; the limits of a
         reference [K]; the cutout limit [K]; the sample period [s]; the integral's
         bound [K]; how much of the blankets' heat the correction counts [-]; whether to
         learn and compensate the command latency; the blanket-to-element heat capacity
@@ -120,7 +127,12 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         of a blanket's counted rise [K]; one sample period of heater power in an upper
         and a lower element ``(P T / C_e,u, P T / C_e,l)`` [K]; what remains of a
         blanket's rise over its element after one sample [-]; whether the end cells
-        are the observer's (``ends_K``) rather than their neighbours.
+        are the observer's (``ends_K``) rather than their neighbours; under lost authority
+        (a zone out of the allocation; 0: never), the integral rate [1/s] and the
+        proportional gain [-] of the outer loop on the mid-span error, shared among the
+        stations that can move by their leverage (``rules.allocation_share``); the
+        estimated mid-span deflection per kelvin of each zone reading, then of the two
+        end cells' differentials beyond their neighbours' [m/K], ``(2 n + 2,)``.
     time_s : float
         Time of the sample [s], recorded as the detection time of a new fault.
 
@@ -134,7 +146,7 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
     mode, accommodating, isolating, integrating, blanket_cutout, inner_K, half_band_K, \
         ref_min_K, ref_max_K, blanket_limit_K, period_s, integral_limit_K, \
         prediction_gain, compensating, shares, rise_limit_K, pulses_K, decay, \
-        inferring = settings
+        inferring, allocation_rate_per_s, allocation_proportional, midspan_map = settings
     n = len(cooled)
     nz = 2 * n
     for j in range(n):
@@ -165,6 +177,12 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
                         isolate[z] = True
                         switched = True
     moved = False  # the estimate from what is used, where that is not the basis
+    # a zone out of the allocation: the outer loop on the mid-span alone, shared among
+    # the stations that can still move by their leverage on it
+    allocating = False
+    if allocation_rate_per_s != 0.0:
+        for z in range(nz):
+            allocating |= (kind[z] != FAULT_NONE) | tc_flagged[z]
     if mode == MODE_FULL:
         leading = False  # the proportional part on other temperatures than the basis
         predicting = prediction_gain != 0.0 or late  # else the committed are the readings
@@ -181,7 +199,20 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         if inferring:
             left = (ends_K[0] - ends_K[2]) - (committed[0] - committed[n])
             right = (ends_K[1] - ends_K[3]) - (committed[n - 1] - committed[nz - 1])
+        p_mid = squares = 0.0  # the mid-span error on the committed temperatures [m]
+        if allocating:
+            p_mid = _midspan_error(committed, left, right, midspan_map)
+            squares = _leverage_squares(p_mid, kind, tc_flagged, refs, used_K, ref_max_K,
+                                        half_band_K, midspan_map)
         for j in range(n):
+            if allocating:  # the proportional part on the mid-span error alone
+                correction[j] = integral[j]
+                if squares > 0.0 and _can_move(j, n, p_mid, kind, tc_flagged, refs, used_K,
+                                               ref_max_K, half_band_K):
+                    correction[j] += allocation_share(
+                        p_mid, midspan_map[j] - midspan_map[n + j], squares,
+                        allocation_proportional)
+                continue
             c = control_K[j] + integral[j] + end_rows[2 * j] * left \
                 + end_rows[2 * j + 1] * right
             if leading:
@@ -219,22 +250,71 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         if inferring:
             left = (ends_K[0] - ends_K[2]) - (used_K[0] - used_K[n])
             right = (ends_K[1] - ends_K[3]) - (used_K[n - 1] - used_K[nz - 1])
+        e_mid = squares = 0.0  # the mid-span error on the readings used [m]
+        if allocating:
+            e_mid = _midspan_error(used_K, left, right, midspan_map)
+            squares = _leverage_squares(e_mid, kind, tc_flagged, refs, used_K, ref_max_K,
+                                        half_band_K, midspan_map)
         for j in range(n):
-            rate = control_K[n + j] + end_rows[2 * (n + j)] * left \
-                + end_rows[2 * (n + j) + 1] * right
-            if moved:
-                for z in range(nz):
-                    rate += reading_rows[(n + j) * nz + z] * (used_K[z] - basis_K[z])
-            out_u = (kind[j] != FAULT_NONE) | tc_flagged[j]
-            out_l = (kind[n + j] != FAULT_NONE) | tc_flagged[n + j]
+            if allocating:  # the integral on the mid-span error alone
+                rate = 0.0
+                if squares > 0.0 and _can_move(j, n, e_mid, kind, tc_flagged, refs, used_K,
+                                               ref_max_K, half_band_K):
+                    rate = allocation_share(e_mid, midspan_map[j] - midspan_map[n + j],
+                                            squares, allocation_rate_per_s)
+            else:
+                rate = control_K[n + j] + end_rows[2 * (n + j)] * left \
+                    + end_rows[2 * (n + j) + 1] * right
+                if moved:
+                    for z in range(nz):
+                        rate += reading_rows[(n + j) * nz + z] * (used_K[z] - basis_K[z])
             # only the authority in the direction of the step matters
-            can_raise = rate > 0.0 and can_raise_differential(
-                refs[j], used_K[n + j], refs[n + j], out_u, out_l, ref_max_K, half_band_K)
-            can_lower = rate < 0.0 and can_raise_differential(
-                refs[n + j], used_K[j], refs[j], out_l, out_u, ref_max_K, half_band_K)
+            can_raise = rate > 0.0 and _can_move(j, n, 1.0, kind, tc_flagged, refs, used_K,
+                                                 ref_max_K, half_band_K)
+            can_lower = rate < 0.0 and _can_move(j, n, -1.0, kind, tc_flagged, refs,
+                                                 used_K, ref_max_K, half_band_K)
             integral[j] = integral_update(integral[j], rate, period_s, can_raise,
                                           can_lower, integral_limit_K)
     return switched
+
+
+def _midspan_error(temperatures_K, left_K, right_K, midspan_map):
+    """``-y_mid`` [m]: the mid-span deflection the zone temperatures and the end cells'
+    differentials beyond their neighbours' give (``midspan_map``), negated."""
+    nz = len(temperatures_K)
+    error = -(midspan_map[nz] * left_K + midspan_map[nz + 1] * right_K)
+    for z in range(nz):
+        error -= midspan_map[z] * temperatures_K[z]
+    return error
+
+
+def _leverage_squares(direction, kind, tc_flagged, refs, used_K, ref_max_K, half_band_K,
+                      midspan_map):
+    """``sum l_j^2`` [m^2/K^2] over the stations that can move their differential in the
+    sign of ``direction`` (:func:`_can_move`), ``l_j`` a station's leverage on the
+    mid-span (``midspan_map[j] - midspan_map[n + j]``)."""
+    n = len(kind) // 2
+    squares = 0.0
+    for j in range(n):
+        if _can_move(j, n, direction, kind, tc_flagged, refs, used_K, ref_max_K,
+                     half_band_K):
+            lever = midspan_map[j] - midspan_map[n + j]
+            squares += lever * lever
+    return squares
+
+
+def _can_move(j, n, direction, kind, tc_flagged, refs, used_K, ref_max_K, half_band_K):
+    """Whether station ``j`` can move its differential ``T_u - T_l`` in the sign of
+    ``direction`` (``rules.can_raise_differential``, the halves swapped to lower it)."""
+    out_u = (kind[j] != FAULT_NONE) | tc_flagged[j]
+    out_l = (kind[n + j] != FAULT_NONE) | tc_flagged[n + j]
+    if direction > 0.0:
+        return can_raise_differential(refs[j], used_K[n + j], refs[n + j], out_u, out_l,
+                                      ref_max_K, half_band_K)
+    if direction < 0.0:
+        return can_raise_differential(refs[n + j], used_K[j], refs[j], out_l, out_u,
+                                      ref_max_K, half_band_K)
+    return False
 
 
 def observer_test(state, reading_K, predicted_K, settings, time_s):

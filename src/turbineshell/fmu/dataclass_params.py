@@ -24,6 +24,7 @@ _SUFFIX_UNITS = (
     ("_W_per_K", "W/K"),
     ("_K_per_m", "K/m"),
     ("_per_K", "1/K"),
+    ("_per_s", "1/s"),
     ("_K", "K"),
     ("_W", "W"),
     ("_m", "m"),

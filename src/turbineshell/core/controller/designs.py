@@ -105,6 +105,11 @@ class RobustDesign:
     prediction_gain : float
         How much of the blankets' heat the proportional part counts
         (:attr:`ControllerParameters.prediction_gain`) [-].
+    allocation_rate_per_h : float
+        Integral rate of the outer loop on the mid-span under lost authority
+        (:attr:`ControllerParameters.allocation_rate_per_s`) [1/h].
+    allocation_proportional : float
+        Its proportional gain (:attr:`ControllerParameters.allocation_proportional`) [-].
     """
 
     structure: str = "midspan-4"
@@ -112,6 +117,8 @@ class RobustDesign:
     hysteresis_K: float = 1.5
     proportional_K_per_mm: float = 50.0
     prediction_gain: float = 1.5
+    allocation_rate_per_h: float = 0.0
+    allocation_proportional: float = 0.0
 
     def __post_init__(self):
         if self.structure not in INTEGRAL_STRUCTURES:
@@ -122,6 +129,9 @@ class RobustDesign:
         check_range("proportional_K_per_mm", self.proportional_K_per_mm, 0.0, 1e5)
         check_range("prediction_gain", self.prediction_gain,
                     *ControllerParameters.RANGES["prediction_gain"])
+        check_range("allocation_rate_per_h", self.allocation_rate_per_h, 0.0, 3600.0)
+        check_range("allocation_proportional", self.allocation_proportional,
+                    *ControllerParameters.RANGES["allocation_proportional"])
 
     def parameters(self, params: ShellParameters | None = None, **overrides
                    ) -> ControllerParameters:
@@ -150,6 +160,8 @@ class RobustDesign:
             observer_disturbance_K=ROBUST_OBSERVER_DISTURBANCE_K,
             jump_threshold_K=ROBUST_JUMP_THRESHOLDS_K,
             prediction_gain=self.prediction_gain,
+            allocation_rate_per_s=self.allocation_rate_per_h / 3600.0,
+            allocation_proportional=self.allocation_proportional,
             latency_compensation=True,
             end_cell_inference=True,
         )

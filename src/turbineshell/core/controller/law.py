@@ -314,7 +314,8 @@ class CascadedController:
                     0.5 * cp.hysteresis_K, cp.reference_min_K, cp.reference_max_K,
                     cp.blanket_limit_K, cp.sample_period_s, cp.integral_limit_K,
                     cp.prediction_gain, bool(cp.latency_compensation and drawing is not None),
-                    shares, rise_limit, pulses, decay, cp.infers_end_cells)
+                    shares, rise_limit, pulses, decay, cp.infers_end_cells,
+                    *cp.allocation)
         ends = (self.check.estimate_K[StateLayout(cp.n_zones_per_half).end_cells]
                 if cp.infers_end_cells else np.zeros((4, self.n_runs)))
         # the paper's controller takes its estimate as it comes, whatever the exchange

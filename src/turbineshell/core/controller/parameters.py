@@ -13,6 +13,7 @@ from functools import cached_property
 
 import numpy as np
 
+from ..deflection import DeflectionModel
 from ..parameters import HotShutdownProfile, ShellParameters, nominal_plant
 from ..sample import MODE_FULL, MODE_INNER, MODE_OFF
 from ..thermal import StateLayout, heat_capacities
@@ -135,6 +136,17 @@ class ControllerParameters:
         disturbances (:func:`~turbineshell.core.observer.end_cell_ties`), instead of
         equal to their neighbours; it acts only with ``sensor_check`` and disturbance
         states (``observer_disturbance_K > 0``): :attr:`infers_end_cells`.
+    allocation_rate_per_s : float
+        Integral rate of the mid-span loop that takes over a latched fault [1/s].
+        Once a zone has a latched heater or thermocouple fault, the outer loop acts on
+        the estimated mid-span error alone, shared among the stations that can still move their
+        differential that way in proportion to their leverage on the mid-span
+        (:func:`~turbineshell.core.rules.allocation_share`); 0: the station-by-station
+        loop whatever the faults (the paper).
+    allocation_proportional : float
+        Proportional gain of the mid-span loop that takes over a latched fault [-].
+        How far one sample's correction moves the estimated mid-span (committed
+        temperatures), relative to its error.
     """
 
     n_zones_per_half: int = 10
@@ -169,6 +181,8 @@ class ControllerParameters:
     prediction_gain: float = 0.0
     latency_compensation: bool = False
     end_cell_inference: bool = False
+    allocation_rate_per_s: float = 0.0
+    allocation_proportional: float = 0.0
 
     DEFAULT_GAIN_K_PER_M = 50.0e3
     #: Allowed closed range of every scalar field (also the FMU parameter ranges);
@@ -191,6 +205,8 @@ class ControllerParameters:
         "reading_max_K": (0.0, 2000.0),
         "flatline_K": (0.0, 100.0),
         "prediction_gain": (0.0, 10.0),
+        "allocation_rate_per_s": (0.0, 1.0),
+        "allocation_proportional": (0.0, 100.0),
     }
     #: Allowed range of each residual threshold [K]; the largest never acts.
     THRESHOLD_RANGE_K = (0.0, 1000.0)
@@ -300,6 +316,25 @@ class ControllerParameters:
         observer's ties (:attr:`ties_end_cells`; without them there is nothing to infer
         from, and the end cells stay equal to their neighbours)."""
         return bool(self.end_cell_inference and self.ties_end_cells)
+
+    @cached_property
+    def midspan_map(self) -> tuple[float, ...]:
+        """The estimated mid-span deflection per kelvin of each zone reading (end cells
+        equal to their neighbours), then per kelvin of the two end cells' differentials
+        beyond that [m/K], ``(2 n + 2,)``, on the controller's model of the plant."""
+        n = self.n_zones_per_half
+        defl = DeflectionModel(nominal_plant(n))
+        upper, lower = defl.nodes_from_zones(np.eye(2 * n), n)
+        zones = defl.node_map[-1] @ (upper - lower)
+        ends = defl.node_map[-1][[0, n + 1]]  # per kelvin of each end cell's differential
+        return tuple(zones.tolist() + ends.tolist())
+
+    @cached_property
+    def allocation(self) -> tuple[float, float, tuple[float, ...]]:
+        """``(rate_per_s, proportional, midspan_map)``: the outer loop on the mid-span
+        under lost authority as the sample takes it (:attr:`allocation_rate_per_s`,
+        :attr:`allocation_proportional`, :attr:`midspan_map`)."""
+        return self.allocation_rate_per_s, self.allocation_proportional, self.midspan_map
 
     @cached_property
     def blanket_heat(self) -> tuple[tuple[float, float], float, tuple[float, float], float]:
