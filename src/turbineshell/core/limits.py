@@ -36,7 +36,7 @@ from scipy.sparse import bmat, csr_matrix, identity, kron
 
 from .deflection import DeflectionModel
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
-from .thermal import ThermalModel
+from .thermal import StateLayout, ThermalModel
 from .validation import check_int_range, check_range
 
 #: scipy's linear-programming methods and options, tried in turn: HiGHS' interior point
@@ -86,7 +86,7 @@ def midspan_row(params: ShellParameters) -> np.ndarray:
     ----------
     params : ShellParameters
     """
-    lay = ThermalModel(params).layout
+    lay = StateLayout(params.n_zones_per_half)
     row = np.zeros(lay.n_temperatures)
     node_map = DeflectionModel(params).node_map[-1]
     row[lay.upper] = node_map

@@ -76,17 +76,17 @@ Arrays carry a trailing runs axis, e.g. zone temperatures ``(2 n, n_runs)``.
 
 from __future__ import annotations
 
-from functools import cached_property, lru_cache
+from functools import cached_property
 
 import numpy as np
 
 from .. import rules
-from ..deflection import DeflectionModel
 from ..observer import ThermocoupleCheck, observer_design
 from ..parameters import HotShutdownProfile, nominal_plant
 from ..sample import FAULT_NONE, controller_sample, run_by_run
 from ..thermal import StateLayout
 from .parameters import BLANKET_LIMIT_OFF_K, MODE_FULL, ControllerParameters
+from .parameters import controller_deflection as _deflection
 
 
 def outer_loop_correction(cp: ControllerParameters, y_est_m: np.ndarray) -> np.ndarray:
@@ -409,12 +409,6 @@ class CascadedController:
         if self.check is None:
             return np.full(self.heater_on.shape, np.nan)
         return self.check.detection_time_s
-
-
-@lru_cache(maxsize=8)
-def _deflection(n_zones_per_half: int) -> DeflectionModel:
-    """The deflection model of the controller's plant (the estimator's), once per ``n``."""
-    return DeflectionModel(nominal_plant(n_zones_per_half))
 
 
 def thermocouple_check(cp: ControllerParameters, n_runs: int = 1) -> ThermocoupleCheck:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -323,7 +323,7 @@ class ControllerParameters:
         equal to their neighbours), then per kelvin of the two end cells' differentials
         beyond that [m/K], ``(2 n + 2,)``, on the controller's model of the plant."""
         n = self.n_zones_per_half
-        defl = DeflectionModel(nominal_plant(n))
+        defl = controller_deflection(n)
         upper, lower = defl.nodes_from_zones(np.eye(2 * n), n)
         zones = defl.node_map[-1] @ (upper - lower)
         ends = defl.node_map[-1][[0, n + 1]]  # per kelvin of each end cell's differential
@@ -354,3 +354,15 @@ class ControllerParameters:
         g = p.blanket_contact_conductance_W_per_K
         decay = math.exp(-self.sample_period_s * g / p.blanket_heat_capacity_J_per_K)
         return shares, p.heater_power_W / g, pulses, decay
+
+
+@lru_cache(maxsize=8)
+def controller_deflection(n_zones_per_half: int) -> DeflectionModel:
+    """The deflection model of the controller's plant (the estimator's), once per ``n``.
+
+    Parameters
+    ----------
+    n_zones_per_half : int
+        Zones per half ``n`` [-].
+    """
+    return DeflectionModel(nominal_plant(n_zones_per_half))
