@@ -35,7 +35,7 @@ from turbineshell.fmu.wiring import LINKS
 
 #: Name patterns that only the declaration may spell.
 PATTERNS = ("heater_cmd_", "T_zone_", "isolate_", "T_blanket_", "P_heater_", "y_est_",
-            "T_upper_")
+            "T_upper_", "T_end_")
 DECLARATION = REPO_ROOT / "src" / "turbineshell" / "fmu" / "interface.py"
 #: Words that contain a pattern but name no FMU variable (the core's argument y_est_m).
 NOT_FMU_NAMES = re.compile(r"\by_est_m\b")

@@ -2,9 +2,10 @@
 
 Inputs: the 20 zone thermocouples, the estimated deflection at the 10 zone
 stations (from the deflection FMU fed with the same thermocouples), the 20
-heater power feedbacks and the 20 blanket thermocouples (over-temperature
-cutout). Outputs: the 20 relay commands, held between samples, the 20
-isolation-contactor commands, the latched heater faults and thermocouple faults
+heater power feedbacks, the 20 blanket thermocouples (over-temperature
+cutout) and the 4 end-cell thermocouples (read with ``end_cell_thermocouples``).
+Outputs: the 20 relay commands, held between samples, the 20 isolation-contactor
+commands, the latched heater faults and thermocouple faults
 with their detection times, and the zone temperatures the relays used (the
 observer's estimate in place of a suspect thermocouple). The parameters default
 to the ``robust`` design; the paper's controller is one parameter set away
@@ -73,6 +74,7 @@ class CascadedShellController(GuardedSlave):
         vr = register_all(self, "controller")
         self.vr_t_zone, self.vr_y_est = vr["T_zone"], vr["y_est"]
         self.vr_power, self.vr_t_blanket = vr["P_heater"], vr["T_blanket"]
+        self.vr_t_end = vr["T_end"]  # the end-cell thermocouples (end_cell_thermocouples)
         self.vr_cmd, self.vr_isolate, self.vr_ref = vr["heater_cmd"], vr["isolate"], vr["T_ref"]
         self.vr_fault, self.vr_fault_kind = vr["heater_fault"], vr["fault_kind"]
         self.vr_fault_time, self.vr_ops = vr["fault_time"], vr["relay_operations"]
@@ -93,6 +95,7 @@ class CascadedShellController(GuardedSlave):
         self.vr_flatline = vr["flatline_samples"]
         self.vr_sensor_check = vr["sensor_check"]
         self.vr_end_cells = vr["end_cell_inference"]
+        self.vr_end_thermocouples = vr["end_cell_thermocouples"]
         self.vr_heater_power = vr["heater_power_W"]
         self.vr_tunables = slice(self.vr_mode, self.vr_flatline + 1)
         self.ctrl: CascadedController | None = None
@@ -123,6 +126,7 @@ class CascadedShellController(GuardedSlave):
             flatline_samples=int(v[self.vr_flatline]),
             sensor_check=bool(v[self.vr_sensor_check]),
             end_cell_inference=bool(v[self.vr_end_cells]),
+            end_cell_thermocouples=bool(v[self.vr_end_thermocouples]),
             **read_scalar_fields(self, self.vr_scalars),
         )
 
@@ -205,6 +209,7 @@ class CascadedShellController(GuardedSlave):
             cmd = ctrl.execute(v[self.vr_t_zone][:, None], v[self.vr_y_est][:, None],
                                drawing=drawing[:, None],
                                t_blanket_K=v[self.vr_t_blanket][:, None],
+                               t_end_K=v[self.vr_t_end][:, None],
                                time_s=current_time)[:, 0]
             heater_fault = ctrl.fault_kind[:, 0] != 0
             v[self.vr_fault] = heater_fault

@@ -1,6 +1,8 @@
 """FMI 2.0 co-simulation slave of the shell thermal plant (thin wrapper of the core).
 
-Inputs are the 20 heater commands; the slave applies the fault parameters
+Inputs are the 20 heater commands (and the isolation contactors); the outputs include
+the four end-cell thermocouples ``T_end_1..4`` (the controller's hardware option
+``end_cell_thermocouples``). The slave applies the fault parameters
 (failed / stuck-on heaters), advances :class:`turbineshell.core.ThermalModel`
 by one exact zero-order-hold step and copies the outputs out. See
 ``fmus/plant/README.md`` for the interface table and conventions.
@@ -49,6 +51,7 @@ class TurbineShellPlant(GuardedSlave):
         self.vr_cmd, self.vr_isolate = vr["heater_cmd"], vr["isolate"]
         self.vr_t_zone, self.vr_t_blanket = vr["T_zone"], vr["T_blanket"]
         self.vr_t_upper, self.vr_t_lower = vr["T_upper"], vr["T_lower"]
+        self.vr_t_end = vr["T_end"]  # the end-cell thermocouples (a hardware option)
         self.vr_t_rotor = vr["T_rotor"]
         self.vr_energy = slice(vr["E_heater"], vr["E_loss"] + 1)
         self.vr_state_outputs = slice(self.vr_t_zone.start, self.vr_energy.stop)
@@ -118,7 +121,7 @@ class TurbineShellPlant(GuardedSlave):
         self._stuck = self.model.stuck_on[:, 0]
         self._state_index = np.concatenate([
             lay.zone_nodes, np.arange(lay.blankets.start, lay.blankets.stop),
-            np.arange(lay.upper.start, lay.lower.stop),
+            np.arange(lay.upper.start, lay.lower.stop), lay.end_cells,
             [lay.rotor, lay.heater_energy, lay.loss_energy],
         ])
 

@@ -5,7 +5,9 @@
 
 A campaign is a TOML file (``campaigns/paper.toml`` is the paper's study):
 ``[campaign]`` with ``name``, ``seed``, ``draws``, ``duration_h``, ``step_s``,
-and one ``[[row]]`` per line of the paper's Table 1 (``name``, ``kind``, ``k``,
+``controller``, ``isolation`` and ``end_cell_thermocouples`` (true: the controller
+reads thermocouples on the four end cells; part of the store's definition), and
+one ``[[row]]`` per line of the paper's Table 1 (``name``, ``kind``, ``k``,
 ``factor``, ``draws``, ``paper_pct``; see :class:`turbineshell.scenarios.StudyRow`).
 
 The work is cut into chunks, each simulated as one batch by the physics

@@ -54,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("definition", type=Path, help="campaign TOML file, e.g. campaigns/paper.toml")
     run.add_argument("--out", type=Path, default=None,
                      help="results folder (default results/campaign-<name>-<controller>[-no-"
-                          "isolation]); resumes if present")
+                          "isolation][-end-cell-thermocouples]); resumes if present")
     run.add_argument("--chunk-size", type=_chunk_size, default=2000,
                      help=f"scenarios per batch (default 2000, at most {MAX_CHUNK_SIZE})")
     run.add_argument("--scheduler", default="none",
@@ -131,7 +131,8 @@ def _command(parser, args) -> int:
         campaign = load_campaign(args.definition, draws=args.draws, seed=args.seed, rows=rows,
                                  controller=args.controller, isolation=args.isolation)
         out = args.out or Path("results") / f"campaign-{campaign.name}-{campaign.controller}" \
-            f"{'' if campaign.isolation else '-no-isolation'}"
+            f"{'' if campaign.isolation else '-no-isolation'}" \
+            f"{'-end-cell-thermocouples' if campaign.end_cell_thermocouples else ''}"
         check_folder(out)
         t0 = time.perf_counter()
         execute(campaign, out, chunk_size=args.chunk_size, scheduler=args.scheduler,

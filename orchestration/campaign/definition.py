@@ -58,6 +58,9 @@ class Campaign:
     rows: tuple[StudyRow, ...]
     controller: str = "robust"
     isolation: bool = True
+    #: The controller's hardware option of thermocouples on the four end cells
+    #: (``ControllerParameters.end_cell_thermocouples``).
+    end_cell_thermocouples: bool = False
 
     @property
     def n_scenarios(self) -> int:
@@ -65,11 +68,16 @@ class Campaign:
         return sum(r.n_scenarios for r in self.rows)
 
     def to_json(self) -> str:
-        """The definition as canonical JSON (what a store is bound to)."""
-        return json.dumps({"name": self.name, "seed": self.seed, "draws": self.draws,
-                           "duration_s": self.duration_s, "dt_s": self.dt_s,
-                           "controller": self.controller, "isolation": self.isolation,
-                           "rows": [_row_json(r) for r in self.rows]}, sort_keys=True)
+        """The definition as canonical JSON (what a store is bound to); the end-cell
+        thermocouples only when fitted (so that the definitions of stores written before
+        the option existed still match, and a store of one setting refuses the other)."""
+        fields = {"name": self.name, "seed": self.seed, "draws": self.draws,
+                  "duration_s": self.duration_s, "dt_s": self.dt_s,
+                  "controller": self.controller, "isolation": self.isolation,
+                  "rows": [_row_json(r) for r in self.rows]}
+        if self.end_cell_thermocouples:
+            fields["end_cell_thermocouples"] = True
+        return json.dumps(fields, sort_keys=True)
 
     def plant(self):
         """``(ShellParameters, HotShutdownProfile)``: the preset with this campaign's
@@ -82,10 +90,14 @@ class Campaign:
         return replace(params, isolation_contactors=self.isolation), profile
 
     def controller_parameters(self, params):
-        """The campaign's controller for plant ``params``."""
+        """The campaign's controller for plant ``params``, with the campaign's end-cell
+        thermocouples."""
+        from dataclasses import replace
+
         from turbineshell.core.controller import controller_preset
 
-        return controller_preset(self.controller, params)
+        return replace(controller_preset(self.controller, params),
+                       end_cell_thermocouples=self.end_cell_thermocouples)
 
 
 @dataclass(frozen=True)
@@ -144,7 +156,8 @@ def resolve(segments, start: int, stop: int) -> list[tuple[StudyRow, int, int]]:
     return scenarios
 
 
-_CAMPAIGN_KEYS = {"name", "seed", "draws", "duration_h", "step_s", "controller", "isolation"}
+_CAMPAIGN_KEYS = {"name", "seed", "draws", "duration_h", "step_s", "controller", "isolation",
+                  "end_cell_thermocouples"}
 _ROW_KEYS = {"name", "kind", "k", "factor", "draws", "paper_pct", "onset"}
 
 
@@ -207,9 +220,13 @@ def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
     isolated = head.get("isolation", True) if isolation is None else isolation
     if not isinstance(isolated, bool):
         raise CampaignError(f"{where}: isolation = {isolated!r} must be true or false")
+    end_cells = head.get("end_cell_thermocouples", False)
+    if not isinstance(end_cells, bool):
+        raise CampaignError(f"{where}: end_cell_thermocouples = {end_cells!r} must be a TOML "
+                            "bool: true or false (unquoted)")
     return Campaign(name=str(head.get("name", Path(path).stem)), seed=seed_value,
                     draws=n_draws, duration_s=duration_s, dt_s=dt_s, rows=tuple(parsed),
-                    controller=name, isolation=isolated)
+                    controller=name, isolation=isolated, end_cell_thermocouples=end_cells)
 
 
 def _parse_rows(raws, n_draws: int, overridden: bool,

@@ -363,8 +363,9 @@ def _sensor_cells(r: dict) -> str:
 def _controller_label(definition: dict) -> str:
     name = definition.get("controller", "paper")
     isolation = definition.get("isolation", False) and name == "robust"
+    ends = ", end-cell thermocouples" if definition.get("end_cell_thermocouples") else ""
     return f"`{name}`" + (", isolation contactors" if isolation else
-                          (", no isolation contactors" if name == "robust" else ""))
+                          (", no isolation contactors" if name == "robust" else "")) + ends
 
 
 def compare(folders: list[Path], out_dir: Path) -> Report:

@@ -242,6 +242,7 @@ def controller_fmu_parameters(cp: ControllerParameters) -> dict:
     params = {"mode": cp.mode, "accommodation": cp.accommodation, "isolation": cp.isolation,
               "latency_compensation": cp.latency_compensation,
               "end_cell_inference": cp.end_cell_inference,
+              "end_cell_thermocouples": cp.end_cell_thermocouples,
               "sensor_check": cp.sensor_check, "residual_persistence": cp.residual_persistence,
               "flatline_samples": cp.flatline_samples}
     params.update(dict(scalar_fields(cp)))

@@ -8,8 +8,9 @@ loop :func:`turbineshell.core.closed_loop.simulate`:
 2. the plant's zone temperatures at ``t_k`` go to the estimator (its
    ``T_upper_1..10`` / ``T_lower_1..10``); the estimator steps and returns the
    deflection estimate at the 10 zone stations;
-3. the zone temperatures, that estimate, the heater power feedback and the
-   blanket temperatures go to the controller, which steps; at its sample
+3. the zone temperatures, that estimate, the heater power feedback, the
+   blanket temperatures and the end-cell thermocouples (read by the controller
+   with ``end_cell_thermocouples``) go to the controller, which steps; at its sample
    instants it updates the relay commands, otherwise it holds them;
 4. the commands, with the active input overrides applied (a stuck relay), and
    the controller's isolation-contactor commands go to the plant, which steps
@@ -286,8 +287,8 @@ def _port(inst, element: str, key: str):
 def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_faults, progress,
           record_every, geometry, jacobi=False, thermocouples=None):
     pcol = _Columns(**{key: _names("plant", key) for key in (
-        "T_zone", "T_upper", "T_lower", "T_blanket", "T_rotor", "P_heater", "E_heater",
-        "E_loss", "E_stored")})
+        "T_zone", "T_upper", "T_lower", "T_end", "T_blanket", "T_rotor", "P_heater",
+        "E_heater", "E_loss", "E_stored")})
     plant_out = _declared_port(plant, "plant", pcol.names)
     plant_cmd, plant_isolate = (_port(plant, "plant", "heater_cmd"),
                                 _port(plant, "plant", "isolate"))
@@ -297,7 +298,8 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
     ccol = _Columns(T_zone=_link_names("plant", "T_zone", "controller", "T_zone"),
                     y_est=_link_names("estimator", "y_station", "controller", "y_est"),
                     P_heater=_link_names("plant", "P_heater", "controller", "P_heater"),
-                    T_blanket=_link_names("plant", "T_blanket", "controller", "T_blanket"))
+                    T_blanket=_link_names("plant", "T_blanket", "controller", "T_blanket"),
+                    T_end=_link_names("plant", "T_end", "controller", "T_end"))
     ctrl_in = _declared_port(controller, "controller", ccol.names)
     ctrl_cmd, ctrl_isolate = (_port(controller, "controller", "heater_cmd"),
                               _port(controller, "controller", "isolate"))
@@ -313,9 +315,10 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
     refs = np.zeros((n_steps // record_every + 1, 2 * N))
     isolated = np.zeros((n_steps + 1, 2 * N), bool)
     out, cin = plant_out.values, ctrl_in.values
-    zone, blanket, power = pcol["T_zone"], pcol["T_blanket"], pcol["P_heater"]
-    c_zone, c_est, c_power, c_blanket = (ccol[k] for k in ("T_zone", "y_est", "P_heater",
-                                                           "T_blanket"))
+    zone, blanket, power, ends = (pcol[k] for k in ("T_zone", "T_blanket", "P_heater",
+                                                    "T_end"))
+    c_zone, c_est, c_power, c_blanket, c_end = (ccol[k] for k in (
+        "T_zone", "y_est", "P_heater", "T_blanket", "T_end"))
     rows[0] = plant_out.pull()
     isolate = np.zeros(2 * N, bool)
     if jacobi:  # what the estimator and the controller hold after initialisation
@@ -338,6 +341,7 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
                 cin[c_est] = est_out.values  # the estimate of step k-1
                 cin[c_power] = out[power]
                 cin[c_blanket] = out[blanket]
+                cin[c_end] = out[ends]
                 ctrl_in.push()
                 plant_input = (_apply_input_overrides(held_cmd, input_faults, k)
                                if input_faults else held_cmd)
@@ -358,6 +362,7 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
                 cin[c_est] = est_out.values
                 cin[c_power] = out[power]
                 cin[c_blanket] = out[blanket]
+                cin[c_end] = out[ends]
                 ctrl_in.push()
                 controller.do_step(t, dt_s)
                 cmd = ctrl_cmd.pull() != 0

@@ -553,5 +553,22 @@
             <Variable simulator="controller" name="isolate_20"/>
             <Variable simulator="plant" name="isolate_20"/>
         </VariableConnection>
+        <!-- plant -> controller: end-cell thermocouples -> the deflection estimate's end cells (with the controller's end_cell_thermocouples) -->
+        <VariableConnection>
+            <Variable simulator="plant" name="T_end_1"/>
+            <Variable simulator="controller" name="T_end_1"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_end_2"/>
+            <Variable simulator="controller" name="T_end_2"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_end_3"/>
+            <Variable simulator="controller" name="T_end_3"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_end_4"/>
+            <Variable simulator="controller" name="T_end_4"/>
+        </VariableConnection>
     </Connections>
 </OspSystemStructure>

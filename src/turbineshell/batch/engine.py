@@ -153,7 +153,7 @@ def simulate_batch(
                    controller.reference_min_K, controller.reference_max_K, logic,
                    controller.blanket_limit_K, controller.integral_limit_K,
                    controller.prediction_gain, controller.latency_compensation,
-                   *controller.blanket_heat, controller.infers_end_cells,
+                   *controller.blanket_heat, controller.uses_end_cells,
                    *_allocation(controller))
         results = (y_max[part], y_min[part], blanket_max[part], relay_operations[part],
                    on_steps, fault_kind[part], detection_s[part], rec_t[part],

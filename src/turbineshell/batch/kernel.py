@@ -26,10 +26,12 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
     exact_out = n_out_rows in EXACT_OUT_ROWS and n_out_rows <= OUT_BLOCK
     out_exact = _out_exact[n_out_rows] if exact_out else _out_product
     integrating = n_control > nz // 2
+    end_cells_measured = sample.END_CELLS_MEASURED
     effective_heater, thermocouple_reading = _rules["effective_heater"], \
         _rules["thermocouple_reading"]
-    controller_sample, observer_test, substitute = (
-        _samples["controller_sample"], _samples["observer_test"], _samples["substitute"])
+    controller_sample, observer_test, substitute, take_end_cells = (
+        _samples["controller_sample"], _samples["observer_test"], _samples["substitute"],
+        _samples["end_cells"])
 
     def kernel(plant, layout, control, timing, results, sensing):
         """Closed loop of every run, run by run (compiled by numba; see the module docstring).
@@ -66,8 +68,9 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         ``sensing = (s_mode, s_onset, s_bias, s_drift, s_any, checking, ob_phi, ob_gam,
         ob_gain, ob_c, ob_x0, n_dist, ob_mt, ob_heat, ob_gain_t, thresholds, persistence,
         jumps, flat_tol, flat_n, read_min, read_max, est_rows, open_K, tie_state, tie_zone,
-        tie_share, end_cells, end_rows, sensor_s, residual_max)``: the thermocouple faults
-        per run and zone (:class:`~turbineshell.core.sensors.SensorFaults`), whether the
+        tie_share, end_cells, end_rows, end_source, sensor_s, residual_max)``: the
+        thermocouple faults per run and zone
+        (:class:`~turbineshell.core.sensors.SensorFaults`), whether the
         controller checks its thermocouples, the observer's matrices
         (:func:`~turbineshell.core.observer.observer_design`, ``ob_gam``'s last column
         the ambient input; its last ``n_dist`` states the zones' disturbances, stepped
@@ -76,8 +79,11 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         step and output products), the test's settings, ``est_rows``
         what a reading's change adds to the controller rows (``-[K; K_i] E``, flat), the
         open-circuit reading, the end cells' ties to their zones' disturbances
-        (:func:`~turbineshell.core.observer.end_cell_ties`), the end cells' states and
-        what their differentials add to the controller rows (flat), and the outputs:
+        (:func:`~turbineshell.core.observer.end_cell_ties`), the end cells' states,
+        what their differentials add to the controller rows (flat) and where the
+        controller's end cells come from (``END_CELLS_*``,
+        :func:`~turbineshell.core.sample.end_cells`: the observer's, or the true plant
+        state at the end cells read by their thermocouples), and the outputs:
         when each thermocouple was flagged [s] and its largest |residual| [K].
         The order is :class:`~turbineshell.core.observer.ThermocoupleCheck.update`'s.
         """
@@ -92,7 +98,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         (s_mode, s_onset, s_bias, s_drift, s_any, checking, ob_phi, ob_gam, ob_gain, ob_c,
          ob_x0, n_dist, ob_mt, ob_heat, ob_gain_t, thresholds, persistence, jumps, flat_tol,
          flat_n, read_min, read_max, est_rows, open_K, tie_state, tie_zone, tie_share,
-         end_cells, end_rows, sensor_s, residual_max) = sensing
+         end_cells, end_rows, end_source, sensor_s, residual_max) = sensing
         n = nz // 2
         n_runs, nt = x0.shape
         n_blocks = step_t.shape[1]
@@ -145,7 +151,9 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         control_rows = np.empty(n_control)
         votes = np.zeros(1, np.int64)
         committed = np.empty(nz)
-        ends = np.zeros(4)  # the observer's end cells (read when inferring them)
+        ends = np.zeros(4)  # the controller's end cells (read when it uses them)
+        t_end = np.zeros(4)  # the end-cell thermocouples (read when measured)
+        measuring = end_source == end_cells_measured
         ctl_settings = (mode, accommodating, isolating, integrating, True, inner_corr,
                         half_band, ref_min, ref_max, blanket_limit, period, integral_limit,
                         prediction_gain, compensating, shares, rise_limit, pulses,
@@ -268,8 +276,10 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                                     acc += ob_gain[i, z] * innovation[z]
                                 xh[i] = acc
                         substitute((used,), reading, xh, suspect, ob_c)
+                    if measuring:  # the end-cell thermocouples read the plant
                         for e in range(4):
-                            ends[e] = xh[end_cells[e]]
+                            t_end[e] = x[end_cells[e]]
+                    take_end_cells(ends, t_end, xh, end_cells, end_source)
                     # the controller's sample (CascadedController.execute's), on the
                     # control rows K e (and K_i e) of the true temperatures
                     for i in range(n_control):
@@ -358,7 +368,7 @@ for _name in ("_can_move", "_midspan_error", "_leverage_squares"):  # callees fi
 #: The controller's sample and its thermocouple test, the very functions the controller
 #: FMU and the in-process loop run (:mod:`turbineshell.core.sample`).
 _samples = {name: _compiled(getattr(sample, name))
-            for name in ("controller_sample", "observer_test", "substitute")}
+            for name in ("controller_sample", "observer_test", "substitute", "end_cells")}
 
 
 @functools.lru_cache(maxsize=8)

@@ -50,7 +50,8 @@ def check_operands(controller: ControllerParameters, nt: int, nz: int,
     """The kernel's thermocouple-check operands of ``controller``: whether it checks, the
     observer's matrices and the test's settings (:func:`~turbineshell.core.controller.
     thermocouple_check`, the same design), ``-[K; K_i] E`` (the output map's
-    ``reading_rows``) and the open reading."""
+    ``reading_rows``), the open reading, the end cells' states and rows and where the
+    controller's end cells come from (``ControllerParameters.end_cell_source``)."""
     cp = controller
     est_rows = np.ascontiguousarray(outputs.reading_rows).ravel()  # flat, as the sample reads it
     n = nz // 2
@@ -89,7 +90,8 @@ def check_operands(controller: ControllerParameters, nt: int, nz: int,
             np.asarray(cp.jump_threshold_K, float), float(cp.flatline_K),
             int(cp.flatline_samples), float(cp.reading_min_K),
             float(cp.reading_max_K), est_rows, TC_OPEN_READING_K, tie_state, tie_zone,
-            tie_share, np.asarray(lay.end_cells, np.int64), end_rows)
+            tie_share, np.asarray(lay.end_cells, np.int64), end_rows,
+            int(cp.end_cell_source))
 
 
 def step_blocks(model: ThermalModel, dt_s: float):

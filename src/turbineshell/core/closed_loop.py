@@ -12,7 +12,8 @@ Order within communication step ``k`` (time ``t_k = k dt``), identical to
 1. read the plant's zone temperatures at ``t_k``;
 2. at controller sample instants (every ``sample_period_s``): estimate the
    deflection from the zone temperatures alone (end cells from their
-   neighbours), run the controller, hold the heater commands;
+   neighbours; with ``end_cell_thermocouples`` the controller also reads the true
+   end-cell temperatures), run the controller, hold the heater commands;
 3. apply input overrides (a stuck relay forces its heater on from its onset,
    the controller is not told) and step the plant from ``t_k`` to ``t_k+1``
    with the commands held.
@@ -156,6 +157,7 @@ def simulate(
     effective = np.zeros((2 * n, runs), bool)  # heater inputs after overrides and faults
     full = controller.mode == MODE_FULL
     isolating = params.isolation_contactors and controller.isolation
+    measuring_ends = controller.end_cell_thermocouples  # the end cells' thermocouples
     thermocouples = None
     if sensor_faults is not None and sensor_faults.any:
         if sensor_faults.mode.shape[0] != 2 * n:
@@ -189,6 +191,7 @@ def simulate(
             cmd = ctrl.execute(reading, correction_K=correction,
                                integral_rate_K_per_s=rate if controller.has_integral else None,
                                drawing=effective, t_blanket_K=plant.blankets,
+                               t_end_K=plant.end_cells if measuring_ends else None,
                                time_s=k * dt_s)
             if isolating:
                 isolated = ctrl.isolate
@@ -288,6 +291,16 @@ class _Plant:
     @property
     def blankets(self) -> np.ndarray:
         return (self._t if self.fused else self._x)[self.layout.blankets]
+
+    @property
+    def end_cells(self) -> np.ndarray:
+        """The end cells' temperatures [K], ``(4, n_runs)``, in the order of
+        ``StateLayout.end_cells`` (upper node 0, upper node n + 1, lower node 0, lower
+        node n + 1): what end-cell thermocouples read."""
+        if not self.fused:
+            return self._x[self.layout.end_cells]
+        nz = self.layout.n_zones  # shell_order: upper ends, zones, lower ends
+        return self._t[[0, 1, 2 + nz, 3 + nz]]
 
     def state(self) -> np.ndarray:
         """The state in the model's layout (a copy when fused)."""

@@ -49,6 +49,39 @@ FAULT_NONE, FAULT_FAILED, FAULT_STUCK = 0, 1, 2
 #: Controller modes (``ControllerParameters.mode``): heaters never on (the uncontrolled
 #: baseline); relays on the base references plus a fixed differential; both loops.
 MODE_OFF, MODE_INNER, MODE_FULL = 0, 1, 2
+#: Where the controller's end cells come from (``ControllerParameters.end_cell_source``):
+#: each equal to its neighbouring zone (not read); the observer's estimates; the end-cell
+#: thermocouples.
+END_CELLS_NEIGHBOURS, END_CELLS_OBSERVER, END_CELLS_MEASURED = 0, 1, 2
+
+
+def end_cells(ends_K, measured_K, estimate_K, end_states, source):
+    """The end cells the controller's sample takes (its ``ends_K``), written in place:
+    the end-cell thermocouples' readings with ``END_CELLS_MEASURED``, the observer's
+    estimates at the end cells' states with ``END_CELLS_OBSERVER``; left as they are
+    with ``END_CELLS_NEIGHBOURS`` (the sample does not read them).
+
+    Works alike on one run's vectors (the kernel) and on arrays with a trailing runs
+    axis (the controller: a row per end cell).
+
+    Parameters
+    ----------
+    ends_K : ndarray, shape (4,) or (4, n_runs)
+        Out: upper node 0, upper node n + 1, lower node 0, lower node n + 1 [K].
+    measured_K : ndarray, shape (4,) or (4, n_runs)
+        The end-cell thermocouples, in that order [K] (read when measured).
+    estimate_K : ndarray, shape (n_states,) or (n_states, n_runs)
+        The observer's posterior state estimate [K] (read when the observer's).
+    end_states : sequence of int, length 4
+        The end cells' state indices in the estimate (``StateLayout.end_cells``).
+    source : int
+        ``END_CELLS_*``.
+    """
+    for e in range(4):
+        if source == END_CELLS_MEASURED:
+            ends_K[e] = measured_K[e]
+        elif source == END_CELLS_OBSERVER:
+            ends_K[e] = estimate_K[end_states[e]]
 
 
 def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, control_K,
@@ -101,8 +134,9 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         ``K e`` [K], then (integral action) ``K_i e`` [K/s], ``e = y_des - y_est``
         from ``basis_K`` (read in ``MODE_FULL``).
     ends_K : ndarray, shape (4,)
-        The observer's estimates of the end cells [K]: upper node 0, upper node
-        n + 1, lower node 0, lower node n + 1 (read when inferring them).
+        The end cells the controller takes [K] (:func:`end_cells`: the end-cell
+        thermocouples or the observer's estimates): upper node 0, upper node n + 1,
+        lower node 0, lower node n + 1 (read when inferring them).
     reading_rows : sequence of float, length n_control * 2 n
         What a zone reading's change adds to the control rows, ``-[K; K_i] E``, row by
         row (flat: indexed alike as a list in the interpreter and an array in numba).
@@ -127,10 +161,11 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         of a blanket's counted rise [K]; one sample period of heater power in an upper
         and a lower element ``(P T / C_e,u, P T / C_e,l)`` [K]; what remains of a
         blanket's rise over its element after one sample [-]; whether the end cells
-        are the observer's (``ends_K``) rather than their neighbours; under lost authority
-        (a zone out of the allocation; 0: never), the integral rate [1/s] and the
-        proportional gain [-] of the outer loop on the mid-span error, shared among the
-        stations that can move by their leverage (``rules.allocation_share``); the
+        are the controller's own (``ends_K``, measured or the observer's:
+        ``ControllerParameters.uses_end_cells``) rather than their neighbours; under
+        lost authority (a zone out of the allocation; 0: never), the integral rate [1/s]
+        and the proportional gain [-] of the outer loop on the mid-span error, shared
+        among the stations that can move by their leverage (``rules.allocation_share``); the
         estimated mid-span deflection per kelvin of each zone reading, then of the two
         end cells' differentials beyond their neighbours' [m/K], ``(2 n + 2,)``.
     time_s : float

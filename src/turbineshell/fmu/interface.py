@@ -45,6 +45,10 @@ N_ZONES = 2 * N_PER_HALF
 ZONES = range(1, N_ZONES + 1)
 STATIONS = range(1, N_PER_HALF + 1)
 NODES = range(N_PER_HALF + 2)
+#: The unheated end cells, numbered as ``StateLayout.end_cells`` orders them: 1 upper
+#: node 0, 2 upper node 11, 3 lower node 0, 4 lower node 11 (node 0 at the turbine end,
+#: x = 0; node 11 at the generator end, x = L).
+END_CELLS = range(1, 5)
 ELEMENTS_OF_BEAM = range(1, BeamGeometry().n_elements + 1)
 #: Accepted shell temperatures at FMU inputs [K]: outside is a sensor or wiring fault.
 T_RANGE_K = (200.0, 1500.0)
@@ -67,6 +71,7 @@ INDEX_SETS: dict[str | None, tuple] = {
     "zone": tuple(ZONES),
     "station": tuple(STATIONS),
     "node": tuple(NODES),
+    "end": tuple(END_CELLS),
     "element": tuple(ELEMENTS_OF_BEAM),
     "station_pair": tuple((i, j) for i in STATIONS for j in STATIONS),
     None: (None,),
@@ -120,6 +125,14 @@ COSIMULATION_FLAGS = {
 }
 
 
+def end_cell_label(e: int) -> str:
+    """``'end cell 2 (upper half, node 11, the generator end x = L)'``."""
+    half = "upper" if e <= 2 else "lower"
+    node, end = ((0, "the turbine end x = 0") if e % 2 else
+                 (N_PER_HALF + 1, "the generator end x = L"))
+    return f"end cell {e} ({half} half, node {node}, {end})"
+
+
 def zone_label(z: int) -> str:
     """``'zone 17 (lower half, station 7 from the turbine end)'``."""
     half, station = station_of(z, N_PER_HALF)
@@ -127,21 +140,28 @@ def zone_label(z: int) -> str:
 
 
 @functools.cache
-def _hot_shutdown() -> tuple[tuple[float, ...], tuple[float, ...]]:
+def _hot_shutdown() -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
     params = ShellParameters()
     model = ThermalModel(params)
     zone = model.zone_temperatures(model.initial_state())[:, 0]
     deflection = DeflectionModel(params)
     upper, lower = deflection.nodes_from_zones(zone, N_PER_HALF)
     estimate = deflection.deflection(upper, lower)[:N_PER_HALF]
-    return tuple(zone.tolist()), tuple(estimate.tolist())
+    ends = model.initial_state()[model.layout.end_cells, 0]
+    return tuple(zone.tolist()), tuple(estimate.tolist()), tuple(ends.tolist())
 
 
 def hot_shutdown_inputs() -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Zone temperatures [K] right after the nominal hot shutdown and their deflection
     estimate [m]: the start values of the controller's inputs, so a standalone run
     starts from a real state."""
-    return _hot_shutdown()
+    return _hot_shutdown()[:2]
+
+
+def hot_shutdown_end_cells() -> tuple[float, ...]:
+    """The end cells' temperatures [K] right after the nominal hot shutdown, in the order
+    of :data:`END_CELLS`: the start values of the controller's end-cell inputs."""
+    return _hot_shutdown()[2]
 
 
 @dataclass(frozen=True)
@@ -235,6 +255,8 @@ class PortGroup:
         fields = self._fields(i)
         if self.index == "zone":
             fields["zone"] = zone_label(i)
+        elif self.index == "end":
+            fields["end"] = end_cell_label(i)
         text = self.description.format(**fields)
         return text if self.unit is None else f"{text} [{self.unit}]"
 
@@ -245,7 +267,7 @@ class PortGroup:
     @property
     def family(self) -> str:
         """``heater_cmd_Z``-style text of the family (docs), or the scalar's name."""
-        letters = {"zone": "Z", "station": "j", "node": "j", "element": "e",
+        letters = {"zone": "Z", "station": "j", "node": "j", "end": "c", "element": "e",
                    "station_pair": "i_j", None: ""}
         if self.index is None:
             return self.pattern
@@ -359,6 +381,9 @@ PLANT = FmuPorts("TurbineShellPlant", [
         ("T_blanket", "T_blanket_{zone}", "zone", "K", "Blanket temperature of {zone}"),
         ("T_upper", "T_upper_{node}", "node", "K", "Upper shell node {node} temperature " + _ENDS),
         ("T_lower", "T_lower_{node}", "node", "K", "Lower shell node {node} temperature " + _ENDS),
+        ("T_end", "T_end_{end}", "end", "K",
+         "End-cell thermocouple temperature of {end} (the hardware option "
+         "end_cell_thermocouples; the same as its T_upper or T_lower node)"),
         ("T_rotor", "T_rotor", None, "K", "Lumped rotor temperature"),
         ("E_heater", "E_heater", None, "J", "Heater energy delivered since t = 0"),
         ("E_loss", "E_loss", None, "J", "Heat lost to ambient since t = 0"),
@@ -474,6 +499,9 @@ CONTROLLER = FmuPorts("CascadedShellController", [
         ("T_blanket", "T_blanket_{zone}", "zone", "K",
          "Blanket thermocouple of {zone}, for the over-temperature cutout",
          lambda: hot_shutdown_inputs()[0], T_BLANKET_RANGE_K),
+        ("T_end", "T_end_{end}", "end", "K",
+         "End-cell thermocouple of {end}, for the deflection estimate's end cells (read "
+         "only with end_cell_thermocouples)", hot_shutdown_end_cells, T_RANGE_K),
     ),
     *_outputs(
         "Boolean",
@@ -541,6 +569,10 @@ CONTROLLER = FmuPorts("CascadedShellController", [
          "Take the end cells in the deflection estimate from the observer, whose end cells "
          "follow their neighbouring zones' learned disturbances (false: equal to their "
          "neighbours, the paper; acts with sensor_check)", _NOMINAL.end_cell_inference),
+        ("end_cell_thermocouples", "end_cell_thermocouples", None, "-",
+         "The end cells carry thermocouples (inputs T_end_1..4): the deflection estimate "
+         "takes their readings for the end cells, before end_cell_inference (false: "
+         "unmeasured, the paper's hardware)", _NOMINAL.end_cell_thermocouples),
     ),
     *_tunable(
         "Real",

@@ -18,7 +18,14 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from turbineshell.fmu.descriptions import variable, variables
-from turbineshell.fmu.interface import ELEMENTS, N_PER_HALF, STATIONS, ZONES, PortGroup
+from turbineshell.fmu.interface import (
+    ELEMENTS,
+    END_CELLS,
+    N_PER_HALF,
+    STATIONS,
+    ZONES,
+    PortGroup,
+)
 
 if TYPE_CHECKING:
     from fmpy.model_description import ModelVariable
@@ -91,6 +98,9 @@ LINKS: tuple[Link, ...] = (
           "blanket thermocouples -> over-temperature cutout"),
     _link("controller", "isolate", "plant", "isolate",
           "isolation-contactor commands -> contactors (with the plant's isolation_contactors)"),
+    _link("plant", "T_end", "controller", "T_end",
+          "end-cell thermocouples -> the deflection estimate's end cells (with the "
+          "controller's end_cell_thermocouples)", END_CELLS),
 )
 
 

@@ -83,7 +83,7 @@ import numpy as np
 from .. import rules
 from ..observer import ThermocoupleCheck, observer_design
 from ..parameters import HotShutdownProfile, nominal_plant
-from ..sample import FAULT_NONE, controller_sample, run_by_run
+from ..sample import END_CELLS_MEASURED, FAULT_NONE, controller_sample, end_cells, run_by_run
 from ..thermal import StateLayout
 from .parameters import BLANKET_LIMIT_OFF_K, MODE_FULL, ControllerParameters
 from .parameters import controller_deflection as _deflection
@@ -273,7 +273,7 @@ class CascadedController:
                 correction_K: np.ndarray | None = None,
                 integral_rate_K_per_s: np.ndarray | None = None,
                 drawing: np.ndarray | None = None, t_blanket_K: np.ndarray | None = None,
-                time_s: float = np.nan) -> np.ndarray:
+                t_end_K: np.ndarray | None = None, time_s: float = np.nan) -> np.ndarray:
         """Run one controller sample; return the heater commands (bool).
 
         Parameters
@@ -291,6 +291,10 @@ class CascadedController:
         t_blanket_K : ndarray, shape (2 n, n_runs), optional
             Blanket thermocouples [K], for the over-temperature cutout (needed
             when ``blanket_limit_K`` is finite).
+        t_end_K : ndarray, shape (4, n_runs), optional
+            End-cell thermocouples [K]: upper node 0, upper node n + 1, lower node 0,
+            lower node n + 1 (node 0 at the turbine end, x = 0); needed with
+            ``end_cell_thermocouples``, read only then.
         time_s : float
             Time of this sample [s], recorded as the detection time of a new fault.
         """
@@ -299,6 +303,12 @@ class CascadedController:
         cutout = cp.blanket_limit_K < BLANKET_LIMIT_OFF_K
         if cutout and t_blanket_K is None:
             raise ValueError("blanket_limit_K below 1e4 K needs the blanket temperatures")
+        measured = None
+        if cp.end_cell_source == END_CELLS_MEASURED:
+            if t_end_K is None:
+                raise ValueError("end_cell_thermocouples needs the end-cell temperatures "
+                                 "t_end_K")
+            measured = np.broadcast_to(np.asarray(t_end_K, float), (4, self.n_runs))
         control, integrating = self._control_rows(y_est_m, correction_K,
                                                   integral_rate_K_per_s)
         used = t_zone
@@ -314,10 +324,11 @@ class CascadedController:
                     0.5 * cp.hysteresis_K, cp.reference_min_K, cp.reference_max_K,
                     cp.blanket_limit_K, cp.sample_period_s, cp.integral_limit_K,
                     cp.prediction_gain, bool(cp.latency_compensation and drawing is not None),
-                    shares, rise_limit, pulses, decay, cp.infers_end_cells,
+                    shares, rise_limit, pulses, decay, cp.uses_end_cells,
                     *cp.allocation)
-        ends = (self.check.estimate_K[StateLayout(cp.n_zones_per_half).end_cells]
-                if cp.infers_end_cells else np.zeros((4, self.n_runs)))
+        ends = np.zeros((4, self.n_runs))
+        end_cells(ends, measured, None if self.check is None else self.check.estimate_K,
+                  StateLayout(cp.n_zones_per_half).end_cells, cp.end_cell_source)
         # the paper's controller takes its estimate as it comes, whatever the exchange
         basis = (self._basis(t_zone, y_est_m)
                  if cp.latency_compensation and correction_K is None else t_zone)

@@ -15,7 +15,14 @@ import numpy as np
 
 from ..deflection import DeflectionModel
 from ..parameters import HotShutdownProfile, ShellParameters, nominal_plant
-from ..sample import MODE_FULL, MODE_INNER, MODE_OFF
+from ..sample import (
+    END_CELLS_MEASURED,
+    END_CELLS_NEIGHBOURS,
+    END_CELLS_OBSERVER,
+    MODE_FULL,
+    MODE_INNER,
+    MODE_OFF,
+)
 from ..thermal import StateLayout, heat_capacities
 from ..units import ZERO_CELSIUS_K, celsius_to_kelvin
 from ..validation import check_fields, check_int_range, check_range, check_vector
@@ -136,6 +143,14 @@ class ControllerParameters:
         disturbances (:func:`~turbineshell.core.observer.end_cell_ties`), instead of
         equal to their neighbours; it acts only with ``sensor_check`` and disturbance
         states (``observer_disturbance_K > 0``): :attr:`infers_end_cells`.
+    end_cell_thermocouples : bool
+        The hardware option of a thermocouple on each of the four unheated end cells
+        (upper node 0, upper node n + 1, lower node 0, lower node n + 1; node 0 at the
+        turbine end x = 0): the deflection estimate takes the end cells' measured
+        temperatures (noise-free and healthy, like the zone thermocouples) instead of
+        the observer's estimates or their neighbours, with or without ``sensor_check``;
+        it takes precedence over ``end_cell_inference`` (:attr:`end_cell_source`).
+        False: the end cells are unmeasured (the paper's hardware).
     allocation_rate_per_s : float
         Integral rate of the mid-span loop that takes over a latched fault [1/s].
         Once a zone has a latched heater or thermocouple fault, the outer loop acts on
@@ -181,6 +196,7 @@ class ControllerParameters:
     prediction_gain: float = 0.0
     latency_compensation: bool = False
     end_cell_inference: bool = False
+    end_cell_thermocouples: bool = False
     allocation_rate_per_s: float = 0.0
     allocation_proportional: float = 0.0
 
@@ -259,7 +275,7 @@ class ControllerParameters:
         check_int_range("flatline_samples", self.flatline_samples, 1, 10_000_000)
         check_range("reading_max_K", self.reading_max_K, self.reading_min_K, 2000.0)
         for name in ("accommodation", "isolation", "sensor_check", "latency_compensation",
-                     "end_cell_inference"):
+                     "end_cell_inference", "end_cell_thermocouples"):
             value = getattr(self, name)
             if value not in (0, 1, True, False):
                 raise ValueError(f"{name} = {value!r} must be a bool (0 or 1)")
@@ -316,6 +332,24 @@ class ControllerParameters:
         observer's ties (:attr:`ties_end_cells`; without them there is nothing to infer
         from, and the end cells stay equal to their neighbours)."""
         return bool(self.end_cell_inference and self.ties_end_cells)
+
+    @cached_property
+    def end_cell_source(self) -> int:
+        """Where the end cells of the deflection estimate come from, the rule
+        :func:`~turbineshell.core.sample.end_cells` applies: ``END_CELLS_MEASURED``
+        with ``end_cell_thermocouples`` (a measurement beats an inference), else
+        ``END_CELLS_OBSERVER`` when the observer infers them (:attr:`infers_end_cells`),
+        else ``END_CELLS_NEIGHBOURS`` (each equal to its neighbouring zone, the paper)."""
+        if self.end_cell_thermocouples:
+            return END_CELLS_MEASURED
+        return END_CELLS_OBSERVER if self.infers_end_cells else END_CELLS_NEIGHBOURS
+
+    @cached_property
+    def uses_end_cells(self) -> bool:
+        """Whether the controller takes end-cell temperatures of its own (measured or
+        inferred) rather than each equal to its neighbouring zone: the sample's
+        ``inferring`` setting (:attr:`end_cell_source`)."""
+        return self.end_cell_source != END_CELLS_NEIGHBOURS
 
     @cached_property
     def midspan_map(self) -> tuple[float, ...]:
