@@ -219,6 +219,18 @@ def test_the_campaign_key_is_parsed_and_applied(tmp_path):
         "`robust`, isolation contactors, end-cell thermocouples"
     assert report._controller_label(json.loads(off.to_json())) == \
         "`robust`, isolation contactors"
+    # the command line's --end-cell-thermocouples overrides the file's
+    assert load_campaign(_toml(tmp_path / "cli.toml", ""),
+                         end_cell_thermocouples=True).end_cell_thermocouples
+
+
+def test_the_run_command_takes_the_hardware_option():
+    from orchestration.campaign.cli import build_parser
+
+    parser = build_parser()
+    args = parser.parse_args(["run", "campaigns/paper.toml", "--end-cell-thermocouples"])
+    assert args.end_cell_thermocouples is True
+    assert parser.parse_args(["run", "campaigns/paper.toml"]).end_cell_thermocouples is None
 
 
 @pytest.mark.parametrize("value, shown", [('"true"', "'true'"), ("1", "1"), ("0", "0"),

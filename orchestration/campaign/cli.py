@@ -72,6 +72,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-isolation", dest="isolation", action="store_const", const=False,
                      default=None, help="plant without the per-zone isolation contactors "
                                         "(the paper's hardware)")
+    run.add_argument("--end-cell-thermocouples", action="store_const", const=True,
+                     default=None, help="fit a thermocouple on each of the four end cells "
+                                        "(the hardware option; default: the file's key "
+                                        "end_cell_thermocouples, else none)")
     run.add_argument("--no-progress", action="store_true")
     run.add_argument("--no-report", action="store_true", help="skip the figure and tables")
     rep = sub.add_parser("report", help="PDF figure and Table 1 from a results folder",
@@ -129,7 +133,8 @@ def _command(parser, args) -> int:
         check_scheduler(args.scheduler)
         rows = args.rows.split(",") if args.rows else None
         campaign = load_campaign(args.definition, draws=args.draws, seed=args.seed, rows=rows,
-                                 controller=args.controller, isolation=args.isolation)
+                                 controller=args.controller, isolation=args.isolation,
+                                 end_cell_thermocouples=args.end_cell_thermocouples)
         out = args.out or Path("results") / f"campaign-{campaign.name}-{campaign.controller}" \
             f"{'' if campaign.isolation else '-no-isolation'}" \
             f"{'-end-cell-thermocouples' if campaign.end_cell_thermocouples else ''}"

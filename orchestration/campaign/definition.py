@@ -163,7 +163,8 @@ _ROW_KEYS = {"name", "kind", "k", "factor", "draws", "paper_pct", "onset"}
 
 def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
                   rows: list[str] | None = None, controller: str | None = None,
-                  isolation: bool | None = None) -> Campaign:
+                  isolation: bool | None = None, end_cell_thermocouples: bool | None = None
+                  ) -> Campaign:
     """Parse and validate a campaign file (and command-line overrides)."""
     from turbineshell.core.controller import CONTROLLER_NAMES, DEFAULT_CONTROLLER
 
@@ -220,7 +221,8 @@ def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
     isolated = head.get("isolation", True) if isolation is None else isolation
     if not isinstance(isolated, bool):
         raise CampaignError(f"{where}: isolation = {isolated!r} must be true or false")
-    end_cells = head.get("end_cell_thermocouples", False)
+    end_cells = (head.get("end_cell_thermocouples", False) if end_cell_thermocouples is None
+                 else end_cell_thermocouples)
     if not isinstance(end_cells, bool):
         raise CampaignError(f"{where}: end_cell_thermocouples = {end_cells!r} must be a TOML "
                             "bool: true or false (unquoted)")
