@@ -734,6 +734,12 @@ def test_report_writes_figure_and_tables(baseline, tmp_path):
                               "AND peak_to_peak_pct = ?", (row.name, max(ptp)))
         assert (t["worst_faults"], int(t["worst_draw"])) in worst
         assert t["paper_pct"] == ("" if row.paper_pct is None else str(row.paper_pct))
+        # the largest |deflection| at any station: the row's worst over its scenarios
+        largest = query(folder, "SELECT max_abs_deflection_pct, max_abs_deflection_mm "
+                                "FROM scenarios WHERE row = ?", (row.name,))
+        assert float(t["max_abs_deflection_pct"]) == max(r[0] for r in largest)
+        assert float(t["max_abs_deflection_mm"]) == max(r[1] for r in largest)
+        assert float(t["max_abs_deflection_pct"]) >= 0.5 * float(t["worst_pct"])
 
 
 # --------------------------------------------------------------------------- 8. store

@@ -52,7 +52,8 @@ from turbineshell.files import replaced_atomically  # noqa: E402
 #: and its rate ``relay_operations_per_zone_per_day_max``), and ``false_alarms`` is
 #: the row's sum.
 TABLE_COLUMNS = ("row", "scenarios", "planned", "paper_pct", "worst_pct", "p99_pct", "p95_pct",
-                 "median_pct", "worst_faults", "worst_draw", "max_blanket_temperature_degC",
+                 "median_pct", "worst_faults", "worst_draw", "max_abs_deflection_pct",
+                 "max_abs_deflection_mm", "max_blanket_temperature_degC",
                  "relay_operations_max_zone", "median_relay_operations_total",
                  "relay_operations_per_zone_per_day_max", "median_heater_energy_kWh",
                  "false_alarms", "median_first_detection_h")
@@ -128,7 +129,7 @@ def load(folder: Path) -> tuple[dict, dict[str, np.ndarray], list[dict]]:
                 "ORDER BY peak_to_peak_pct DESC LIMIT 1", (name,)).fetchone()
             extra = db.execute(
                 "SELECT MAX(max_blanket_temperature_degC), MAX(relay_operations_max_zone), "
-                "SUM(false_alarms) "
+                "SUM(false_alarms), MAX(max_abs_deflection_pct), MAX(max_abs_deflection_mm) "
                 "FROM scenarios WHERE row = ?", (name,)).fetchone()
             ops, energy, detection = (np.array([r[0] for r in db.execute(
                 f"SELECT {col} FROM scenarios WHERE row = ?", (name,))], dtype=float)
@@ -137,6 +138,8 @@ def load(folder: Path) -> tuple[dict, dict[str, np.ndarray], list[dict]]:
             worst.append({**counts, "faults": w[0], "draw": w[1],
                           "max_blanket_temperature_degC": extra[0],
                           "relay_operations_max_zone": extra[1], "false_alarms": extra[2],
+                          "max_abs_deflection_pct": extra[3],
+                          "max_abs_deflection_mm": extra[4],
                           "median_relay_operations_total": float(np.median(ops)),
                           "median_heater_energy_kWh": float(np.median(energy)),
                           "median_first_detection_h": float(np.nanmedian(detection))
@@ -185,6 +188,9 @@ def table(values: dict[str, np.ndarray], worst: list[dict], duration_s: float = 
             "worst_pct": float(v.max()), "p99_pct": float(np.percentile(v, 99)),
             "p95_pct": float(np.percentile(v, 95)), "median_pct": float(np.median(v)),
             "worst_faults": w["faults"], "worst_draw": w["draw"],
+            # the clearance is every station's: the largest |deflection| anywhere
+            "max_abs_deflection_pct": float(w["max_abs_deflection_pct"]),
+            "max_abs_deflection_mm": float(w["max_abs_deflection_mm"]),
             "max_blanket_temperature_degC": float(w["max_blanket_temperature_degC"]),
             "relay_operations_max_zone": int(w["relay_operations_max_zone"]),
             "median_relay_operations_total": w["median_relay_operations_total"],
@@ -329,21 +335,23 @@ def _markdown(rows: list[dict], label: str, sensors: bool, missing: list[Shortfa
                   "those rows describe the stored scenarios only (run the campaign again "
                   "to complete it).", ""]
     lines += ["| case | scenarios | paper % | worst % | 99th pct % | 95th pct % | median % "
-              "| worst scenario (draw) | median relay ops | worst zone ops/day | median kWh "
+              "| worst scenario (draw) | largest deflection at a station % (mm) "
+              "| median relay ops | worst zone ops/day | median kWh "
               "| hottest blanket °C | false alarms |" + extra_head,
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
               + ("---|---|---|" if sensors else "")]
     for r in rows:
         paper = "—" if r["paper_pct"] is None else f"{r['paper_pct']:g}"
         if r["scenarios"] == 0:
             lines.append(f"| {r['row']} | 0 of {r['planned']} (not run) | {paper} |"
-                         + " — |" * (10 + (3 if sensors else 0)))
+                         + " — |" * (11 + (3 if sensors else 0)))
             continue
         count = str(r["scenarios"]) if r["scenarios"] >= r["planned"] else \
             f"{r['scenarios']} of {r['planned']} (partial)"
         lines.append(f"| {r['row']} | {count} | {paper} | {r['worst_pct']:.1f} | "
                      f"{r['p99_pct']:.1f} | {r['p95_pct']:.1f} | {r['median_pct']:.1f} | "
                      f"`{r['worst_faults']}` ({r['worst_draw']}) | "
+                     f"{r['max_abs_deflection_pct']:.1f} ({r['max_abs_deflection_mm']:.3f}) | "
                      f"{r['median_relay_operations_total']:.0f} | "
                      f"{r['relay_operations_per_zone_per_day_max']:.0f} | "
                      f"{r['median_heater_energy_kWh']:.0f} | "
