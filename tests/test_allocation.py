@@ -1,5 +1,6 @@
-"""The outer loop on the mid-span under lost authority (``allocation_rate_per_s``) and the
-lower bound of any controller on a plant's mid-span peak-to-peak (``core.limits``)."""
+"""The outer loop under lost authority (``allocation_rate_per_s``, the squared errors of the
+mid-span and, weighted, of the stations) and the lower bound of any controller on a
+plant's mid-span peak-to-peak (``core.limits``)."""
 
 from __future__ import annotations
 
@@ -16,13 +17,20 @@ from turbineshell.core.controller import (
     controller_preset,
 )
 from turbineshell.core.controller.parameters import MODE_OFF
-from turbineshell.core.limits import block_system, midspan_row, schedule_bound
+from turbineshell.core.limits import (
+    NoSchedule,
+    block_system,
+    midspan_row,
+    schedule_bound,
+    station_rows,
+)
 from turbineshell.core.thermal import ThermalModel
 
 HOUR = 3600.0
 #: The mid-span loop under lost authority as the design study tried it (the robust
-#: preset leaves it off: docs/controller.md).
-MIDSPAN_LOOP = dict(allocation_rate_per_s=20.0 / 3600.0, allocation_proportional=4.0)
+#: design weighs the stations in and waits for two zones out: docs/controller.md).
+MIDSPAN_LOOP = dict(allocation_rate_per_s=20.0 / 3600.0, allocation_proportional=4.0,
+                    allocation_station_weight=0.0, allocation_min_zones_out=1)
 
 
 def test_the_shares_move_the_midspan_by_the_gain_times_the_error():
@@ -30,7 +38,7 @@ def test_the_shares_move_the_midspan_by_the_gain_times_the_error():
     proportional to the leverage and move the mid-span estimate by exactly ``g e``."""
     leverage = np.array([4.2e-6, 8.4e-6, 12.7e-6, 8.9e-6])
     squares = float(leverage @ leverage)
-    shares = np.array([rules.allocation_share(-2e-5, lev, squares, 4.0) for lev in leverage])
+    shares = np.array([rules.allocation_share(lev * -2e-5, squares, 4.0) for lev in leverage])
     assert leverage @ shares == pytest.approx(4.0 * -2e-5)
     lstsq = np.linalg.lstsq(leverage[None, :], [4.0 * -2e-5], rcond=None)[0]
     np.testing.assert_allclose(shares, lstsq)
@@ -71,21 +79,115 @@ def test_a_latched_fault_hands_the_outer_loop_to_the_midspan():
                                / lever[moving][0])
 
 
-def test_the_midspan_map_is_the_deflection_models():
-    """The controller's mid-span map against the deflection model itself: zone readings
-    with the end cells equal to their neighbours, plus the end cells' own columns."""
+def _latch(cp, failed_zones, samples=4):
+    """A controller run over a few samples of a hogging estimate with ``failed_zones``
+    (0-based) drawing no power: ``(controller, integral before the last sample)``."""
+    n = cp.n_zones_per_half
+    ctrl = CascadedController(cp)
+    t = np.full((2 * n, 1), 600.0)
+    t[:n] += 3.0  # the upper half hotter: a hog
+    t[list(failed_zones)] = 590.0  # cold: their relays close
+    y = np.full((n, 1), 2e-5)
+    drawing = np.zeros((2 * n, 1), bool)
+    integral = None
+    for k in range(samples):
+        integral = ctrl.integral_K[:, 0].copy()
+        cmd = ctrl.execute(t, y, drawing=drawing, t_blanket_K=t, time_s=60.0 * k)
+        drawing = cmd.copy()
+        drawing[list(failed_zones)] = False
+    return ctrl, integral, t[:, 0]
+
+
+def test_the_loop_takes_over_from_the_set_number_of_zones_out():
+    """``allocation_min_zones_out = 2``: with one failed heater the station loop stays
+    (the same corrections as without the loop under lost authority); with two, the
+    correction less the integral is the gain times each moving station's descent of
+    ``y_mid^2 + w sum_s y_s^2`` over their summed squared leverages, the descent from
+    the estimate rows themselves (the thermocouple check off: the committed
+    temperatures are the readings)."""
+    loop = dict(allocation_rate_per_s=40.0 / 3600.0, allocation_proportional=4.0,
+                allocation_station_weight=0.1, allocation_min_zones_out=2)
+    cp = controller_preset(sensor_check=False, **loop)
+    station = controller_preset(sensor_check=False)
+    n = cp.n_zones_per_half
+    one, _, _ = _latch(cp, [14])
+    alone, _, _ = _latch(station, [14])
+    assert one.fault_kind[14, 0] == 1
+    np.testing.assert_array_equal(one.correction_K, alone.correction_K)
+    two, integral, t = _latch(cp, [14, 15])
+    assert (two.fault_kind[[14, 15], 0] == 1).all()
+    share = two.correction_K[:, 0] - integral
+    rows = cp.estimate_rows
+    lever = rows[:, :n] - rows[:, n:2 * n]
+    weights = np.r_[np.full(n, 0.1), 1.0]
+    y = rows[:, :2 * n] @ t
+    descent = -(lever * weights[:, None]).T @ y
+    squares = weights @ lever ** 2
+    moving = share != 0.0
+    assert moving.sum() >= n // 2
+    np.testing.assert_allclose(share[moving], 4.0 * descent[moving]
+                               / squares[moving].sum(), rtol=1e-9)
+    with pytest.raises(ValueError, match="allocation_min_zones_out"):
+        controller_preset(allocation_min_zones_out=0)
+
+
+def test_the_estimate_rows_are_the_deflection_models():
+    """The controller's estimate rows against the deflection model itself, at every
+    station and the mid-span: zone readings with the end cells equal to their
+    neighbours, plus the end cells' own columns."""
     cp = controller_preset()
     n = cp.n_zones_per_half
+    rows = cp.estimate_rows
     m = np.array(cp.midspan_map)
+    np.testing.assert_array_equal(m, rows[-1])
     rng = np.random.default_rng(3)
     t_zone = 600.0 + 20.0 * rng.standard_normal(2 * n)
     defl = DeflectionModel(ShellParameters())
     upper, lower = defl.nodes_from_zones(t_zone, n)
-    assert m[:2 * n] @ t_zone == pytest.approx(defl.deflection(upper, lower)[-1])
+    np.testing.assert_allclose(rows[:, :2 * n] @ t_zone, defl.deflection(upper, lower),
+                               rtol=1e-9, atol=1e-15)
     upper[0] += 5.0  # an end cell 5 K off its neighbour
-    assert m[:2 * n] @ t_zone + 5.0 * m[2 * n] == pytest.approx(
-        defl.deflection(upper, lower)[-1])
+    lower[-1] -= 2.0  # and the other end's lower cell 2 K below its neighbour
+    np.testing.assert_allclose(rows[:, :2 * n] @ t_zone + 5.0 * rows[:, 2 * n]
+                               + 2.0 * rows[:, 2 * n + 1], defl.deflection(upper, lower),
+                               rtol=1e-9, atol=1e-15)
     assert all(m[j] - m[n + j] > 0 for j in range(n))  # a hotter upper half hogs
+
+
+def test_the_allocation_map_descends_the_weighted_squared_errors():
+    """Oracle: the deflection model differentiated numerically. ``-A_j t`` is minus the
+    half-gradient in station ``j``'s differential of ``y_mid^2 + w sum_s y_s^2``
+    (each station's deflection from the model itself, not the map), and ``q_j`` that
+    sum's curvature; with ``w = 0`` the rows are the mid-span loop's ``l_j m``."""
+    n = 10
+    defl = DeflectionModel(ShellParameters())
+    rng = np.random.default_rng(5)
+    t_zone = 600.0 + 5.0 * rng.standard_normal(2 * n)
+
+    def cost(t, w):
+        y = defl.deflection(*defl.nodes_from_zones(t, n))
+        return 0.5 * (y[-1] ** 2 + w * (y[:-1] ** 2).sum())
+
+    for w in (0.0, 0.15, 2.0):
+        cp = controller_preset(allocation_station_weight=w)
+        amap = np.array(cp.allocation_map)
+        descent, squares = amap[:n * (2 * n + 2)].reshape(n, 2 * n + 2), amap[-n:]
+        for j in (0, 4, 9):
+            step = np.zeros(2 * n)
+            # half a kelvin of correction c_j (upper +c, lower -c): central differences
+            step[j], step[n + j] = 0.5, -0.5
+            gradient = (cost(t_zone + step, w) - cost(t_zone - step, w)) / 1.0
+            curvature = (cost(t_zone + step, w) - 2 * cost(t_zone, w)
+                         + cost(t_zone - step, w)) / 0.25
+            assert -(descent[j, :2 * n] @ t_zone) == pytest.approx(-gradient, rel=1e-6)
+            assert squares[j] == pytest.approx(curvature, rel=1e-4)
+    cp = controller_preset(allocation_station_weight=0.0)
+    m = np.array(cp.midspan_map)
+    amap = np.array(cp.allocation_map)
+    lever = m[:n] - m[n:2 * n]
+    np.testing.assert_allclose(amap[:n * (2 * n + 2)].reshape(n, -1), np.outer(lever, m),
+                               rtol=1e-12)
+    np.testing.assert_allclose(amap[-n:], lever ** 2, rtol=1e-12)
 
 
 def _bound(conditions, window_h=12.0, **kw):
@@ -127,6 +229,35 @@ def test_without_a_switchable_heater_the_bound_is_the_free_cooldown():
     np.testing.assert_allclose(bound.midspan_m, mid, rtol=0, atol=1e-9)
 
 
+def test_a_station_cap_is_kept_or_refused():
+    """With every heater failed there is one schedule, the free cooldown: a cap below
+    its largest station deflection at the block ends leaves none (refused, naming the
+    cap), one above it changes nothing. With heaters, the capped programme's duties
+    through the plant's own steps keep every station within the cap at the block ends."""
+    params, profile = preset()
+    rows = station_rows(params)
+    cond = PlantConditions(n_zones=20, heater_failed=(True,) * 20)
+    _, trajectory = simulate(params, profile, ControllerParameters(mode=MODE_OFF),
+                             duration_s=12 * HOUR, record_every=30)
+    largest = np.abs(trajectory.deflection_m[1:, :, 0]).max()
+    with pytest.raises(NoSchedule, match="station_cap_m"):
+        _bound(cond, block_steps=30, station_cap_m=0.5 * largest)
+    assert _bound(cond, block_steps=30, station_cap_m=2 * largest).bound_m == pytest.approx(
+        _bound(cond, block_steps=30).bound_m, rel=1e-6)
+    failed = tuple(z in (14, 15, 16, 17) for z in range(1, 21))
+    cond = PlantConditions(n_zones=20, heater_failed=failed)
+    free = _bound(cond, window_h=6.0, block_steps=30)
+    model = ThermalModel(params, cond)
+    cap = 0.02 * uncontrolled_peak_m(params, profile)
+    capped = _bound(cond, window_h=6.0, block_steps=30, station_cap_m=cap)
+    assert capped.bound_m >= free.bound_m - 1e-9  # a constraint more: never lower
+    x = model.initial_state(profile)[:, 0]
+    for k in range(capped.duty.shape[1]):
+        x = model.step(x, np.nan_to_num(capped.duty[:, k]), 60.0)
+        if (k + 1) % 30 == 0:
+            assert np.abs(rows @ x[:rows.shape[1]]).max() <= cap * (1 + 1e-3)
+
+
 @pytest.mark.slow
 def test_the_bound_lies_below_every_controller():
     """The bound is below what the controllers achieve on the same plant and window
@@ -162,23 +293,48 @@ def test_the_bound_lies_below_every_controller():
 @pytest.mark.slow
 def test_the_midspan_loop_takes_up_adjacent_failed_heaters():
     """Four adjacent failed lower heaters (14-17) on the nominal plant: with the outer
-    loop on the mid-span once they are flagged, the mid-span peak-to-peak falls well
+    loop on the mid-span alone once they are flagged, the mid-span peak-to-peak falls well
     below the station-by-station loop's (measured 15.0 % against 25.7 % over 300 h;
-    here 60 h), while the stations away from the mid-span bow more (the reason the
-    robust preset leaves it off)."""
+    here 60 h), while the stations away from the mid-span bow more (why the robust
+    design weighs the stations in)."""
     params, profile = preset()
     params = replace(params, isolation_contactors=True)
     failed = tuple(z in (14, 15, 16, 17) for z in range(1, 21))
     cond = PlantConditions(n_zones=20, heater_failed=failed)
-    peak = uncontrolled_peak_m(params, profile)
     robust = controller_preset("robust", params)
-    assert robust.allocation_rate_per_s == 0.0
+    peak = uncontrolled_peak_m(params, profile)
     out = {}
-    for name, cp in (("midspan", replace(robust, **MIDSPAN_LOOP)), ("stations", robust)):
+    for name, cp in (("midspan", replace(robust, **MIDSPAN_LOOP)),
+                     ("stations", replace(robust, allocation_rate_per_s=0.0))):
         summary, _ = simulate(params, profile, cp, cond, duration_s=60 * HOUR)
         out[name] = (float(summary.peak_to_peak(peak)[0]), float(summary.abs_max_m[0]))
     assert out["midspan"][0] < 0.8 * out["stations"][0]
     assert out["midspan"][1] > out["stations"][1]
+
+
+@pytest.mark.slow
+def test_the_weighted_loop_holds_the_midspan_and_bounds_the_stations():
+    """The robust design's loop under lost authority (the stations weighed in, from two
+    zones out) on the same four failed heaters over 300 h, nominal plant: a smaller
+    mid-span peak-to-peak than the station loop's (measured 20.5 % against 25.7 %),
+    at a larger deflection elsewhere in this scenario (51.1 % against 40.3 % of the
+    uncontrolled peak; over the campaign's 4 failed row, worst case per row, 57.9
+    against 56.4 %), far below the mid-span loop's several hundred per cent."""
+    params, profile = preset()
+    params = replace(params, isolation_contactors=True)
+    failed = tuple(z in (14, 15, 16, 17) for z in range(1, 21))
+    cond = PlantConditions(n_zones=20, heater_failed=failed)
+    robust = controller_preset("robust", params)
+    assert robust.allocation_rate_per_s > 0.0 and robust.allocation_station_weight > 0.0
+    peak = uncontrolled_peak_m(params, profile)
+    out = {}
+    for name, cp in (("weighted", robust),
+                     ("stations", replace(robust, allocation_rate_per_s=0.0))):
+        summary, _ = simulate(params, profile, cp, cond)
+        out[name] = (float(summary.peak_to_peak(peak)[0]), float(summary.abs_max_m[0]))
+    assert out["weighted"][0] < 0.85 * out["stations"][0]
+    assert out["weighted"][1] < 1.35 * out["stations"][1]
+    assert out["weighted"][1] < 0.6 * peak
 
 
 def test_limits_cli_rejects_bad_arguments(capsys):

@@ -44,7 +44,7 @@ def test_every_block_is_on_a_page_and_a_changed_table_changes_its_block():
     robust["2 air gaps"] = robust["2 air gaps"] | {"worst_pct": "13.96"}
     changed = dn.table1_readme(paper, robust, no_contactors)
     assert changed != made["table1-readme"]
-    assert "| 2 air gaps | 14 | 30.3 | **14.0** | |" in changed  # at or below: bold
+    assert "| 2 air gaps | 14 | 30.3 | **14.0** |" in changed  # at or below: bold
     page = dn.REPO / "README.md"
     assert dn.regenerate(page.read_text(), {"table1-readme": changed}) != page.read_text()
 

@@ -110,6 +110,11 @@ CHANGES = {
     "controller": {8: {"hysteresis_K": 3.0, "K_5_5": 500.0, "y_desired_5": 1e-4}},
     "deflection": {},
 }
+#: Parameters at instantiation: the controller's station-by-station loop throughout
+#: (the synthetic readings contradict the observer, which flags every zone; the loop
+#: under lost authority would then take over and ignore the gain and the desired
+#: deflection the what-if changes).
+STARTED = {"plant": None, "controller": {"allocation_rate_per_s": 0.0}, "deflection": None}
 
 
 @pytest.mark.slow
@@ -118,13 +123,13 @@ def test_fmu_state_rollback_and_serialised_state_replay_exactly(fmus, name):
     """Save after 5 steps, go on 10 steps with a fault injected, restore, replay: the
     replay equals an uninterrupted run bit for bit; the state serialised to bytes and
     loaded into a fresh instance continues the same way."""
-    reference = _started(fmus, name, "ref")
+    reference = _started(fmus, name, "ref", STARTED[name])
     try:
         expected = _run_steps(reference, name, range(15))
     finally:
         reference.close()
 
-    inst = _started(fmus, name, "roll")
+    inst = _started(fmus, name, "roll", STARTED[name])
     fresh = FmuInstance(fmus[name], f"fresh-{name}")
     try:
         _run_steps(inst, name, range(5))

@@ -93,6 +93,7 @@ class CascadedShellController(GuardedSlave):
         self.vr_threshold, self.vr_jump = vr["tc_threshold"], vr["tc_jump"]
         self.vr_persistence = vr["residual_persistence"]
         self.vr_flatline = vr["flatline_samples"]
+        self.vr_min_zones_out = vr["allocation_min_zones_out"]
         self.vr_sensor_check = vr["sensor_check"]
         self.vr_end_cells = vr["end_cell_inference"]
         self.vr_end_thermocouples = vr["end_cell_thermocouples"]
@@ -124,6 +125,7 @@ class CascadedShellController(GuardedSlave):
             jump_threshold_K=tuple(v[self.vr_jump].tolist()),
             residual_persistence=int(v[self.vr_persistence]),
             flatline_samples=int(v[self.vr_flatline]),
+            allocation_min_zones_out=int(v[self.vr_min_zones_out]),
             sensor_check=bool(v[self.vr_sensor_check]),
             end_cell_inference=bool(v[self.vr_end_cells]),
             end_cell_thermocouples=bool(v[self.vr_end_thermocouples]),

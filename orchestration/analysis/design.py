@@ -23,15 +23,18 @@ physics core, the same closed loop the FMUs run):
    :data:`RATES`, on a design set of the paper's
    study (every 1 and 2 failed heaters, the runs of 3, 4 and 5 adjacent failed
    heaters in one half, 1 and 2 stuck relays, 2 air gaps, the x6 and x7 losses,
-   the nominal plant, each under ``--draws`` variability draws). The score of a
+   the nominal plant, each under ``--draws`` variability draws), the station loop
+   alone (no loop under lost authority). The score of a
    candidate is the mean over the rows of each row's worst case relative to the
    paper's Table 1 value (``worst % / paper %``, 1 = at the table); the lowest
    score wins.
 3. **The outer loop under lost authority**: with the chosen K_i, every integral rate
    of :data:`ALLOCATION_RATES` with every proportional gain of
-   :data:`ALLOCATION_GAINS` of the loop on the mid-span that takes over once a zone
-   is out of the allocation (:attr:`ControllerParameters.allocation_rate_per_h`),
-   on the same design set, beside the station-by-station loop alone (rate 0).
+   :data:`ALLOCATION_GAINS` and every station weight of :data:`ALLOCATION_WEIGHTS`
+   of the loop that takes over once :data:`ALLOCATION_MIN_ZONES` zones are out of
+   the allocation (it descends the squared mid-span error plus the weight times each
+   station's, :attr:`ControllerParameters.allocation_station_weight`), on the same
+   design set, beside the station-by-station loop alone (rate 0).
    Admissible: a pair whose median relay operations in every design row stay
    within the relay budget, or within what the station loop already takes in that
    row where that is more (the mid-span's proportional part chatters the relays
@@ -53,6 +56,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import sys
 import time
 from dataclasses import replace
@@ -69,10 +73,13 @@ GAINS = (0.0, 1.0, 1.5, 2.0, 2.5, 3.0)
 NOMINAL_DRAWS = 20
 #: The relay budget: relay operations at most this multiple of the paper's, nominal.
 RELAY_BUDGET = 1.5
-#: Integral rates [1/h] and proportional gains [-] of the mid-span loop under lost
-#: authority studied.
-ALLOCATION_RATES = (5.0, 10.0, 20.0, 40.0)
-ALLOCATION_GAINS = (2.0, 4.0, 8.0)
+#: Integral rates [1/h], proportional gains [-] and station weights [-] of the loop
+#: under lost authority studied (weight 0: the mid-span alone).
+ALLOCATION_RATES = (20.0, 40.0)
+ALLOCATION_GAINS = (4.0, 5.0)
+ALLOCATION_WEIGHTS = (0.0, 0.1, 0.15)
+#: Zones out of the allocation at which the loop takes over, studied [-].
+ALLOCATION_MIN_ZONES = (1, 2)
 #: How much more than the station loop's the largest deflection at any station of a
 #: loop under lost authority may be, worst over each design row [-].
 STATION_DEFLECTION_MARGIN = 1.1
@@ -245,10 +252,12 @@ def exchange_order(cp, peak_m, log=print) -> list[dict]:
 
 def allocation_grid(design, rows, params, profile, peak_m, paper_total: int, log=print
                     ) -> list[tuple]:
-    """Stage 3: the station loop alone and the mid-span loop under lost authority at
-    every rate of :data:`ALLOCATION_RATES` with every gain of :data:`ALLOCATION_GAINS`,
-    on ``design``: ``[(design, result, score, admissible)]``, the station loop first."""
-    station = replace(design, allocation_rate_per_h=0.0, allocation_proportional=0.0)
+    """Stage 3: the station loop alone and the loop under lost authority at every rate
+    of :data:`ALLOCATION_RATES` with every gain of :data:`ALLOCATION_GAINS` and every
+    weight of :data:`ALLOCATION_WEIGHTS`, on ``design``: ``[(design, result, score,
+    admissible)]``, the station loop first."""
+    station = replace(design, allocation_rate_per_h=0.0, allocation_proportional=0.0,
+                      allocation_station_weight=0.0, allocation_min_zones_out=1)
     base = evaluate(station.parameters(params), rows, params, profile, peak_m)
     # a row's budget: the relay budget, or what the station loop already takes there
     budget = {name: max(RELAY_BUDGET * paper_total, r["median_relay_operations_total"])
@@ -256,20 +265,22 @@ def allocation_grid(design, rows, params, profile, peak_m, paper_total: int, log
     out = [(station, base, score(base), True)]
     log(f"station loop alone: score {score(base):.3f}, largest station deflection "
         f"{max(r['worst_station_pct'] for r in base.values()):.1f} %")
-    for rate in ALLOCATION_RATES:
-        for gain in ALLOCATION_GAINS:
-            candidate = replace(design, allocation_rate_per_h=rate,
-                                allocation_proportional=gain)
-            result = evaluate(candidate.parameters(params), rows, params, profile, peak_m)
-            ops = max(r["median_relay_operations_total"] / budget[name]
-                      for name, r in result.items())
-            bow = max(r["worst_station_pct"] / base[name]["worst_station_pct"]
-                      for name, r in result.items())
-            out.append((candidate, result, score(result),
-                        ops <= 1.0 and bow <= STATION_DEFLECTION_MARGIN))
-            log(f"allocation {rate:g}/h, gain {gain:g}: score {score(result):.3f}, median "
-                f"relay operations up to {ops:.2f}x a row's budget, station deflection up "
-                f"to {bow:.2f}x the station loop's")
+    for min_zones, rate, gain, weight in itertools.product(
+            ALLOCATION_MIN_ZONES, ALLOCATION_RATES, ALLOCATION_GAINS, ALLOCATION_WEIGHTS):
+        candidate = replace(design, allocation_rate_per_h=rate, allocation_proportional=gain,
+                            allocation_station_weight=weight,
+                            allocation_min_zones_out=min_zones)
+        result = evaluate(candidate.parameters(params), rows, params, profile, peak_m)
+        ops = max(r["median_relay_operations_total"] / budget[name]
+                  for name, r in result.items())
+        bow = max(r["worst_station_pct"] / base[name]["worst_station_pct"]
+                  for name, r in result.items())
+        out.append((candidate, result, score(result),
+                    ops <= 1.0 and bow <= STATION_DEFLECTION_MARGIN))
+        log(f"allocation from {min_zones} zones out, {rate:g}/h, gain {gain:g}, weight "
+            f"{weight:g}: score {score(result):.3f}, median relay operations up to "
+            f"{ops:.2f}x a row's budget, station deflection up to {bow:.2f}x the station "
+            "loop's")
     return out
 
 
@@ -297,8 +308,11 @@ def run_study(draws: int, log=print, schemes: bool = True):
     candidates = []
     for structure in INTEGRAL_STRUCTURES:
         for rate in RATES:
+            # the station loop alone: stage 3 designs the loop under lost authority on it
             design = replace(ROBUST_DESIGN, structure=structure, integral_rate_K_per_mm_h=rate,
-                             hysteresis_K=chosen_band, prediction_gain=chosen_gain)
+                             hysteresis_K=chosen_band, prediction_gain=chosen_gain,
+                             allocation_rate_per_h=0.0, allocation_proportional=0.0,
+                             allocation_station_weight=0.0, allocation_min_zones_out=1)
             t0 = time.perf_counter()
             result = evaluate(design.parameters(params), rows, params, profile, peak)
             candidates.append((design, result, score(result)))
@@ -324,7 +338,8 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
     with open(csv_path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["stage", "structure", "rate_K_per_mm_h", "band_K", "prediction_gain",
-                    "allocation_rate_per_h", "allocation_proportional", "score", *(
+                    "allocation_rate_per_h", "allocation_proportional",
+                    "allocation_station_weight", "allocation_min_zones_out", "score", *(
                         f"{n} {k}" for n in names for k in CSV_METRICS)])
         stages = [("integral", c) for c in study["candidates"]] + [
             ("allocation", a[:3]) for a in study["allocations"]]
@@ -332,8 +347,9 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
             w.writerow([stage, design.structure, design.integral_rate_K_per_mm_h,
                         design.hysteresis_K, design.prediction_gain,
                         design.allocation_rate_per_h, design.allocation_proportional,
-                        f"{s:.4f}", *(f"{result[n][k]:.2f}" for n in names
-                                      for k in CSV_METRICS)])
+                        design.allocation_station_weight, design.allocation_min_zones_out,
+                        f"{s:.4f}",
+                        *(f"{result[n][k]:.2f}" for n in names for k in CSV_METRICS)])
     best_ki, result_ki, score_ki = study["best_ki"]
     best, result, best_score = study["best"]
     lines = [
@@ -402,9 +418,7 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
     lines += [
         "",
         f"Best: **{best_ki.structure}, {best_ki.integral_rate_K_per_mm_h:g} K/(mm h)** "
-        f"(score {score_ki:.3f}, with the preset's loop under lost authority, "
-        f"{best_ki.allocation_rate_per_h:g}/h and gain {best_ki.allocation_proportional:g}"
-        " (0: none)); median relay operations per row: "
+        f"(score {score_ki:.3f}, the station loop alone); median relay operations per row: "
         + ", ".join(f"{n} {result_ki[n]['median_relay_operations_total']:.0f}"
                     for n in names) + ".",
         "",
@@ -423,13 +437,16 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
         "",
         "## The outer loop under lost authority",
         "",
-        "Once a zone is out of the allocation (a latched heater or thermocouple fault),",
+        "Once zones are out of the allocation (latched heater or thermocouple faults),",
         "the station-by-station loop asks for deflections at every station that the",
         "stations left cannot all give, and compromises on the mid-span. The loop that",
-        "takes over acts on the estimated mid-span error alone, proportional part and",
-        "integral, shared among the stations that can still move their differential its",
-        "way by their leverage on the mid-span (`turbineshell.core.rules.allocation_share`;",
-        "the other stations' integrals hold). Each pair with the K_i above, on the same",
+        "takes over (from one zone out, or from two: with one the station partner",
+        "carries the whole differential) descends the squared error of the estimated",
+        "mid-span plus the station",
+        "weight times each zone station's, proportional part and integral, among the",
+        "stations that can still move their differential the way the descent asks",
+        "(`turbineshell.core.rules.allocation_share`; the other stations' integrals hold;",
+        "weight 0: the mid-span alone). Each candidate with the K_i above, on the same",
         "design set, beside the station loop alone (rate 0). Admissible: the relay budget",
         f"on every row's median relay operations ({RELAY_BUDGET:g}× the paper's nominal "
         f"{study['paper_relay_operations_total']}, or the station loop's own median in",
@@ -437,23 +454,27 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
         f"over each row, within {STATION_DEFLECTION_MARGIN:g}× the station loop's: Table 1",
         "measures the mid-span, the clearance is every station's.",
         "",
-        "| rate 1/h | gain | score | worst row | median relay operations, max "
-        "| largest deflection at a station, % | admissible | " + " | ".join(names) + " |",
-        "|---|---|---|---|---|---|---|" + "---|" * len(names),
+        "| from zones out | rate 1/h | gain | station weight | score | worst row "
+        "| median relay operations, max | largest deflection at a station, % | admissible | "
+        + " | ".join(names) + " |",
+        "|---|---|---|---|---|---|---|---|---|" + "---|" * len(names),
     ]
     for design, res, s, admissible in sorted(study["allocations"], key=lambda c: c[2]):
         busiest = max(r["median_relay_operations_total"] for r in res.values())
         bow = max(r["worst_station_pct"] for r in res.values())
-        lines.append(f"| {design.allocation_rate_per_h:g} | {design.allocation_proportional:g} "
-                     f"| {s:.3f} | {worst_ratio(res):.2f} | {busiest:.0f} | {bow:.1f} | "
+        lines.append(f"| {design.allocation_min_zones_out} | "
+                     f"{design.allocation_rate_per_h:g} | {design.allocation_proportional:g} "
+                     f"| {design.allocation_station_weight:g} | {s:.3f} | "
+                     f"{worst_ratio(res):.2f} | {busiest:.0f} | {bow:.1f} | "
                      f"{'yes' if admissible else 'no'} | "
                      + " | ".join(f"{res[n]['worst_pct']:.1f}" for n in names) + " |")
     lines += [
         "",
         ("Chosen: **the station loop alone** (no candidate admissible)"
          if best.allocation_rate_per_h == 0 else
-         f"Chosen: **{best.allocation_rate_per_h:g}/h, gain "
-         f"{best.allocation_proportional:g}**")
+         f"Chosen: **from {best.allocation_min_zones_out} zones out, "
+         f"{best.allocation_rate_per_h:g}/h, gain {best.allocation_proportional:g}, station "
+         f"weight {best.allocation_station_weight:g}**")
         + f" (score {best_score:.3f}); median relay operations per row: "
         + ", ".join(f"{n} {result[n]['median_relay_operations_total']:.0f}" for n in names)
         + ".",

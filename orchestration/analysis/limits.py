@@ -2,7 +2,8 @@
 on the mid-span peak-to-peak, beside what the controllers achieve (regenerates
 ``docs/limits.md`` and ``docs/limits.csv``).
 
-    python -m orchestration.analysis.limits [--out docs] [--window-h 24]
+    python -m orchestration.analysis.limits [--out docs] [--window-h 24] [--block-steps 30]
+                                            [--no-station-cap]
 
 For each case (a Table 1 row's worst scenario, on the nominal plant and on the
 campaign's variability draw of it) it solves the linear programme of
@@ -13,7 +14,10 @@ claim that a row is a physical limit: a bound above the paper's value proves it.
 bound below it does not prove the row within reach (it is a lower bound); it shows
 that the heaters impose no floor there. Beside it, the paper's and the robust
 controller on the same plant (the compiled kernel), over the same window and the whole
-300 h cooldown.
+300 h cooldown. A second bound holds every station's |deflection| at the constrained
+instants within the robust controller's largest over the window: whether any controller
+could give a smaller mid-span without bowing another station further (the clearance
+is every station's, not the mid-span's alone).
 
 Exit status 0, 2 on bad arguments.
 """
@@ -22,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import sys
 import time
 from pathlib import Path
@@ -57,7 +62,8 @@ def case_conditions(kind: str, k: int, factor: float, zones: tuple, draw: int):
 
 def controller_runs(params, profile, conditions, window_s: float, peak_m: float):
     """Peak-to-peak [%] of the paper's and the robust controller, over the window and
-    over the whole cooldown: ``{name: (window %, cooldown %)}``."""
+    over the whole cooldown, and the largest |deflection| at any station over the
+    window [m]: ``{name: (window %, cooldown %, station m)}``."""
     from turbineshell.batch import simulate_batch
     from turbineshell.core.controller import controller_preset
     from turbineshell.core.units import COOLDOWN_S, percent_of
@@ -71,12 +77,17 @@ def controller_runs(params, profile, conditions, window_s: float, peak_m: float)
                                         duration_s=duration)
             values.append(float(percent_of(summary.mid_max_m[0] - summary.mid_min_m[0],
                                            peak_m)))
-        out[name] = tuple(values)
+            if duration == window_s:
+                station_m = float(summary.abs_max_m[0])
+        out[name] = (*values, station_m)
     return out
 
 
-def run(window_h: float, block_steps: int, log=print) -> list[dict]:
-    """Every case of :data:`CASES`, nominal plant and campaign draw 1."""
+def run(window_h: float, block_steps: int, station_cap: bool = True, log=print
+        ) -> list[dict]:
+    """Every case of :data:`CASES`, nominal plant and campaign draw 1 (with
+    ``station_cap``, also the bound with the stations held within the robust
+    controller's largest |deflection|)."""
     from dataclasses import replace
 
     from turbineshell.core import preset
@@ -92,11 +103,15 @@ def run(window_h: float, block_steps: int, log=print) -> list[dict]:
         for draw in (0, 1):
             conditions, schedule = case_conditions(kind, k, factor, zones, draw)
             t0 = time.perf_counter()
-            bound = schedule_bound(params, conditions, profile, window_s=window_h * 3600.0,
-                                   block_steps=block_steps,
-                                   blanket_max_K=celsius_to_kelvin(BLANKET_RATING_C))
+            common = dict(window_s=window_h * 3600.0, block_steps=block_steps,
+                          blanket_max_K=celsius_to_kelvin(BLANKET_RATING_C))
+            bound = schedule_bound(params, conditions, profile, **common)
             solved = time.perf_counter() - t0
             runs = controller_runs(params, profile, conditions, window_h * 3600.0, peak)
+            capped = None
+            if station_cap:  # the robust controller's largest at a station, as a cap
+                capped = schedule_bound(params, conditions, profile,
+                                        station_cap_m=runs["robust"][2], **common)
             faults = "none" if kind == "loss_lower" and factor == 1.0 else " ".join(
                 schedule.specs)
             entry = {"case": name, "faults": faults,
@@ -106,11 +121,20 @@ def run(window_h: float, block_steps: int, log=print) -> list[dict]:
                      "hottest_blanket_C": bound.blanket_max_K - 273.15,
                      "paper_window_pct": runs["paper"][0], "paper_pct_300h": runs["paper"][1],
                      "robust_window_pct": runs["robust"][0],
-                     "robust_pct_300h": runs["robust"][1], "solve_s": solved}
+                     "robust_pct_300h": runs["robust"][1],
+                     "robust_station_pct": float(percent_of(runs["robust"][2], peak)),
+                     "capped_bound_pct": (float(percent_of(capped.bound_m, peak))
+                                          if capped else float("nan")),
+                     "capped_relay_schedule_pct": (
+                         float(percent_of(capped.relay_schedule_m, peak))
+                         if capped else float("nan")),
+                     "solve_s": solved}
             out.append(entry)
-            log(f"{name} (draw {draw}): bound {entry['bound_pct']:.2f} %, robust "
+            log(f"{name} (draw {draw}): bound {entry['bound_pct']:.2f} %, with the "
+                f"stations within {entry['robust_station_pct']:.1f} % "
+                f"{entry['capped_bound_pct']:.2f} %, robust "
                 f"{entry['robust_window_pct']:.1f} % over {window_h:g} h "
-                f"({solved:.0f} s)")
+                f"({time.perf_counter() - t0:.0f} s)")
     return out
 
 
@@ -146,19 +170,30 @@ def write(results: list[dict], out: Path, command: str, window_h: float, block_s
         "plant through the compiled kernel; draw 1 is the campaign's variability draw",
         "of the scenario (seed 20160101), draw 0 the nominal plant.",
         "",
-        f"| case | faults | draw | paper % | bound % ({window_h:g} h) | hottest blanket °C "
+        "The capped bound holds every station's |deflection| at the constrained instants",
+        "within the robust controller's largest over the window (its column, in % of the",
+        "uncontrolled mid-span peak): whether any controller could give a smaller mid-span",
+        "without bowing another station further than the robust controller does.",
+        "",
+        f"| case | faults | draw | paper % | bound % ({window_h:g} h) | capped bound % "
+        f"| robust's largest station % | hottest blanket °C "
         f"| paper controller % ({window_h:g} h / 300 h) | robust % ({window_h:g} h / 300 h) |",
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         lines.append(f"| {r['case']} | `{r['faults']}` | {r['draw']} | {r['paper_pct']:g} | "
-                     f"{r['bound_pct']:.2f} | {r['hottest_blanket_C']:.0f} | "
+                     f"{r['bound_pct']:.2f} | {r['capped_bound_pct']:.2f} | "
+                     f"{r['robust_station_pct']:.1f} | {r['hottest_blanket_C']:.0f} | "
                      f"{r['paper_window_pct']:.1f} / {r['paper_pct_300h']:.1f} | "
                      f"{r['robust_window_pct']:.1f} / {r['robust_pct_300h']:.1f} |")
     worst = max(r["bound_pct"] for r in results)
+    capped = [r["capped_bound_pct"] for r in results
+              if not math.isnan(r["capped_bound_pct"])]  # NaN: not computed
     lines += [
         "",
-        f"The largest bound is {worst:.2f} %: the heaters impose no floor on these rows",
+        f"The largest bound is {worst:.2f} %"
+        + (f", {max(capped):.2f} % with the stations capped" if capped else "")
+        + ": the heaters impose no floor on these rows",
         "within the window. The programme's own schedule is no controller: it knows",
         "the plant and the fault from t = 0, and its deflection is pinned only at the",
         "constrained instants (`ScheduleBound.relay_schedule_m` realises it as on/off",
@@ -185,6 +220,9 @@ def main(argv=None) -> int:
     parser.add_argument("--block-steps", type=int, default=30,
                         help="60 s steps between the constrained instants (1..600, "
                              "default 30)")
+    parser.add_argument("--no-station-cap", action="store_true",
+                        help="skip the second bound, with the stations held within the "
+                             "robust controller's largest deflection (about twice as fast)")
     args = parser.parse_args(argv)
     if not 1.0 <= args.window_h <= 300.0:
         parser.error(f"--window-h {args.window_h:g} is outside 1..300")
@@ -196,10 +234,11 @@ def main(argv=None) -> int:
         check_writable_folder(args.out)
     except ValueError as err:
         parser.error(str(err))
-    results = run(args.window_h, args.block_steps)
+    results = run(args.window_h, args.block_steps, not args.no_station_cap)
     command = "python -m orchestration.analysis.limits" + (
         "" if args.window_h == 24.0 else f" --window-h {args.window_h:g}") + (
-        "" if args.block_steps == 30 else f" --block-steps {args.block_steps}")
+        "" if args.block_steps == 30 else f" --block-steps {args.block_steps}") + (
+        " --no-station-cap" if args.no_station_cap else "")
     for path in write(results, args.out, command, args.window_h, args.block_steps):
         print(path)
     return EXIT_OK

@@ -244,7 +244,8 @@ def controller_fmu_parameters(cp: ControllerParameters) -> dict:
               "end_cell_inference": cp.end_cell_inference,
               "end_cell_thermocouples": cp.end_cell_thermocouples,
               "sensor_check": cp.sensor_check, "residual_persistence": cp.residual_persistence,
-              "flatline_samples": cp.flatline_samples}
+              "flatline_samples": cp.flatline_samples,
+              "allocation_min_zones_out": cp.allocation_min_zones_out}
     params.update(dict(scalar_fields(cp)))
     for key, values in (("tc_threshold", cp.residual_threshold_K),
                         ("tc_jump", cp.jump_threshold_K),

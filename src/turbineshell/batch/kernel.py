@@ -42,7 +42,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         blanket0)``, ``control = (out_t, offset, hold, mode, half_band, inner_corr,
         ref_min, ref_max, logic, blanket_limit, integral_limit, prediction_gain,
         compensating, shares, rise_limit, pulses, decay, inferring, allocation_rate,
-        allocation_p, midspan_map)``, ``timing = (n_steps,
+        allocation_p, allocation_min_out, allocation_map)``, ``timing = (n_steps,
         sample_every, dt_s)`` and the outputs it fills, ``results = (y_max, y_min,
         blanket_max, relay_operations, on_steps, fault_kind, detection_s, rec_t,
         rec_cmd)``.
@@ -91,7 +91,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         zones, diffs, blanket0 = layout
         (out_t, offset, hold, mode, half_band, inner_corr, ref_min, ref_max, logic,
          blanket_limit, integral_limit, prediction_gain, compensating, shares, rise_limit,
-         pulses, decay, inferring, allocation_rate, allocation_p, midspan_map) = control
+         pulses, decay, inferring, allocation_rate, allocation_p, allocation_min_out,
+         allocation_map) = control
         n_steps, sample_every, dt_s = timing
         (y_max, y_min, blanket_max, relay_operations, on_steps, fault_kind, detection_s,
          rec_t, rec_cmd) = results
@@ -157,7 +158,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         ctl_settings = (mode, accommodating, isolating, integrating, True, inner_corr,
                         half_band, ref_min, ref_max, blanket_limit, period, integral_limit,
                         prediction_gain, compensating, shares, rise_limit, pulses,
-                        decay, inferring, allocation_rate, allocation_p, midspan_map)
+                        decay, inferring, allocation_rate, allocation_p,
+                        allocation_min_out, allocation_map)
         ob_settings = (thresholds, jumps, persistence, flat_tol, flat_n, read_min, read_max)
         for r in range(n_runs):
             seg, last_seg = seg_ptr[r], seg_ptr[r + 1] - 1  # the run's first stretch
@@ -363,7 +365,7 @@ def _compiled(function):
 
 #: The sample's own helpers, compiled before the samples that call them.
 _helpers: dict = {}
-for _name in ("_can_move", "_midspan_error", "_leverage_squares"):  # callees first
+for _name in ("_can_move", "_allocation_gradient", "_allocation_squares"):  # callees first
     _helpers[_name] = _compiled(getattr(sample, _name))
 #: The controller's sample and its thermocouple test, the very functions the controller
 #: FMU and the in-process loop run (:mod:`turbineshell.core.sample`).

@@ -47,6 +47,10 @@ LP_METHODS = (("highs-ipm", {"presolve": False}), ("highs-ipm", {}), ("highs-ds"
 MICRO = 1e6
 
 
+class NoSchedule(ValueError):
+    """No heater schedule meets the programme's constraints (a station cap too tight)."""
+
+
 @dataclass(frozen=True)
 class ScheduleBound:
     """What :func:`schedule_bound` found.
@@ -78,6 +82,23 @@ class ScheduleBound:
     relay_schedule_m: float
 
 
+def station_rows(params: ShellParameters) -> np.ndarray:
+    """The deflection at each station per kelvin of each temperature state,
+    ``(n_stations, n_temperatures)`` [m/K] (positive: hog, the upper half hotter; the
+    stations in :attr:`DeflectionModel.stations_m` order, the mid-span last).
+
+    Parameters
+    ----------
+    params : ShellParameters
+    """
+    lay = StateLayout(params.n_zones_per_half)
+    node_map = DeflectionModel(params).node_map
+    rows = np.zeros((node_map.shape[0], lay.n_temperatures))
+    rows[:, lay.upper] = node_map
+    rows[:, lay.lower] -= node_map
+    return rows
+
+
 def midspan_row(params: ShellParameters) -> np.ndarray:
     """The mid-span deflection per kelvin of each temperature state, ``(n_temperatures,)``
     [m/K] (positive: hog, the upper half hotter).
@@ -86,12 +107,7 @@ def midspan_row(params: ShellParameters) -> np.ndarray:
     ----------
     params : ShellParameters
     """
-    lay = StateLayout(params.n_zones_per_half)
-    row = np.zeros(lay.n_temperatures)
-    node_map = DeflectionModel(params).node_map[-1]
-    row[lay.upper] = node_map
-    row[lay.lower] -= node_map
-    return row
+    return station_rows(params)[-1]
 
 
 def block_system(model: ThermalModel, dt_s: float, block_steps: int):
@@ -133,7 +149,8 @@ def block_system(model: ThermalModel, dt_s: float, block_steps: int):
 def schedule_bound(params: ShellParameters, conditions: PlantConditions,
                    profile: HotShutdownProfile | None = None, window_s: float = 100 * 3600.0,
                    dt_s: float = 60.0, block_steps: int = 20,
-                   blanket_max_K: float = np.inf) -> ScheduleBound:
+                   blanket_max_K: float = np.inf, station_cap_m: float = np.inf
+                   ) -> ScheduleBound:
     """The lower bound on the mid-span peak-to-peak of any controller of this plant.
 
     Parameters
@@ -153,8 +170,15 @@ def schedule_bound(params: ShellParameters, conditions: PlantConditions,
         Steps between the instants at which the deflection is constrained, ``L`` [-].
     blanket_max_K : float
         The hottest a blanket may be at those instants [K] (inf: no limit).
+    station_cap_m : float
+        The largest |deflection| any station may take at those instants [m] (inf: no
+        limit): the clearance the mid-span may not be bought with elsewhere. A cap the
+        free cooldown's first instant already exceeds leaves no schedule (an error).
     """
     check_range("dt_s", dt_s, 1.0, 3600.0)
+    if not station_cap_m > 0.0:  # inf allowed: no cap
+        raise ValueError(f"station_cap_m = {station_cap_m!r} is outside the allowed range "
+                         "(0, inf]")
     check_int_range("block_steps", block_steps, 1, 10_000)
     n_blocks = int(round(window_s / dt_s)) // block_steps
     check_int_range("window_s / (dt_s block_steps)", n_blocks, 1, 100_000)
@@ -191,6 +215,15 @@ def schedule_bound(params: ShellParameters, conditions: PlantConditions,
     a_ub = bmat([[csr_matrix((n_blocks, n_u)), a_ub_x, -ones, none],
                  [csr_matrix((n_blocks, n_u)), -a_ub_x, none, ones]], format="csc")
     b_ub = np.concatenate([-y_free[1:], y_free[1:]])
+    if np.isfinite(station_cap_m):  # -cap <= y_free,s + rows_s d_K <= cap, every station
+        rows = station_rows(params) * MICRO
+        cap = station_cap_m * MICRO
+        a_st = kron(eye_b, csr_matrix(rows))
+        s_free = (free[1:] @ rows.T).ravel()
+        zeros = csr_matrix((a_st.shape[0], n_u + 2))
+        a_ub = bmat([[a_ub], [bmat([[zeros[:, :n_u], a_st, zeros[:, n_u:]]])],
+                     [bmat([[zeros[:, :n_u], -a_st, zeros[:, n_u:]]])]], format="csc")
+        b_ub = np.concatenate([b_ub, cap - s_free, cap + s_free])
     y0 = float(y_free[0])
     x_upper = np.full((n_blocks, nt), np.inf)
     x_upper[:, lay.blankets] = blanket_max_K - free[1:, lay.blankets]
@@ -202,8 +235,11 @@ def schedule_bound(params: ShellParameters, conditions: PlantConditions,
     for method, options in LP_METHODS:
         res = linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds,
                       method=method, options=options)
-        if res.status == 0:
+        if res.status in (0, 2):
             break
+    if res.status == 2:
+        raise NoSchedule(f"no heater schedule keeps every station within station_cap_m = "
+                         f"{station_cap_m:g} m and the blankets below {blanket_max_K:g} K")
     if res.status != 0:
         raise RuntimeError(f"the schedule bound's linear programme failed: {res.message}")
     u = res.x[:n_u].reshape(n_blocks, block_steps, switchable.size)

@@ -264,25 +264,24 @@ def integral_update(integral_K, rate_K_per_s, period_s, can_raise, can_lower, li
     return min(max(integral_K + step * allowed, -limit_K), limit_K)
 
 
-def allocation_share(error_m, leverage_m_per_K, leverage_squares, gain):
-    """A station's share of an outer loop on the mid-span error alone: the least-norm
-    correction ``gain l_k e / sum l^2`` that moves the estimated mid-span by ``gain e``
-    (``l`` the stations' leverage on the mid-span, the sum over the stations that can
-    move their differential in ``e``'s direction) [K, or K/s for a rate gain].
+def allocation_share(gradient, leverage_squares, gain):
+    """A station's share of the outer loop under lost authority: the step ``gain g_k /
+    sum q`` down the weighted squared deflection errors (``g_k`` their descent in this
+    station's differential, ``q`` the stations' weighted squared leverage summed over
+    those that can move their differential in their ``g``'s direction). With the
+    mid-span's error alone (``g_k = l_k e``, ``q = l^2``) it is the least-norm correction
+    that moves the estimated mid-span by ``gain e`` [K, or K/s for a rate gain].
 
     Parameters
     ----------
-    error_m : float
-        ``e``: the desired less the estimated mid-span deflection [m].
-    leverage_m_per_K : float
-        ``l_k``: the estimated mid-span deflection per kelvin of this station's
-        correction ``c_k`` (upper zone ``+c_k``, lower ``-c_k``) [m/K].
+    gradient : float
+        ``g_k`` [m^2/K].
     leverage_squares : float
-        ``sum l^2`` over the stations that share [m^2/K^2].
+        ``sum q`` over the stations that share [m^2/K^2].
     gain : float
-        The loop gain on the mid-span [-] (proportional part) or [1/s] (integral rate).
+        The loop gain [-] (proportional part) or [1/s] (integral rate).
     """
-    return gain * leverage_m_per_K * error_m / leverage_squares
+    return gain * gradient / leverage_squares
 
 
 def thermocouple_reading(true_K, mode, elapsed_s, frozen_K, bias_K, drift_K_per_s,

@@ -100,10 +100,11 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
     cutout (``rules.zone_command``), each on its reading plus a pulse not yet applied;
     the outer loop's integral (``rules.integral_update``). Under lost authority (a zone
     with a latched heater or thermocouple fault, and an allocation rate set) both the
-    correction's proportional part and the integral's rate act on the estimated
-    mid-span error alone, shared among the stations that can still move their
-    differential its way in proportion to their leverage on the mid-span
-    (``rules.allocation_share``); the other stations' integrals hold. ``MODE_OFF``:
+    correction's proportional part and the integral's rate descend the weighted squared
+    errors of the estimated deflection (the mid-span's and, weighted, the stations'),
+    shared among the stations that can still move their differential the way the
+    descent asks (``rules.allocation_share``); the other stations' integrals hold.
+    ``MODE_OFF``:
     every command off, the references at their minimum.
 
     Parameters
@@ -151,7 +152,7 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         half_band_K, ref_min_K, ref_max_K, blanket_limit_K, period_s,
         integral_limit_K, prediction_gain, compensating, shares, rise_limit_K,
         pulses_K, decay, inferring, allocation_rate_per_s, allocation_proportional,
-        midspan_map)``: the mode (``MODE_*``); whether to latch heater faults, open the
+        allocation_map)``: the mode (``MODE_*``); whether to latch heater faults, open the
         contactors of stuck relays, integrate, apply the blanket cutout; the fixed
         correction of ``MODE_INNER`` [K]; half the relay band [K]; the limits of a
         reference [K]; the cutout limit [K]; the sample period [s]; the integral's
@@ -164,10 +165,12 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         are the controller's own (``ends_K``, measured or the observer's:
         ``ControllerParameters.uses_end_cells``) rather than their neighbours; under
         lost authority (a zone out of the allocation; 0: never), the integral rate [1/s]
-        and the proportional gain [-] of the outer loop on the mid-span error, shared
-        among the stations that can move by their leverage (``rules.allocation_share``); the
-        estimated mid-span deflection per kelvin of each zone reading, then of the two
-        end cells' differentials beyond their neighbours' [m/K], ``(2 n + 2,)``.
+        and the proportional gain [-] of the outer loop on the weighted squared
+        deflection errors (``rules.allocation_share``), and its map
+        (``ControllerParameters.allocation_map``, ``(n (2 n + 2) + n,)``: per station the
+        row whose product with the zone readings and the end cells' differentials
+        beyond their neighbours' is minus the errors' descent in its differential, then
+        the stations' weighted squared leverages).
     time_s : float
         Time of the sample [s], recorded as the detection time of a new fault.
 
@@ -181,7 +184,8 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
     mode, accommodating, isolating, integrating, blanket_cutout, inner_K, half_band_K, \
         ref_min_K, ref_max_K, blanket_limit_K, period_s, integral_limit_K, \
         prediction_gain, compensating, shares, rise_limit_K, pulses_K, decay, \
-        inferring, allocation_rate_per_s, allocation_proportional, midspan_map = settings
+        inferring, allocation_rate_per_s, allocation_proportional, allocation_min_out, \
+        allocation_map = settings
     n = len(cooled)
     nz = 2 * n
     for j in range(n):
@@ -212,12 +216,14 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
                         isolate[z] = True
                         switched = True
     moved = False  # the estimate from what is used, where that is not the basis
-    # a zone out of the allocation: the outer loop on the mid-span alone, shared among
-    # the stations that can still move by their leverage on it
+    # a zone out of the allocation: the outer loop on the weighted errors alone, shared
+    # among the stations that can still move the way their descent asks
     allocating = False
     if allocation_rate_per_s != 0.0:
+        out = 0
         for z in range(nz):
-            allocating |= (kind[z] != FAULT_NONE) | tc_flagged[z]
+            out += (kind[z] != FAULT_NONE) | tc_flagged[z]
+        allocating = out >= allocation_min_out
     if mode == MODE_FULL:
         leading = False  # the proportional part on other temperatures than the basis
         predicting = prediction_gain != 0.0 or late  # else the committed are the readings
@@ -234,19 +240,17 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         if inferring:
             left = (ends_K[0] - ends_K[2]) - (committed[0] - committed[n])
             right = (ends_K[1] - ends_K[3]) - (committed[n - 1] - committed[nz - 1])
-        p_mid = squares = 0.0  # the mid-span error on the committed temperatures [m]
+        squares = 0.0  # over the stations that can move, on the committed temperatures
         if allocating:
-            p_mid = _midspan_error(committed, left, right, midspan_map)
-            squares = _leverage_squares(p_mid, kind, tc_flagged, refs, used_K, ref_max_K,
-                                        half_band_K, midspan_map)
+            squares = _allocation_squares(committed, left, right, kind, tc_flagged, refs,
+                                          used_K, ref_max_K, half_band_K, allocation_map)
         for j in range(n):
-            if allocating:  # the proportional part on the mid-span error alone
+            if allocating:  # the proportional part on the weighted errors alone
                 correction[j] = integral[j]
-                if squares > 0.0 and _can_move(j, n, p_mid, kind, tc_flagged, refs, used_K,
+                g = _allocation_gradient(j, committed, left, right, allocation_map)
+                if squares > 0.0 and _can_move(j, n, g, kind, tc_flagged, refs, used_K,
                                                ref_max_K, half_band_K):
-                    correction[j] += allocation_share(
-                        p_mid, midspan_map[j] - midspan_map[n + j], squares,
-                        allocation_proportional)
+                    correction[j] += allocation_share(g, squares, allocation_proportional)
                 continue
             c = control_K[j] + integral[j] + end_rows[2 * j] * left \
                 + end_rows[2 * j + 1] * right
@@ -285,18 +289,17 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         if inferring:
             left = (ends_K[0] - ends_K[2]) - (used_K[0] - used_K[n])
             right = (ends_K[1] - ends_K[3]) - (used_K[n - 1] - used_K[nz - 1])
-        e_mid = squares = 0.0  # the mid-span error on the readings used [m]
+        squares = 0.0  # over the stations that can move, on the readings used
         if allocating:
-            e_mid = _midspan_error(used_K, left, right, midspan_map)
-            squares = _leverage_squares(e_mid, kind, tc_flagged, refs, used_K, ref_max_K,
-                                        half_band_K, midspan_map)
+            squares = _allocation_squares(used_K, left, right, kind, tc_flagged, refs,
+                                          used_K, ref_max_K, half_band_K, allocation_map)
         for j in range(n):
-            if allocating:  # the integral on the mid-span error alone
+            if allocating:  # the integral on the weighted errors alone
                 rate = 0.0
-                if squares > 0.0 and _can_move(j, n, e_mid, kind, tc_flagged, refs, used_K,
+                g = _allocation_gradient(j, used_K, left, right, allocation_map)
+                if squares > 0.0 and _can_move(j, n, g, kind, tc_flagged, refs, used_K,
                                                ref_max_K, half_band_K):
-                    rate = allocation_share(e_mid, midspan_map[j] - midspan_map[n + j],
-                                            squares, allocation_rate_per_s)
+                    rate = allocation_share(g, squares, allocation_rate_per_s)
             else:
                 rate = control_K[n + j] + end_rows[2 * (n + j)] * left \
                     + end_rows[2 * (n + j) + 1] * right
@@ -313,28 +316,30 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
     return switched
 
 
-def _midspan_error(temperatures_K, left_K, right_K, midspan_map):
-    """``-y_mid`` [m]: the mid-span deflection the zone temperatures and the end cells'
-    differentials beyond their neighbours' give (``midspan_map``), negated."""
+def _allocation_gradient(j, temperatures_K, left_K, right_K, allocation_map):
+    """``g_j`` [m^2/K]: minus the gradient of the weighted squared deflection errors in
+    station ``j``'s differential, from the zone temperatures and the end cells'
+    differentials beyond their neighbours' (``allocation_map``'s row ``j``)."""
     nz = len(temperatures_K)
-    error = -(midspan_map[nz] * left_K + midspan_map[nz + 1] * right_K)
+    row = j * (nz + 2)
+    g = -(allocation_map[row + nz] * left_K + allocation_map[row + nz + 1] * right_K)
     for z in range(nz):
-        error -= midspan_map[z] * temperatures_K[z]
-    return error
+        g -= allocation_map[row + z] * temperatures_K[z]
+    return g
 
 
-def _leverage_squares(direction, kind, tc_flagged, refs, used_K, ref_max_K, half_band_K,
-                      midspan_map):
-    """``sum l_j^2`` [m^2/K^2] over the stations that can move their differential in the
-    sign of ``direction`` (:func:`_can_move`), ``l_j`` a station's leverage on the
-    mid-span (``midspan_map[j] - midspan_map[n + j]``)."""
-    n = len(kind) // 2
+def _allocation_squares(temperatures_K, left_K, right_K, kind, tc_flagged, refs, used_K,
+                        ref_max_K, half_band_K, allocation_map):
+    """``sum q_j`` [m^2/K^2] over the stations that can move their differential in the
+    sign of their ``g_j`` (:func:`_can_move`, :func:`_allocation_gradient`), ``q_j``
+    the station's weighted squared leverage (``allocation_map``'s tail)."""
+    nz = len(temperatures_K)
+    n = nz // 2
     squares = 0.0
     for j in range(n):
-        if _can_move(j, n, direction, kind, tc_flagged, refs, used_K, ref_max_K,
-                     half_band_K):
-            lever = midspan_map[j] - midspan_map[n + j]
-            squares += lever * lever
+        g = _allocation_gradient(j, temperatures_K, left_K, right_K, allocation_map)
+        if _can_move(j, n, g, kind, tc_flagged, refs, used_K, ref_max_K, half_band_K):
+            squares += allocation_map[n * (nz + 2) + j]
     return squares
 
 

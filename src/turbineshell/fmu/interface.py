@@ -588,6 +588,10 @@ CONTROLLER = FmuPorts("CascadedShellController", [
         ("residual_persistence", "residual_persistence", None, "-",
          "Consecutive samples over its residual threshold that latch a thermocouple fault",
          _NOMINAL.residual_persistence, (1, 10_000)),
+        ("allocation_min_zones_out", "allocation_min_zones_out", None, "-",
+         "Zones out of the allocation (latched heater or thermocouple faults) at which the "
+         "loop under lost authority takes over from the station-by-station loop",
+         _NOMINAL.allocation_min_zones_out, (1, 2 * N_PER_HALF)),
         ("flatline_samples", "flatline_samples", None, "-",
          "Samples running with a zone reading moved by at most flatline_K that latch a "
          "thermocouple fault (frozen)", _NOMINAL.flatline_samples, (1, 10_000_000)),

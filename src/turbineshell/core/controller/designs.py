@@ -110,6 +110,12 @@ class RobustDesign:
         (:attr:`ControllerParameters.allocation_rate_per_s`) [1/h].
     allocation_proportional : float
         Its proportional gain (:attr:`ControllerParameters.allocation_proportional`) [-].
+    allocation_station_weight : float
+        Its weight of each zone station's error beside the mid-span's
+        (:attr:`ControllerParameters.allocation_station_weight`) [-].
+    allocation_min_zones_out : int
+        The zones out at which it takes over
+        (:attr:`ControllerParameters.allocation_min_zones_out`) [-].
     """
 
     structure: str = "midspan-4"
@@ -117,8 +123,10 @@ class RobustDesign:
     hysteresis_K: float = 1.5
     proportional_K_per_mm: float = 50.0
     prediction_gain: float = 1.5
-    allocation_rate_per_h: float = 0.0
-    allocation_proportional: float = 0.0
+    allocation_rate_per_h: float = 40.0
+    allocation_proportional: float = 4.0
+    allocation_station_weight: float = 0.1
+    allocation_min_zones_out: int = 2
 
     def __post_init__(self):
         if self.structure not in INTEGRAL_STRUCTURES:
@@ -132,6 +140,8 @@ class RobustDesign:
         check_range("allocation_rate_per_h", self.allocation_rate_per_h, 0.0, 3600.0)
         check_range("allocation_proportional", self.allocation_proportional,
                     *ControllerParameters.RANGES["allocation_proportional"])
+        check_range("allocation_station_weight", self.allocation_station_weight,
+                    *ControllerParameters.RANGES["allocation_station_weight"])
 
     def parameters(self, params: ShellParameters | None = None, **overrides
                    ) -> ControllerParameters:
@@ -162,6 +172,8 @@ class RobustDesign:
             prediction_gain=self.prediction_gain,
             allocation_rate_per_s=self.allocation_rate_per_h / 3600.0,
             allocation_proportional=self.allocation_proportional,
+            allocation_station_weight=self.allocation_station_weight,
+            allocation_min_zones_out=self.allocation_min_zones_out,
             latency_compensation=True,
             end_cell_inference=True,
         )

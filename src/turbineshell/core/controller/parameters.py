@@ -152,16 +152,28 @@ class ControllerParameters:
         it takes precedence over ``end_cell_inference`` (:attr:`end_cell_source`).
         False: the end cells are unmeasured (the paper's hardware).
     allocation_rate_per_s : float
-        Integral rate of the mid-span loop that takes over a latched fault [1/s].
-        Once a zone has a latched heater or thermocouple fault, the outer loop acts on
-        the estimated mid-span error alone, shared among the stations that can still move their
-        differential that way in proportion to their leverage on the mid-span
-        (:func:`~turbineshell.core.rules.allocation_share`); 0: the station-by-station
-        loop whatever the faults (the paper).
+        Integral rate of the outer loop that takes over a latched fault [1/s].
+        Once a zone has a latched heater or thermocouple fault, the outer loop descends
+        the weighted squared errors of the estimated deflection (the mid-span's weight
+        1, each zone station's :attr:`allocation_station_weight`), shared among the
+        stations that can still move their differential that way
+        (:func:`~turbineshell.core.rules.allocation_share`, :attr:`allocation_map`); 0:
+        the station-by-station loop whatever the faults (the paper).
     allocation_proportional : float
-        Proportional gain of the mid-span loop that takes over a latched fault [-].
-        How far one sample's correction moves the estimated mid-span (committed
-        temperatures), relative to its error.
+        Proportional gain of the outer loop that takes over a latched fault [-].
+        Its correction is this gain times the descent step of the weighted errors on
+        the committed temperatures; with the mid-span alone, it moves the estimated
+        mid-span by this gain times its error.
+    allocation_station_weight : float
+        Weight of each zone station's deflection error under lost authority [-].
+        Beside the mid-span's weight 1, in the loop that takes over a latched fault
+        (:attr:`allocation_map`). 0: the mid-span alone, whatever the other stations
+        do; larger: the loop holds the stations straighter and the mid-span less.
+    allocation_min_zones_out : int
+        Zones out of the allocation at which the loop under lost authority takes over [-].
+        Zones with a latched heater or thermocouple fault; below this count the
+        station-by-station loop stays (one zone out: its station partner carries the
+        whole differential).
     """
 
     n_zones_per_half: int = 10
@@ -199,6 +211,8 @@ class ControllerParameters:
     end_cell_thermocouples: bool = False
     allocation_rate_per_s: float = 0.0
     allocation_proportional: float = 0.0
+    allocation_station_weight: float = 0.0
+    allocation_min_zones_out: int = 1
 
     DEFAULT_GAIN_K_PER_M = 50.0e3
     #: Allowed closed range of every scalar field (also the FMU parameter ranges);
@@ -223,6 +237,7 @@ class ControllerParameters:
         "prediction_gain": (0.0, 10.0),
         "allocation_rate_per_s": (0.0, 1.0),
         "allocation_proportional": (0.0, 100.0),
+        "allocation_station_weight": (0.0, 1000.0),
     }
     #: Allowed range of each residual threshold [K]; the largest never acts.
     THRESHOLD_RANGE_K = (0.0, 1000.0)
@@ -273,6 +288,8 @@ class ControllerParameters:
                                                         *self.THRESHOLD_RANGE_K))
         check_int_range("residual_persistence", self.residual_persistence, 1, 10_000)
         check_int_range("flatline_samples", self.flatline_samples, 1, 10_000_000)
+        check_int_range("allocation_min_zones_out", self.allocation_min_zones_out, 1,
+                        2 * n)
         check_range("reading_max_K", self.reading_max_K, self.reading_min_K, 2000.0)
         for name in ("accommodation", "isolation", "sensor_check", "latency_compensation",
                      "end_cell_inference", "end_cell_thermocouples"):
@@ -352,23 +369,49 @@ class ControllerParameters:
         return self.end_cell_source != END_CELLS_NEIGHBOURS
 
     @cached_property
-    def midspan_map(self) -> tuple[float, ...]:
-        """The estimated mid-span deflection per kelvin of each zone reading (end cells
-        equal to their neighbours), then per kelvin of the two end cells' differentials
-        beyond that [m/K], ``(2 n + 2,)``, on the controller's model of the plant."""
+    def estimate_rows(self) -> np.ndarray:
+        """The estimated deflection at each zone station and the mid-span (last) per
+        kelvin of each zone reading (end cells equal to their neighbours), then per
+        kelvin of the two end cells' differentials beyond that (node 0, node n + 1)
+        [m/K], ``(n + 1, 2 n + 2)``, on the controller's model of the plant."""
         n = self.n_zones_per_half
         defl = controller_deflection(n)
         upper, lower = defl.nodes_from_zones(np.eye(2 * n), n)
-        zones = defl.node_map[-1] @ (upper - lower)
-        ends = defl.node_map[-1][[0, n + 1]]  # per kelvin of each end cell's differential
-        return tuple(zones.tolist() + ends.tolist())
+        return np.hstack([defl.node_map @ (upper - lower), defl.node_map[:, [0, n + 1]]])
+
+    @property
+    def midspan_map(self) -> tuple[float, ...]:
+        """The mid-span row of :attr:`estimate_rows` [m/K], ``(2 n + 2,)``."""
+        return tuple(self.estimate_rows[-1].tolist())
 
     @cached_property
-    def allocation(self) -> tuple[float, float, tuple[float, ...]]:
-        """``(rate_per_s, proportional, midspan_map)``: the outer loop on the mid-span
+    def allocation_map(self) -> tuple[float, ...]:
+        """The loop under lost authority as the sample takes it, ``(n (2 n + 2) + n,)``:
+        per station ``j`` the row ``A_j`` whose product with the zone readings and the
+        end cells' differentials beyond their neighbours is minus ``g_j = sum_s w_s
+        S_sj e_s``, the descent of the weighted squared deflection errors in station
+        ``j``'s differential [m/K per K], then ``q_j = sum_s w_s S_sj^2`` [m^2/K^2].
+        ``S_sj`` is output ``s``'s estimated deflection per kelvin of station ``j``'s
+        differential (upper zone ``+c``, lower ``-c``), ``e_s = -y_s``; the outputs are
+        the zone stations (weight :attr:`allocation_station_weight`) and the mid-span
+        (weight 1) of :attr:`estimate_rows`."""
+        n = self.n_zones_per_half
+        rows = self.estimate_rows
+        weights = np.full(n + 1, self.allocation_station_weight)
+        weights[-1] = 1.0
+        lever = rows[:, :n] - rows[:, n:2 * n]  # S, (n + 1, n)
+        descent = (lever * weights[:, None]).T @ rows  # (n, 2 n + 2)
+        squares = weights @ lever ** 2
+        return tuple(descent.ravel().tolist() + squares.tolist())
+
+    @cached_property
+    def allocation(self) -> tuple[float, float, int, tuple[float, ...]]:
+        """``(rate_per_s, proportional, min_zones_out, allocation_map)``: the outer loop
         under lost authority as the sample takes it (:attr:`allocation_rate_per_s`,
-        :attr:`allocation_proportional`, :attr:`midspan_map`)."""
-        return self.allocation_rate_per_s, self.allocation_proportional, self.midspan_map
+        :attr:`allocation_proportional`, :attr:`allocation_min_zones_out`,
+        :attr:`allocation_map`)."""
+        return (self.allocation_rate_per_s, self.allocation_proportional,
+                self.allocation_min_zones_out, self.allocation_map)
 
     @cached_property
     def blanket_heat(self) -> tuple[tuple[float, float], float, tuple[float, float], float]:
