@@ -195,7 +195,8 @@ def schedule_bound(params: ShellParameters, conditions: PlantConditions,
     for k in range(n_blocks):
         free[k + 1] = phi_l @ free[k] + c_l
     # the deflection in micrometres: rows of the programme of one order as the temperatures
-    row = midspan_row(params) * MICRO
+    rows = station_rows(params) * MICRO  # every station, the mid-span last
+    row = rows[-1]
     y_free = free @ row
     # variables: [u_0 .. u_{B-1} (nu each), d_1 .. d_B (nt each), M, m]
     n_u, n_x = n_blocks * nu, n_blocks * nt
@@ -216,7 +217,6 @@ def schedule_bound(params: ShellParameters, conditions: PlantConditions,
                  [csr_matrix((n_blocks, n_u)), -a_ub_x, none, ones]], format="csc")
     b_ub = np.concatenate([-y_free[1:], y_free[1:]])
     if np.isfinite(station_cap_m):  # -cap <= y_free,s + rows_s d_K <= cap, every station
-        rows = station_rows(params) * MICRO
         cap = station_cap_m * MICRO
         a_st = kron(eye_b, csr_matrix(rows))
         s_free = (free[1:] @ rows.T).ravel()
