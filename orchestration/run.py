@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from turbineshell.core.controller import ROBUST_DESIGN
 from turbineshell.core.units import COOLDOWN_S, celsius_to_kelvin
 
 EXIT_OK, EXIT_USAGE, EXIT_BUILD, EXIT_SIMULATION = 0, 2, 3, 4
@@ -157,8 +158,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="controller: full cascade (default), inner relay loop only, "
                              "or off (heaters never on)")
     parser.add_argument("--gain", type=_finite, default=None, metavar="K_PER_MM",
-                        help="diagonal proportional outer-loop gain [K/mm] (default 50, the "
-                             "paper's, in both controllers)")
+                        help="diagonal proportional outer-loop gain [K/mm] (default: the "
+                             f"controller's, robust {ROBUST_DESIGN.proportional_K_per_mm:g}, "
+                             "paper 50)")
     parser.add_argument("--gain-matrix", type=Path, default=None, metavar="CSV",
                         help="full 10x10 outer-loop gain matrix [K/mm], comma separated")
     parser.add_argument("--inner-offset", type=_finite, default=None, metavar="K",

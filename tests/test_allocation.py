@@ -27,8 +27,8 @@ from turbineshell.core.limits import (
 from turbineshell.core.thermal import ThermalModel
 
 HOUR = 3600.0
-#: The mid-span loop under lost authority as the design study tried it (the robust
-#: design weighs the stations in and waits for two zones out: docs/controller.md).
+#: The mid-span loop under lost authority as the design study tries it (the study
+#: admits none beside the shipped station loop: docs/controller-design.md).
 MIDSPAN_LOOP = dict(allocation_rate_per_s=20.0 / 3600.0, allocation_proportional=4.0,
                     allocation_station_weight=0.0, allocation_min_zones_out=1)
 
@@ -129,6 +129,58 @@ def test_the_loop_takes_over_from_the_set_number_of_zones_out():
                                / squares[moving].sum(), rtol=1e-9)
     with pytest.raises(ValueError, match="allocation_min_zones_out"):
         controller_preset(allocation_min_zones_out=0)
+
+
+def test_each_loop_counts_the_blankets_heat_by_its_own_gain():
+    """Blankets 20 K above their zones: under lost authority (two zones out) the
+    proportional part descends the weighted errors of the committed temperatures of
+    ``allocation_prediction_gain`` (oracle: ``rules.committed_temperature`` zone by zone),
+    whatever ``prediction_gain`` is; before the latch the station loop counts by
+    ``prediction_gain`` alone."""
+    loop = dict(allocation_rate_per_s=40.0 / 3600.0, allocation_proportional=4.0,
+                allocation_station_weight=0.1, allocation_min_zones_out=2,
+                sensor_check=False)
+    n = 10
+    t = np.full((2 * n, 1), 600.0)
+    t[:n] += 3.0
+    t[[14, 15]] = 590.0
+    hot = t + 20.0
+    y = np.full((n, 1), 2e-5)
+
+    def latched(**gains):
+        cp = controller_preset(**loop, **gains)
+        ctrl = CascadedController(cp)
+        drawing = np.zeros((2 * n, 1), bool)
+        corrections = []
+        for k in range(4):
+            integral = ctrl.integral_K[:, 0].copy()
+            cmd = ctrl.execute(t, y, drawing=drawing, t_blanket_K=hot, time_s=60.0 * k)
+            corrections.append(ctrl.correction_K[:, 0].copy())
+            drawing = cmd.copy()
+            drawing[[14, 15]] = False
+        assert (ctrl.fault_kind[[14, 15], 0] == 1).all()
+        return cp, corrections, integral
+
+    cp, a, integral = latched(prediction_gain=0.0, allocation_prediction_gain=1.5)
+    _, b, _ = latched(prediction_gain=3.0, allocation_prediction_gain=1.5)
+    _, c, _ = latched(prediction_gain=0.0, allocation_prediction_gain=0.0)
+    np.testing.assert_allclose(a[-1], b[-1], rtol=1e-12)  # prediction_gain: not here
+    assert not np.allclose(a[-1], c[-1])  # its own gain: here
+    assert not np.allclose(a[0], b[0])  # before the latch: the station loop's gain
+    shares, rise, pulses, decay = cp.blanket_heat
+    committed = np.array([rules.committed_temperature(
+        t[z, 0], hot[z, 0], shares[z // n], rise, 1.5, False, False, pulses[z // n], decay)
+        for z in range(2 * n)])
+    rows = cp.estimate_rows
+    lever = rows[:, :n] - rows[:, n:2 * n]
+    weights = np.r_[np.full(n, 0.1), 1.0]
+    descent = -(lever * weights[:, None]).T @ (rows[:, :2 * n] @ committed)
+    squares = weights @ lever ** 2
+    share = a[-1] - integral
+    moving = share != 0.0
+    assert moving.sum() >= n // 2
+    np.testing.assert_allclose(share[moving], 4.0 * descent[moving]
+                               / squares[moving].sum(), rtol=1e-9)
 
 
 def test_the_estimate_rows_are_the_deflection_models():
@@ -294,9 +346,9 @@ def test_the_bound_lies_below_every_controller():
 def test_the_midspan_loop_takes_up_adjacent_failed_heaters():
     """Four adjacent failed lower heaters (14-17) on the nominal plant: with the outer
     loop on the mid-span alone once they are flagged, the mid-span peak-to-peak falls well
-    below the station-by-station loop's (measured 15.0 % against 25.7 % over 300 h;
-    here 60 h), while the stations away from the mid-span bow more (why the robust
-    design weighs the stations in)."""
+    below the station-by-station loop's (measured 12.9 % against 21.6 % over 60 h),
+    while the stations away from the mid-span bow several-fold (146.9 % against 39.9 %
+    of the uncontrolled peak: why the design study keeps the station loop)."""
     params, profile = preset()
     params = replace(params, isolation_contactors=True)
     failed = tuple(z in (14, 15, 16, 17) for z in range(1, 21))
@@ -313,28 +365,31 @@ def test_the_midspan_loop_takes_up_adjacent_failed_heaters():
 
 
 @pytest.mark.slow
-def test_the_weighted_loop_holds_the_midspan_and_bounds_the_stations():
-    """The robust design's loop under lost authority (the stations weighed in, from two
-    zones out) on the same four failed heaters over 300 h, nominal plant: a smaller
-    mid-span peak-to-peak than the station loop's (measured 20.5 % against 25.7 %),
-    at a larger deflection elsewhere in this scenario (51.1 % against 40.3 % of the
-    uncontrolled peak; over the campaign's 4 failed row, worst case per row, 57.9
-    against 56.4 %), far below the mid-span loop's several hundred per cent."""
+def test_the_shipped_station_loop_against_the_weighted_loop_on_adjacent_failures():
+    """The same four failed heaters over 300 h, nominal plant. The shipped design is the
+    station loop alone (the design study admits no loop under lost authority beside it:
+    docs/controller-design.md): measured 21.6 % at the mid-span, within the paper's 22 %,
+    with the largest station deflection 42.5 % of the uncontrolled peak. The loop that
+    weighs the stations in (0.1, from two zones out, the previous design's) on the
+    same station loop holds the mid-span no better (22.7 %) and bows the stations
+    more (56.1 %)."""
     params, profile = preset()
     params = replace(params, isolation_contactors=True)
     failed = tuple(z in (14, 15, 16, 17) for z in range(1, 21))
     cond = PlantConditions(n_zones=20, heater_failed=failed)
     robust = controller_preset("robust", params)
-    assert robust.allocation_rate_per_s > 0.0 and robust.allocation_station_weight > 0.0
+    assert robust.allocation_rate_per_s == 0.0
+    weighted = replace(robust, allocation_rate_per_s=40.0 / 3600.0, allocation_proportional=4.0,
+                       allocation_station_weight=0.1, allocation_min_zones_out=2,
+                       allocation_prediction_gain=1.5)
     peak = uncontrolled_peak_m(params, profile)
     out = {}
-    for name, cp in (("weighted", robust),
-                     ("stations", replace(robust, allocation_rate_per_s=0.0))):
+    for name, cp in (("stations", robust), ("weighted", weighted)):
         summary, _ = simulate(params, profile, cp, cond)
         out[name] = (float(summary.peak_to_peak(peak)[0]), float(summary.abs_max_m[0]))
-    assert out["weighted"][0] < 0.85 * out["stations"][0]
-    assert out["weighted"][1] < 1.35 * out["stations"][1]
-    assert out["weighted"][1] < 0.6 * peak
+    assert out["stations"][0] <= 0.22
+    assert out["stations"][1] < 0.5 * peak
+    assert out["weighted"][1] > out["stations"][1]
 
 
 def test_limits_cli_rejects_bad_arguments(capsys):

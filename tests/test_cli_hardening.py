@@ -21,6 +21,7 @@ from pathlib import Path
 
 import pytest
 
+from turbineshell.core.controller import ROBUST_DESIGN
 from turbineshell.files import (
     FolderInUse,
     FolderLock,
@@ -258,8 +259,11 @@ def _slug(args):
     ([], "robust_full_nominal"),
     (["--fault", "stuck_on:7"], "robust_full_stuck_on-7"),  # the README's
     (["--fault", " stuck_on : 7 "], "robust_full_stuck_on-7"),
-    (["--fault", "stuck_on:7", "--duration", "300h", "--step", "1min", "--gain", "50",
-      "--hold", "300C", "--record-every", "10"], "robust_full_stuck_on-7"),  # the defaults
+    (["--fault", "stuck_on:7", "--duration", "300h", "--step", "1min", "--gain",
+      f"{ROBUST_DESIGN.proportional_K_per_mm:g}", "--hold", "300C", "--record-every", "10"],
+     "robust_full_stuck_on-7"),  # the defaults
+    (["--fault", "stuck_on:7", "--gain", "50"], "robust_full_stuck_on-7_gain-50"),  # paper's
+    (["--controller", "paper", "--gain", "50"], "paper_full_nominal"),  # its default
     (["--duration", "48h", "--gain", "30"], "robust_full_nominal_duration-48h_gain-30"),
     (["--duration", "90min"], "robust_full_nominal_duration-90min"),
     (["--step", "30s"], "robust_full_nominal_step-30s"),
@@ -286,8 +290,9 @@ def test_a_gain_matrix_is_named_by_its_hash_and_the_default_matrix_not_at_all(tm
     a, b = _slug(["--gain-matrix", matrix(40)]), _slug(["--gain-matrix", matrix(41)])
     assert re.fullmatch(r"robust_full_nominal_gain-matrix-[0-9a-f]{12}", a), a
     assert a != b
-    diagonal = tmp_path / "k50.csv"
-    diagonal.write_text("\n".join(",".join("50" if i == j else "0" for j in range(10))
+    k = f"{ROBUST_DESIGN.proportional_K_per_mm:g}"  # the robust design's diagonal
+    diagonal = tmp_path / "k_default.csv"
+    diagonal.write_text("\n".join(",".join(k if i == j else "0" for j in range(10))
                                   for i in range(10)) + "\n")
     assert _slug(["--gain-matrix", diagonal]) == "robust_full_nominal"
 

@@ -20,7 +20,9 @@ def test_presets_differ_where_the_designs_differ():
     assert not paper.has_integral and not paper.accommodation and paper.hysteresis_K == 2.0
     assert robust.has_integral and robust.accommodation and robust.isolation
     assert robust.hysteresis_K == ROBUST_DESIGN.hysteresis_K
-    np.testing.assert_array_equal(paper.gain_matrix, robust.gain_matrix)  # 50 K/mm both
+    np.testing.assert_array_equal(paper.gain_matrix, 50e3 * np.eye(10))  # the paper's
+    np.testing.assert_array_equal(robust.gain_matrix,
+                                  ROBUST_DESIGN.proportional_K_per_mm * 1e3 * np.eye(10))
     with pytest.raises(ValueError, match="controller 'pid' is unknown: valid controllers"):
         controller_preset("pid")
     with pytest.raises(ValueError, match="structure = 'lqr' is unknown"):
@@ -80,3 +82,16 @@ def test_design_cli_refuses_an_unusable_out_before_the_study(tmp_path, capsys):
         design.main(["--out", str(target)])
     assert err.value.code == 2
     assert f"--out {target} exists and is not a folder" in capsys.readouterr().err
+
+
+def test_candidates_scored_side_by_side_come_back_in_order():
+    """``--workers``: the pool returns each job's result in the jobs' order, as one
+    process does (spawned processes: the jobs carry everything they need)."""
+    jobs = [-3, 1, -2, 5, -8]
+    assert design._map(abs, jobs, 2) == design._map(abs, jobs, 1) == [3, 1, 2, 5, 8]
+
+
+def test_design_cli_rejects_bad_workers(capsys):
+    with pytest.raises(SystemExit) as err:
+        design.main(["--workers", "0"])
+    assert err.value.code == 2 and "--workers 0 is outside 1..256" in capsys.readouterr().err

@@ -5,14 +5,19 @@
 What it decides, from the plant model (the compiled campaign kernel on the
 physics core, the same closed loop the FMUs run):
 
-1. **The relay band and the prediction gain**, from the relay budget: every band
-   of :data:`BANDS` with every prediction gain of :data:`GAINS` (how much of the
-   heat held in the blankets the outer loop's proportional part counts,
-   :func:`turbineshell.core.rules.committed_temperature`) on the nominal 300 h
-   cooldown and :data:`NOMINAL_DRAWS` variability draws of it. Chosen: the pair
-   with the lowest median peak-to-peak over the draws among those whose relay
-   operations, nominal and in every draw, stay within 1.5x the paper's
-   controller's nominal ones. The relays' ripple is the floor of every row: each
+1. **The relay band, the prediction gain and the proportional gain**, from the
+   relay budget: every band of :data:`BANDS` with every prediction gain of
+   :data:`GAINS` (how much of the heat held in the blankets the outer loop's
+   proportional part counts, :func:`turbineshell.core.rules.committed_temperature`)
+   and every proportional gain of :data:`PROPORTIONAL_GAINS`, on the rows where
+   every heater works and the relays' ripple is the whole deflection: the nominal
+   300 h cooldown, :data:`NOMINAL_DRAWS` variability draws of it and the design
+   set's two air gaps (a blanket that passes on little of its heat). Admissible: a
+   triple whose relay operations, nominal and in every draw, stay within 1.5x the
+   paper's controller's nominal ones and whose nominal cooldown stays within the
+   paper's 14 %. Chosen: the admissible triple with the lowest mean of the worst
+   case over the draws and the worst case over the air gaps (both against the
+   paper's 14 %). The integral gain is held at :data:`STAGE1_INTEGRAL` here. Each
    60 s pulse of a 34 kW heater puts ~2 MJ into an element, and a deflection
    estimate that sees a pulse only once the blanket has passed it on keeps the
    relays of a half switching together.
@@ -33,7 +38,8 @@ physics core, the same closed loop the FMUs run):
    :data:`ALLOCATION_GAINS` and every station weight of :data:`ALLOCATION_WEIGHTS`
    of the loop that takes over once :data:`ALLOCATION_MIN_ZONES` zones are out of
    the allocation (it descends the squared mid-span error plus the weight times each
-   station's, :attr:`ControllerParameters.allocation_station_weight`), on the same
+   station's, :attr:`ControllerParameters.allocation_station_weight`) and every
+   prediction gain of its own of :data:`ALLOCATION_PREDICTION_GAINS`, on the same
    design set, beside the station-by-station loop alone (rate 0).
    Admissible: a pair whose median relay operations in every design row stay
    within the relay budget, or within what the station loop already takes in that
@@ -48,7 +54,8 @@ physics core, the same closed loop the FMUs run):
    project's master) and one step late (Jacobi, libcosim's order).
 
 It writes ``controller-design.md`` and ``controller-design.csv`` to ``--out``
-and exits 1 if the winner is not :data:`turbineshell.core.controller.ROBUST_DESIGN`
+(``--workers`` processes score the candidates side by side) and exits 1 if the
+winner is not :data:`turbineshell.core.controller.ROBUST_DESIGN`
 (update it, then run again), 0 if it is, 2 on bad arguments.
 """
 
@@ -57,8 +64,9 @@ from __future__ import annotations
 import argparse
 import csv
 import itertools
+import multiprocessing
 import sys
-import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 
@@ -68,7 +76,17 @@ EXIT_OK, EXIT_CHANGED, EXIT_USAGE = 0, 1, 2
 #: Relay bands studied [K].
 BANDS = (2.0, 1.75, 1.5, 1.25, 1.0)
 #: Prediction gains studied [-] (0: the reading alone; 1: all the heat the blanket holds).
-GAINS = (0.0, 1.0, 1.5, 2.0, 2.5, 3.0)
+GAINS = (0.0, 0.5, 1.0, 1.5, 2.0)
+#: Proportional gains of the station loop studied [K/mm] (50: the paper's).
+PROPORTIONAL_GAINS = (50.0, 75.0, 100.0, 150.0)
+#: The integral gain matrix of stage 1, which stage 2 then chooses: (structure, rate
+#: [K/(mm h)]), the previous study's (commit ca1b0f0), so the study does not depend on
+#: the preset it checks.
+STAGE1_INTEGRAL = ("midspan-4", 300.0)
+#: The design row beside the nominal draws in the band and gain study (full authority).
+RIPPLE_ROW = "2 air gaps"
+#: The paper's value for the air-gap row, which its nominal cooldown cannot exceed [%].
+RIPPLE_PAPER_PCT = 14.0
 #: Variability draws of the nominal cooldown in the band and gain study.
 NOMINAL_DRAWS = 20
 #: The relay budget: relay operations at most this multiple of the paper's, nominal.
@@ -76,8 +94,10 @@ RELAY_BUDGET = 1.5
 #: Integral rates [1/h], proportional gains [-] and station weights [-] of the loop
 #: under lost authority studied (weight 0: the mid-span alone).
 ALLOCATION_RATES = (20.0, 40.0)
-ALLOCATION_GAINS = (4.0, 5.0)
-ALLOCATION_WEIGHTS = (0.0, 0.1, 0.15)
+ALLOCATION_GAINS = (4.0,)
+ALLOCATION_WEIGHTS = (0.0, 0.05, 0.1)
+#: The loop under lost authority's own prediction gains studied [-].
+ALLOCATION_PREDICTION_GAINS = (0.5, 1.5)
 #: Zones out of the allocation at which the loop takes over, studied [-].
 ALLOCATION_MIN_ZONES = (1, 2)
 #: How much more than the station loop's the largest deflection at any station of a
@@ -192,33 +212,77 @@ def nominal_draws(cp, params, profile, peak_m, draws: int) -> tuple[np.ndarray, 
     return percent_of(m["peak_to_peak_m"], peak_m), m["relay_operations_total"]
 
 
-def band_and_gain(params, profile, peak_m, paper_total: int, log=print) -> list[dict]:
-    """Stage 1: every band of :data:`BANDS` with every gain of :data:`GAINS`, nominal
-    and over :data:`NOMINAL_DRAWS` draws (see the module docstring)."""
+def _map(function, jobs: list, workers: int) -> list:
+    """``function`` of every job, in order, ``workers`` processes side by side (1: in
+    this one)."""
+    if workers <= 1 or len(jobs) <= 1:
+        return [function(job) for job in jobs]
+    # spawned, not forked: a fork would copy this process's BLAS and numba threads
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        return list(pool.map(function, jobs))
+
+
+def _score_designs(designs, rows, params, profile, peak_m, workers: int) -> list[dict]:
+    """:func:`evaluate` of every design of ``designs`` (``RobustDesign``) on ``rows``."""
+    return _map(_evaluate_design, [(d, rows, params, profile, peak_m) for d in designs],
+                workers)
+
+
+def _evaluate_design(job) -> dict:
+    design, rows, params, profile, peak_m = job
+    return evaluate(design.parameters(params), rows, params, profile, peak_m)
+
+
+def _ripple_entry(job) -> dict:
+    """Stage 1's numbers of one design: nominal, over the draws and on the ripple row."""
+    design, ripple_rows, params, profile, peak_m, paper_total = job
+    cp = design.parameters(params)
+    pct, total, busiest = nominal_run(cp, params, profile, peak_m)
+    draw_pct, draw_ops = nominal_draws(cp, params, profile, peak_m, NOMINAL_DRAWS)
+    ripple = evaluate(cp, ripple_rows, params, profile, peak_m)[RIPPLE_ROW]
+    entry = {"band_K": design.hysteresis_K, "gain": design.prediction_gain,
+             "proportional_K_per_mm": design.proportional_K_per_mm, "nominal_pct": pct,
+             "relay_operations_total": total,
+             "relay_operations_ratio": total / paper_total,
+             "busiest_zone_per_day": busiest,
+             "draws_median_pct": float(np.median(draw_pct)),
+             "draws_worst_pct": float(draw_pct.max()),
+             "draws_max_ratio": float(draw_ops.max()) / paper_total,
+             "ripple_worst_pct": ripple["worst_pct"]}
+    entry["worst_pct"] = max(entry["draws_worst_pct"], entry["ripple_worst_pct"])
+    entry["mean_worst_pct"] = 0.5 * (entry["draws_worst_pct"] + entry["ripple_worst_pct"])
+    entry["within_budget"] = max(entry["relay_operations_ratio"],
+                                 entry["draws_max_ratio"]) <= RELAY_BUDGET
+    entry["admissible"] = entry["within_budget"] and pct <= RIPPLE_PAPER_PCT
+    return entry
+
+
+def band_and_gain(params, profile, peak_m, paper_total: int, rows, log=print,
+                  workers: int = 1) -> list[dict]:
+    """Stage 1: every band of :data:`BANDS` with every gain of :data:`GAINS` and every
+    proportional gain of :data:`PROPORTIONAL_GAINS`, nominal, over
+    :data:`NOMINAL_DRAWS` draws and on the design set's :data:`RIPPLE_ROW` (see the
+    module docstring)."""
     from turbineshell.core.controller import ROBUST_DESIGN
 
-    out = []
-    for gain in GAINS:
-        for band in BANDS:
-            cp = replace(ROBUST_DESIGN, hysteresis_K=band, prediction_gain=gain
-                         ).parameters(params)
-            pct, total, busiest = nominal_run(cp, params, profile, peak_m)
-            draw_pct, draw_ops = nominal_draws(cp, params, profile, peak_m, NOMINAL_DRAWS)
-            entry = {"band_K": band, "gain": gain, "nominal_pct": pct,
-                     "relay_operations_total": total,
-                     "relay_operations_ratio": total / paper_total,
-                     "busiest_zone_per_day": busiest,
-                     "draws_median_pct": float(np.median(draw_pct)),
-                     "draws_worst_pct": float(draw_pct.max()),
-                     "draws_max_ratio": float(draw_ops.max()) / paper_total}
-            entry["within_budget"] = max(entry["relay_operations_ratio"],
-                                         entry["draws_max_ratio"]) <= RELAY_BUDGET
-            out.append(entry)
-            log(f"gain {gain:g}, band {band:g} K: nominal {pct:.1f} % at "
-                f"{entry['relay_operations_ratio']:.2f}x the paper's relay operations; "
-                f"draws median {entry['draws_median_pct']:.1f} %, worst "
-                f"{entry['draws_worst_pct']:.1f} %, operations up to "
-                f"{entry['draws_max_ratio']:.2f}x")
+    ripple_rows = [(row, ix) for row, ix in rows if row.name == RIPPLE_ROW]
+    # the station loop alone with STAGE1_INTEGRAL: nothing here on the preset it chooses
+    structure, rate = STAGE1_INTEGRAL
+    base = replace(ROBUST_DESIGN, structure=structure, integral_rate_K_per_mm_h=rate,
+                   allocation_rate_per_h=0.0, allocation_proportional=0.0,
+                   allocation_station_weight=0.0, allocation_min_zones_out=1)
+    designs = [replace(base, hysteresis_K=band, prediction_gain=gain, proportional_K_per_mm=k,
+                       allocation_prediction_gain=gain)
+               for gain, band, k in itertools.product(GAINS, BANDS, PROPORTIONAL_GAINS)]
+    out = _map(_ripple_entry, [(d, ripple_rows, params, profile, peak_m, paper_total)
+                               for d in designs], workers)
+    for e in out:
+        log(f"gain {e['gain']:g}, band {e['band_K']:g} K, {e['proportional_K_per_mm']:g} "
+            f"K/mm: nominal {e['nominal_pct']:.1f} % at {e['relay_operations_ratio']:.2f}x "
+            f"the paper's relay operations; draws median {e['draws_median_pct']:.1f} %, "
+            f"worst {e['draws_worst_pct']:.1f} %, operations up to "
+            f"{e['draws_max_ratio']:.2f}x; {RIPPLE_ROW} worst {e['ripple_worst_pct']:.1f} %")
     return out
 
 
@@ -250,41 +314,48 @@ def exchange_order(cp, peak_m, log=print) -> list[dict]:
     return out
 
 
-def allocation_grid(design, rows, params, profile, peak_m, paper_total: int, log=print
-                    ) -> list[tuple]:
+def allocation_grid(design, rows, params, profile, peak_m, paper_total: int, log=print,
+                    workers: int = 1) -> list[tuple]:
     """Stage 3: the station loop alone and the loop under lost authority at every rate
-    of :data:`ALLOCATION_RATES` with every gain of :data:`ALLOCATION_GAINS` and every
-    weight of :data:`ALLOCATION_WEIGHTS`, on ``design``: ``[(design, result, score,
+    of :data:`ALLOCATION_RATES` with every gain of :data:`ALLOCATION_GAINS`, every
+    weight of :data:`ALLOCATION_WEIGHTS` and every prediction gain of
+    :data:`ALLOCATION_PREDICTION_GAINS`, on ``design``: ``[(design, result, score,
     admissible)]``, the station loop first."""
     station = replace(design, allocation_rate_per_h=0.0, allocation_proportional=0.0,
-                      allocation_station_weight=0.0, allocation_min_zones_out=1)
-    base = evaluate(station.parameters(params), rows, params, profile, peak_m)
+                      allocation_station_weight=0.0, allocation_min_zones_out=1,
+                      allocation_prediction_gain=design.prediction_gain)
+    candidates = [replace(design, allocation_rate_per_h=rate, allocation_proportional=gain,
+                          allocation_station_weight=weight, allocation_min_zones_out=zones,
+                          allocation_prediction_gain=lead)
+                  for zones, rate, gain, weight, lead in itertools.product(
+                      ALLOCATION_MIN_ZONES, ALLOCATION_RATES, ALLOCATION_GAINS,
+                      ALLOCATION_WEIGHTS, ALLOCATION_PREDICTION_GAINS)]
+    base, *results = _score_designs([station] + candidates, rows, params, profile, peak_m,
+                                    workers)
     # a row's budget: the relay budget, or what the station loop already takes there
     budget = {name: max(RELAY_BUDGET * paper_total, r["median_relay_operations_total"])
               for name, r in base.items()}
     out = [(station, base, score(base), True)]
     log(f"station loop alone: score {score(base):.3f}, largest station deflection "
         f"{max(r['worst_station_pct'] for r in base.values()):.1f} %")
-    for min_zones, rate, gain, weight in itertools.product(
-            ALLOCATION_MIN_ZONES, ALLOCATION_RATES, ALLOCATION_GAINS, ALLOCATION_WEIGHTS):
-        candidate = replace(design, allocation_rate_per_h=rate, allocation_proportional=gain,
-                            allocation_station_weight=weight,
-                            allocation_min_zones_out=min_zones)
-        result = evaluate(candidate.parameters(params), rows, params, profile, peak_m)
+    for candidate, result in zip(candidates, results, strict=True):
         ops = max(r["median_relay_operations_total"] / budget[name]
                   for name, r in result.items())
         bow = max(r["worst_station_pct"] / base[name]["worst_station_pct"]
                   for name, r in result.items())
         out.append((candidate, result, score(result),
                     ops <= 1.0 and bow <= STATION_DEFLECTION_MARGIN))
-        log(f"allocation from {min_zones} zones out, {rate:g}/h, gain {gain:g}, weight "
-            f"{weight:g}: score {score(result):.3f}, median relay operations up to "
-            f"{ops:.2f}x a row's budget, station deflection up to {bow:.2f}x the station "
-            "loop's")
+        log(f"allocation from {candidate.allocation_min_zones_out} zones out, "
+            f"{candidate.allocation_rate_per_h:g}/h, gain "
+            f"{candidate.allocation_proportional:g}, weight "
+            f"{candidate.allocation_station_weight:g}, prediction gain "
+            f"{candidate.allocation_prediction_gain:g}: score {score(result):.3f}, median "
+            f"relay operations up to {ops:.2f}x a row's budget, station deflection up to "
+            f"{bow:.2f}x the station loop's")
     return out
 
 
-def run_study(draws: int, log=print, schemes: bool = True):
+def run_study(draws: int, log=print, schemes: bool = True, workers: int = 1):
     """Score every candidate design over the design set; returns the study."""
     from turbineshell.core import preset
     from turbineshell.core.closed_loop import uncontrolled_peak_m
@@ -299,32 +370,34 @@ def run_study(draws: int, log=print, schemes: bool = True):
     paper_pct, paper_total, _ = nominal_run(controller_preset("paper"), params, profile,
                                             peak)
     log(f"paper controller, nominal: {paper_pct:.1f} %, {paper_total} relay operations")
-    bands = band_and_gain(params, profile, peak, paper_total, log)
-    within = [b for b in bands if b["within_budget"]]
-    chosen = min(within, key=lambda b: b["draws_median_pct"])
-    chosen_band, chosen_gain = chosen["band_K"], chosen["gain"]
-    log(f"chosen: band {chosen_band:g} K, prediction gain {chosen_gain:g}")
     rows = design_rows(draws)
-    candidates = []
-    for structure in INTEGRAL_STRUCTURES:
-        for rate in RATES:
-            # the station loop alone: stage 3 designs the loop under lost authority on it
-            design = replace(ROBUST_DESIGN, structure=structure, integral_rate_K_per_mm_h=rate,
-                             hysteresis_K=chosen_band, prediction_gain=chosen_gain,
-                             allocation_rate_per_h=0.0, allocation_proportional=0.0,
-                             allocation_station_weight=0.0, allocation_min_zones_out=1)
-            t0 = time.perf_counter()
-            result = evaluate(design.parameters(params), rows, params, profile, peak)
-            candidates.append((design, result, score(result)))
-            log(f"{structure:13s} {rate:5g} K/(mm h): score {score(result):.3f}, worst row "
-                f"{worst_ratio(result):.2f} ({time.perf_counter() - t0:.0f} s)")
+    bands = band_and_gain(params, profile, peak, paper_total, rows, log, workers)
+    chosen = min((b for b in bands if b["admissible"]), key=lambda b: b["mean_worst_pct"])
+    chosen_band, chosen_gain = chosen["band_K"], chosen["gain"]
+    chosen_k = chosen["proportional_K_per_mm"]
+    log(f"chosen: band {chosen_band:g} K, prediction gain {chosen_gain:g}, "
+        f"{chosen_k:g} K/mm")
+    # the station loop alone: stage 3 designs the loop under lost authority on it
+    designs = [replace(ROBUST_DESIGN, structure=structure, integral_rate_K_per_mm_h=rate,
+                       hysteresis_K=chosen_band, prediction_gain=chosen_gain,
+                       proportional_K_per_mm=chosen_k, allocation_rate_per_h=0.0,
+                       allocation_proportional=0.0, allocation_station_weight=0.0,
+                       allocation_min_zones_out=1, allocation_prediction_gain=chosen_gain)
+               for structure in INTEGRAL_STRUCTURES for rate in RATES]
+    results = _score_designs(designs, rows, params, profile, peak, workers)
+    candidates = [(d, r, score(r)) for d, r in zip(designs, results, strict=True)]
+    for design, result, s in candidates:
+        log(f"{design.structure:13s} {design.integral_rate_K_per_mm_h:5g} K/(mm h): score "
+            f"{s:.3f}, worst row {worst_ratio(result):.2f}")
     best_ki = min(candidates, key=lambda c: c[2])
-    allocations = allocation_grid(best_ki[0], rows, params, profile, peak, paper_total, log)
+    allocations = allocation_grid(best_ki[0], rows, params, profile, peak, paper_total, log,
+                                  workers)
     best = min((a for a in allocations if a[3]), key=lambda c: c[2])[:3]
     exchange = exchange_order(best[0].parameters(params), peak, log) if schemes else []
     return {"paper_nominal_pct": paper_pct, "paper_relay_operations_total": paper_total,
             "bands": bands, "chosen": chosen,
             "chosen_band": chosen_band, "chosen_gain": chosen_gain,
+            "chosen_proportional": chosen_k,
             "candidates": candidates, "best_ki": best_ki, "allocations": allocations,
             "best": best, "exchange": exchange,
             "preset": ROBUST_DESIGN, "rows": rows}
@@ -338,16 +411,18 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
     with open(csv_path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["stage", "structure", "rate_K_per_mm_h", "band_K", "prediction_gain",
-                    "allocation_rate_per_h", "allocation_proportional",
-                    "allocation_station_weight", "allocation_min_zones_out", "score", *(
+                    "proportional_K_per_mm", "allocation_rate_per_h",
+                    "allocation_proportional", "allocation_station_weight",
+                    "allocation_prediction_gain", "allocation_min_zones_out", "score", *(
                         f"{n} {k}" for n in names for k in CSV_METRICS)])
         stages = [("integral", c) for c in study["candidates"]] + [
             ("allocation", a[:3]) for a in study["allocations"]]
         for stage, (design, result, s) in stages:
             w.writerow([stage, design.structure, design.integral_rate_K_per_mm_h,
                         design.hysteresis_K, design.prediction_gain,
-                        design.allocation_rate_per_h, design.allocation_proportional,
-                        design.allocation_station_weight, design.allocation_min_zones_out,
+                        design.proportional_K_per_mm, design.allocation_rate_per_h,
+                        design.allocation_proportional, design.allocation_station_weight,
+                        design.allocation_prediction_gain, design.allocation_min_zones_out,
                         f"{s:.4f}",
                         *(f"{result[n][k]:.2f}" for n in names for k in CSV_METRICS)])
     best_ki, result_ki, score_ki = study["best_ki"]
@@ -360,7 +435,7 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
         "The study runs the compiled campaign kernel on the physics core (the closed loop",
         "the FMUs run) over a design set drawn with its own seed, not the campaign's.",
         "",
-        "## Relay band and prediction gain, from the relay budget",
+        "## Relay band, prediction gain and proportional gain, from the relay budget",
         "",
         f"The paper's controller (2 K band) in the nominal 300 h cooldown: "
         f"{study['paper_nominal_pct']:.1f} % of the uncontrolled peak, "
@@ -369,26 +444,40 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
         "The prediction gain is how much of the heat each blanket holds above its element",
         "the outer loop's proportional part counts as already in the element",
         "(`turbineshell.core.rules.committed_temperature`; 0: the reading alone, as the",
-        "paper). Each pair on the nominal cooldown and "
-        f"{NOMINAL_DRAWS} variability draws of it:",
+        "paper). Each triple on the nominal cooldown, "
+        f"{NOMINAL_DRAWS} variability draws of it and the design set's {RIPPLE_ROW}",
+        "(every heater works: the relays' ripple is the whole deflection there):",
         "",
-        "| gain | band K | nominal % | relay operations | × paper's | busiest zone /day "
-        "| draws median % | draws worst % | draws × paper's, max |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| gain | band K | K/mm | nominal % | relay operations | × paper's | busiest zone "
+        f"/day | draws median % | draws worst % | draws × paper's, max | {RIPPLE_ROW} "
+        "worst % |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for b in study["bands"]:
         mark = "" if b["within_budget"] else " (over budget)"
-        lines.append(f"| {b['gain']:g} | {b['band_K']:g} | {b['nominal_pct']:.1f} | "
+        if b["within_budget"] and not b["admissible"]:
+            mark = f" (nominal over {RIPPLE_PAPER_PCT:g} %)"
+        lines.append(f"| {b['gain']:g} | {b['band_K']:g} | {b['proportional_K_per_mm']:g} | "
+                     f"{b['nominal_pct']:.1f} | "
                      f"{b['relay_operations_total']} | {b['relay_operations_ratio']:.2f} | "
                      f"{b['busiest_zone_per_day']:.0f} | {b['draws_median_pct']:.1f} | "
-                     f"{b['draws_worst_pct']:.1f} | {b['draws_max_ratio']:.2f}{mark} |")
+                     f"{b['draws_worst_pct']:.1f} | {b['draws_max_ratio']:.2f}{mark} | "
+                     f"{b['ripple_worst_pct']:.1f} |")
     chosen = study["chosen"]
+    admissible = [b for b in study["bands"] if b["admissible"]]
+    below = [b for b in study["bands"] if b["worst_pct"] <= RIPPLE_PAPER_PCT]
+    cheapest = min(below, key=lambda b: max(b["relay_operations_ratio"],
+                                            b["draws_max_ratio"]), default=None)
     lines += [
         "",
         f"Chosen: **band {study['chosen_band']:g} K, prediction gain "
-        f"{study['chosen_gain']:g}**, the lowest median over the draws among the pairs",
+        f"{study['chosen_gain']:g}, {study['chosen_proportional']:g} K/mm**, the lowest "
+        f"mean of the worst draw and the worst {RIPPLE_ROW} run among the "
+        f"{len(admissible)} triples",
         f"whose relay operations, nominal and in every draw, stay within {RELAY_BUDGET:g}×",
-        f"the paper's: nominal {chosen['nominal_pct']:.1f} % at "
+        f"the paper's and whose nominal cooldown is within {RIPPLE_PAPER_PCT:g} %: worst "
+        f"draw {chosen['draws_worst_pct']:.1f} %, {RIPPLE_ROW} "
+        f"{chosen['ripple_worst_pct']:.1f} %; nominal {chosen['nominal_pct']:.1f} % at "
         f"{chosen['relay_operations_ratio']:.2f}× (at most "
         f"{chosen['draws_max_ratio']:.2f}× over the draws; the busiest zone "
         f"{chosen['busiest_zone_per_day']:.0f} operations per day).",
@@ -398,6 +487,16 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
         "excursion) and the other half's relays answer; the mid-span follows that limit",
         "cycle while its two-hour mean stays within a few per cent. Counting the heat the",
         "blankets hold shows a pulse when it is sent.",
+        "",
+        (f"No triple studied is at or below the paper's {RIPPLE_PAPER_PCT:g} % on both the "
+         "draws and the air gaps." if cheapest is None else
+         f"{len(below)} of the {len(study['bands'])} triples are at or below the paper's "
+         f"{RIPPLE_PAPER_PCT:g} % on both the draws and the air gaps; the one with the "
+         "fewest relay operations (band "
+         f"{cheapest['band_K']:g} K, gain {cheapest['gain']:g}, "
+         f"{cheapest['proportional_K_per_mm']:g} K/mm: {cheapest['worst_pct']:.1f} %) takes "
+         f"{max(cheapest['relay_operations_ratio'], cheapest['draws_max_ratio']):.2f}× the "
+         f"paper's{'' if cheapest['within_budget'] else ', over the budget'}."),
         "",
         "## Integral gain: structure and rate",
         "",
@@ -454,17 +553,18 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
         f"over each row, within {STATION_DEFLECTION_MARGIN:g}× the station loop's: Table 1",
         "measures the mid-span, the clearance is every station's.",
         "",
-        "| from zones out | rate 1/h | gain | station weight | score | worst row "
-        "| median relay operations, max | largest deflection at a station, % | admissible | "
-        + " | ".join(names) + " |",
-        "|---|---|---|---|---|---|---|---|---|" + "---|" * len(names),
+        "| from zones out | rate 1/h | gain | station weight | prediction gain | score "
+        "| worst row | median relay operations, max | largest deflection at a station, % "
+        "| admissible | " + " | ".join(names) + " |",
+        "|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(names),
     ]
     for design, res, s, admissible in sorted(study["allocations"], key=lambda c: c[2]):
         busiest = max(r["median_relay_operations_total"] for r in res.values())
         bow = max(r["worst_station_pct"] for r in res.values())
         lines.append(f"| {design.allocation_min_zones_out} | "
                      f"{design.allocation_rate_per_h:g} | {design.allocation_proportional:g} "
-                     f"| {design.allocation_station_weight:g} | {s:.3f} | "
+                     f"| {design.allocation_station_weight:g} | "
+                     f"{design.allocation_prediction_gain:g} | {s:.3f} | "
                      f"{worst_ratio(res):.2f} | {busiest:.0f} | {bow:.1f} | "
                      f"{'yes' if admissible else 'no'} | "
                      + " | ".join(f"{res[n]['worst_pct']:.1f}" for n in names) + " |")
@@ -474,7 +574,8 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
          if best.allocation_rate_per_h == 0 else
          f"Chosen: **from {best.allocation_min_zones_out} zones out, "
          f"{best.allocation_rate_per_h:g}/h, gain {best.allocation_proportional:g}, station "
-         f"weight {best.allocation_station_weight:g}**")
+         f"weight {best.allocation_station_weight:g}, prediction gain "
+         f"{best.allocation_prediction_gain:g}**")
         + f" (score {best_score:.3f}); median relay operations per row: "
         + ", ".join(f"{n} {result[n]['median_relay_operations_total']:.0f}" for n in names)
         + ".",
@@ -520,16 +621,21 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=Path("docs"), help="output folder")
     parser.add_argument("--draws", type=int, default=1,
                         help="variability draws per fault combination (default 1)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="processes that score candidates side by side (default 1; "
+                             "the results do not depend on it)")
     args = parser.parse_args(argv)
     if args.draws < 1 or args.draws > 100:
         parser.error(f"--draws {args.draws} is outside 1..100")
+    if args.workers < 1 or args.workers > 256:
+        parser.error(f"--workers {args.workers} is outside 1..256")
     from orchestration.case.study import check_writable_folder
 
-    try:  # before the study: its 28 candidates take minutes
+    try:  # before the study: its candidates take tens of minutes
         check_writable_folder(args.out)
     except ValueError as err:
         parser.error(str(err))
-    study = run_study(args.draws)
+    study = run_study(args.draws, workers=args.workers)
     command = "python -m orchestration.analysis.design" + ("" if args.draws == 1 else
                                                   f" --draws {args.draws}")
     for path in write(study, args.out, command):

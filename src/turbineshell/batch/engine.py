@@ -28,8 +28,8 @@ RUNS_PER_PASS = 256
 def _allocation(controller):
     """The controller's outer loop on the mid-span under lost authority, as the kernel
     takes it (its mid-span map as an array)."""
-    rate, proportional, min_out, allocation_map = controller.allocation
-    return rate, proportional, min_out, np.array(allocation_map)
+    rate, proportional, prediction_gain, min_out, allocation_map = controller.allocation
+    return rate, proportional, prediction_gain, min_out, np.array(allocation_map)
 
 
 @dataclass

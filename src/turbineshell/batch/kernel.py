@@ -42,7 +42,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         blanket0)``, ``control = (out_t, offset, hold, mode, half_band, inner_corr,
         ref_min, ref_max, logic, blanket_limit, integral_limit, prediction_gain,
         compensating, shares, rise_limit, pulses, decay, inferring, allocation_rate,
-        allocation_p, allocation_min_out, allocation_map)``, ``timing = (n_steps,
+        allocation_p, allocation_gain, allocation_min_out, allocation_map)``, ``timing = (n_steps,
         sample_every, dt_s)`` and the outputs it fills, ``results = (y_max, y_min,
         blanket_max, relay_operations, on_steps, fault_kind, detection_s, rec_t,
         rec_cmd)``.
@@ -91,8 +91,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         zones, diffs, blanket0 = layout
         (out_t, offset, hold, mode, half_band, inner_corr, ref_min, ref_max, logic,
          blanket_limit, integral_limit, prediction_gain, compensating, shares, rise_limit,
-         pulses, decay, inferring, allocation_rate, allocation_p, allocation_min_out,
-         allocation_map) = control
+         pulses, decay, inferring, allocation_rate, allocation_p, allocation_gain,
+         allocation_min_out, allocation_map) = control
         n_steps, sample_every, dt_s = timing
         (y_max, y_min, blanket_max, relay_operations, on_steps, fault_kind, detection_s,
          rec_t, rec_cmd) = results
@@ -159,7 +159,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                         half_band, ref_min, ref_max, blanket_limit, period, integral_limit,
                         prediction_gain, compensating, shares, rise_limit, pulses,
                         decay, inferring, allocation_rate, allocation_p,
-                        allocation_min_out, allocation_map)
+                        allocation_gain, allocation_min_out, allocation_map)
         ob_settings = (thresholds, jumps, persistence, flat_tol, flat_n, read_min, read_max)
         for r in range(n_runs):
             seg, last_seg = seg_ptr[r], seg_ptr[r + 1] - 1  # the run's first stretch

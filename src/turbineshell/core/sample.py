@@ -152,8 +152,9 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         half_band_K, ref_min_K, ref_max_K, blanket_limit_K, period_s,
         integral_limit_K, prediction_gain, compensating, shares, rise_limit_K,
         pulses_K, decay, inferring, allocation_rate_per_s, allocation_proportional,
-        allocation_map)``: the mode (``MODE_*``); whether to latch heater faults, open the
-        contactors of stuck relays, integrate, apply the blanket cutout; the fixed
+        allocation_prediction_gain, allocation_min_out, allocation_map)``: the mode
+        (``MODE_*``); whether to latch heater faults, open the contactors of stuck
+        relays, integrate, apply the blanket cutout; the fixed
         correction of ``MODE_INNER`` [K]; half the relay band [K]; the limits of a
         reference [K]; the cutout limit [K]; the sample period [s]; the integral's
         bound [K]; how much of the blankets' heat the correction counts [-]; whether to
@@ -164,9 +165,10 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         blanket's rise over its element after one sample [-]; whether the end cells
         are the controller's own (``ends_K``, measured or the observer's:
         ``ControllerParameters.uses_end_cells``) rather than their neighbours; under
-        lost authority (a zone out of the allocation; 0: never), the integral rate [1/s]
-        and the proportional gain [-] of the outer loop on the weighted squared
-        deflection errors (``rules.allocation_share``), and its map
+        lost authority (a zone out of the allocation; 0: never), the integral rate [1/s],
+        the proportional gain [-] and the prediction gain [-] (in place of
+        ``prediction_gain``) of the outer loop on the weighted squared deflection errors
+        (``rules.allocation_share``), the zones out at which it takes over, and its map
         (``ControllerParameters.allocation_map``, ``(n (2 n + 2) + n,)``: per station the
         row whose product with the zone readings and the end cells' differentials
         beyond their neighbours' is minus the errors' descent in its differential, then
@@ -184,8 +186,8 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
     mode, accommodating, isolating, integrating, blanket_cutout, inner_K, half_band_K, \
         ref_min_K, ref_max_K, blanket_limit_K, period_s, integral_limit_K, \
         prediction_gain, compensating, shares, rise_limit_K, pulses_K, decay, \
-        inferring, allocation_rate_per_s, allocation_proportional, allocation_min_out, \
-        allocation_map = settings
+        inferring, allocation_rate_per_s, allocation_proportional, \
+        allocation_prediction_gain, allocation_min_out, allocation_map = settings
     n = len(cooled)
     nz = 2 * n
     for j in range(n):
@@ -226,15 +228,17 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         allocating = out >= allocation_min_out
     if mode == MODE_FULL:
         leading = False  # the proportional part on other temperatures than the basis
-        predicting = prediction_gain != 0.0 or late  # else the committed are the readings
+        # each loop counts the blankets' heat by its own gain
+        gain = allocation_prediction_gain if allocating else prediction_gain
+        predicting = gain != 0.0 or late  # else the committed are the readings
         for z in range(nz):
             moved |= used_K[z] != basis_K[z]
             committed[z] = used_K[z]
             if predicting:
                 half = 0 if z < n else 1
                 committed[z] = committed_temperature(
-                    used_K[z], blanket_K[z], shares[half], rise_limit_K, prediction_gain,
-                    late, cmd[z], pulses_K[half], decay)
+                    used_K[z], blanket_K[z], shares[half], rise_limit_K, gain, late,
+                    cmd[z], pulses_K[half], decay)
             leading |= committed[z] != basis_K[z]
         left = right = 0.0  # the end cells' differentials less the estimate's
         if inferring:

@@ -113,20 +113,24 @@ class RobustDesign:
     allocation_station_weight : float
         Its weight of each zone station's error beside the mid-span's
         (:attr:`ControllerParameters.allocation_station_weight`) [-].
+    allocation_prediction_gain : float
+        How much of the blankets' heat its proportional part counts
+        (:attr:`ControllerParameters.allocation_prediction_gain`) [-].
     allocation_min_zones_out : int
         The zones out at which it takes over
         (:attr:`ControllerParameters.allocation_min_zones_out`) [-].
     """
 
     structure: str = "midspan-4"
-    integral_rate_K_per_mm_h: float = 300.0
-    hysteresis_K: float = 1.5
-    proportional_K_per_mm: float = 50.0
-    prediction_gain: float = 1.5
-    allocation_rate_per_h: float = 40.0
-    allocation_proportional: float = 4.0
-    allocation_station_weight: float = 0.1
-    allocation_min_zones_out: int = 2
+    integral_rate_K_per_mm_h: float = 1000.0
+    hysteresis_K: float = 2.0
+    proportional_K_per_mm: float = 100.0
+    prediction_gain: float = 1.0
+    allocation_rate_per_h: float = 0.0
+    allocation_proportional: float = 0.0
+    allocation_station_weight: float = 0.0
+    allocation_prediction_gain: float = 1.0
+    allocation_min_zones_out: int = 1
 
     def __post_init__(self):
         if self.structure not in INTEGRAL_STRUCTURES:
@@ -142,6 +146,8 @@ class RobustDesign:
                     *ControllerParameters.RANGES["allocation_proportional"])
         check_range("allocation_station_weight", self.allocation_station_weight,
                     *ControllerParameters.RANGES["allocation_station_weight"])
+        check_range("allocation_prediction_gain", self.allocation_prediction_gain,
+                    *ControllerParameters.RANGES["allocation_prediction_gain"])
 
     def parameters(self, params: ShellParameters | None = None, **overrides
                    ) -> ControllerParameters:
@@ -173,6 +179,7 @@ class RobustDesign:
             allocation_rate_per_s=self.allocation_rate_per_h / 3600.0,
             allocation_proportional=self.allocation_proportional,
             allocation_station_weight=self.allocation_station_weight,
+            allocation_prediction_gain=self.allocation_prediction_gain,
             allocation_min_zones_out=self.allocation_min_zones_out,
             latency_compensation=True,
             end_cell_inference=True,

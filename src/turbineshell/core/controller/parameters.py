@@ -169,6 +169,12 @@ class ControllerParameters:
         Beside the mid-span's weight 1, in the loop that takes over a latched fault
         (:attr:`allocation_map`). 0: the mid-span alone, whatever the other stations
         do; larger: the loop holds the stations straighter and the mid-span less.
+    allocation_prediction_gain : float
+        Share of the blankets' heat the loop under lost authority counts as in the elements [-].
+        :attr:`prediction_gain`'s counterpart in the loop that takes over a latched fault
+        (:func:`~turbineshell.core.rules.committed_temperature`). Its own, because the
+        two loops differ: the station loop's lead works against a proportional gain
+        per station, this one's against the descent of the weighted errors.
     allocation_min_zones_out : int
         Zones out of the allocation at which the loop under lost authority takes over [-].
         Zones with a latched heater or thermocouple fault; below this count the
@@ -212,6 +218,7 @@ class ControllerParameters:
     allocation_rate_per_s: float = 0.0
     allocation_proportional: float = 0.0
     allocation_station_weight: float = 0.0
+    allocation_prediction_gain: float = 0.0
     allocation_min_zones_out: int = 1
 
     DEFAULT_GAIN_K_PER_M = 50.0e3
@@ -238,6 +245,7 @@ class ControllerParameters:
         "allocation_rate_per_s": (0.0, 1.0),
         "allocation_proportional": (0.0, 100.0),
         "allocation_station_weight": (0.0, 1000.0),
+        "allocation_prediction_gain": (0.0, 10.0),
     }
     #: Allowed range of each residual threshold [K]; the largest never acts.
     THRESHOLD_RANGE_K = (0.0, 1000.0)
@@ -405,13 +413,15 @@ class ControllerParameters:
         return tuple(descent.ravel().tolist() + squares.tolist())
 
     @cached_property
-    def allocation(self) -> tuple[float, float, int, tuple[float, ...]]:
-        """``(rate_per_s, proportional, min_zones_out, allocation_map)``: the outer loop
-        under lost authority as the sample takes it (:attr:`allocation_rate_per_s`,
-        :attr:`allocation_proportional`, :attr:`allocation_min_zones_out`,
+    def allocation(self) -> tuple[float, float, float, int, tuple[float, ...]]:
+        """``(rate_per_s, proportional, prediction_gain, min_zones_out, allocation_map)``:
+        the outer loop under lost authority as the sample takes it
+        (:attr:`allocation_rate_per_s`, :attr:`allocation_proportional`,
+        :attr:`allocation_prediction_gain`, :attr:`allocation_min_zones_out`,
         :attr:`allocation_map`)."""
         return (self.allocation_rate_per_s, self.allocation_proportional,
-                self.allocation_min_zones_out, self.allocation_map)
+                self.allocation_prediction_gain, self.allocation_min_zones_out,
+                self.allocation_map)
 
     @cached_property
     def blanket_heat(self) -> tuple[tuple[float, float], float, tuple[float, float], float]:
