@@ -217,12 +217,16 @@ def test_libcosim_against_the_gauss_seidel_master_is_the_one_step_delay(fmus, st
     returned from step k (zone 7 from 50 h excepted: forced on, then isolated); in
     the Gauss-Seidel master it is the command of the same step. The default
     (robust) controller learns that latency from the power feedback and compensates
-    it (docs/controller.md, Exchange order). Measured over 300 h on d11
-    (systems/README.md): mid-span peak-to-peak 12.93 % in both, zone temperatures
-    within 14.3 K; both latch zone 7 as stuck closed at 50.017 h. Asserted: the
-    peak-to-peak within 10 % of the master's (issue 23's requirement) and the zone
-    temperatures within 25 K. (The design before the compensation: 56.4 % against
-    22.1 %, 89.9 K.)
+    it (docs/controller.md, Exchange order). Measured over 300 h on d11 with the
+    station loop at 100 K/mm (docs/controller-design.md, stage 4): mid-span
+    peak-to-peak 12.5 % against 12.6 %; zone temperatures within 9.6 K until the
+    fault at 50 h, within 41.8 K after it (zone 17, from about 100 h: with zone 7
+    isolated its partner carries the station's differential, and the two exchanges
+    settle the levels of stations 7 and 8 differently while the deflection agrees);
+    both latch zone 7 as stuck closed at 50.017 h. Asserted: the peak-to-peak within
+    10 % of the master's (issue 23's requirement), the zone temperatures within 12 K
+    before the fault and 50 K over the run. (The design before the compensation:
+    56.4 % against 22.1 %, 89.9 K.)
     """
     lc = stuck_on_7
     gs = run_cosimulation(fmus, duration_s=N_STEPS * DT_S, dt_s=DT_S, record_every=1,
@@ -247,7 +251,9 @@ def test_libcosim_against_the_gauss_seidel_master_is_the_one_step_delay(fmus, st
     ppk_lc = 100 * (mid_lc.max() - mid_lc.min()) / peak
     ppk_gs = 100 * (mid_gs.max() - mid_gs.min()) / peak
     assert abs(ppk_lc - ppk_gs) <= 0.10 * ppk_gs, (ppk_lc, ppk_gs)
-    assert np.abs(lc.zone_K - gs.zone_K[..., 0]).max() <= 25.0
+    gap = np.abs(lc.zone_K - gs.zone_K[..., 0])
+    assert gap[:3000].max() <= 12.0
+    assert gap.max() <= 50.0
 
 
 @pytest.mark.slow
