@@ -212,6 +212,16 @@ def nominal_draws(cp, params, profile, peak_m, draws: int) -> tuple[np.ndarray, 
     return percent_of(m["peak_to_peak_m"], peak_m), m["relay_operations_total"]
 
 
+def station_loop(design, **changes):
+    """``design`` (a ``RobustDesign``) with ``changes`` and without a loop under lost
+    authority: the station-by-station loop whatever the faults, its own lead in place of
+    the other loop's (what stages 1 and 2 score, and stage 3's reference)."""
+    design = replace(design, **changes)
+    return replace(design, allocation_rate_per_h=0.0, allocation_proportional=0.0,
+                   allocation_station_weight=0.0, allocation_min_zones_out=1,
+                   allocation_prediction_gain=design.prediction_gain)
+
+
 def _map(function, jobs: list, workers: int) -> list:
     """``function`` of every job, in order, ``workers`` processes side by side (1: in
     this one)."""
@@ -267,13 +277,10 @@ def band_and_gain(params, profile, peak_m, paper_total: int, rows, log=print,
     from turbineshell.core.controller import ROBUST_DESIGN
 
     ripple_rows = [(row, ix) for row, ix in rows if row.name == RIPPLE_ROW]
-    # the station loop alone with STAGE1_INTEGRAL: nothing here on the preset it chooses
+    # with STAGE1_INTEGRAL: nothing here on the preset it chooses
     structure, rate = STAGE1_INTEGRAL
-    base = replace(ROBUST_DESIGN, structure=structure, integral_rate_K_per_mm_h=rate,
-                   allocation_rate_per_h=0.0, allocation_proportional=0.0,
-                   allocation_station_weight=0.0, allocation_min_zones_out=1)
-    designs = [replace(base, hysteresis_K=band, prediction_gain=gain, proportional_K_per_mm=k,
-                       allocation_prediction_gain=gain)
+    designs = [station_loop(ROBUST_DESIGN, structure=structure, integral_rate_K_per_mm_h=rate,
+                            hysteresis_K=band, prediction_gain=gain, proportional_K_per_mm=k)
                for gain, band, k in itertools.product(GAINS, BANDS, PROPORTIONAL_GAINS)]
     out = _map(_ripple_entry, [(d, ripple_rows, params, profile, peak_m, paper_total)
                                for d in designs], workers)
@@ -287,7 +294,7 @@ def band_and_gain(params, profile, peak_m, paper_total: int, rows, log=print,
 
 
 def exchange_order(cp, peak_m, log=print) -> list[dict]:
-    """Stage 3: ``cp`` through the three FMUs, :data:`EXCHANGE_CASES` under both exchange
+    """Stage 4: ``cp`` through the three FMUs, :data:`EXCHANGE_CASES` under both exchange
     schemes: peak-to-peak [%] and relay operations of each."""
     from orchestration.case.study import controller_fmu_parameters
     from orchestration.cosim.master import SCHEMES, run_cosimulation
@@ -321,9 +328,7 @@ def allocation_grid(design, rows, params, profile, peak_m, paper_total: int, log
     weight of :data:`ALLOCATION_WEIGHTS` and every prediction gain of
     :data:`ALLOCATION_PREDICTION_GAINS`, on ``design``: ``[(design, result, score,
     admissible)]``, the station loop first."""
-    station = replace(design, allocation_rate_per_h=0.0, allocation_proportional=0.0,
-                      allocation_station_weight=0.0, allocation_min_zones_out=1,
-                      allocation_prediction_gain=design.prediction_gain)
+    station = station_loop(design)
     candidates = [replace(design, allocation_rate_per_h=rate, allocation_proportional=gain,
                           allocation_station_weight=weight, allocation_min_zones_out=zones,
                           allocation_prediction_gain=lead)
@@ -377,12 +382,10 @@ def run_study(draws: int, log=print, schemes: bool = True, workers: int = 1):
     chosen_k = chosen["proportional_K_per_mm"]
     log(f"chosen: band {chosen_band:g} K, prediction gain {chosen_gain:g}, "
         f"{chosen_k:g} K/mm")
-    # the station loop alone: stage 3 designs the loop under lost authority on it
-    designs = [replace(ROBUST_DESIGN, structure=structure, integral_rate_K_per_mm_h=rate,
-                       hysteresis_K=chosen_band, prediction_gain=chosen_gain,
-                       proportional_K_per_mm=chosen_k, allocation_rate_per_h=0.0,
-                       allocation_proportional=0.0, allocation_station_weight=0.0,
-                       allocation_min_zones_out=1, allocation_prediction_gain=chosen_gain)
+    # stage 3 designs the loop under lost authority on the chosen station loop
+    designs = [station_loop(ROBUST_DESIGN, structure=structure, integral_rate_K_per_mm_h=rate,
+                            hysteresis_K=chosen_band, prediction_gain=chosen_gain,
+                            proportional_K_per_mm=chosen_k)
                for structure in INTEGRAL_STRUCTURES for rate in RATES]
     results = _score_designs(designs, rows, params, profile, peak, workers)
     candidates = [(d, r, score(r)) for d, r in zip(designs, results, strict=True)]
