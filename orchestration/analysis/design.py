@@ -632,12 +632,10 @@ def main(argv=None) -> int:
         parser.error(f"--draws {args.draws} is outside 1..100")
     if args.workers < 1 or args.workers > 256:
         parser.error(f"--workers {args.workers} is outside 1..256")
-    from orchestration.case.study import check_writable_folder
+    from orchestration.case.folders import refuse_unwritable_out
 
-    try:  # before the study: its candidates take tens of minutes
-        check_writable_folder(args.out)
-    except ValueError as err:
-        parser.error(str(err))
+    # before the study: its candidates take tens of minutes
+    refuse_unwritable_out(parser, args.out)
     study = run_study(args.draws, workers=args.workers)
     command = "python -m orchestration.analysis.design" + ("" if args.draws == 1 else
                                                   f" --draws {args.draws}")

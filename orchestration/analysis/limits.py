@@ -228,12 +228,9 @@ def main(argv=None) -> int:
         parser.error(f"--window-h {args.window_h:g} is outside 1..300")
     if not 1 <= args.block_steps <= 600:
         parser.error(f"--block-steps {args.block_steps} is outside 1..600")
-    from orchestration.case.study import check_writable_folder
+    from orchestration.case.folders import refuse_unwritable_out
 
-    try:
-        check_writable_folder(args.out)
-    except ValueError as err:
-        parser.error(str(err))
+    refuse_unwritable_out(parser, args.out)
     results = run(args.window_h, args.block_steps, not args.no_station_cap)
     command = "python -m orchestration.analysis.limits" + (
         "" if args.window_h == 24.0 else f" --window-h {args.window_h:g}") + (

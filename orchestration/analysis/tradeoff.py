@@ -156,12 +156,9 @@ def main(argv=None) -> int:
         epilog="exit status: 0 done, 2 bad arguments")
     parser.add_argument("--out", type=Path, default=Path("docs"), help="output folder")
     args = parser.parse_args(argv)
-    from orchestration.case.study import check_writable_folder
+    from orchestration.case.folders import refuse_unwritable_out
 
-    try:
-        check_writable_folder(args.out)
-    except ValueError as err:
-        parser.error(str(err))
+    refuse_unwritable_out(parser, args.out)
     results = run()
     for path in write(results, args.out, "python -m orchestration.analysis.tradeoff"):
         print(path)

@@ -23,8 +23,8 @@ from turbineshell.files import (
     temporary_path,
 )
 
-__all__ = ["FolderError", "check_writable_folder", "claimed_folder", "results_folder",
-           "INCOMPLETE", "LOCK_NAME", "RESULT_FILES"]
+__all__ = ["FolderError", "check_writable_folder", "refuse_unwritable_out", "claimed_folder",
+           "results_folder", "INCOMPLETE", "LOCK_NAME", "RESULT_FILES"]
 
 #: The lock file of a results folder (:func:`claimed_folder`).
 LOCK_NAME = ".lock"
@@ -57,6 +57,15 @@ def check_writable_folder(path: Path) -> None:
         raise ValueError(f"--out {clip_path(path)}: {err.strerror}") from None
     if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
         raise ValueError(f"--out {clip_path(path)}: {existing} is not a writable folder")
+
+
+def refuse_unwritable_out(parser, path: Path) -> None:
+    """A command's ``--out`` checked before its study runs: ``parser.error`` (exit 2, the
+    message of :func:`check_writable_folder`) if the folder cannot be written."""
+    try:
+        check_writable_folder(path)
+    except ValueError as err:
+        parser.error(str(err))
 
 
 def clip_path(path) -> str:

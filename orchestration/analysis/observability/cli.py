@@ -42,12 +42,9 @@ def main(argv=None) -> int:
         parser.error(f"--draws {args.draws} is outside 0..100")
     if abs(DURATION_S / args.sample_period_s - round(DURATION_S / args.sample_period_s)) > 1e-9:
         parser.error(f"--sample-period-s {args.sample_period_s} does not divide 300 h")
-    from orchestration.case.study import check_writable_folder
+    from orchestration.case.folders import refuse_unwritable_out
 
-    try:
-        check_writable_folder(args.out)
-    except ValueError as err:
-        parser.error(str(err))
+    refuse_unwritable_out(parser, args.out)
     study = run_study(args.q_K, args.r_K, args.sample_period_s, args.bound_K, args.draws)
     defaults = {"--bound-K": (args.bound_K, BOUND_K), "--q-K": (args.q_K, Q_K),
                 "--r-K": (args.r_K, R_K), "--sample-period-s": (args.sample_period_s,
