@@ -47,13 +47,13 @@ WEIGHTS = (0.0, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
 #: previous choice, commit 2f6403b, with the weight varied).
 LOOP = dict(allocation_rate_per_h=40.0, allocation_proportional=4.0,
             allocation_min_zones_out=2, allocation_prediction_gain=1.5)
-#: The campaign whose variability draws the cases take, and the draws (0: nominal plant).
-CAMPAIGN_SEED = 20160101
+#: The campaign's variability draws the cases take (0: the nominal plant).
 DRAWS = (1, 0)
 
 
 def run(weights=WEIGHTS, cases=CASES) -> list[dict]:
     """Every case under every weight: one dict per (case, draw, weight)."""
+    from orchestration.analysis.limits import CAMPAIGN_SEED
     from turbineshell.batch import simulate_batch
     from turbineshell.core import preset
     from turbineshell.core.closed_loop import uncontrolled_peak_m
@@ -63,15 +63,16 @@ def run(weights=WEIGHTS, cases=CASES) -> list[dict]:
 
     params, profile = preset()
     peak = uncontrolled_peak_m(params, profile)
+    # the shipped station loop (weight None), then the loop under lost authority per weight
+    controllers = [(None, ROBUST_DESIGN.parameters(params))] + [
+        (w, replace(ROBUST_DESIGN, **LOOP, allocation_station_weight=w).parameters(params))
+        for w in weights]
     out = []
     for name, zones, paper in cases:
         row = StudyRow(name=name, kind="failed", k=len(zones), draws=1, paper_pct=paper)
         index = all_combinations(row).index(tuple(zones))
         scenarios = [(row, index, draw) for draw in DRAWS]
-        designs = [(None, ROBUST_DESIGN)] + [
-            (w, replace(ROBUST_DESIGN, **LOOP, allocation_station_weight=w)) for w in weights]
-        for w, design in designs:
-            cp = design.parameters(params)
+        for w, cp in controllers:
             m = run_batch(params, profile, cp, scenarios, CAMPAIGN_SEED, engine=simulate_batch)
             for i, draw in enumerate(DRAWS):
                 out.append({
