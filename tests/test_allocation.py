@@ -402,3 +402,26 @@ def test_limits_cli_rejects_bad_arguments(capsys):
     with pytest.raises(SystemExit):
         limits.main(["--block-steps", "0"])
     assert "--block-steps 0 is outside 1..600" in capsys.readouterr().err
+
+
+def test_limits_report_marks_a_station_cap_no_schedule_meets(tmp_path):
+    """A capped bound the programme refuses (``NoSchedule``) is reported as such, not as
+    a number, and the page does not claim the heaters impose no floor."""
+    import math
+
+    from orchestration.analysis import limits
+
+    entry = {"case": "4 failed", "faults": "failed:14,15,16,17", "draw": 1,
+             "paper_pct": 22.0, "bound_pct": 0.0, "hottest_blanket_C": 800.0,
+             "paper_window_pct": 200.0, "paper_pct_300h": 491.4,
+             "robust_window_pct": 16.0, "robust_pct_300h": 21.6,
+             "robust_station_pct": 42.5, "capped_bound_pct": math.inf,
+             "capped_relay_schedule_pct": math.inf, "solve_s": 1.0}
+    md, _ = limits.write([entry], tmp_path, "cmd", 24.0, 30)
+    text = md.read_text()
+    assert "| 0.00 | no schedule | 42.5 |" in text
+    assert "no duty schedule meets the cap" in text
+    assert "impose no floor on these rows" not in text
+    finite = dict(entry, capped_bound_pct=0.52, capped_relay_schedule_pct=48.1)
+    md, _ = limits.write([finite], tmp_path, "cmd", 24.0, 30)
+    assert "0.52 % with the stations capped: the heaters impose no floor" in md.read_text()

@@ -30,6 +30,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 EXIT_OK, EXIT_USAGE = 0, 2
 #: The cases: (name, row kind, k, factor, zones, paper %): each the worst scenario of
@@ -42,6 +43,8 @@ CASES = (
     ("2 air gaps", "airgap", 2, 20.0, (4, 8), 14.0),
     ("lower losses x6", "loss_lower", 0, 6.0, (), 34.0),
 )
+#: The capped bound where no duty schedule keeps every station within the cap.
+NO_SCHEDULE = SimpleNamespace(bound_m=math.inf, relay_schedule_m=math.inf)
 #: The blankets' rating [degC] (turbineshell.core.controller.designs.BLANKET_RATING_K).
 BLANKET_RATING_C = 1000.0
 #: The campaign whose variability draws the cases take.
@@ -92,7 +95,7 @@ def run(window_h: float, block_steps: int, station_cap: bool = True, log=print
 
     from turbineshell.core import preset
     from turbineshell.core.closed_loop import uncontrolled_peak_m
-    from turbineshell.core.limits import schedule_bound
+    from turbineshell.core.limits import NoSchedule, schedule_bound
     from turbineshell.core.units import celsius_to_kelvin, percent_of
 
     params, profile = preset()
@@ -110,8 +113,11 @@ def run(window_h: float, block_steps: int, station_cap: bool = True, log=print
             runs = controller_runs(params, profile, conditions, window_h * 3600.0, peak)
             capped = None
             if station_cap:  # the robust controller's largest at a station, as a cap
-                capped = schedule_bound(params, conditions, profile,
-                                        station_cap_m=runs["robust"][2], **common)
+                try:
+                    capped = schedule_bound(params, conditions, profile,
+                                            station_cap_m=runs["robust"][2], **common)
+                except NoSchedule:  # no duty schedule meets the cap: no finite bound
+                    capped = NO_SCHEDULE
             faults = "none" if kind == "loss_lower" and factor == 1.0 else " ".join(
                 schedule.specs)
             entry = {"case": name, "faults": faults,
@@ -182,7 +188,7 @@ def write(results: list[dict], out: Path, command: str, window_h: float, block_s
     ]
     for r in results:
         lines.append(f"| {r['case']} | `{r['faults']}` | {r['draw']} | {r['paper_pct']:g} | "
-                     f"{r['bound_pct']:.2f} | {r['capped_bound_pct']:.2f} | "
+                     f"{r['bound_pct']:.2f} | {_capped_cell(r['capped_bound_pct'])} | "
                      f"{r['robust_station_pct']:.1f} | {r['hottest_blanket_C']:.0f} | "
                      f"{r['paper_window_pct']:.1f} / {r['paper_pct_300h']:.1f} | "
                      f"{r['robust_window_pct']:.1f} / {r['robust_pct_300h']:.1f} |")
@@ -191,9 +197,12 @@ def write(results: list[dict], out: Path, command: str, window_h: float, block_s
               if not math.isnan(r["capped_bound_pct"])]  # NaN: not computed
     lines += [
         "",
-        f"The largest bound is {worst:.2f} %"
-        + (f", {max(capped):.2f} % with the stations capped" if capped else "")
-        + ": the heaters impose no floor on these rows",
+        (f"The largest bound is {worst:.2f} %; with the stations capped, no duty schedule "
+         "meets the cap in a case marked so: there the cap is out of reach of any controller"
+         if capped and math.isinf(max(capped)) else
+         f"The largest bound is {worst:.2f} %"
+         + (f", {max(capped):.2f} % with the stations capped" if capped else "")
+         + ": the heaters impose no floor on these rows"),
         "within the window. The programme's own schedule is no controller: it knows",
         "the plant and the fault from t = 0, and its deflection is pinned only at the",
         "constrained instants (`ScheduleBound.relay_schedule_m` realises it as on/off",
@@ -203,6 +212,11 @@ def write(results: list[dict], out: Path, command: str, window_h: float, block_s
     md_path = out / "limits.md"
     md_path.write_text("\n".join(lines))
     return [md_path, csv_path]
+
+
+def _capped_cell(pct: float) -> str:
+    """The capped bound as the table shows it (infinite: no schedule meets the cap)."""
+    return "no schedule" if math.isinf(pct) else f"{pct:.2f}"
 
 
 def main(argv=None) -> int:
