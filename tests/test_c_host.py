@@ -229,8 +229,9 @@ def test_controller_commands_equal_core(host, unzipped):
     check off: readings held apart from the plant contradict its observer, and
     tests/test_sensors.py covers the check), with both on and off
     commands among the 20 zones at the first sample; the power feedback stays 0 W, so
-    every zone commanded on is latched failed at the next sample and commanded off (with
-    that many zones out the loop under lost authority may switch a healthy one on)."""
+    every zone commanded on is latched failed at the next sample and commanded off, and
+    no other zone is switched on (the default design has no loop under lost authority,
+    which could switch a healthy zone on with that many zones out)."""
     t_zone = np.array([560.0 + 4.0 * z for z in ZONES])
     y_est = np.array([2e-5 * (s - 5.5) for s in STATIONS])
     outs = ([f"heater_cmd_{z}" for z in ZONES] + [f"T_ref_{z}" for z in ZONES]
@@ -257,7 +258,7 @@ def test_controller_commands_equal_core(host, unzipped):
         np.testing.assert_array_equal(row[61:81], ctrl.out_of_allocation[:, 0])
     assert 0 < first.sum() < 20
     np.testing.assert_array_equal(ctrl.out_of_allocation[:, 0], first)  # latched failed
-    assert not held[first].any()  # every latched zone commanded off
+    assert not held.any()  # every latched zone commanded off, none other switched on
 
 
 # ---------------------------------------------------------------------- failures
