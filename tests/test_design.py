@@ -95,3 +95,28 @@ def test_design_cli_rejects_bad_workers(capsys):
     with pytest.raises(SystemExit) as err:
         design.main(["--workers", "0"])
     assert err.value.code == 2 and "--workers 0 is outside 1..256" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_exchange_ensemble_compares_nudged_starts_under_both_schemes(monkeypatch):
+    """Stage 4's ensemble: its first start is the unmoved nominal cooldown in each
+    scheme, the others start from peaks nudged by a microkelvin each, and the verdict
+    is the median's and the 90th percentile's ratio against the margin."""
+    from turbineshell.core import preset
+    from turbineshell.core.closed_loop import simulate, uncontrolled_peak_m
+
+    monkeypatch.setattr(design, "EXCHANGE_ENSEMBLE", 3)
+    params, profile = preset()
+    peak = uncontrolled_peak_m(params, profile)
+    cp = controller_preset("robust", params)
+    out = design.exchange_ensemble(cp, params, profile, peak)
+    for scheme in ("gauss-seidel", "jacobi"):
+        summary, _ = simulate(params, profile, cp, n_runs=1, scheme=scheme)
+        pct = 100 * (summary.mid_max_m[0] - summary.mid_min_m[0]) / peak
+        assert out[scheme]["pct"][0] == pytest.approx(pct, rel=1e-12)
+        assert len(set(out[scheme]["pct"])) == 3  # a microkelvin moves the cycle
+        assert out[scheme]["worst_pct"] == max(out[scheme]["pct"])
+    assert out["median_ratio"] == pytest.approx(
+        out["jacobi"]["median_pct"] / out["gauss-seidel"]["median_pct"])
+    assert out["within"] == (max(out["median_ratio"], out["p90_ratio"])
+                             <= design.EXCHANGE_MARGIN)

@@ -200,6 +200,33 @@ def test_one_summary_rule_for_the_loop_and_the_master(fmus, controller):
 
 
 @pytest.mark.parametrize("controller", ["robust", "paper"])
+def test_jacobi_cosimulation_equals_in_process_jacobi_loop(fmus, controller):
+    """The master's Jacobi exchange (libcosim's, one step late) against the in-process
+    loop's ``scheme="jacobi"``: the same commands, plant inputs, temperatures, relay
+    operations and latched faults, with faults mid-run, a stuck relay isolated late and
+    a thermocouple fault."""
+    specs = ["stuck_on:7@5h", "failed:15", "airgap:3@10h", "tc_bias:12:6@8h"]
+    faults = parse_faults(specs)
+    cp = controller_preset(controller)
+    result = run_cosimulation(fmus, duration_s=24 * 3600.0, dt_s=60.0,
+                              controller_parameters=controller_fmu_parameters(cp),
+                              faults=faults, record_every=1, scheme="jacobi")
+    p, profile = preset()
+    summary, traj = simulate(p, profile, cp, duration_s=24 * 3600.0, dt_s=60.0,
+                             record_every=1, scheme="jacobi", **to_core(faults, 60.0))
+    assert traj.heater_command[:-1, :, 0].any(), "the case must switch heaters to be a test"
+    np.testing.assert_array_equal(result.heater_command[..., 0][:-1],
+                                  traj.heater_command[:-1, :, 0])
+    np.testing.assert_array_equal(result.power_W[..., 0][1:],
+                                  traj.heater_on[:-1, :, 0] * HEATER_W)
+    np.testing.assert_allclose(result.shell_K[..., 0], traj.shell_K[:, :, 0], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(result.relay_operations[..., 0], summary.relay_operations[:, 0])
+    np.testing.assert_array_equal(result.fault_kind[..., 0], summary.fault_kind[:, 0])
+    if controller == "robust":  # it learnt the latency and still latched the stuck relay
+        assert summary.fault_kind[6, 0] == 2 and result.isolate[..., 0][-1, 6]
+
+
+@pytest.mark.parametrize("controller", ["robust", "paper"])
 def test_cosimulation_equals_in_process_loop_for_thermocouple_faults(fmus, controller):
     """Thermocouple faults of every kind, injected between the plant and the estimator
     and controller FMUs by the master: the same commands, temperatures, estimates and

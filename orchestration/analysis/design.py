@@ -105,6 +105,16 @@ ALLOCATION_MIN_ZONES = (1, 2)
 STATION_DEFLECTION_MARGIN = 1.1
 #: The exchange-order check: (name, faults) through the FMUs in both schemes.
 EXCHANGE_CASES = (("nominal", ()), ("stuck_on:7@50h", ("stuck_on:7@50h",)))
+#: The exchange-order ensemble: the nominal cooldown from this many hot shutdowns whose
+#: peak temperatures lie :data:`EXCHANGE_NUDGE_K` apart, under both schemes in
+#: process. One run's peak-to-peak is the extreme of a relay limit cycle whose phase a
+#: microkelvin moves, so the schemes are compared on the ensemble's median and 90th
+#: percentile (its worst, one start's extreme, is reported).
+EXCHANGE_ENSEMBLE = 48
+EXCHANGE_NUDGE_K = 1e-6
+#: How much larger the Jacobi ensemble's median and 90th percentile may be than
+#: Gauss-Seidel's [-] (issue 23: within 10 %).
+EXCHANGE_MARGIN = 1.1
 #: Integral rates studied [K/(mm h)].
 RATES = (30.0, 100.0, 300.0, 1000.0)
 #: The design set: (row name, kind, k, factor, paper %, adjacent only). "Adjacent" rows
@@ -321,6 +331,38 @@ def exchange_order(cp, peak_m, log=print) -> list[dict]:
     return out
 
 
+def exchange_ensemble(cp, params, profile, peak_m, workers: int = 1) -> dict:
+    """Stage 4's ensemble: ``cp`` on the nominal cooldown from
+    :data:`EXCHANGE_ENSEMBLE` hot shutdowns nudged by :data:`EXCHANGE_NUDGE_K` in their
+    peak temperature, in process under both exchange schemes: per scheme the
+    peak-to-peak of every start [%] and its median, 90th percentile and worst, the ratios
+    of Jacobi's to Gauss-Seidel's and whether the median's and the percentile's are
+    within :data:`EXCHANGE_MARGIN`."""
+    from turbineshell.core.closed_loop import SCHEMES
+
+    jobs = [(cp, params, replace(profile, peak_K=profile.peak_K + i * EXCHANGE_NUDGE_K),
+             peak_m, scheme) for scheme in SCHEMES for i in range(EXCHANGE_ENSEMBLE)]
+    pct = np.array(_map(_exchange_run, jobs, workers)).reshape(len(SCHEMES), -1)
+    out = {scheme: {"pct": row.tolist(), "median_pct": float(np.median(row)),
+                    "p90_pct": float(np.percentile(row, 90)), "worst_pct": float(row.max())}
+           for scheme, row in zip(SCHEMES, pct, strict=True)}
+    gs, jc = out["gauss-seidel"], out["jacobi"]
+    for key in ("median", "p90", "worst"):
+        out[f"{key}_ratio"] = jc[f"{key}_pct"] / gs[f"{key}_pct"]
+    out["within"] = max(out["median_ratio"], out["p90_ratio"]) <= EXCHANGE_MARGIN
+    return out
+
+
+def _exchange_run(job) -> float:
+    """Peak-to-peak [%] of one nominal cooldown in process under one exchange scheme."""
+    from turbineshell.core.closed_loop import simulate
+    from turbineshell.core.units import percent_of
+
+    cp, params, profile, peak_m, scheme = job
+    summary, _ = simulate(params, profile, cp, n_runs=1, scheme=scheme, track_hold=False)
+    return float(percent_of(summary.mid_max_m[0] - summary.mid_min_m[0], peak_m))
+
+
 def allocation_grid(design, rows, params, profile, peak_m, paper_total: int, log=print,
                     workers: int = 1) -> list[tuple]:
     """Stage 3: the station loop alone and the loop under lost authority at every rate
@@ -395,14 +437,32 @@ def run_study(draws: int, log=print, schemes: bool = True, workers: int = 1):
     best_ki = min(candidates, key=lambda c: c[2])
     allocations = allocation_grid(best_ki[0], rows, params, profile, peak, paper_total, log,
                                   workers)
-    best = min((a for a in allocations if a[3]), key=lambda c: c[2])[:3]
+    admissible = sorted((a for a in allocations if a[3]), key=lambda c: c[2])
+    best, ensembles = admissible[0][:3], []
+    # in score order, the first design whose benefit survives a Jacobi master
+    for candidate in admissible if schemes else ():
+        ensemble = exchange_ensemble(candidate[0].parameters(params), params, profile, peak,
+                                     workers)
+        ensembles.append((candidate[0], ensemble))
+        log(f"exchange ensemble, score {candidate[2]:.3f}: Gauss-Seidel median "
+            f"{ensemble['gauss-seidel']['median_pct']:.2f} %, 90th percentile "
+            f"{ensemble['gauss-seidel']['p90_pct']:.2f} %; Jacobi median "
+            f"{ensemble['jacobi']['median_pct']:.2f} %, 90th percentile "
+            f"{ensemble['jacobi']['p90_pct']:.2f} %")
+        if ensemble["within"]:
+            best = candidate[:3]
+            break
+    else:
+        if schemes:
+            log("no admissible design keeps its benefit under a Jacobi master: the best "
+                "score stays chosen")
     exchange = exchange_order(best[0].parameters(params), peak, log) if schemes else []
     return {"paper_nominal_pct": paper_pct, "paper_relay_operations_total": paper_total,
             "bands": bands, "chosen": chosen,
             "chosen_band": chosen_band, "chosen_gain": chosen_gain,
             "chosen_proportional": chosen_k,
             "candidates": candidates, "best_ki": best_ki, "allocations": allocations,
-            "best": best, "exchange": exchange,
+            "best": best, "exchange": exchange, "ensembles": ensembles,
             "preset": ROBUST_DESIGN, "rows": rows}
 
 
@@ -608,9 +668,40 @@ def write(study: dict, out: Path, command: str) -> list[Path]:
                          f"{jc['pct']:.1f} | {jc['relay_operations_total']} | "
                          f"{100 * e['jacobi_vs_gauss_seidel']:+.1f} % |")
         lines.append("")
+    if study.get("ensembles"):
+        lines += _ensemble_lines(study["ensembles"])
     md_path = out / "controller-design.md"
     md_path.write_text("\n".join(lines))
     return [md_path, csv_path]
+
+
+def _ensemble_lines(ensembles) -> list[str]:
+    """The exchange ensembles of :func:`run_study`, as Markdown lines."""
+    lines = [
+        "A single run's peak-to-peak is the extreme of the relays' limit cycle, whose",
+        f"phase a microkelvin moves: over {EXCHANGE_ENSEMBLE} nominal cooldowns whose",
+        f"hot-shutdown peak temperatures lie {EXCHANGE_NUDGE_K * 1e6:g} uK apart (in process,",
+        "`simulate(..., scheme=...)`, which the FMU master equals in both schemes), the",
+        "Gauss-Seidel run alone spans the range below. The schemes are compared on the",
+        "ensemble: the design is kept when Jacobi's median and 90th percentile are within",
+        f"{100 * (EXCHANGE_MARGIN - 1):.0f} % of Gauss-Seidel's (the worst, one start's "
+        "extreme, is shown beside",
+        "them); the admissible designs are tried in score order.",
+        "",
+        "| design score rank | scheme | best % | median % | 90th percentile % | worst % |",
+        "|---|---|---|---|---|---|",
+    ]
+    for rank, (_, e) in enumerate(ensembles, 1):
+        for scheme in ("gauss-seidel", "jacobi"):
+            r = e[scheme]
+            lines.append(f"| {rank} | {scheme} | {min(r['pct']):.2f} | {r['median_pct']:.2f} | "
+                         f"{r['p90_pct']:.2f} | {r['worst_pct']:.2f} |")
+        lines.append(f"| {rank} | Jacobi vs Gauss-Seidel | | "
+                     f"{100 * (e['median_ratio'] - 1):+.1f} % | "
+                     f"{100 * (e['p90_ratio'] - 1):+.1f} % | "
+                     f"{100 * (e['worst_ratio'] - 1):+.1f} % "
+                     f"({'kept' if e['within'] else 'not kept'}) |")
+    return [*lines, ""]
 
 
 def main(argv=None) -> int:

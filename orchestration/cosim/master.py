@@ -66,6 +66,7 @@ import numpy as np
 
 from orchestration.cosim.fmi import FmuCallError, FmuInstance
 from turbineshell.core import DeflectionModel, ShellParameters
+from turbineshell.core.closed_loop import SCHEMES
 from turbineshell.core.results import Trajectory
 from turbineshell.core.sensors import Thermocouples
 from turbineshell.core.validation import steps_of
@@ -134,8 +135,6 @@ def _apply_input_overrides(cmd, overrides, k):
     return out
 
 
-#: Exchange orders of :func:`run_cosimulation`.
-SCHEMES = ("gauss-seidel", "jacobi")
 
 
 def run_cosimulation(

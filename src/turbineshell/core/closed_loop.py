@@ -18,6 +18,13 @@ Order within communication step ``k`` (time ``t_k = k dt``), identical to
    the controller is not told) and step the plant from ``t_k`` to ``t_k+1``
    with the commands held.
 
+With ``scheme="jacobi"`` the loop runs libcosim's fixed-step order instead (the
+master's ``scheme="jacobi"``): in step ``k`` the controller gets the zone readings at
+``t_k`` and the estimator's output of step ``k - 1`` (computed from the readings at
+``t_k-1``; in step 0 from the initial temperatures), and the plant steps on the
+commands and contactors the controller returned after step ``k - 1`` (all off in
+step 0): every decision reaches the plant one step late.
+
 Evaluation uses the *true* deflection from all shell nodes, independent of
 what the controller sees.
 """
@@ -37,6 +44,11 @@ from .sensors import SensorFaults, Thermocouples
 from .thermal import ThermalModel
 from .units import COOLDOWN_S
 from .validation import check_int_range, check_range, whole_steps
+
+#: Exchange orders of the loop and the FMU master: the estimator and the controller
+#: see the plant at ``t_k`` and the plant gets this step's commands (Gauss-Seidel),
+#: or every component steps on the others' outputs of the step before (Jacobi).
+SCHEMES = ("gauss-seidel", "jacobi")
 
 
 @dataclass(frozen=True)
@@ -72,6 +84,7 @@ def simulate(
     track_hold: bool = True,
     gemm_groups: int | None = None,
     faults=None,
+    scheme: str = "gauss-seidel",
 ) -> tuple[LoopSummary, Trajectory | None]:
     """Run the closed loop for a batch of runs.
 
@@ -112,12 +125,21 @@ def simulate(
         ``dt_s``), the object the FMU master takes too: it gives ``changes``, the input
         overrides and ``sensor_faults`` (which must then be left out), and the faults of
         ``t = 0`` applied to ``conditions`` (a shared base plant, default the nominal one).
+    scheme : {"gauss-seidel", "jacobi"}
+        Exchange order (:data:`SCHEMES`, the module docstring): ``"jacobi"`` delivers
+        the commands one step late and the estimate one step old, as libcosim and
+        most simple masters do; the trajectory's ``heater_command`` is then what the
+        controller computed at each step and ``heater_on`` what the plant got.
 
     Returns
     -------
     (LoopSummary, Trajectory or None)
     """
     dt_s = check_range("dt_s", dt_s, 1e-3, 1e6)
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme {scheme!r} is not an exchange order: valid are "
+                         f"{', '.join(SCHEMES)}")
+    jacobi = scheme == "jacobi"
     if faults is not None:  # one schedule for the master, this loop and the campaign
         if (input_override is not None or input_override_step is not None or changes
                 or sensor_faults is not None or faults.dt_s != dt_s):
@@ -164,6 +186,11 @@ def simulate(
             raise ValueError(f"sensor_faults has {sensor_faults.mode.shape[0]} zones: "
                              f"expected {2 * n}")
         thermocouples = Thermocouples(sensor_faults, dt_s)
+    # Jacobi: what the plant gets in this step (the controller's outputs of the step
+    # before) and the estimate the controller gets (the estimator's of the step before,
+    # in step 0 that of the initial temperatures, as libcosim's initial propagation)
+    delivered, delivered_isolation = cmd, isolated
+    y_before = estimate_map @ plant.zone if jacobi else None
     for k in range(n_steps + 1):
         while pending and pending[0].step == k:
             model = _switch_conditions(model, params, pending.pop(0), runs)
@@ -184,7 +211,16 @@ def simulate(
             hold_time[np.isnan(hold_time) & hold_reached(controller, zone)] = k * dt_s
         if k == n_steps:
             break
-        if sample:
+        if sample and jacobi:  # the controller's own rows from the old estimate
+            if record_every and controller.mode != MODE_OFF:
+                y_est = y_before
+            cmd = ctrl.execute(reading, y_before, drawing=effective,
+                               t_blanket_K=plant.blankets,
+                               t_end_K=plant.end_cells if measuring_ends else None,
+                               time_s=k * dt_s)
+            if isolating:
+                isolated = ctrl.isolate
+        elif sample:
             if record_every and controller.mode != MODE_OFF:
                 y_est = estimate_map @ reading  # only recorded: the loop uses the correction
             correction, rate = (control[:n], control[n:]) if full else (None, None)
@@ -195,13 +231,19 @@ def simulate(
                                time_s=k * dt_s)
             if isolating:
                 isolated = ctrl.isolate
+        if jacobi:  # the plant steps on the last step's outputs; the estimator on t_k
+            (to_plant, delivered), (isolation, delivered_isolation) = \
+                (delivered, cmd), (delivered_isolation, isolated)
+            y_before = estimate_map @ reading
+        else:
+            to_plant, isolation = cmd, isolated
         # the state at t_k is read before the step's inputs are set: the plant counts
         # a step's heater energy when its inputs are set
         recording = record_every and k % record_every == 0
         state = plant.state() if recording else None
         # plant input (overrides, the controller not told), then the plant's own faults
         # and the isolation contactors; ``effective`` is also the next power feedback
-        effective[:] = rules.effective_heater(cmd, *masks, isolated)
+        effective[:] = rules.effective_heater(to_plant, *masks, isolation)
         plant.set_inputs(effective)
         if recording:
             _record(rec, k // record_every, k * dt_s, state, lay, y_true, y_est, cmd,
@@ -209,8 +251,9 @@ def simulate(
         plant.advance()
     final = plant.state()  # at t_end, before any inputs for a step that is not taken
     if record_every and n_steps % record_every == 0:
+        pending, contactors = (delivered, delivered_isolation) if jacobi else (cmd, isolated)
         _record(rec, n_rec - 1, n_steps * dt_s, final, lay, y_true, y_est, cmd,
-                rules.effective_heater(cmd, *masks, isolated), ctrl.references)
+                rules.effective_heater(pending, *masks, contactors), ctrl.references)
     summary = stats.summary(final[lay.heater_energy], hold_time, ctrl.closings)
     summary.fault_kind = ctrl.fault_kind.copy()
     summary.detection_time_s = ctrl.detection_time_s.copy()
