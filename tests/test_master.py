@@ -241,8 +241,8 @@ def test_cosimulation_equals_in_process_loop_for_thermocouple_faults(fmus, contr
     # NaN where never, in both (the master converts the FMU's -1)
     np.testing.assert_array_equal(result.sensor_time_s[..., 0], summary.sensor_time_s[:, 0])
     flagged = np.nan_to_num(summary.sensor_time_s[:, 0], nan=-1.0)
-    if controller == "robust":  # open, bias and stuck flagged; the slow drift not
-        assert sorted(np.flatnonzero(flagged >= 0) + 1) == [3, 7, 12]
+    if controller == "robust":  # open, bias, stuck and (the relaxed blanket) drift
+        assert sorted(np.flatnonzero(flagged >= 0) + 1) == [3, 7, 12, 15]
     else:
         assert (flagged < 0).all()
 

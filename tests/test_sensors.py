@@ -8,11 +8,13 @@ decisions are booleans); the plant faults of the campaign (no false alarm).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from orchestration.case.baseline import uncontrolled_baseline
-from turbineshell.core import PlantConditions, preset
+from turbineshell.core import PlantConditions, preset, rules
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import (
     ROBUST_JUMP_THRESHOLDS_K,
@@ -168,9 +170,13 @@ def test_abrupt_thermocouple_faults_are_flagged_and_only_those(spec, delay_s):
 @pytest.mark.slow
 def test_a_flagged_thermocouple_costs_little_on_the_nominal_plant():
     """The observer's estimate stands in for the lost reading; the zone is not heated
-    blind. On the nominal plant (exact model) the peak-to-peak moves by < 1 point;
-    the paper's controller, which trusts the reading, goes far out."""
-    nominal = _ppk(_run([]))[0]
+    blind. On the nominal plant (exact model) the peak-to-peak stays within 1 point of
+    the fault-free cooldown's median over 5 hot shutdowns 1 uK apart (one run is one
+    phase of a chaotic relay cycle: docs/controller.md, Exchange order); the paper's
+    controller, which trusts the reading, goes far out."""
+    starts = [replace(PROFILE, peak_K=PROFILE.peak_K + i * 1e-6) for i in range(5)]
+    nominal = float(np.median([
+        _ppk(simulate(PARAMS, start, controller_preset("robust"))[0])[0] for start in starts]))
     for spec in ("tc_open:7@5h", "tc_bias:15:-5@5h", "tc_stuck:16@100h"):
         robust = _ppk(_run([spec]))[0]
         assert robust < nominal + 1.0, (spec, robust, nominal)
@@ -187,12 +193,45 @@ def test_plant_faults_raise_no_thermocouple_alarm(specs):
     assert np.isnan(summary.sensor_time_s).all()
 
 
-def test_a_slow_drift_is_not_detected():
-    """The documented limit: the observer's disturbance states absorb a drift (the
-    residual stays near 0.2 K), as they absorb a plant fault; nothing is flagged."""
+def test_a_drift_the_observer_absorbs_is_flagged_by_the_relaxed_blanket():
+    """The observer's disturbance states absorb a drift (the residual stays near 0.2 K),
+    as they absorb a plant fault; the relaxed blanket, a second reading of the element,
+    flags it (1 K/h from 5 h: about 1 K off an hour after the onset). With the test off
+    (``blanket_check_K`` 1000 K) nothing is flagged: the earlier limit."""
     summary = _run(["tc_drift:7:1@5h"], hours=50.0)
-    assert np.isnan(summary.sensor_time_s).all()
-    assert summary.residual_max_K[6, 0] < 0.5
+    flagged = np.flatnonzero(np.isfinite(summary.sensor_time_s[:, 0]))
+    assert flagged.tolist() == [6]
+    assert 5 * 3600.0 < summary.sensor_time_s[6, 0] < 7 * 3600.0
+    # until then the residual test alone sees nothing
+    before = _run(["tc_drift:7:1@5h"], hours=np.floor(summary.sensor_time_s[6, 0] / 3600.0))
+    assert np.isnan(before.sensor_time_s).all() and before.residual_max_K[6, 0] < 0.5
+    core = to_core(parse_faults(["tc_drift:7:1@5h"]), 60.0)
+    off, _ = simulate(PARAMS, PROFILE, controller_preset("robust", blanket_check_K=1000.0),
+                      duration_s=50 * 3600.0, **core)
+    assert np.isnan(off.sensor_time_s).all()
+
+
+def test_the_relaxed_blanket_rules_by_hand():
+    """Settling: counted from the first still sample at least ``min_off`` samples off,
+    kept while still, reset by a pulse or a move; the share and the mismatch of a
+    blanket 10 K below an element 300 K above ambient (share 1/30), and a reading
+    2 K high."""
+    settle = rules.blanket_settled
+    assert settle(0, 4, 0.01, 5, 0.2) == 0  # too soon after the pulse
+    assert settle(0, 5, 0.5, 5, 0.2) == 0  # still moving
+    assert settle(0, 6, 0.1, 5, 0.2) == 6  # settles now
+    assert settle(6, 9, 0.1, 5, 0.2) == 6  # stays settled
+    assert settle(6, 10, 0.3, 5, 0.2) == 0  # moved again
+    assert settle(6, 0, 0.0, 5, 0.2) == 0  # heated
+    assert settle(0, 7, np.nan, 5, 0.2) == 0  # no blanket reading before
+    ambient = 298.15
+    element = ambient + 300.0
+    share = rules.relaxed_share(element, element - 10.0, ambient)
+    assert share == pytest.approx(1.0 / 30.0)
+    assert rules.relaxed_mismatch(element, element - 10.0, share, ambient) == pytest.approx(0.0)
+    # a thermocouple 2 K high: the blanket reads about 2 K below what it predicts
+    assert rules.relaxed_mismatch(element + 2.0, element - 10.0, share, ambient) \
+        == pytest.approx(-2.0 * (1.0 - share))
 
 
 def test_the_robust_design_thresholds_are_the_studys_shape():
@@ -239,8 +278,8 @@ def test_the_kernel_equals_the_loop_for_sensor_faults(controller):
     np.testing.assert_array_equal(np.nan_to_num(kernel["tc_first_detection_s"], nan=-1),
                                   np.nan_to_num(loop["tc_first_detection_s"], nan=-1))
     np.testing.assert_allclose(kernel["mid_max_m"], loop["mid_max_m"], rtol=0, atol=1e-12)
-    if controller == "robust":  # every faulty thermocouple but the drift's flagged
-        np.testing.assert_array_equal(loop["tc_flagged"], [1, 1, 1, 0, 2, 0])
+    if controller == "robust":  # every faulty thermocouple flagged, the drift's too
+        np.testing.assert_array_equal(loop["tc_flagged"], [1, 1, 1, 1, 2, 0])
     else:
         assert not loop["tc_flagged"].any()
 

@@ -8,8 +8,11 @@
     heater, one relay stuck closed, two air gaps, lower losses x6 and x7, read from
     that file, under variability draw 1); takes each thermocouple's largest change of its residual
     between two samples over all of them, and gives ``MARGIN`` times it, rounded up to
-    0.1 K, as its jump threshold. ``--check`` exits 1 if
-    :data:`turbineshell.core.controller.ROBUST_JUMP_THRESHOLDS_K` differs.
+    0.1 K, as its jump threshold; and the largest relaxed-blanket mismatch of any zone
+    over all of them, ``MARGIN`` times it rounded up to 0.1 K, as the relaxed-blanket
+    test's threshold. ``--check`` exits 1 if
+    :data:`turbineshell.core.controller.ROBUST_JUMP_THRESHOLDS_K` or
+    :data:`~turbineshell.core.controller.designs.ROBUST_BLANKET_CHECK_K` differs.
 
 ``python -m orchestration.analysis.sensors false-alarms [--draws 1000] [--seed S]``
     counts the thermocouples the robust controller flags in nominal cooldowns under
@@ -38,6 +41,7 @@ from orchestration.interop.fmus import REPO_ROOT
 from turbineshell.core import preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import ROBUST_JUMP_THRESHOLDS_K, controller_preset
+from turbineshell.core.controller.designs import ROBUST_BLANKET_CHECK_K
 from turbineshell.scenarios import (
     NOMINAL_ROW,
     all_combinations,
@@ -61,7 +65,8 @@ FAULT_ROWS = ("1 failed", "1 stuck on", "2 air gaps", "lower losses x6", "lower 
 def _measuring():
     """The robust controller with its check measuring and flagging nothing."""
     off = (1000.0,) * 20
-    return controller_preset("robust", residual_threshold_K=off, jump_threshold_K=off)
+    return controller_preset("robust", residual_threshold_K=off, jump_threshold_K=off,
+                             blanket_check_K=1000.0)
 
 
 def nominal_runs(draws: int, seed: int = SEED, controller=None):
@@ -102,11 +107,19 @@ def thresholds_from(jump_max_K: np.ndarray, margin: float = MARGIN) -> tuple[flo
     return tuple(math.ceil(round(margin * w * 10.0, 6)) / 10.0 for w in halves)
 
 
+def blanket_threshold_from(mismatch_max_K: np.ndarray, margin: float = MARGIN) -> float:
+    """The relaxed-blanket test's threshold [K]: ``margin`` x the largest mismatch of any
+    zone, rounded up to 0.1 K (one value: what sets it, a blanket's loss share moving
+    under component variability, can happen at any zone)."""
+    return math.ceil(round(margin * float(np.max(mismatch_max_K)) * 10.0, 6)) / 10.0
+
+
 def _thresholds(args) -> int:
     start = time.perf_counter()
     cp = _measuring()
     runs = list(nominal_runs(args.draws, controller=cp))
     jumps = [s.jump_max_K for s in runs]
+    mismatches = {"nominal": max(float(s.mismatch_max_K.max()) for s in runs)}
     nominal = np.concatenate(jumps, axis=1).max(axis=1)
     levels = {"nominal": np.concatenate([s.residual_max_K for s in runs], axis=1).max()}
     print(f"nominal study: {args.draws} variability draws (seed {SEED})")
@@ -114,8 +127,10 @@ def _thresholds(args) -> int:
     for row, summary in fault_runs(cp):
         by_row[row.name] = summary.jump_max_K.max(axis=1)
         levels[row.name] = summary.residual_max_K.max()
+        mismatches[row.name] = float(summary.mismatch_max_K.max())
         jumps.append(summary.jump_max_K)
     found = thresholds_from(np.concatenate(jumps, axis=1))
+    blanket = blanket_threshold_from(np.array(list(mismatches.values())))
     print(f"and the fault rows {', '.join(by_row)} (draw 1): "
           f"{time.perf_counter() - start:.1f} s")
     names = ["nominal"] + list(by_row)
@@ -127,11 +142,19 @@ def _thresholds(args) -> int:
               + f"  {found[z]:9.1f}  {ROBUST_JUMP_THRESHOLDS_K[z]:13.1f}")
     print("largest |residual| of any thermocouple [K] (what a level test would face): "
           + ", ".join(f"{name} {value:.2f}" for name, value in levels.items()))
+    print("largest relaxed-blanket mismatch of any zone [K]: "
+          + ", ".join(f"{name} {value:.3f}" for name, value in mismatches.items()))
     print(f"ROBUST_JUMP_THRESHOLDS_K = {found!r}")
+    print(f"ROBUST_BLANKET_CHECK_K = {blanket!r}")
+    status = 0
     if args.check and tuple(found) != tuple(ROBUST_JUMP_THRESHOLDS_K):
         print("the robust design's jump thresholds differ from the study's", file=sys.stderr)
-        return 1
-    return 0
+        status = 1
+    if args.check and blanket != ROBUST_BLANKET_CHECK_K:
+        print("the robust design's relaxed-blanket threshold differs from the study's",
+              file=sys.stderr)
+        status = 1
+    return status
 
 
 def _false_alarms(args) -> int:
@@ -140,11 +163,13 @@ def _false_alarms(args) -> int:
     flagged = ~np.isnan(np.concatenate([s.sensor_time_s for s in summaries], axis=1))
     jump_max = np.concatenate([s.jump_max_K for s in summaries], axis=1)
     margin = (np.asarray(ROBUST_JUMP_THRESHOLDS_K)[:, None] - jump_max).min()
+    mismatch = max(float(s.mismatch_max_K.max()) for s in summaries)
     print(f"held-out nominal study: {args.draws} variability draws (seed {args.seed}), "
           f"{time.perf_counter() - start:.1f} s")
     print(f"false alarms: {int(flagged.sum())} thermocouples in "
           f"{int(flagged.any(axis=0).sum())} of {args.draws} runs; smallest margin "
-          f"threshold - largest jump = {margin:.3f} K")
+          f"threshold - largest jump = {margin:.3f} K; largest relaxed-blanket mismatch "
+          f"{mismatch:.3f} K against its threshold {ROBUST_BLANKET_CHECK_K:g} K")
     return 0
 
 

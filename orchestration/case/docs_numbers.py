@@ -54,10 +54,15 @@ SENSOR_KINDS = {
     "one biased ±5 K / ±20 K": (
         ["bias +5 K @5h", "bias -5 K @5h", "bias +5 K @100h", "bias -5 K @100h",
          "bias +20 K @5h", "bias -20 K @5h"], "at the onset sample"),
-    "one drifting ±1 K/h": (
-        ["drift +1 K/h @5h", "drift -1 K/h @5h", "drift +1 K/h @100h"], "**never**"),
+    "one drifting 0.1 to 5 K/h, either way": (
+        ["drift +0.1 K/h @5h", "drift -0.1 K/h @5h", "drift +0.5 K/h @5h",
+         "drift -0.5 K/h @5h", "drift +1 K/h @5h", "drift -1 K/h @5h", "drift +1 K/h @100h",
+         "drift -5 K/h @5h", "drift +5 K/h @5h"], None),
 }
 ABRUPT_SINGLE = ("one open", "one stuck", "one biased ±5 K / ±20 K")
+#: The drift rows' rates [K/h] for the detection cell (the slowest and the fastest).
+DRIFT_ROWS = {0.1: ["drift +0.1 K/h @5h", "drift -0.1 K/h @5h"],
+              5.0: ["drift -5 K/h @5h", "drift +5 K/h @5h"]}
 
 
 def read_table(path: Path) -> dict[str, dict[str, str]]:
@@ -124,7 +129,8 @@ def sensors_readme(paper: dict, robust: dict) -> str:
         for table in (paper, robust):
             row = _worst_row(table, rows)
             cells.append(f"{_pct(row):.1f} ({_pct(row, 'median_pct'):.1f})")
-        lines.append(f"| {label} | {cells[0]} | {cells[1]} | {detected} |")
+        lines.append(f"| {label} | {cells[0]} | {cells[1]} | "
+                     f"{detected or _drift_detection(robust, rows)} |")
     nominal = _pct(robust["nominal"])
     single = max(_pct(_worst_row(robust, SENSOR_KINDS[k][0])) for k in ABRUPT_SINGLE)
     pair = _pct(_worst_row(robust, SENSOR_KINDS["two open (190 pairs)"][0]))
@@ -138,6 +144,18 @@ def sensors_readme(paper: dict, robust: dict) -> str:
               f"itself {side} the paper's {target:g} %; {within}), a pair of open "
               f"thermocouples {pair - nominal:.1f}."]
     return "\n".join(lines)
+
+
+def _drift_detection(robust: dict, rows: list[str]) -> str:
+    """The drift rows' detection: missed, and the delays of the slowest and fastest."""
+    missed = sum(int(robust[r]["tc_missed"]) for r in rows)
+    spans = []
+    for rate, names in DRIFT_ROWS.items():
+        low = min(float(robust[r]["tc_delay_min_h"]) for r in names)
+        high = max(float(robust[r]["tc_delay_max_h"]) for r in names)
+        spans.append(f"{rate:g} K/h {low:.1f}-{high:.1f} h")
+    return (f"{missed} missed; after the onset: " + ", ".join(spans)
+            + " (relaxed blanket)")
 
 
 def read_json(path: Path) -> dict:

@@ -99,7 +99,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         (s_mode, s_onset, s_bias, s_drift, s_any, checking, ob_phi, ob_gam, ob_gain, ob_c,
          ob_x0, n_dist, ob_mt, ob_heat, ob_gain_t, thresholds, persistence, jumps, flat_tol,
          flat_n, read_min, read_max, est_rows, open_K, tie_state, tie_zone, tie_share,
-         end_cells, end_rows, end_source, sensor_s, residual_max) = sensing
+         end_cells, end_rows, end_source, check_K, learn_s, min_off, max_off, settle_K,
+         ambient_K, sensor_s, residual_max) = sensing
         n = nz // 2
         n_runs, nt = x0.shape
         n_blocks = step_t.shape[1]
@@ -147,6 +148,13 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         tc_flag = np.zeros(nz, np.bool_)
         suspect = np.zeros(nz, np.bool_)
         jump_max = np.zeros(nz)
+        off = np.zeros(nz, np.int64)  # the relaxed-blanket test's states
+        settled = np.zeros(nz, np.int64)
+        blanket_before = np.empty(nz)
+        share_sum = np.zeros(nz)
+        share_count = np.zeros(nz, np.int64)
+        mismatch = np.zeros(nz, np.int64)
+        mismatch_max = np.zeros(nz)
         predicted = np.empty(nz)
         base = np.empty(n)
         control_rows = np.empty(n_control)
@@ -160,7 +168,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                         prediction_gain, compensating, shares, rise_limit, pulses,
                         decay, inferring, allocation_rate, allocation_p,
                         allocation_gain, allocation_min_out, allocation_map)
-        ob_settings = (thresholds, jumps, persistence, flat_tol, flat_n, read_min, read_max)
+        ob_settings = (thresholds, jumps, persistence, flat_tol, flat_n, read_min, read_max,
+                       check_K, learn_s, min_off, max_off, settle_K, ambient_K)
         for r in range(n_runs):
             seg, last_seg = seg_ptr[r], seg_ptr[r + 1] - 1  # the run's first stretch
             next_start = seg_start[seg + 1] if seg < last_seg else n_steps + 1
@@ -191,11 +200,19 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
             tc_flag[:] = False
             suspect[:] = False
             jump_max[:] = 0.0
+            off[:] = 0
+            settled[:] = 0
+            blanket_before[:] = np.nan
+            share_sum[:] = 0.0
+            share_count[:] = 0
+            mismatch[:] = 0
+            mismatch_max[:] = 0.0
             votes[0] = 0
             ctl_state = (cmd, before, fault_kind[r], detection_s[r], isolated, refs, cooled,
                          base, integral, corr, zone_ops, votes, committed)
             ob_state = (last_e, residual_max[r], jump_max, over, flat, previous, tc_flag,
-                        suspect, sensor_s[r], innovation)
+                        suspect, sensor_s[r], innovation, off, settled, blanket_before,
+                        share_sum, share_count, mismatch, mismatch_max)
             for k in range(n_steps + 1):
                 if k == next_start:  # a fault sets in: the next stretch's plant and inputs
                     on_steps[seg] = heated
@@ -265,7 +282,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                             started = True
                         for z in range(nz):
                             predicted[z] = prior[ob_c[z]]
-                        observer_test(ob_state, reading, predicted, ob_settings, k * dt_s)
+                        observer_test(ob_state, reading, predicted,
+                                      x[blanket0:blanket0 + nz], eff, ob_settings, k * dt_s)
                         if blocked_ob:  # xh = prior + L e, L in blocks of OUT_BLOCK rows
                             for b in range(ob_gain_t.shape[0]):
                                 _out_product(ob_gain_t[b], innovation, gain_out[b * OUT_BLOCK:])
@@ -345,7 +363,8 @@ _rules = {name: numba.njit(**_JIT)(getattr(rules, name)) for name in (
     "relay", "reference_pair", "zone_command", "blanket_permits", "effective_heater",
     "feedback_failed", "feedback_stuck", "can_raise_differential", "integral_update",
     "committed_temperature", "latency_vote", "allocation_share",
-    "thermocouple_reading", "residual_count", "flatline_count", "sensor_flag")}
+    "thermocouple_reading", "residual_count", "flatline_count", "sensor_flag",
+    "blanket_settled", "relaxed_share", "relaxed_mismatch", "relaxed_element")}
 
 
 def _compiled(function):

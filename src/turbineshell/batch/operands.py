@@ -91,7 +91,14 @@ def check_operands(controller: ControllerParameters, nt: int, nz: int,
             int(cp.flatline_samples), float(cp.reading_min_K),
             float(cp.reading_max_K), est_rows, TC_OPEN_READING_K, tie_state, tie_zone,
             tie_share, np.asarray(lay.end_cells, np.int64), end_rows,
-            int(cp.end_cell_source))
+            int(cp.end_cell_source), *_blanket_check(cp))
+
+
+def _blanket_check(cp: ControllerParameters) -> tuple:
+    """The relaxed-blanket test's settings with the kernel's types."""
+    check_K, learn_s, low, high, settle_K, ambient_K = cp.blanket_check
+    return (float(check_K), float(learn_s), int(low), int(high), float(settle_K),
+            float(ambient_K))
 
 
 def step_blocks(model: ThermalModel, dt_s: float):

@@ -261,6 +261,7 @@ def simulate(
     if ctrl.check is not None:
         summary.residual_max_K = ctrl.check.residual_max_K.copy()
         summary.jump_max_K = ctrl.check.jump_max_K.copy()
+        summary.mismatch_max_K = ctrl.check.mismatch_max_K.copy()
     trajectory = None
     if record_every:
         trajectory = Trajectory(**rec, sensor_time_s=ctrl.sensor_detection_time_s.copy())

@@ -251,6 +251,9 @@ class ThermocoupleCheck:
     sample_period_s : float
         The period the design is discretised at [s]: :meth:`update` predicts once per
         period elapsed since the last sample (its ``time_s``).
+    blanket_check : tuple, optional
+        ``(check_K, learn_s, min_off_samples, max_off_samples, settle_K, ambient_K)`` of the
+        relaxed-blanket test (``ControllerParameters.blanket_check``; default: off).
 
     Attributes
     ----------
@@ -269,23 +272,31 @@ class ThermocoupleCheck:
         Flagged, or over the threshold at the last sample: replaced by the estimate.
     detection_time_s : ndarray, shape (2 n, n_runs)
         Time of the sample that flagged each thermocouple [s] (NaN: none).
+    mismatch_max_K : ndarray, shape (2 n, n_runs)
+        Largest relaxed-blanket mismatch so far [K] (how close the zone came to a
+        drift flag; ``rules.relaxed_mismatch``).
+    off_samples, settled, blanket_before_K, share_sum, share_count, mismatch : ndarray
+        The relaxed-blanket test's states (:func:`~turbineshell.core.sample.observer_test`).
     """
 
     #: The attributes that change from sample to sample (what an FMU state must hold;
     #: the thresholds and tests follow from the parameters, the matrices from the design).
     STATE_FIELDS = ("estimate_K", "residual_K", "residual_max_K", "jump_max_K", "over",
                     "flat", "previous_K", "flagged", "suspect", "detection_time_s",
-                    "_started", "_last_time_s")
+                    "off_samples", "settled", "blanket_before_K", "share_sum", "share_count",
+                    "mismatch", "mismatch_max_K", "_started", "_last_time_s")
+    #: The relaxed-blanket test switched off.
+    BLANKET_CHECK_OFF = (1000.0, 0.0, 1, 1, 0.0, 298.15)
 
     def __init__(self, design: ObserverDesign, thresholds_K, persistence: int,
                  reading_min_K: float, reading_max_K: float, n_runs: int = 1,
                  flatline_K: float = 0.0, flatline_samples: int = 10, jumps_K=1000.0,
-                 sample_period_s: float = 60.0):
+                 sample_period_s: float = 60.0, blanket_check=None):
         self.design = design
         self.sample_period_s = sample_period_s
         m = len(design.c)
         self.retune(thresholds_K, persistence, reading_min_K, reading_max_K, flatline_K,
-                    flatline_samples, jumps_K)
+                    flatline_samples, jumps_K, blanket_check)
         self.estimate_K = np.repeat(design.initial[:, None], n_runs, axis=1)
         self.residual_K = np.zeros((m, n_runs))
         self.residual_max_K = np.zeros((m, n_runs))
@@ -296,6 +307,15 @@ class ThermocoupleCheck:
         self.flagged = np.zeros((m, n_runs), bool)
         self.suspect = np.zeros((m, n_runs), bool)
         self.detection_time_s = np.full((m, n_runs), np.nan)
+        # the relaxed-blanket test: samples off, the blanket before, the shares learnt
+        # and the relaxed samples running over its threshold
+        self.off_samples = np.zeros((m, n_runs), np.int64)
+        self.settled = np.zeros((m, n_runs), np.int64)
+        self.blanket_before_K = np.full((m, n_runs), np.nan)
+        self.share_sum = np.zeros((m, n_runs))
+        self.share_count = np.zeros((m, n_runs), np.int64)
+        self.mismatch = np.zeros((m, n_runs), np.int64)
+        self.mismatch_max_K = np.zeros((m, n_runs))
         self._started = False
         self._last_time_s = np.nan
         self._gamma_heat = np.ascontiguousarray(design.gamma[:, :m])
@@ -310,14 +330,15 @@ class ThermocoupleCheck:
 
     def retune(self, thresholds_K, persistence: int, reading_min_K: float,
                reading_max_K: float, flatline_K: float = 0.0,
-               flatline_samples: int = 10, jumps_K=1000.0) -> None:
-        """New thresholds [K], persistence, plausible range [K], flatline and jump tests;
-        the estimate and the latched flags are kept.
+               flatline_samples: int = 10, jumps_K=1000.0, blanket_check=None) -> None:
+        """New thresholds [K], persistence, plausible range [K], flatline, jump and
+        relaxed-blanket tests; the estimate, the shares learnt and the latched flags are
+        kept.
 
         Parameters
         ----------
         thresholds_K, persistence, reading_min_K, reading_max_K, flatline_K, \
-flatline_samples, jumps_K
+flatline_samples, jumps_K, blanket_check
             As for the constructor.
         """
         m = len(self.design.c)
@@ -326,9 +347,13 @@ flatline_samples, jumps_K
         self.persistence = int(persistence)
         self.reading_min_K, self.reading_max_K = reading_min_K, reading_max_K
         self.flatline_K, self.flatline_samples = flatline_K, int(flatline_samples)
+        check, learn_s, low, high, settle_K, ambient_K = (
+            self.BLANKET_CHECK_OFF if blanket_check is None else blanket_check)
+        self.blanket_check = (float(check), float(learn_s), int(low), int(high),
+                              float(settle_K), float(ambient_K))
 
-    def update(self, readings_K: np.ndarray, drawing: np.ndarray, time_s: float
-               ) -> np.ndarray:
+    def update(self, readings_K: np.ndarray, drawing: np.ndarray, time_s: float,
+               blanket_K: np.ndarray | None = None) -> np.ndarray:
         """One sample: predict, test, update; return the readings with every suspect
         thermocouple (flagged, or over its threshold at this sample) replaced by the
         observer's estimate [K], shape ``(2 n, n_runs)``.
@@ -341,6 +366,8 @@ flatline_samples, jumps_K
             The heater power feedback over the last step.
         time_s : float
             Time of the sample [s] (NaN: one period after the last).
+        blanket_K : ndarray, shape (2 n, n_runs), optional
+            The blanket thermocouples [K], for the relaxed-blanket test (none: idle).
         """
         d = self.design
         if self._started:
@@ -363,11 +390,17 @@ flatline_samples, jumps_K
         self.residual_K = self.residual_K.copy()
         states = (self.residual_K, self.residual_max_K, self.jump_max_K, self.over,
                   self.flat, self.previous_K, self.flagged, self.suspect,
-                  self.detection_time_s, innovation)
+                  self.detection_time_s, innovation, self.off_samples, self.settled,
+                  self.blanket_before_K, self.share_sum, self.share_count, self.mismatch,
+                  self.mismatch_max_K)
         settings = (self.thresholds_K[:, 0].tolist(), self.jumps_K[:, 0].tolist(),
                     self.persistence, self.flatline_K, self.flatline_samples,
-                    self.reading_min_K, self.reading_max_K)
-        run_by_run(observer_test, states, (readings_K, prior[d.c]), settings, time_s)
+                    self.reading_min_K, self.reading_max_K, *self.blanket_check)
+        blanket = (np.full_like(readings_K, np.nan) if blanket_K is None
+                   else np.broadcast_to(np.asarray(blanket_K, float), readings_K.shape))
+        feedback = np.broadcast_to(np.asarray(drawing, bool), readings_K.shape)
+        run_by_run(observer_test, states, (readings_K, prior[d.c], blanket, feedback),
+                   settings, time_s)
         self.estimate_K = prior + d.gain @ innovation
         used = np.empty_like(readings_K)
         run_by_run(substitute, (used,), (readings_K, self.estimate_K, self.suspect),

@@ -124,6 +124,9 @@ class LoopSummary:
         [s] (NaN: never).
     residual_max_K, jump_max_K : ndarray
         Largest thermocouple residual and residual jump, ``(n_zones, n_runs)`` [K].
+    mismatch_max_K : ndarray
+        Largest relaxed-blanket mismatch of each zone, ``(n_zones, n_runs)`` [K]
+        (``rules.relaxed_mismatch``).
     """
 
     mid_max_m: np.ndarray
@@ -143,6 +146,8 @@ class LoopSummary:
     residual_max_K: np.ndarray = field(default=None, repr=False)
     #: (2 n, n_runs) largest change of each residual between samples [K] (idem)
     jump_max_K: np.ndarray = field(default=None, repr=False)
+    #: (2 n, n_runs) largest |relaxed-blanket mismatch| of each zone [K] (idem)
+    mismatch_max_K: np.ndarray = field(default=None, repr=False)
 
     def peak_to_peak(self, normaliser_m: float) -> np.ndarray:
         """Mid-span peak-to-peak deflection as a fraction of ``normaliser_m``.

@@ -346,6 +346,84 @@ def flatline_count(count, reading_K, previous_K, tolerance_K):
     return (count + 1) * (abs(reading_K - previous_K) <= tolerance_K)
 
 
+def blanket_settled(settled, off_samples, moved_K, min_off_samples, settle_K):
+    """When a zone's blanket settled onto its element in the present off period: the
+    count of samples off at the first sample it moved by less than ``settle_K`` against
+    its element, at least ``min_off_samples`` after its heater stopped drawing, kept
+    while it stays that still (0: not settled, or heated since). A healthy blanket (time
+    constant ``C_b / G_c``, 90 s) settles a few samples after a pulse; one behind an air
+    gap cools for half an hour and settles late, if at all: the caller takes only early
+    settling as relaxed.
+
+    Parameters
+    ----------
+    settled : ndarray of int
+        The value of the sample before.
+    off_samples : ndarray of int
+        Samples the heater has drawn no power, running (0: drawing).
+    moved_K : ndarray
+        How far the blanket thermocouple moved over the last sample against the zone's
+        reading [K] (NaN: unknown).
+    min_off_samples : int
+        Samples off before a blanket may count as settled [-].
+    settle_K : float
+        Largest move of a settled blanket against its element over one sample [K].
+    """
+    still = moved_K < settle_K
+    first = (settled == 0) & (off_samples >= min_off_samples) & still
+    return (settled * ((settled > 0) & still) + off_samples * first) * (off_samples > 0)
+
+
+def relaxed_share(reading_K, blanket_K, ambient_K):
+    """What of its element's rise over ambient a relaxed blanket loses to ambient,
+    ``s = (T - T_b) / (T - T_amb)`` [-]: a constant of the zone (its contact and loss
+    conductances, ``G_amb / (G_c + G_amb)``) while the thermocouple reads true.
+
+    Parameters
+    ----------
+    reading_K, blanket_K : ndarray
+        The zone and blanket thermocouples [K].
+    ambient_K : float
+        Ambient temperature [K].
+    """
+    return (reading_K - blanket_K) / (reading_K - ambient_K)
+
+
+def relaxed_mismatch(reading_K, blanket_K, share, ambient_K):
+    """The relaxed blanket's reading less what the zone thermocouple and the zone's
+    learnt share predict it to be, ``T_b - (T - s (T - T_amb))`` [K]: minus the zone
+    thermocouple's error since the share was learnt (a thermocouple drifting up by
+    ``delta`` gives about ``-delta``).
+
+    Parameters
+    ----------
+    reading_K, blanket_K : ndarray
+        The zone and blanket thermocouples [K].
+    share : ndarray
+        The learnt share (:func:`relaxed_share`) [-].
+    ambient_K : float
+        Ambient temperature [K].
+    """
+    return blanket_K - (reading_K - share * (reading_K - ambient_K))
+
+
+def relaxed_element(blanket_K, share, ambient_K):
+    """The element temperature a relaxed blanket reads, ``(T_b - s T_amb) / (1 - s)``
+    [K] (:func:`relaxed_share` solved for ``T``): the zone's measurement once its own
+    thermocouple is flagged.
+
+    Parameters
+    ----------
+    blanket_K : ndarray
+        The blanket thermocouple [K].
+    share : ndarray
+        The zone's learnt share (:func:`relaxed_share`) [-].
+    ambient_K : float
+        Ambient temperature [K].
+    """
+    return (blanket_K - share * ambient_K) / (1.0 - share)
+
+
 def sensor_flag(flagged, count, persistence, residual_K, previous_residual_K, jump_K,
                 flat_count, flat_samples, reading_K, reading_min_K, reading_max_K):
     """A thermocouple's latched fault flag after one sample: already flagged, over its

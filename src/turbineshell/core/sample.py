@@ -30,6 +30,7 @@ from __future__ import annotations
 from .rules import (
     allocation_share,
     blanket_permits,
+    blanket_settled,
     can_raise_differential,
     committed_temperature,
     feedback_failed,
@@ -38,6 +39,9 @@ from .rules import (
     integral_update,
     latency_vote,
     reference_pair,
+    relaxed_element,
+    relaxed_mismatch,
+    relaxed_share,
     relay,
     residual_count,
     sensor_flag,
@@ -361,31 +365,58 @@ def _can_move(j, n, direction, kind, tc_flagged, refs, used_K, ref_max_K, half_b
     return False
 
 
-def observer_test(state, reading_K, predicted_K, settings, time_s):
+def observer_test(state, reading_K, predicted_K, blanket_K, drawing, settings, time_s):
     """The thermocouple check's test of one sample of one run, its states updated in
     place: each zone's residual against the observer's prediction, its counts, the
     latched flag (``rules.sensor_flag``) and whether it is suspect (flagged, or over
     its threshold, or unmoved, at this sample), and the innovation the observer takes
     (zero where suspect: innovation gating).
 
+    The relaxed-blanket test flags a drift the observer's disturbances absorb: where a
+    zone's blanket has relaxed onto its element (settled, ``rules.blanket_settled``: it
+    moved with the zone's reading within ``settle_K`` over a sample, from at most
+    ``max_off_samples`` after its heater stopped), the blanket thermocouple is a second
+    reading of the element. Until ``learn_s`` each relaxed
+    sample adds to the zone's share (``rules.relaxed_share``); after it, a zone whose
+    relaxed blanket is off what its thermocouple and share predict
+    (``rules.relaxed_mismatch``) by more than ``check_K`` at ``persistence`` relaxed
+    samples running is flagged. A flagged zone's relaxed blanket stands in for its
+    thermocouple (``rules.relaxed_element``): the observer keeps measuring the element
+    (a flagged zone is not heated, so its blanket stays relaxed), and the disturbance it
+    learnt while it followed a drift unlearns.
+
     Parameters
     ----------
     state : tuple of ndarray
         ``(residual, residual_max, jump_max, over, flat, previous, flagged, suspect,
-        detected_s, innovation)``, updated: the residual [K] (of the sample before
-        in, of this one out), its largest magnitude so far [K], the largest change of
-        the residual between samples so far [K], the samples running over the
-        threshold and unmoved (int), the reading of the sample before [K], the latched
-        flag and the suspect mark (bool), the flag's time [s], the innovation [K].
+        detected_s, innovation, off, settled, blanket_before, share_sum, share_count,
+        mismatch, mismatch_max)``, updated: the residual [K] (of the sample before in, of this one
+        out), its largest magnitude so far [K], the largest change of the residual
+        between samples so far [K], the samples running over the threshold and
+        unmoved (int), the reading of the sample before [K], the latched flag and the
+        suspect mark (bool), the flag's time [s], the innovation [K]; the samples the
+        heater has drawn nothing, running (int), when the blanket settled in them
+        (int, ``rules.blanket_settled``), the blanket thermocouple of the
+        sample before [K], the sum of the relaxed shares learnt [-] and their number
+        (int), the relaxed samples running over ``check_K`` (int) and the largest
+        ``|mismatch|`` so far [K].
     reading_K : ndarray, shape (2 n,)
         The zone thermocouples' readings [K].
     predicted_K : ndarray, shape (2 n,)
         The observer's prediction at the thermocouples [K].
+    blanket_K : ndarray, shape (2 n,)
+        The blanket thermocouples [K] (NaN: none, the relaxed-blanket test idle).
+    drawing : ndarray of bool, shape (2 n,)
+        The heater power feedback over the last step.
     settings : tuple
         ``(thresholds_K, jumps_K, persistence, flatline_K, flatline_samples,
-        reading_min_K, reading_max_K)`` (:class:`~turbineshell.core.observer.ThermocoupleCheck`).
+        reading_min_K, reading_max_K, check_K, learn_s, min_off_samples,
+        max_off_samples, settle_K, ambient_K)``
+        (:class:`~turbineshell.core.observer.ThermocoupleCheck`; the last six
+        ``ControllerParameters.blanket_check``).
     time_s : float
-        Time of the sample [s], recorded when a thermocouple is flagged.
+        Time of the sample [s], recorded when a thermocouple is flagged; the relaxed
+        shares are learnt while it is at most ``learn_s``.
 
     Returns
     -------
@@ -393,9 +424,11 @@ def observer_test(state, reading_K, predicted_K, settings, time_s):
         Whether any thermocouple is suspect.
     """
     residual, residual_max, jump_max, over, flat, previous, flagged, suspect, detected_s, \
-        innovation = state
+        innovation, off, settled, blanket_before, share_sum, share_count, mismatch, \
+        mismatch_max = state
     thresholds_K, jumps_K, persistence, flatline_K, flatline_samples, reading_min_K, \
-        reading_max_K = settings
+        reading_max_K, check_K, learn_s, min_off_samples, max_off_samples, settle_K, \
+        ambient_K = settings
     any_suspect = False
     for z in range(len(reading_K)):
         reading = reading_K[z]
@@ -404,9 +437,25 @@ def observer_test(state, reading_K, predicted_K, settings, time_s):
         jump_max[z] = max(jump_max[z], abs(e - residual[z]))
         over[z] = residual_count(over[z], e, thresholds_K[z])
         flat[z] = flatline_count(flat[z], reading, previous[z], flatline_K)
+        # the blanket against its element: a relaxed blanket cools with it
+        moved = abs((blanket_K[z] - blanket_before[z]) - (reading - previous[z]))
         previous[z] = reading
         flag = sensor_flag(flagged[z], over[z], persistence, e, residual[z], jumps_K[z],
                            flat[z], flatline_samples, reading, reading_min_K, reading_max_K)
+        off[z] = 0 if drawing[z] else off[z] + 1
+        settled[z] = blanket_settled(settled[z], off[z], moved, min_off_samples, settle_K)
+        blanket_before[z] = blanket_K[z]
+        relaxed = 0 < settled[z] <= max_off_samples
+        if relaxed and not flag:  # the blanket reads the element: a second thermocouple
+            if time_s <= learn_s:
+                share_sum[z] += relaxed_share(reading, blanket_K[z], ambient_K)
+                share_count[z] += 1
+            elif share_count[z] > 0:
+                miss = relaxed_mismatch(reading, blanket_K[z],
+                                        share_sum[z] / share_count[z], ambient_K)
+                mismatch_max[z] = max(mismatch_max[z], abs(miss))
+                mismatch[z] = residual_count(mismatch[z], miss, check_K)
+                flag = mismatch[z] >= persistence
         residual[z] = e
         if flag and not flagged[z]:
             detected_s[z] = time_s
@@ -414,6 +463,9 @@ def observer_test(state, reading_K, predicted_K, settings, time_s):
         doubt = flag or over[z] > 0 or flat[z] > 0
         suspect[z] = doubt
         innovation[z] = 0.0 if doubt else e
+        if flag and relaxed and share_count[z] > 0:  # the blanket reads in its place
+            innovation[z] = relaxed_element(blanket_K[z], share_sum[z] / share_count[z],
+                                            ambient_K) - predicted_K[z]
         any_suspect |= doubt
     return any_suspect
 

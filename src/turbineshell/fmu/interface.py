@@ -64,7 +64,7 @@ FIXED_DURING_RUN = ("sample_period_s", "observer_process_noise_K", "observer_sen
 #: offset in importers).
 CONTROLLER_DIFFERENCES = frozenset({
     "hysteresis_K", "inner_offset_K", "observer_process_noise_K", "observer_sensor_noise_K",
-    "observer_disturbance_K"})
+    "observer_disturbance_K", "flatline_K", "blanket_check_K"})
 
 #: Index sets of :attr:`PortGroup.index`.
 INDEX_SETS: dict[str | None, tuple] = {

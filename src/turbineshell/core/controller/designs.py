@@ -175,6 +175,7 @@ class RobustDesign:
             sensor_check=True,
             observer_disturbance_K=ROBUST_OBSERVER_DISTURBANCE_K,
             jump_threshold_K=ROBUST_JUMP_THRESHOLDS_K,
+            blanket_check_K=ROBUST_BLANKET_CHECK_K,
             prediction_gain=self.prediction_gain,
             allocation_rate_per_s=self.allocation_rate_per_h / 3600.0,
             allocation_proportional=self.allocation_proportional,
@@ -191,6 +192,12 @@ class RobustDesign:
 #: (``python -m orchestration.analysis.sensors observer`` compares 0, 0.001 and 0.003
 #: on the thermocouple rows of campaigns/sensors.toml; docs/sensors.md).
 ROBUST_OBSERVER_DISTURBANCE_K = 0.001
+#: Threshold of the robust controller's relaxed-blanket test [K]: a relaxed blanket
+#: off what its zone thermocouple predicts by more flags that thermocouple (a drift).
+#: ``python -m orchestration.analysis.sensors thresholds`` derives it beside the jump
+#: thresholds: 1.5 x the largest mismatch over the nominal cooldown under component
+#: variability and the campaign's plant-fault rows, rounded up to 0.1 K (docs/sensors.md).
+ROBUST_BLANKET_CHECK_K = 1.0
 #: Jump thresholds of the robust controller's thermocouple check, zone 1 first [K]:
 #: 1.5 x the largest change of a thermocouple's residual between two samples, over its
 #: half, in the nominal study under component variability and the heater and plant

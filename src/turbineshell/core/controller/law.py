@@ -260,7 +260,7 @@ class CascadedController:
         if self.check is not None:
             self.check.retune(cp.residual_threshold_K, cp.residual_persistence,
                               cp.reading_min_K, cp.reading_max_K, cp.flatline_K,
-                              cp.flatline_samples, cp.jump_threshold_K)
+                              cp.flatline_samples, cp.jump_threshold_K, cp.blanket_check)
 
     @property
     def out_of_allocation(self) -> np.ndarray:
@@ -314,7 +314,7 @@ class CascadedController:
         used = t_zone
         if self.check is not None:
             used = self.check.update(t_zone, self.heater_on if drawing is None else drawing,
-                                     time_s)
+                                     time_s, t_blanket_K)
         flagged = self.sensor_flagged
         blanket = t_zone if t_blanket_K is None else np.asarray(t_blanket_K, float)
         feedback = self.heater_on if drawing is None else np.asarray(drawing, bool)
@@ -438,7 +438,8 @@ def thermocouple_check(cp: ControllerParameters, n_runs: int = 1) -> Thermocoupl
                              cp.observer_disturbance_K, cp.ties_end_cells)
     return ThermocoupleCheck(design, cp.residual_threshold_K, cp.residual_persistence,
                              cp.reading_min_K, cp.reading_max_K, n_runs, cp.flatline_K,
-                             cp.flatline_samples, cp.jump_threshold_K, cp.sample_period_s)
+                             cp.flatline_samples, cp.jump_threshold_K, cp.sample_period_s,
+                             cp.blanket_check)
 
 
 def hold_reached(cp: ControllerParameters, t_zone: np.ndarray) -> np.ndarray:

@@ -29,6 +29,15 @@ from ..validation import check_fields, check_int_range, check_range, check_vecto
 
 #: ``blanket_limit_K`` that means "no over-temperature cutout" [K].
 BLANKET_LIMIT_OFF_K = 1.0e4
+#: The relaxed-blanket test (``ControllerParameters.blanket_check``): a blanket has
+#: relaxed onto its element when it settled (moved by less than BLANKET_SETTLE_K [K]
+#: against the zone's reading over one sample) at least BLANKET_RELAX_S and at most
+#: BLANKET_RELAX_MAX_S after its heater stopped [s]: a healthy blanket (time constant
+#: ``C_b / G_c``, 90 s) settles minutes after a pulse, one behind an air gap (30 min)
+#: later.
+BLANKET_RELAX_S = 300.0
+BLANKET_RELAX_MAX_S = 900.0
+BLANKET_SETTLE_K = 0.2
 MODE_NAMES = {"off": MODE_OFF, "inner": MODE_INNER, "full": MODE_FULL}
 
 
@@ -127,6 +136,13 @@ class ControllerParameters:
         A zone reading that moves by no more than this between samples [K] ...
     flatline_samples : int
         ... for this many samples running is frozen, and flagged [-].
+    blanket_check_K : float
+        Relaxed blanket off its zone's reading by more flags the zone's thermocouple [K].
+        At ``residual_persistence`` relaxed samples running (a drift; 1000 never acts;
+        with ``sensor_check``; :func:`~turbineshell.core.sample.observer_test`).
+    blanket_learn_s : float
+        Until this time relaxed blankets teach each zone its loss share [s].
+        The relaxed-blanket test compares from then on (``rules.relaxed_share``).
     prediction_gain : float
         How much of the heat each blanket holds above (or below) its element the
         outer loop's proportional part counts as already in the element [-]
@@ -211,6 +227,8 @@ class ControllerParameters:
     reading_max_K: float = 1400.0
     flatline_K: float = 0.0
     flatline_samples: int = 10
+    blanket_check_K: float = 1000.0
+    blanket_learn_s: float = 7200.0
     prediction_gain: float = 0.0
     latency_compensation: bool = False
     end_cell_inference: bool = False
@@ -241,6 +259,8 @@ class ControllerParameters:
         "reading_min_K": (0.0, 2000.0),
         "reading_max_K": (0.0, 2000.0),
         "flatline_K": (0.0, 100.0),
+        "blanket_check_K": (0.0, 1000.0),
+        "blanket_learn_s": (0.0, 1.0e7),
         "prediction_gain": (0.0, 10.0),
         "allocation_rate_per_s": (0.0, 1.0),
         "allocation_proportional": (0.0, 100.0),
@@ -422,6 +442,18 @@ class ControllerParameters:
         return (self.allocation_rate_per_s, self.allocation_proportional,
                 self.allocation_prediction_gain, self.allocation_min_zones_out,
                 self.allocation_map)
+
+    @property
+    def blanket_check(self) -> tuple[float, float, int, int, float, float]:
+        """``(check_K, learn_s, min_off_samples, max_off_samples, settle_K, ambient_K)``
+        of the relaxed-blanket test (:func:`~turbineshell.core.sample.observer_test`): the
+        mismatch that counts [K], the end of the learning [s], the samples off within
+        which a blanket must settle to count as relaxed (:data:`BLANKET_RELAX_S`,
+        :data:`BLANKET_RELAX_MAX_S`) [-], :data:`BLANKET_SETTLE_K` [K] and ambient [K]."""
+        low = max(1, math.ceil(BLANKET_RELAX_S / self.sample_period_s - 1e-9))
+        high = max(low, math.floor(BLANKET_RELAX_MAX_S / self.sample_period_s + 1e-9))
+        return (self.blanket_check_K, self.blanket_learn_s, low, high, BLANKET_SETTLE_K,
+                self.ambient_K)
 
     @cached_property
     def blanket_heat(self) -> tuple[tuple[float, float], float, tuple[float, float], float]:
