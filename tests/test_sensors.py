@@ -293,3 +293,23 @@ def test_sensor_rows_key_their_onset_and_keep_old_keys():
     assert len(scenario_key(late, 3)) == 5
     assert variability(1, 1, 20, key=scenario_key(row, 0)) != variability(
         1, 1, 20, key=scenario_key(StudyRow("b", "tc_bias", k=1, factor=-5.0), 0))
+
+
+@pytest.mark.slow
+def test_the_held_out_false_alarm_count_through_the_kernel(capsys):
+    """``sensors false-alarms --kernel``: the held-out nominal draws through the compiled
+    kernel, flags and latched heater faults counted (none on these draws)."""
+    from orchestration.analysis import sensors
+
+    assert sensors.main(["false-alarms", "--kernel", "--draws", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "3 variability draws (seed 20261215)" in out
+    assert "false alarms: 0 thermocouples flagged, 0 heater faults latched" in out
+
+
+def test_the_false_alarm_command_rejects_no_draws(capsys):
+    from orchestration.analysis import sensors
+
+    with pytest.raises(SystemExit) as err:
+        sensors.main(["false-alarms", "--kernel", "--draws", "0"])
+    assert err.value.code == 2 and "--draws 0 must be >= 1" in capsys.readouterr().err

@@ -14,9 +14,12 @@
     :data:`turbineshell.core.controller.ROBUST_JUMP_THRESHOLDS_K` or
     :data:`~turbineshell.core.controller.designs.ROBUST_BLANKET_CHECK_K` differs.
 
-``python -m orchestration.analysis.sensors false-alarms [--draws 1000] [--seed S]``
+``python -m orchestration.analysis.sensors false-alarms [--draws 1000] [--seed S] [--kernel]``
     counts the thermocouples the robust controller flags in nominal cooldowns under
-    variability draws it was *not* tuned on (another seed): the false-alarm rate.
+    variability draws it was *not* tuned on (another seed): the false-alarm rate; with
+    ``--kernel`` the same draws through the compiled kernel, the flags and the latched
+    heater faults only (minutes instead of most of an hour; the kernel keeps no
+    residual jumps or mismatches, so no margins).
 
 ``python -m orchestration.analysis.sensors observer [--q 0 0.001 0.003]``
     runs the rows of ``campaigns/sensors.toml`` through the compiled kernel with the
@@ -157,7 +160,29 @@ def _thresholds(args) -> int:
     return status
 
 
+def _false_alarms_kernel(args) -> int:
+    from turbineshell.batch import simulate_batch
+
+    start = time.perf_counter()
+    params, profile = preset()
+    cp = controller_preset("robust", params)
+    key = scenario_key(NOMINAL_ROW, 0)
+    flagged = latched = 0
+    for first in range(1, args.draws + 1, BATCH):
+        conditions = [variability(args.seed, d, params.n_zones, key=key)
+                      for d in range(first, min(first + BATCH, args.draws + 1))]
+        summary, _ = simulate_batch(params, profile, cp, conditions)
+        flagged += int(np.isfinite(summary.sensor_time_s).sum())
+        latched += int((summary.fault_kind != 0).sum())
+    print(f"held-out nominal study through the kernel: {args.draws} variability draws "
+          f"(seed {args.seed}), {time.perf_counter() - start:.1f} s")
+    print(f"false alarms: {flagged} thermocouples flagged, {latched} heater faults latched")
+    return 0
+
+
 def _false_alarms(args) -> int:
+    if args.kernel:
+        return _false_alarms_kernel(args)
     start = time.perf_counter()
     summaries = list(nominal_runs(args.draws, seed=args.seed))
     flagged = ~np.isnan(np.concatenate([s.sensor_time_s for s in summaries], axis=1))
@@ -220,6 +245,8 @@ def main(argv=None) -> int:
     fa.add_argument("--draws", type=int, default=1000, help="draws (default 1000)")
     fa.add_argument("--seed", type=int, default=HELD_OUT_SEED,
                     help=f"seed of the draws (default {HELD_OUT_SEED})")
+    fa.add_argument("--kernel", action="store_true",
+                    help="run the draws through the compiled kernel (flags only, no margins)")
     ob = sub.add_parser("observer", help="the thermocouple rows for several observer "
                                          "disturbance noises")
     ob.add_argument("--campaign", default="campaigns/sensors.toml")
@@ -235,7 +262,9 @@ def main(argv=None) -> int:
             parser.error(str(err))
     if args.draws < 1:
         parser.error(f"--draws {args.draws} must be >= 1")
-    return _thresholds(args) if args.command == "thresholds" else _false_alarms(args)
+    if args.command == "thresholds":
+        return _thresholds(args)
+    return _false_alarms(args)
 
 
 if __name__ == "__main__":

@@ -197,7 +197,7 @@ ROBUST_OBSERVER_DISTURBANCE_K = 0.001
 #: ``python -m orchestration.analysis.sensors thresholds`` derives it beside the jump
 #: thresholds: 1.5 x the largest mismatch over the nominal cooldown under component
 #: variability and the campaign's plant-fault rows, rounded up to 0.1 K (docs/sensors.md).
-ROBUST_BLANKET_CHECK_K = 1.0
+ROBUST_BLANKET_CHECK_K = 1.3
 #: Jump thresholds of the robust controller's thermocouple check, zone 1 first [K]:
 #: 1.5 x the largest change of a thermocouple's residual between two samples, over its
 #: half, in the nominal study under component variability and the heater and plant
