@@ -63,6 +63,7 @@ class CascadedShellController(GuardedSlave):
         "_seen", "ctrl.cooled_to", "ctrl.base", "ctrl.detection_time_s",
         "ctrl.previous_reading_K",
         "ctrl.check.previous_K", "ctrl.check.detection_time_s", "ctrl.check._last_time_s",
+        "ctrl.check.blanket_before_K",  # NaN before the first sample, as previous_K
     })
 
     def __init__(self, **kwargs):
