@@ -98,7 +98,8 @@ def _out_folder(text: str) -> Path:
 
 
 #: Options whose value may start with '-' (argparse would read "-5h" as an option).
-_SIGNED_VALUE_OPTIONS = ("--duration", "--step", "--gain", "--inner-offset", "--hold")
+_SIGNED_VALUE_OPTIONS = ("--duration", "--step", "--gain", "--inner-offset", "--hold", "--noise",
+                         "--resolution")
 
 
 def _join_signed_values(argv: list[str]) -> list[str]:
@@ -125,6 +126,14 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(
             f"{_shown(text)} is too large: at most the number of steps of the run")
     return int(significant)
+
+
+def _seed(text: str) -> int:
+    digits = text.strip()
+    if not re.fullmatch(r"[0-9]{1,19}", digits, re.ASCII) or int(digits) >= 2 ** 63:
+        raise argparse.ArgumentTypeError(
+            f"{_shown(text)} is not a seed: a whole number 0..2**63-1 (ASCII digits)")
+    return int(digits)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -167,6 +176,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help="fixed upper-minus-lower reference offset of --mode inner [K]")
     parser.add_argument("--hold", type=_temperature, default=None, metavar="TEMP",
                         help="minimum hold temperature, e.g. 300C (default 300C)")
+    parser.add_argument("--noise", type=_finite, default=0.0, metavar="K",
+                        help="thermocouple noise, standard deviation in K on every zone and "
+                             "blanket reading (default 0: exact readings)")
+    parser.add_argument("--resolution", type=_finite, default=0.0, metavar="K",
+                        help="transmitter quantisation step in K (default 0: none)")
+    parser.add_argument("--seed", type=_seed, default=0, metavar="N",
+                        help="seed of the noise stream, 0..2**63-1 (default 0)")
     parser.add_argument("--out", type=_out_folder, default=None, metavar="DIR",
                         help="output folder (default results/<controller>_<mode>_<faults>, "
                              "then each changed setting, e.g. _duration-48h_gain-30); one "

@@ -16,7 +16,7 @@ from turbineshell.core.controller import (
     ControllerParameters,
     controller_preset,
 )
-from turbineshell.core.controller.parameters import MODE_OFF
+from turbineshell.core.controller.parameters import BLANKET_LIMIT_OFF_K, MODE_OFF
 from turbineshell.core.limits import (
     NoSchedule,
     block_system,
@@ -25,6 +25,10 @@ from turbineshell.core.limits import (
     station_rows,
 )
 from turbineshell.core.thermal import ThermalModel
+
+# The controllers here read held synthetic blankets, which do not rise when heated: the
+# cutout is off (its fail-safe would read them as failed thermocouples, FAULT_BLANKET).
+HELD = dict(sensor_check=False, blanket_limit_K=BLANKET_LIMIT_OFF_K)
 
 HOUR = 3600.0
 #: The mid-span loop under lost authority as the design study tries it (the study
@@ -50,7 +54,7 @@ def test_a_latched_fault_hands_the_outer_loop_to_the_midspan():
     station's leverage on the mid-span (zero at the stations that cannot move), and
     moves the mid-span estimate by the gain times its error (the thermocouple check
     off, the blankets at their zones' temperatures: the committed are the readings)."""
-    cp = controller_preset(sensor_check=False, **MIDSPAN_LOOP)
+    cp = controller_preset(**HELD, **MIDSPAN_LOOP)
     n = cp.n_zones_per_half
     ctrl = CascadedController(cp)
     t = np.full((2 * n, 1), 600.0)
@@ -107,8 +111,8 @@ def test_the_loop_takes_over_from_the_set_number_of_zones_out():
     temperatures are the readings)."""
     loop = dict(allocation_rate_per_s=40.0 / 3600.0, allocation_proportional=4.0,
                 allocation_station_weight=0.1, allocation_min_zones_out=2)
-    cp = controller_preset(sensor_check=False, **loop)
-    station = controller_preset(sensor_check=False)
+    cp = controller_preset(**HELD, **loop)
+    station = controller_preset(**HELD)
     n = cp.n_zones_per_half
     one, _, _ = _latch(cp, [14])
     alone, _, _ = _latch(station, [14])
@@ -139,7 +143,7 @@ def test_each_loop_counts_the_blankets_heat_by_its_own_gain():
     ``prediction_gain`` alone."""
     loop = dict(allocation_rate_per_s=40.0 / 3600.0, allocation_proportional=4.0,
                 allocation_station_weight=0.1, allocation_min_zones_out=2,
-                sensor_check=False)
+                **HELD)
     n = 10
     t = np.full((2 * n, 1), 600.0)
     t[:n] += 3.0

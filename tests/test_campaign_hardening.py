@@ -582,3 +582,20 @@ def test_help_lists_the_exit_statuses(tmp_path, command):
     if command in ([], ["run"]):
         assert "130 / 143 interrupted" in text
         assert "unreachable or malformed --scheduler" in text
+
+
+def test_a_campaigns_transmitters_bind_its_store_and_are_checked(tmp_path):
+    """``noise_K`` / ``resolution_K`` (or the options): in the definition a store is bound
+    to only when set (older stores still match), refused naming the key outside 0..10 K."""
+    toml = write_toml(tmp_path / "noisy.toml", {**HEAD, "noise_K": 0.1}, [ROW])
+    noisy = load_campaign(toml)
+    assert (noisy.noise_K, noisy.resolution_K) == (0.1, 0.0)
+    assert '"noise_K": 0.1' in noisy.to_json()
+    quiet = load_campaign(toml, noise_K=0.0)
+    assert "noise_K" not in quiet.to_json()
+    assert load_campaign(toml, resolution_K=0.1).resolution_K == 0.1
+    for head, needle in (({**HEAD, "noise_K": -1.0}, "noise_K = -1 K"),
+                         ({**HEAD, "resolution_K": 11}, "resolution_K = 11 K"),
+                         ({**HEAD, "noise_K": "0.1"}, "noise_K = '0.1' is not a finite")):
+        with pytest.raises(CampaignError, match=needle):
+            load_campaign(write_toml(tmp_path / "bad.toml", head, [ROW]))

@@ -117,6 +117,11 @@ BAD_ARGUMENTS = {
     "gain negative": (["--gain", "-5"], ["--gain -5", "negative", ">= 0"]),
     "too many steps": (["--step", "1s", "--duration", "1000d"],
                        ["--duration", "8.64e+07 steps", "at most 1200000"]),
+    "noise negative": (["--noise=-0.1"], ["--noise", "sigma_K = -0.1", "[0, 10]"]),
+    "resolution too coarse": (["--resolution", "20"],
+                              ["--resolution", "resolution_K = 20.0", "[0, 10]"]),
+    "seed not whole": (["--seed", "1.5"], ["--seed", "'1.5'", "0..2**63-1"]),
+    "blanket fault kind": (["--fault", "btc_bias:7"], ["'btc_bias:7'", "KELVIN"]),
 }
 
 

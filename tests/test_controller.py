@@ -8,6 +8,7 @@ import pytest
 from turbineshell.core import PlantConditions, preset, rules
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import (
+    BLANKET_LIMIT_OFF_K,
     MODE_FULL,
     MODE_INNER,
     MODE_OFF,
@@ -144,8 +145,10 @@ def test_robust_controller_latches_a_failed_heater_and_hands_over_its_station():
     check off: these held synthetic readings contradict its observer; test_sensors.py.
     The blankets at their zones' temperatures hold no heat the correction counts. The
     station-by-station loop throughout: test_allocation.py has the mid-span loop that
-    takes over a latched fault.)"""
-    cp = controller_preset(sensor_check=False, allocation_rate_per_s=0.0)
+    takes over a latched fault. The cutout off: its fail-safe would read these held
+    blankets, which do not rise when heated, as failed thermocouples.)"""
+    cp = controller_preset(sensor_check=False, allocation_rate_per_s=0.0,
+                           blanket_limit_K=BLANKET_LIMIT_OFF_K)
     ctrl = CascadedController(cp)
     t = np.full((20, 1), 600.0)
     t[14] = 540.0  # zone 15 cold: its relay closes
@@ -165,7 +168,9 @@ def test_robust_controller_latches_a_failed_heater_and_hands_over_its_station():
 
 def test_robust_controller_isolates_a_stuck_relay_and_cuts_out_a_hot_blanket():
     """A welded relay is latched stuck closed and isolated; a blanket at its cutout holds
-    its heater off (the thermocouple check off, as above)."""
+    its heater off (the thermocouple check off, as above). A heated blanket rises
+    (83 K in a sample, the cutout's fail-safe expects it), the others stay at their
+    zones' temperatures."""
     cp = controller_preset(sensor_check=False)
     ctrl = CascadedController(cp)
     t = np.full((20, 1), 700.0)  # hot: every relay off
@@ -177,6 +182,8 @@ def test_robust_controller_isolates_a_stuck_relay_and_cuts_out_a_hot_blanket():
                            time_s=time_s)
         drawing = cmd.copy()
         drawing[6] = not ctrl.isolate[6, 0]  # welded, until its contactor opens
+        blanket = np.where(drawing, t + 83.0, t)
+    assert (ctrl.fault_kind[:, 0] != 2).sum() == 19 and not (ctrl.fault_kind == 3).any()
     assert ctrl.fault_kind[6, 0] == 2 and ctrl.isolate[:, 0].tolist() == [False] * 6 + [
         True] + [False] * 13
     assert ctrl.detection_time_s[6, 0] == 0.0  # off since the start, drawing at the first

@@ -46,6 +46,9 @@ VALID = {
                                                    SO(4, 2, 0.0, 0.0, 3600.0)]),
     "tc_bias:15:-5": ("tc_bias", (15,), -5.0, [SO(15, 3, -5.0, 0.0, 0.0)]),
     "tc_drift:2:1.8@2h": ("tc_drift", (2,), 1.8, [SO(2, 3, 0.0, 0.0005, 7200.0)]),
+    "btc_open:7": ("btc_open", (7,), None, [SO(7, 1, 0.0, 0.0, 0.0, True)]),
+    "btc_stuck:12@5h": ("btc_stuck", (12,), None, [SO(12, 2, 0.0, 0.0, 18000.0, True)]),
+    "btc_bias:3:-30": ("btc_bias", (3,), -30.0, [SO(3, 3, -30.0, 0.0, 0.0, True)]),
 }
 
 
@@ -326,6 +329,7 @@ def test_a_zone_takes_at_most_one_heater_fault_and_the_message_names_both(specs,
     (["tc_open:7", "tc_stuck:7@5h"], "T_zone_7"),
     (["tc_bias:7:5", "tc_drift:7:1@2h"], "T_zone_7"),
     (["airgap:4", "airgap:4:2@10h"], "contact_resistance_factor_4"),
+    (["btc_open:4", "btc_bias:4:-30@10h"], "T_blanket_4"),
 ])
 def test_one_thermocouple_and_one_air_gap_fault_per_zone(specs, variable):
     with pytest.raises(FaultSpecError, match=variable) as info:
@@ -339,6 +343,7 @@ def test_one_thermocouple_and_one_air_gap_fault_per_zone(specs, variable):
     ["stuck_off:7", "tc_bias:7:5", "airgap:7:3"],
     ["failed:7", "stuck_on:8"],
     ["tc_stuck:3@1h", "tc_drift:4:0.5"],
+    ["tc_drift:7:0.5", "btc_bias:7:-30", "airgap:7", "stuck_on:7"],
     ["loss_lower:6", "loss_upper:2", "failed:15"],
 ])
 def test_faults_of_different_devices_or_zones_combine(specs):

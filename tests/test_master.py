@@ -12,6 +12,7 @@ from orchestration.interop.fmus import ensure_built
 from turbineshell.core import ShellParameters, preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import MODE_FULL, MODE_INNER, controller_preset
+from turbineshell.core.sensors import SensorNoise
 from turbineshell.faults import parse_faults, to_core
 from turbineshell.fmu.build import validate
 
@@ -230,8 +231,10 @@ def test_jacobi_cosimulation_equals_in_process_jacobi_loop(fmus, controller):
 def test_cosimulation_equals_in_process_loop_for_thermocouple_faults(fmus, controller):
     """Thermocouple faults of every kind, injected between the plant and the estimator
     and controller FMUs by the master: the same commands, temperatures, estimates and
-    flagged thermocouples (with their detection times) as the in-process loop."""
-    specs = ["tc_open:7@2h", "tc_bias:12:6@5h", "tc_stuck:3@1h", "tc_drift:15:3@4h"]
+    flagged thermocouples (with their detection times) as the in-process loop; blanket
+    thermocouple faults (the cutout's reading) alike, latched as FAULT_BLANKET."""
+    specs = ["tc_open:7@2h", "tc_bias:12:6@5h", "tc_stuck:3@1h", "tc_drift:15:3@4h",
+             "btc_bias:5:-30@3h", "btc_stuck:18@2h", "btc_open:9@6h"]
     result, summary, traj = _compare(fmus, specs, 12.0, controller=controller)
     np.testing.assert_array_equal(result.heater_command[..., 0][:-1],
                                   traj.heater_command[:-1, :, 0])
@@ -241,10 +244,15 @@ def test_cosimulation_equals_in_process_loop_for_thermocouple_faults(fmus, contr
     # NaN where never, in both (the master converts the FMU's -1)
     np.testing.assert_array_equal(result.sensor_time_s[..., 0], summary.sensor_time_s[:, 0])
     flagged = np.nan_to_num(summary.sensor_time_s[:, 0], nan=-1.0)
-    if controller == "robust":  # open, bias, stuck and (the relaxed blanket) drift
-        assert sorted(np.flatnonzero(flagged >= 0) + 1) == [3, 7, 12, 15]
+    np.testing.assert_array_equal(result.fault_kind[..., 0], summary.fault_kind[:, 0])
+    if controller == "robust":  # open, bias, stuck and (the relaxed blanket) drift, and
+        # zone 5 whose blanket reads 30 K low (the pair disagree: watched 16 h before the
+        # blanket is blamed, past this run)
+        assert sorted(np.flatnonzero(flagged >= 0) + 1) == [3, 5, 7, 12, 15]
+        # the blanket thermocouples latched: frozen, open
+        assert sorted(np.flatnonzero(summary.fault_kind[:, 0] == 3) + 1) == [9, 18]
     else:
-        assert (flagged < 0).all()
+        assert (flagged < 0).all() and not summary.fault_kind.any()
 
 
 def test_controller_fmu_refuses_a_new_observer_during_a_run(fmus):
@@ -262,3 +270,27 @@ def test_controller_fmu_refuses_a_new_observer_during_a_run(fmus):
         ctrl.set_values({"observer_process_noise_K": 0.01, "tc_jump_3": 5.0})
         ctrl.do_step(60.0, 60.0)
         assert ctrl.get_values(["tc_fault_time_3"])["tc_fault_time_3"] == -1.0
+
+
+@pytest.mark.parametrize("scheme", ["gauss-seidel", "jacobi"])
+def test_cosimulation_equals_in_process_loop_with_noise(fmus, scheme):
+    """Noisy, quantised thermocouples (0.2 K, 0.1 K steps, one seed): the master draws
+    what the in-process loop draws, so the commands, temperatures, latches and flags stay
+    equal through the FMUs, in both exchange orders."""
+    specs = ["tc_drift:15:3@2h", "btc_stuck:4@1h"]
+    noise = SensorNoise(0.2, 0.1, seeds=(2026,))
+    cp = controller_preset("robust")
+    faults = parse_faults(specs)
+    result = run_cosimulation(fmus, duration_s=6 * 3600.0, dt_s=60.0,
+                              controller_parameters=controller_fmu_parameters(cp),
+                              faults=faults, record_every=1, scheme=scheme, noise=noise)
+    p, profile = preset()
+    summary, traj = simulate(p, profile, cp, duration_s=6 * 3600.0, dt_s=60.0,
+                             record_every=1, scheme=scheme, noise=noise,
+                             **to_core(faults, 60.0))
+    np.testing.assert_array_equal(result.heater_command[..., 0][:-1],
+                                  traj.heater_command[:-1, :, 0])
+    np.testing.assert_allclose(result.shell_K[..., 0], traj.shell_K[:, :, 0], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(result.fault_kind[..., 0], summary.fault_kind[:, 0])
+    np.testing.assert_array_equal(result.sensor_time_s[..., 0], summary.sensor_time_s[:, 0])
+    assert summary.fault_kind[3, 0] == 3 and summary.sensor_time_s[14, 0] > 2 * 3600.0

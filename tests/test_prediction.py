@@ -7,8 +7,16 @@ import numpy as np
 import pytest
 
 from turbineshell.core import HotShutdownProfile, ShellParameters, ThermalModel, rules
-from turbineshell.core.controller import CascadedController, controller_preset
+from turbineshell.core.controller import (
+    BLANKET_LIMIT_OFF_K,
+    CascadedController,
+    controller_preset,
+)
 from turbineshell.core.deflection import DeflectionModel
+
+# The controllers here read held synthetic blankets, which do not rise when heated: the
+# cutout is off (its fail-safe would read them as failed thermocouples, FAULT_BLANKET).
+HELD = dict(sensor_check=False, blanket_limit_K=BLANKET_LIMIT_OFF_K)
 
 
 def test_committed_temperature_counts_the_blanket_heat_within_its_bound():
@@ -124,7 +132,7 @@ def test_one_sample_ahead_is_where_the_plant_takes_the_element(zone, heated):
 def _gauss_seidel_and_jacobi_feedback(latency: int, samples: int = 6):
     """Drive a controller whose zone 15 relay switches every sample, its power feedback
     following the command of the last sample (latency 0) or of the one before (1)."""
-    ctrl = CascadedController(controller_preset(sensor_check=False))
+    ctrl = CascadedController(controller_preset(**HELD))
     t = np.full((20, 1), 600.0)
     commands = [np.zeros((20, 1), bool), np.zeros((20, 1), bool)]
     for k in range(samples):
@@ -146,7 +154,7 @@ def test_a_late_controller_counts_the_pulse_still_to_come():
     """Learned one step late, a relay held on acts on its reading plus one pulse: a zone
     just under its reference's band opens a sample earlier than without compensation."""
     def last_command(compensating):
-        cp = controller_preset(sensor_check=False, latency_compensation=compensating)
+        cp = controller_preset(**HELD, latency_compensation=compensating)
         ctrl = CascadedController(cp)
         ctrl.latency_votes[:] = -5  # learned: one step late
         ctrl.heater_on[14] = True  # zone 15 held on; its pulse of this step is still to come
@@ -173,7 +181,7 @@ def test_an_estimate_of_the_last_samples_readings_is_brought_to_this_ones():
     now = before.copy()
     now[:10] += 3.0  # the upper half warmed: a hog since the estimate was made
     for compensating in (True, False):
-        cp = controller_preset(sensor_check=False, latency_compensation=compensating,
+        cp = controller_preset(**HELD, latency_compensation=compensating,
                                prediction_gain=0.0)
         late, current = CascadedController(cp), CascadedController(cp)
         for ctrl, second in ((late, estimate @ before), (current, estimate @ now)):

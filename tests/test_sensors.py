@@ -17,6 +17,7 @@ from orchestration.case.baseline import uncontrolled_baseline
 from turbineshell.core import PlantConditions, preset, rules
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import (
+    FAULT_BLANKET,
     ROBUST_JUMP_THRESHOLDS_K,
     ControllerParameters,
     controller_preset,
@@ -29,11 +30,13 @@ from turbineshell.core.sensors import (
     TC_OPEN_READING_K,
     TC_STUCK,
     SensorFaults,
+    SensorNoise,
     Thermocouples,
 )
 from turbineshell.faults import (
     FaultSpecError,
     SensorOverride,
+    compile_schedule,
     format_fault,
     parse_fault,
     parse_faults,
@@ -106,8 +109,23 @@ def test_the_reading_rule_by_hand():
 def test_a_stuck_thermocouple_freezes_at_its_onset_step():
     faults = sensor_faults([SensorOverride(2, TC_STUCK, onset_s=120.0)], 60.0, n_zones=4)
     tc = Thermocouples(faults, 60.0)
-    readings = [tc.read(np.full((4, 1), 700.0 - k), k)[1, 0] for k in range(5)]
+    readings = [tc.read(np.full((8, 1), 700.0 - k), k)[1, 0] for k in range(5)]
     assert readings == [700.0, 699.0, 698.0, 698.0, 698.0]
+
+
+def test_a_blanket_thermocouple_fault_changes_the_blanket_reading_only():
+    """The batch's rows: the zone thermocouples, then the blankets'; a blanket
+    thermocouple stuck at 2 min freezes its blanket's reading, not its zone's."""
+    faults = sensor_faults([SensorOverride(2, TC_STUCK, onset_s=120.0, blanket=True)], 60.0,
+                           n_zones=4)
+    assert faults.mode.shape == (8, 1) and faults.blanket_mode[1, 0] == TC_STUCK
+    assert not faults.zone_mode.any()
+    tc = Thermocouples(faults, 60.0)
+    zone, blanket = zip(*(tc.read_zones(np.full((4, 1), 700.0 - k), np.full((4, 1), 800.0 - k),
+                                        k) for k in range(5)), strict=True)
+    assert [z[1, 0] for z in zone] == [700.0, 699.0, 698.0, 697.0, 696.0]
+    assert [b[1, 0] for b in blanket] == [800.0, 799.0, 798.0, 798.0, 798.0]
+    assert [b[0, 0] for b in blanket] == [800.0, 799.0, 798.0, 797.0, 796.0]
 
 
 def test_sensor_faults_refuse_bad_arrays():
@@ -259,9 +277,13 @@ def _sensor_scenarios():
             StudyRow("stuck", "tc_stuck", k=1, onset_s=3600.0),
             StudyRow("drift", "tc_drift", k=1, factor=3.0, onset_s=3600.0),
             StudyRow("pair", "tc_open", k=2, onset_s=3 * 3600.0),
-            StudyRow("nominal", "nominal")]
+            StudyRow("nominal", "nominal"),
+            StudyRow("blanket open", "btc_open", k=1, onset_s=3 * 3600.0),
+            StudyRow("blanket stuck", "btc_stuck", k=1, onset_s=2 * 3600.0),
+            StudyRow("blanket bias", "btc_bias", k=1, factor=-30.0, onset_s=3 * 3600.0)]
     return [(rows[0], 6, 1), (rows[1], 14, 2), (rows[2], 2, 1), (rows[3], 9, 1),
-            (rows[4], 40, 1), (rows[5], 0, 3)]
+            (rows[4], 40, 1), (rows[5], 0, 3), (rows[6], 4, 1), (rows[7], 16, 1),
+            (rows[8], 4, 2)]
 
 
 @pytest.mark.parametrize("controller", ["robust", "paper"])
@@ -278,10 +300,15 @@ def test_the_kernel_equals_the_loop_for_sensor_faults(controller):
     np.testing.assert_array_equal(np.nan_to_num(kernel["tc_first_detection_s"], nan=-1),
                                   np.nan_to_num(loop["tc_first_detection_s"], nan=-1))
     np.testing.assert_allclose(kernel["mid_max_m"], loop["mid_max_m"], rtol=0, atol=1e-12)
-    if controller == "robust":  # every faulty thermocouple flagged, the drift's too
-        np.testing.assert_array_equal(loop["tc_flagged"], [1, 1, 1, 1, 2, 0])
+    np.testing.assert_array_equal(kernel["false_alarms"], loop["false_alarms"])
+    if controller == "robust":  # every faulty thermocouple flagged, the drift's and the
+        # blankets' too (FAULT_BLANKET, their expected latch: no false alarm); the biased
+        # blanket by its pair's disagreement (blamed only after a 16 h watch, past the run)
+        np.testing.assert_array_equal(loop["tc_flagged"], [1, 1, 1, 1, 2, 0, 1, 1, 1])
+        assert not loop["tc_false_alarms"].any() and not loop["false_alarms"].any()
     else:
         assert not loop["tc_flagged"].any()
+        np.testing.assert_array_equal(loop["tc_missed"], [1, 1, 1, 1, 2, 0, 1, 1, 1])
 
 
 def test_sensor_rows_key_their_onset_and_keep_old_keys():
@@ -313,3 +340,149 @@ def test_the_false_alarm_command_rejects_no_draws(capsys):
     with pytest.raises(SystemExit) as err:
         sensors.main(["false-alarms", "--kernel", "--draws", "0"])
     assert err.value.code == 2 and "--draws 0 must be >= 1" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------- noise and quantisation
+
+def test_the_noise_stream_is_the_same_in_numpy_and_numba():
+    """One draw per (seed, step, thermocouple), whatever the engine: numpy arrays, numpy
+    scalars and the compiled rule give the same bits; the draws have mean 0 and variance 1
+    and are bounded by sqrt(12); another seed, step or channel gives another draw."""
+    import numba
+
+    compiled = numba.njit(rules.noise_normal)
+    seeds, channels = np.arange(6)[None, :], np.arange(40)[:, None]
+    with np.errstate(all="raise"):  # the ufuncs wrap without a warning
+        batch = rules.noise_normal(seeds, 17, channels)
+        one = rules.noise_normal(np.int64(3), 17, 5)
+    loop = np.array([[compiled(s, 17, c) for s in range(6)] for c in range(40)])
+    np.testing.assert_array_equal(batch, loop)
+    assert one == batch[5, 3]
+    many = rules.noise_normal(np.arange(50_000)[None, :], 3, np.arange(4)[:, None])
+    assert abs(many.mean()) < 0.01 and abs(many.std() - 1.0) < 0.01
+    assert np.abs(many).max() <= 12 ** 0.5
+    assert len({batch[5, 3], rules.noise_normal(4, 17, 5), rules.noise_normal(3, 18, 5),
+                rules.noise_normal(3, 17, 6)}) == 4
+
+
+def test_a_transmitter_adds_noise_and_quantises():
+    """``transmitted``: the signal plus sigma times the draw, rounded to the resolution
+    (halves up); a zero resolution leaves it unrounded, a zero sigma adds nothing; an
+    open circuit (full scale) and a stuck output (its frozen reading) pass exactly."""
+    def sent(value, draw, sigma, resolution, mode=0, elapsed=-1.0):
+        return rules.transmitted(value, mode, elapsed, draw, sigma, resolution)
+
+    value = np.array([700.04, 700.06, 700.26, -0.04])
+    np.testing.assert_allclose(sent(value, np.zeros(4), 0.0, 0.1), [700.0, 700.1, 700.3, 0.0],
+                               rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(sent(np.array([0.25, -0.25, 0.2]), np.zeros(3), 0.0, 0.5),
+                                  [0.5, 0.0, 0.0])
+    np.testing.assert_array_equal(sent(value, np.ones(4), 0.0, 0.0), value)
+    np.testing.assert_allclose(sent(value, np.full(4, 2.0), 0.25, 0.0), value + 0.5, rtol=0,
+                               atol=1e-12)
+    mode = np.array([TC_OPEN, TC_STUCK, TC_OFFSET, TC_STUCK])
+    np.testing.assert_allclose(sent(value, np.full(4, 2.0), 0.25, 0.0, mode,
+                                    np.array([0.0, 60.0, 60.0, -60.0])),
+                               [700.04, 700.06, 700.76, 0.46], rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match=r"sigma_K = -1.0 is outside the allowed range"):
+        SensorNoise(-1.0)
+    with pytest.raises(ValueError, match="seeds: -2 is negative"):
+        SensorNoise(0.1, seeds=(-2,))
+
+
+def test_a_stuck_transmitter_repeats_its_noisy_reading():
+    """With noise, a stuck thermocouple freezes at the noisy reading of its onset step and
+    repeats it exactly (what the flatline test looks for); a healthy one keeps moving."""
+    faults = sensor_faults([SensorOverride(2, TC_STUCK, onset_s=120.0)], 60.0, n_zones=4)
+    tc = Thermocouples(faults, 60.0, SensorNoise(0.2, 0.1, seeds=(9,)))
+    readings = np.array([tc.read(np.full((8, 1), 700.0), k)[:2, 0] for k in range(6)])
+    assert len(set(readings[2:, 1])) == 1 and len(set(readings[:3, 1])) > 1
+    assert len(set(readings[:, 0])) > 1
+    np.testing.assert_allclose(readings, 700.0, rtol=0, atol=0.2 * 12 ** 0.5 + 0.05)
+
+
+@pytest.mark.parametrize("controller", ["robust", "paper"])
+def test_the_kernel_equals_the_loop_with_noise(controller):
+    """Noise of 0.2 K and a 0.1 K resolution on every thermocouple, a seed per run: the
+    compiled kernel and the in-process loop make the same relay operations, latches and
+    flags, and the same deflection extremes, with and without a thermocouple fault."""
+    from turbineshell.batch import simulate_batch
+
+    cp = controller_preset(controller)
+    noise = SensorNoise(0.2, 0.1, seeds=(11, 12, 13))
+    specs = [[], ["tc_drift:7:1@2h"], ["btc_bias:5:-30@3h"]]
+    schedules = [compile_schedule(parse_faults(s), 60.0) for s in specs]
+    conditions = [PlantConditions(n_zones=20)] * 3
+    loop = [simulate(PARAMS, PROFILE, cp, duration_s=8 * 3600.0, dt_s=60.0, faults=sch,
+                     noise=SensorNoise(0.2, 0.1, seeds=(seed,)))[0]
+            for sch, seed in zip(schedules, noise.seeds, strict=True)]
+    kernel, _ = simulate_batch(PARAMS, PROFILE, cp, conditions, duration_s=8 * 3600.0,
+                               dt_s=60.0, faults=schedules, noise=noise)
+    for r, one in enumerate(loop):
+        np.testing.assert_array_equal(kernel.relay_operations[:, r], one.relay_operations[:, 0])
+        np.testing.assert_array_equal(kernel.fault_kind[:, r], one.fault_kind[:, 0])
+        np.testing.assert_array_equal(np.nan_to_num(kernel.sensor_time_s[:, r], nan=-1),
+                                      np.nan_to_num(one.sensor_time_s[:, 0], nan=-1))
+        np.testing.assert_allclose(kernel.mid_max_m[r], one.mid_max_m[0], rtol=0, atol=1e-12)
+    quiet, _ = simulate(PARAMS, PROFILE, cp, duration_s=8 * 3600.0, dt_s=60.0)
+    assert not np.array_equal(quiet.relay_operations[:, 0], loop[0].relay_operations[:, 0])
+
+
+# ------------------------------------------------- the blanket thermocouples' fail-safe
+
+def test_an_implausible_blanket_reading_is_caught_by_each_of_its_tests():
+    """``rules.blanket_implausible``: out of range (an open circuit), frozen for the
+    flatline samples, or risen by less than the least rise over a sample its heater
+    has just started; a heated blanket's rise, a frozen one's without a pulse under the
+    count and a held-off heater pass."""
+    def implausible(blanket=700.0, flat=0, started=False, rise=80.0):
+        return bool(rules.blanket_implausible(blanket, 250.0, 1400.0, flat, 10, started, rise,
+                                              20.7))
+
+    assert implausible(blanket=TC_OPEN_READING_K) and implausible(blanket=240.0)
+    assert implausible(flat=10) and not implausible(flat=9)
+    assert implausible(started=True, rise=0.0) and implausible(started=True, rise=20.0)
+    assert not implausible(started=True, rise=62.8) and not implausible(rise=0.0)
+    assert not implausible(started=True, rise=np.nan)  # the first sample: no rise yet
+
+
+@pytest.mark.parametrize("spec, expected_h", [
+    ("btc_open:7@5h", (5.0, 5.0)), ("btc_stuck:7@5h", (5.0, 5.2)),
+    ("btc_bias:16:-300", (2.0, 2.1)), ("btc_bias:15:30", (2.0, 2.1))])
+def test_the_controller_latches_a_blanket_thermocouple_fault(spec, expected_h):
+    """Each blanket thermocouple fault is latched as FAULT_BLANKET on its zone alone, at
+    the onset sample (range), within the flatline samples (frozen) or at the end of the
+    learning (a share no blanket has), its heater then held off; nothing else latched
+    and no zone thermocouple flagged."""
+    cp = controller_preset("robust")
+    summary, traj = simulate(PARAMS, PROFILE, cp, duration_s=8 * 3600.0, dt_s=60.0,
+                             record_every=1, **to_core(parse_faults([spec]), 60.0))
+    zone = parse_fault(spec).zones[0] - 1
+    kinds = summary.fault_kind[:, 0]
+    assert kinds[zone] == FAULT_BLANKET and (np.delete(kinds, zone) == 0).all()
+    detected_h = summary.detection_time_s[zone, 0] / 3600.0
+    assert expected_h[0] <= detected_h <= expected_h[1]
+    assert np.isnan(summary.sensor_time_s[:, 0]).all()
+    after = traj.time_s > summary.detection_time_s[zone, 0] + 60.0
+    assert not traj.heater_on[after, zone, 0].any()
+
+
+def test_the_check_widens_for_the_transmitters_it_is_set_for():
+    """Set for noisy, quantised transmitters the check widens its jump and relaxed-blanket
+    thresholds by the noise's bound on a difference of two readings (2 sqrt(12) sigma +
+    q, the draws being bounded), and lengthens the flatline test so that a live reading
+    repeats that long less than once in 1e9 samples; quantised without noise it is off."""
+    exact = controller_preset("robust")
+    noisy = replace(exact, transmitter_noise_K=0.1, transmitter_resolution_K=0.1)
+    bound = 2 * 12 ** 0.5 * 0.1 + 0.1
+    assert noisy.noise_bound_K == pytest.approx(bound) and exact.noise_bound_K == 0.0
+    np.testing.assert_allclose(np.subtract(noisy.check_jump_threshold_K,
+                                           exact.check_jump_threshold_K), bound)
+    assert noisy.blanket_check[0] == pytest.approx(exact.blanket_check[0] + bound)
+    repeat = 0.1 / (2 * np.pi ** 0.5 * 0.1)
+    n = noisy.check_flatline_samples
+    assert repeat ** (n - 1) < 1e-9 <= repeat ** (n - 2) and exact.check_flatline_samples == 10
+    assert replace(exact, transmitter_resolution_K=0.1).check_flatline_samples == 10_000_000
+    draws = rules.noise_normal(np.arange(200_000), 1, 0) - rules.noise_normal(
+        np.arange(200_000), 2, 0)
+    assert np.abs(draws).max() * 0.1 + 0.1 <= bound  # the bound holds on the stream

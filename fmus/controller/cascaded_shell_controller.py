@@ -61,9 +61,10 @@ class CascadedShellController(GuardedSlave):
     )
     state_nonfinite = frozenset({
         "_seen", "ctrl.cooled_to", "ctrl.base", "ctrl.detection_time_s",
-        "ctrl.previous_reading_K",
+        "ctrl.previous_reading_K", "ctrl.blanket_before_K",
         "ctrl.check.previous_K", "ctrl.check.detection_time_s", "ctrl.check._last_time_s",
         "ctrl.check.blanket_before_K",  # NaN before the first sample, as previous_K
+        "ctrl.check.flag_mismatch_K",  # NaN: not flagged by the relaxed-blanket test
     })
 
     def __init__(self, **kwargs):

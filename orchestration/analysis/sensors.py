@@ -14,7 +14,8 @@
     :data:`turbineshell.core.controller.ROBUST_JUMP_THRESHOLDS_K` or
     :data:`~turbineshell.core.controller.designs.ROBUST_BLANKET_CHECK_K` differs.
 
-``python -m orchestration.analysis.sensors false-alarms [--draws 1000] [--seed S] [--kernel]``
+``python -m orchestration.analysis.sensors false-alarms [--draws 1000] [--seed S] [--kernel]
+[--noise K --resolution K]``
     counts the thermocouples the robust controller flags in nominal cooldowns under
     variability draws it was *not* tuned on (another seed): the false-alarm rate; with
     ``--kernel`` the same draws through the compiled kernel, the flags and the latched
@@ -45,9 +46,11 @@ from turbineshell.core import preset
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import ROBUST_JUMP_THRESHOLDS_K, controller_preset
 from turbineshell.core.controller.designs import ROBUST_BLANKET_CHECK_K
+from turbineshell.core.sensors import SensorNoise
 from turbineshell.scenarios import (
     NOMINAL_ROW,
     all_combinations,
+    noise_seed,
     scenario,
     scenario_key,
     variability,
@@ -165,17 +168,22 @@ def _false_alarms_kernel(args) -> int:
 
     start = time.perf_counter()
     params, profile = preset()
-    cp = controller_preset("robust", params)
+    cp = controller_preset("robust", params, transmitter_noise_K=args.noise,
+                           transmitter_resolution_K=args.resolution)
     key = scenario_key(NOMINAL_ROW, 0)
     flagged = latched = 0
     for first in range(1, args.draws + 1, BATCH):
-        conditions = [variability(args.seed, d, params.n_zones, key=key)
-                      for d in range(first, min(first + BATCH, args.draws + 1))]
-        summary, _ = simulate_batch(params, profile, cp, conditions)
+        draws = range(first, min(first + BATCH, args.draws + 1))
+        conditions = [variability(args.seed, d, params.n_zones, key=key) for d in draws]
+        noise = SensorNoise(args.noise, args.resolution,
+                            seeds=[noise_seed(args.seed, key, d) for d in draws])
+        summary, _ = simulate_batch(params, profile, cp, conditions, noise=noise)
         flagged += int(np.isfinite(summary.sensor_time_s).sum())
         latched += int((summary.fault_kind != 0).sum())
+    transmitters = (f", noise {args.noise:g} K, resolution {args.resolution:g} K"
+                    if args.noise or args.resolution else "")
     print(f"held-out nominal study through the kernel: {args.draws} variability draws "
-          f"(seed {args.seed}), {time.perf_counter() - start:.1f} s")
+          f"(seed {args.seed}{transmitters}), {time.perf_counter() - start:.1f} s")
     print(f"false alarms: {flagged} thermocouples flagged, {latched} heater faults latched")
     return 0
 
@@ -183,6 +191,8 @@ def _false_alarms_kernel(args) -> int:
 def _false_alarms(args) -> int:
     if args.kernel:
         return _false_alarms_kernel(args)
+    if args.noise or args.resolution:
+        raise SystemExit("false-alarms: --noise and --resolution need --kernel")
     start = time.perf_counter()
     summaries = list(nominal_runs(args.draws, seed=args.seed))
     flagged = ~np.isnan(np.concatenate([s.sensor_time_s for s in summaries], axis=1))
@@ -247,6 +257,10 @@ def main(argv=None) -> int:
                     help=f"seed of the draws (default {HELD_OUT_SEED})")
     fa.add_argument("--kernel", action="store_true",
                     help="run the draws through the compiled kernel (flags only, no margins)")
+    fa.add_argument("--noise", type=float, default=0.0, metavar="K",
+                    help="thermocouple noise [K] (with --kernel; default 0)")
+    fa.add_argument("--resolution", type=float, default=0.0, metavar="K",
+                    help="transmitter quantisation step [K] (with --kernel; default 0)")
     ob = sub.add_parser("observer", help="the thermocouple rows for several observer "
                                          "disturbance noises")
     ob.add_argument("--campaign", default="campaigns/sensors.toml")

@@ -17,6 +17,7 @@ Exit status:
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -76,6 +77,12 @@ def build_parser() -> argparse.ArgumentParser:
                      default=None, help="fit a thermocouple on each of the four end cells "
                                         "(the hardware option; default: the file's key "
                                         "end_cell_thermocouples, else none)")
+    run.add_argument("--noise", type=_kelvin, default=None, metavar="K",
+                     help="thermocouple noise, standard deviation in K on every zone and "
+                          "blanket reading (default: the file's noise_K, else 0)")
+    run.add_argument("--resolution", type=_kelvin, default=None, metavar="K",
+                     help="transmitter quantisation step in K (default: the file's "
+                          "resolution_K, else 0)")
     run.add_argument("--no-progress", action="store_true")
     run.add_argument("--no-report", action="store_true", help="skip the figure and tables")
     rep = sub.add_parser("report", help="PDF figure and Table 1 from a results folder",
@@ -101,6 +108,16 @@ def _chunk_size(text: str) -> int:
         raise argparse.ArgumentTypeError(f"{text} is over the limit of {MAX_CHUNK_SIZE} "
                                          "scenarios per chunk (MAX_CHUNK_SIZE)")
     return size
+
+
+def _kelvin(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of kelvin >= 0")
+    return value
 
 
 def _non_negative(text: str) -> int:
@@ -134,10 +151,13 @@ def _command(parser, args) -> int:
         rows = args.rows.split(",") if args.rows else None
         campaign = load_campaign(args.definition, draws=args.draws, seed=args.seed, rows=rows,
                                  controller=args.controller, isolation=args.isolation,
-                                 end_cell_thermocouples=args.end_cell_thermocouples)
+                                 end_cell_thermocouples=args.end_cell_thermocouples,
+                                 noise_K=args.noise, resolution_K=args.resolution)
+        noisy = campaign.noise_K or campaign.resolution_K
         out = args.out or Path("results") / f"campaign-{campaign.name}-{campaign.controller}" \
             f"{'' if campaign.isolation else '-no-isolation'}" \
-            f"{'-end-cell-thermocouples' if campaign.end_cell_thermocouples else ''}"
+            f"{'-end-cell-thermocouples' if campaign.end_cell_thermocouples else ''}" \
+            f"{f'-noise-{campaign.noise_K:g}K-{campaign.resolution_K:g}K' if noisy else ''}"
         check_folder(out)
         t0 = time.perf_counter()
         execute(campaign, out, chunk_size=args.chunk_size, scheduler=args.scheduler,

@@ -8,6 +8,7 @@ import tomllib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from turbineshell.core.sensors import NOISE_RANGE_K, RESOLUTION_RANGE_K
 from turbineshell.scenarios import INPUT_KINDS, StudyRow
 
 __all__ = ["MAX_CHUNK_SIZE", "MAX_DURATION_H", "MAX_ROW_SCENARIOS", "MAX_SCENARIOS", "MAX_STEPS",
@@ -61,6 +62,10 @@ class Campaign:
     #: The controller's hardware option of thermocouples on the four end cells
     #: (``ControllerParameters.end_cell_thermocouples``).
     end_cell_thermocouples: bool = False
+    #: The thermocouples' transmitters: noise [K] and quantisation step [K] of every zone
+    #: and blanket reading (:class:`~turbineshell.core.sensors.SensorNoise`; 0: exact).
+    noise_K: float = 0.0
+    resolution_K: float = 0.0
 
     @property
     def n_scenarios(self) -> int:
@@ -77,6 +82,8 @@ class Campaign:
                   "rows": [_row_json(r) for r in self.rows]}
         if self.end_cell_thermocouples:
             fields["end_cell_thermocouples"] = True
+        if self.noise_K or self.resolution_K:  # as the end cells: old stores still match
+            fields["noise_K"], fields["resolution_K"] = self.noise_K, self.resolution_K
         return json.dumps(fields, sort_keys=True)
 
     def plant(self):
@@ -91,13 +98,15 @@ class Campaign:
 
     def controller_parameters(self, params):
         """The campaign's controller for plant ``params``, with the campaign's end-cell
-        thermocouples."""
+        thermocouples, its thermocouple check set for the campaign's transmitters."""
         from dataclasses import replace
 
         from turbineshell.core.controller import controller_preset
 
         return replace(controller_preset(self.controller, params),
-                       end_cell_thermocouples=self.end_cell_thermocouples)
+                       end_cell_thermocouples=self.end_cell_thermocouples,
+                       transmitter_noise_K=self.noise_K,
+                       transmitter_resolution_K=self.resolution_K)
 
 
 @dataclass(frozen=True)
@@ -157,13 +166,14 @@ def resolve(segments, start: int, stop: int) -> list[tuple[StudyRow, int, int]]:
 
 
 _CAMPAIGN_KEYS = {"name", "seed", "draws", "duration_h", "step_s", "controller", "isolation",
-                  "end_cell_thermocouples"}
+                  "end_cell_thermocouples", "noise_K", "resolution_K"}
 _ROW_KEYS = {"name", "kind", "k", "factor", "draws", "paper_pct", "onset"}
 
 
 def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
                   rows: list[str] | None = None, controller: str | None = None,
-                  isolation: bool | None = None, end_cell_thermocouples: bool | None = None
+                  isolation: bool | None = None, end_cell_thermocouples: bool | None = None,
+                  noise_K: float | None = None, resolution_K: float | None = None
                   ) -> Campaign:
     """Parse and validate a campaign file (and command-line overrides)."""
     from turbineshell.core.controller import CONTROLLER_NAMES, DEFAULT_CONTROLLER
@@ -226,9 +236,18 @@ def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
     if not isinstance(end_cells, bool):
         raise CampaignError(f"{where}: end_cell_thermocouples = {end_cells!r} must be a TOML "
                             "bool: true or false (unquoted)")
+    transmitters = {}
+    for key, given, limits in (("noise_K", noise_K, NOISE_RANGE_K),
+                               ("resolution_K", resolution_K, RESOLUTION_RANGE_K)):
+        value = head.get(key, 0.0) if given is None else given
+        transmitters[key] = _number(value, f"{where}: {key}")
+        if not limits[0] <= transmitters[key] <= limits[1]:
+            raise CampaignError(f"{where}: {key} = {transmitters[key]:g} K is outside the "
+                                f"allowed range [{limits[0]:g}, {limits[1]:g}] K")
     return Campaign(name=str(head.get("name", Path(path).stem)), seed=seed_value,
                     draws=n_draws, duration_s=duration_s, dt_s=dt_s, rows=tuple(parsed),
-                    controller=name, isolation=isolated, end_cell_thermocouples=end_cells)
+                    controller=name, isolation=isolated, end_cell_thermocouples=end_cells,
+                    **transmitters)
 
 
 def _parse_rows(raws, n_draws: int, overridden: bool,

@@ -164,9 +164,10 @@ def _sensor_summary(db, name: str, onset_s: float) -> dict:
 def has_sensor_rows(definition: dict) -> bool:
     """Whether a campaign has thermocouple or nominal rows (its tables then show the
     thermocouple columns)."""
-    from turbineshell.scenarios import NOMINAL_KIND, SENSOR_ROW_KINDS
+    from turbineshell.scenarios import MIXED_PAIR_KINDS, NOMINAL_KIND, SENSOR_ROW_KINDS
 
-    return any(r["kind"] in (*SENSOR_ROW_KINDS, NOMINAL_KIND) for r in definition["rows"])
+    kinds = (*SENSOR_ROW_KINDS, *MIXED_PAIR_KINDS, NOMINAL_KIND)
+    return any(r["kind"] in kinds for r in definition["rows"])
 
 
 def table(values: dict[str, np.ndarray], worst: list[dict], duration_s: float = COOLDOWN_S
@@ -372,8 +373,12 @@ def _controller_label(definition: dict) -> str:
     name = definition.get("controller", "paper")
     isolation = definition.get("isolation", False) and name == "robust"
     ends = ", end-cell thermocouples" if definition.get("end_cell_thermocouples") else ""
+    noise = definition.get("noise_K", 0.0), definition.get("resolution_K", 0.0)
+    noisy = (f", thermocouple noise {noise[0]:g} K and resolution {noise[1]:g} K"
+             if any(noise) else "")
     return f"`{name}`" + (", isolation contactors" if isolation else
-                          (", no isolation contactors" if name == "robust" else "")) + ends
+                          (", no isolation contactors" if name == "robust" else "")) + ends \
+        + noisy
 
 
 def compare(folders: list[Path], out_dir: Path) -> Report:

@@ -67,7 +67,8 @@ def run_chunk(chunk: Chunk, campaign: Campaign,
                  for (row, _, _), combo in zip(scenarios, combos, strict=True)]
     m = run_batch(params, profile, campaign.controller_parameters(params), scenarios,
                   campaign.seed, campaign.duration_s, campaign.dt_s, engine=simulate_batch,
-                  bases=bases, combos=combos, schedules=schedules)
+                  bases=bases, combos=combos, schedules=schedules,
+                  noise=(campaign.noise_K, campaign.resolution_K))
     out, factors = [], []
     for i, ((row, index, draw), combo, schedule) in enumerate(
             zip(scenarios, combos, schedules, strict=True)):

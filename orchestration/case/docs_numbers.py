@@ -58,6 +58,18 @@ SENSOR_KINDS = {
         ["drift +0.1 K/h @5h", "drift -0.1 K/h @5h", "drift +0.5 K/h @5h",
          "drift -0.5 K/h @5h", "drift +1 K/h @5h", "drift -1 K/h @5h", "drift +1 K/h @100h",
          "drift -5 K/h @5h", "drift +5 K/h @5h"], None),
+    "one blanket thermocouple open or stuck": (
+        ["blanket open @5h", "blanket stuck @5h", "blanket stuck @100h"],
+        "at the onset sample (open) or within 10 min (stuck): the cutout fails safe"),
+    "one blanket thermocouple biased (±5 K, -30 K, from t = 0 -300 K, +30 K)": (
+        ["blanket bias +5 K @5h", "blanket bias -5 K @5h", "blanket bias -30 K @100h",
+         "blanket bias -300 K", "blanket bias +30 K"], None),
+    "a failed heater and a drifting thermocouple (+1 K/h), 380 pairs": (
+        ["failed + drift +1 K/h @5h"], None),
+    "a relay stuck closed and an open thermocouple, 380 pairs": (
+        ["stuck closed + open @5h"], None),
+    "a failed heater and a blanket thermocouple 30 K low, 380 pairs": (
+        ["failed + blanket bias -30 K @5h"], None),
 }
 ABRUPT_SINGLE = ("one open", "one stuck", "one biased ±5 K / ±20 K")
 #: The drift rows' rates [K/h] for the detection cell (the slowest and the fastest).
@@ -129,8 +141,10 @@ def sensors_readme(paper: dict, robust: dict) -> str:
         for table in (paper, robust):
             row = _worst_row(table, rows)
             cells.append(f"{_pct(row):.1f} ({_pct(row, 'median_pct'):.1f})")
-        lines.append(f"| {label} | {cells[0]} | {cells[1]} | "
-                     f"{detected or _drift_detection(robust, rows)} |")
+        if detected is None:
+            detected = (_drift_detection(robust, rows) if label.startswith("one drifting")
+                        else _missed(robust, rows))
+        lines.append(f"| {label} | {cells[0]} | {cells[1]} | {detected} |")
     nominal = _pct(robust["nominal"])
     single = max(_pct(_worst_row(robust, SENSOR_KINDS[k][0])) for k in ABRUPT_SINGLE)
     pair = _pct(_worst_row(robust, SENSOR_KINDS["two open (190 pairs)"][0]))
@@ -144,6 +158,13 @@ def sensors_readme(paper: dict, robust: dict) -> str:
               f"itself {side} the paper's {target:g} %; {within}), a pair of open "
               f"thermocouples {pair - nominal:.1f}."]
     return "\n".join(lines)
+
+
+def _missed(robust: dict, rows: list[str]) -> str:
+    """Faulty thermocouples never flagged, of those in the rows."""
+    missed = sum(int(robust[r]["tc_missed"]) for r in rows)
+    total = sum(int(robust[r]["scenarios"]) for r in rows)
+    return f"{missed} of {total} faulty thermocouples never flagged"
 
 
 def _drift_detection(robust: dict, rows: list[str]) -> str:

@@ -41,6 +41,7 @@ from turbineshell.core.controller import (
     controller_preset,
 )
 from turbineshell.core.results import Trajectory, loop_metrics, reported_metrics, summary_of
+from turbineshell.core.sensors import SensorNoise
 from turbineshell.core.units import (
     COOLDOWN_S,
     hours,
@@ -86,6 +87,9 @@ class RunConfig:
     record_every: int = RECORD_EVERY_DEFAULT
     controller_name: str = DEFAULT_CONTROLLER
     isolation: bool = True
+    noise_K: float = 0.0
+    resolution_K: float = 0.0
+    seed: int = 0
 
     @classmethod
     def from_cli(cls, args, faults) -> RunConfig:
@@ -101,7 +105,13 @@ class RunConfig:
         config = cls(faults=faults, mode=args.mode, duration_s=args.duration, dt_s=args.step,
                      gain_K_per_m=gain, inner_offset_K=args.inner_offset,
                      hold_min_K=args.hold, out_dir=args.out, record_every=record_every,
-                     controller_name=args.controller, isolation=not args.no_isolation)
+                     controller_name=args.controller, isolation=not args.no_isolation,
+                     noise_K=args.noise, resolution_K=args.resolution, seed=args.seed)
+        try:
+            config.noise()
+        except ValueError as err:
+            option = "--noise" if "sigma_K" in str(err) else "--resolution"
+            raise ValueError(f"{option}: {err}") from None
         if config.dt_s > MAX_STEP_S:
             raise ValueError(f"--step {config.dt_s:g} s is longer than the FMUs' longest "
                              f"communication step, {MAX_STEP_S:g} s")
@@ -149,7 +159,14 @@ class RunConfig:
             kwargs["inner_offset_K"] = self.inner_offset_K
         if self.hold_min_K is not None:
             kwargs["hold_min_K"] = self.hold_min_K
+        # the check set for the transmitters the readings come through
+        kwargs["transmitter_noise_K"] = self.noise_K
+        kwargs["transmitter_resolution_K"] = self.resolution_K
         return controller_preset(self.controller_name, **kwargs)
+
+    def noise(self) -> SensorNoise:
+        """The thermocouples' transmitters of this case (validated)."""
+        return SensorNoise(self.noise_K, self.resolution_K, seeds=(self.seed,))
 
     def controller_fmu_parameters(self) -> dict:
         """The same settings as controller-FMU parameter values."""
@@ -202,6 +219,9 @@ class RunConfig:
             out.append(f"hold-{_number_name(kelvin_to_celsius(cp.hold_min_K))}C")
         if self.record_every != default.record_every:
             out.append(f"record-every-{self.record_every}")
+        if self.noise().on:
+            out.append(f"noise-{_number_name(self.noise_K)}K-resolution-"
+                       f"{_number_name(self.resolution_K)}K-seed-{self.seed}")
         return out
 
     def results_dir(self) -> Path:
@@ -230,6 +250,9 @@ class RunConfig:
             "inner_offset_K": cp.inner_offset_K,
             "hysteresis_K": cp.hysteresis_K,
             "sample_period_s": cp.sample_period_s,
+            "thermocouple_noise_K": self.noise_K,
+            "thermocouple_resolution_K": self.resolution_K,
+            "noise_seed": self.seed,
         }
 
 
@@ -312,7 +335,7 @@ def _time_name(seconds: float) -> str:
     return f"{_number_name(seconds)}s"
 
 
-_FAULT_NAMES = {1: "failed", 2: "stuck closed"}
+_FAULT_NAMES = {1: "failed", 2: "stuck closed", 3: "blanket thermocouple implausible"}
 
 
 def detected_faults(result: Trajectory) -> list[dict]:
@@ -455,7 +478,8 @@ def cosimulate(fmus, config: RunConfig, progress: bool = False) -> Trajectory:
             fmus, duration_s=config.duration_s, dt_s=config.dt_s,
             controller_parameters=config.controller_fmu_parameters(),
             plant_parameters=config.plant_fmu_parameters(), faults=config.faults,
-            progress=bar.update if bar else None, record_every=config.record_every)
+            progress=bar.update if bar else None, record_every=config.record_every,
+            noise=config.noise())
     finally:
         if bar is not None:
             bar.close()

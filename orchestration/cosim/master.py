@@ -68,7 +68,7 @@ from orchestration.cosim.fmi import FmuCallError, FmuInstance
 from turbineshell.core import DeflectionModel, ShellParameters
 from turbineshell.core.closed_loop import SCHEMES
 from turbineshell.core.results import Trajectory
-from turbineshell.core.sensors import Thermocouples
+from turbineshell.core.sensors import SensorFaults, SensorNoise, Thermocouples
 from turbineshell.core.validation import steps_of
 from turbineshell.faults import Fault, FaultSchedule, compile_schedule
 from turbineshell.fmu import descriptions
@@ -148,6 +148,7 @@ def run_cosimulation(
     progress=None,
     record_every: int = 10,
     scheme: str = "gauss-seidel",
+    noise: SensorNoise | None = None,
 ) -> Trajectory:
     """Run the closed loop through the three FMUs.
 
@@ -175,6 +176,10 @@ def run_cosimulation(
         ``"jacobi"``, ``heater_command[k]`` is what the controller computed in
         step ``k`` and ``heater_on[k]`` the plant's input over step ``k``,
         derived from ``heater_command[k-1]``.
+    noise : SensorNoise, optional
+        The thermocouples' transmitters (one seed): noise and quantisation of every zone
+        and blanket reading the master passes on, as the in-process loop draws them
+        (default: exact readings).
 
     Returns
     -------
@@ -197,8 +202,15 @@ def run_cosimulation(
                               f"{schedule.dt_s} s steps: this run has {2 * N} and {dt_s} s")
     param_faults = schedule.parameter_changes()
     input_faults = schedule.input_forcing()
-    thermocouples = (Thermocouples(schedule.sensor_faults, dt_s)
-                     if schedule.sensor_faults is not None else None)
+    noisy = noise is not None and noise.on
+    if noisy and len(noise.seeds) != 1:
+        raise SimulationError(f"noise has {len(noise.seeds)} seeds: a co-simulation is one "
+                              "run, one seed")
+    thermocouples = None
+    if schedule.sensor_faults is not None or noisy:
+        sensors = (schedule.sensor_faults if schedule.sensor_faults is not None
+                   else SensorFaults.healthy(2 * N, 1))
+        thermocouples = Thermocouples(sensors, dt_s, noise)
     initial_plant = dict(plant_parameters or {}) | param_faults.pop(0, {})
 
     instances: list[FmuInstance] = []
@@ -330,8 +342,9 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
             t = k * dt_s
             if k in param_faults:
                 plant.set_values(param_faults[k])
-            read = out[zone] if thermocouples is None else (
-                thermocouples.read(out[zone][:, None], k)[:, 0])
+            read, read_blanket = (out[zone], out[blanket]) if thermocouples is None else (
+                r[:, 0] for r in thermocouples.read_zones(out[zone][:, None],
+                                                          out[blanket][:, None], k))
             if jacobi:
                 # every FMU steps from t_k on what the others returned after step k-1
                 est_in.values[:] = read
@@ -339,7 +352,7 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
                 cin[c_zone] = read
                 cin[c_est] = est_out.values  # the estimate of step k-1
                 cin[c_power] = out[power]
-                cin[c_blanket] = out[blanket]
+                cin[c_blanket] = read_blanket
                 cin[c_end] = out[ends]
                 ctrl_in.push()
                 plant_input = (_apply_input_overrides(held_cmd, input_faults, k)
@@ -360,7 +373,7 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
                 cin[c_zone] = read
                 cin[c_est] = est_out.values
                 cin[c_power] = out[power]
-                cin[c_blanket] = out[blanket]
+                cin[c_blanket] = read_blanket
                 cin[c_end] = out[ends]
                 ctrl_in.push()
                 controller.do_step(t, dt_s)

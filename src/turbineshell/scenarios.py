@@ -29,9 +29,10 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from turbineshell.core.closed_loop import LoopSummary, simulate
-from turbineshell.core.controller import ControllerParameters
+from turbineshell.core.controller import FAULT_BLANKET, ControllerParameters
 from turbineshell.core.parameters import HotShutdownProfile, PlantConditions, ShellParameters
 from turbineshell.core.results import loop_metrics
+from turbineshell.core.sensors import SensorNoise
 from turbineshell.core.units import COOLDOWN_S
 from turbineshell.core.validation import check_int_range, check_range
 from turbineshell.faults import (
@@ -44,21 +45,31 @@ from turbineshell.faults import (
     make_fault,
 )
 
-#: Thermocouple kinds: k zones whose readings fail (the factor of tc_bias is its bias
-#: [K], of tc_drift its drift [K/h]).
-SENSOR_ROW_KINDS = ("tc_open", "tc_stuck", "tc_bias", "tc_drift")
-ZONE_KINDS = ("failed", "stuck_on", "airgap", "stuck_mixed") + SENSOR_ROW_KINDS
+#: Thermocouple kinds: k zones whose zone (tc_) or blanket (btc_) thermocouples fail (the
+#: factor of a bias is the bias [K], of tc_drift its drift [K/h]).
+SENSOR_ROW_KINDS = ("tc_open", "tc_stuck", "tc_bias", "tc_drift", "btc_open", "btc_stuck",
+                    "btc_bias")
+#: Pairs of faults of different kinds at two zones, ordered (the first zone takes the
+#: first kind): a failed heater and a drifting thermocouple elsewhere (the factor is the
+#: drift [K/h]), a relay stuck closed and an open thermocouple, a failed heater and a
+#: biased blanket thermocouple (the factor its bias [K]) (issue 24).
+MIXED_PAIR_KINDS = ("failed_tc_drift", "stuck_tc_open", "failed_btc_bias")
+#: Ordered pairs: k = 2, every ordered pair of distinct zones.
+ORDERED_KINDS = ("stuck_mixed",) + MIXED_PAIR_KINDS
+ZONE_KINDS = ("failed", "stuck_on", "airgap", "stuck_mixed") + SENSOR_ROW_KINDS \
+    + MIXED_PAIR_KINDS
 FACTOR_KINDS = ("loss_lower", "loss_upper")
 #: No fault at all: the nominal cooldown under variability (false alarms, thresholds).
 NOMINAL_KIND = "nominal"
 #: Zone kinds that only change heater inputs (no factor).
 INPUT_KINDS = ("failed", "stuck_on", "stuck_mixed")
 #: Kinds without a factor (keyed at 1.0 whatever the row says).
-_NO_FACTOR = INPUT_KINDS + ("tc_open", "tc_stuck", NOMINAL_KIND)
+_NO_FACTOR = INPUT_KINDS + ("tc_open", "tc_stuck", "btc_open", "btc_stuck", "stuck_tc_open",
+                            NOMINAL_KIND)
 #: Kind numbers of the scenario keys (appended to, never reordered: a key names its
 #: faults in every campaign ever run).
 KEY_KINDS = ("failed", "stuck_on", "airgap", "loss_lower", "loss_upper", "stuck_mixed",
-             NOMINAL_KIND) + SENSOR_ROW_KINDS
+             NOMINAL_KIND) + SENSOR_ROW_KINDS + MIXED_PAIR_KINDS
 HTC_SPREAD, CONTACT_SPREAD = 0.25, 0.50
 
 #: What a campaign row of each kind means, for a combination of zones ``combo`` and the
@@ -77,6 +88,17 @@ STUDY_KINDS = {
     "tc_stuck": lambda combo, factor, at: (make_fault("tc_stuck", combo, onset_s=at),),
     "tc_bias": lambda combo, factor, at: (make_fault("tc_bias", combo, factor, at),),
     "tc_drift": lambda combo, factor, at: (make_fault("tc_drift", combo, factor, at),),
+    "btc_open": lambda combo, factor, at: (make_fault("btc_open", combo, onset_s=at),),
+    "btc_stuck": lambda combo, factor, at: (make_fault("btc_stuck", combo, onset_s=at),),
+    "btc_bias": lambda combo, factor, at: (make_fault("btc_bias", combo, factor, at),),
+    "failed_tc_drift": lambda combo, factor, at: (
+        make_fault("failed", combo[:1], onset_s=at),
+        make_fault("tc_drift", combo[1:], factor, at)),
+    "stuck_tc_open": lambda combo, factor, at: (make_fault("stuck_on", combo[:1], onset_s=at),
+                                                make_fault("tc_open", combo[1:], onset_s=at)),
+    "failed_btc_bias": lambda combo, factor, at: (
+        make_fault("failed", combo[:1], onset_s=at),
+        make_fault("btc_bias", combo[1:], factor, at)),
 }
 
 
@@ -132,8 +154,10 @@ class StudyRow:
     kind : str
         ``failed``, ``stuck_on``, ``airgap`` (k zones), ``stuck_mixed`` (k = 2: the
         other reading of the paper's "two heaters stuck", one relay stuck closed and
-        one stuck open, every ordered pair) or ``loss_lower``, ``loss_upper`` (one
-        factor for the half).
+        one stuck open, every ordered pair), a thermocouple kind
+        (:data:`SENSOR_ROW_KINDS`), a pair of faults of different kinds
+        (:data:`MIXED_PAIR_KINDS`, k = 2, every ordered pair) or ``loss_lower``,
+        ``loss_upper`` (one factor for the half).
     k : int
         Number of zones hit (zone kinds); 0 for factor kinds.
     factor : float
@@ -161,11 +185,13 @@ class StudyRow:
                              f"are {', '.join(valid)}")
         if self.kind in ZONE_KINDS:
             check_int_range(f"row {self.name!r}: k", self.k, 1, 20)
-        if self.kind == "stuck_mixed" and self.k != 2:
-            raise ValueError(f"row {self.name!r}: k = {self.k!r}: stuck_mixed needs k = 2 (one "
-                             "relay stuck closed, one stuck open)")
-        if self.kind in ("tc_bias", "tc_drift"):
-            lo, hi = FAULT_KINDS[self.kind].factor_range
+        if self.kind in ORDERED_KINDS and self.k != 2:
+            raise ValueError(f"row {self.name!r}: k = {self.k!r}: {self.kind} needs k = 2 (an "
+                             "ordered pair of zones, one fault each)")
+        signed = {"tc_bias": "tc_bias", "tc_drift": "tc_drift", "btc_bias": "btc_bias",
+                  "failed_tc_drift": "tc_drift", "failed_btc_bias": "btc_bias"}
+        if self.kind in signed:
+            lo, hi = FAULT_KINDS[signed[self.kind]].factor_range
             check_range(f"row {self.name!r}: factor", self.factor, lo, hi)
         else:
             check_range(f"row {self.name!r}: factor", self.factor, 1e-3, 1e4)
@@ -174,8 +200,9 @@ class StudyRow:
 
     @property
     def n_combinations(self) -> int:
-        """Zone combinations of the row (ordered pairs for stuck_mixed; 1 for factor kinds)."""
-        if self.kind == "stuck_mixed":  # ordered: which of the two is the closed one
+        """Zone combinations of the row (ordered pairs for :data:`ORDERED_KINDS`; 1 for
+        factor kinds)."""
+        if self.kind in ORDERED_KINDS:  # ordered: which zone takes which fault
             return 2 * math.comb(20, self.k)
         return math.comb(20, self.k) if self.kind in ZONE_KINDS else 1
 
@@ -189,7 +216,7 @@ class StudyRow:
         ``stuck_mixed``, ``(closed, open)``: pair ``index // 2``, reversed when odd."""
         if self.kind not in ZONE_KINDS:
             return ()
-        if self.kind == "stuck_mixed":
+        if self.kind in ORDERED_KINDS:
             pair = _unrank_combination(index // 2, 20, self.k)
             return pair[::-1] if index % 2 else pair
         return _unrank_combination(index, 20, self.k)
@@ -232,7 +259,7 @@ def all_combinations(row: StudyRow) -> list[tuple[int, ...]]:
     """Every combination of the row (small rows only; chunks use unranking)."""
     if row.kind not in ZONE_KINDS:
         return [()]
-    if row.kind == "stuck_mixed":
+    if row.kind in ORDERED_KINDS:
         return [row.combination(i) for i in range(row.n_combinations)]
     return list(itertools.combinations(range(1, 21), row.k))
 
@@ -313,6 +340,24 @@ def variability(seed: int, draw: int, n_zones: int = 20, key: tuple[int, ...] = 
     )
 
 
+def noise_seed(seed: int, key: tuple[int, ...], draw: int) -> int:
+    """The seed of a scenario's thermocouple noise stream (0 .. 2**63 - 1), from the
+    campaign seed, the scenario's key (:func:`scenario_key`) and its draw: the same
+    scenario draws the same noise in any batch, chunk or engine.
+
+    Parameters
+    ----------
+    seed : int
+        The campaign seed.
+    key : tuple of int
+        The scenario's key.
+    draw : int
+        Its variability draw.
+    """
+    words = np.random.SeedSequence([seed, draw, *key]).generate_state(2, np.uint32)
+    return int(words[0]) << 31 | int(words[1]) >> 1
+
+
 def scenario_draws(seed: int, scenarios, n_zones: int = 20) -> list[PlantConditions]:
     """The variability draw of each ``(row, combination index, draw)`` scenario:
     ``variability(seed, draw, n_zones, key=scenario_key(row, index))``."""
@@ -374,6 +419,7 @@ def run_batch(
     bases: list[PlantConditions] | None = None,
     combos: list[tuple[int, ...]] | None = None,
     schedules: list[FaultSchedule] | None = None,
+    noise: tuple[float, float] = (0.0, 0.0),
 ) -> dict[str, np.ndarray]:
     """Simulate ``(row, combination index, draw)`` scenarios as one batch.
 
@@ -442,10 +488,18 @@ def run_batch(
     # one schedule per scenario: the plant, its inputs, the sensors, the latches
     columns = batch_columns(schedules, bases, dt_s)
     sensors = columns.sensor_faults
+    # the transmitters: each scenario its own stream, seeded by its key and draw
+    transmitters = SensorNoise(*noise)
+    if transmitters.on:
+        seeds = [noise_seed(seed, scenario_key(row, int(index)), int(draw))
+                 for row, index, draw in scenarios]
+        transmitters = SensorNoise(*noise, seeds=seeds + seeds[-1:] * (len(bases) - n_real))
+    else:
+        transmitters = SensorNoise(seeds=np.zeros(len(bases), np.int64))
     parts = []
     if engine is not None:  # the schedules themselves: every fault at its onset
         summary, _ = engine(params, profile, controller, bases, duration_s=duration_s,
-                            dt_s=dt_s, faults=schedules)
+                            dt_s=dt_s, faults=schedules, noise=transmitters)
         parts.append(summary)
     else:  # the loop takes a batch's plants and forced inputs from t = 0 only
         late = next((s for s in schedules if not s.from_start), None)
@@ -458,7 +512,8 @@ def run_batch(
             summary, _ = simulate(params, profile, controller, conds[part],
                                   duration_s=duration_s, dt_s=dt_s,
                                   input_override=overrides[:, part], track_hold=False,
-                                  gemm_groups=1, sensor_faults=sensors.columns(part))
+                                  gemm_groups=1, sensor_faults=sensors.columns(part),
+                                  noise=transmitters.columns(part))
             parts.append(summary)
     summary = LoopSummary(**{
         name: np.concatenate([getattr(p, name) for p in parts], axis=-1)
@@ -473,14 +528,24 @@ def run_batch(
     out["false_alarms"] = (flagged & (summary.fault_kind[:, :n_real] != expected)).sum(axis=0)
     first = np.where(flagged, summary.detection_time_s[:, :n_real], np.inf).min(axis=0)
     out["first_detection_s"] = np.where(np.isfinite(first), first, np.nan)
-    # thermocouples: flagged, flagged without a fault (false alarms), faulty and missed,
-    # and the first detection of a faulty one
-    tc_flagged = ~np.isnan(summary.sensor_time_s[:, :n_real])
-    tc_faulty = sensors.mode[:, :n_real] != 0
-    out["tc_flagged"] = tc_flagged.sum(axis=0)
-    out["tc_false_alarms"] = (tc_flagged & ~tc_faulty).sum(axis=0)
-    out["tc_missed"] = (tc_faulty & ~tc_flagged).sum(axis=0)
-    first = np.where(tc_flagged & tc_faulty, summary.sensor_time_s[:, :n_real],
-                     np.inf).min(axis=0)
+    # thermocouples, the zones' then the blankets' (a blanket's flag: FAULT_BLANKET):
+    # flagged, flagged without a fault (false alarms), faulty and missed, and the first
+    # detection of a faulty one. The relaxed-blanket test flags a zone thermocouple when
+    # the pair disagree, whichever of the two is wrong: such a flag detects a faulty
+    # blanket thermocouple of its zone and is no false alarm.
+    zone_time = summary.sensor_time_s[:, :n_real]
+    zone_flag = ~np.isnan(zone_time)
+    blanket_flag = summary.fault_kind[:, :n_real] == FAULT_BLANKET
+    zone_faulty = sensors.zone_mode[:, :n_real] != 0
+    blanket_faulty = sensors.blanket_mode[:, :n_real] != 0
+    out["tc_flagged"] = zone_flag.sum(axis=0) + blanket_flag.sum(axis=0)
+    out["tc_false_alarms"] = ((zone_flag & ~(zone_faulty | blanket_faulty)).sum(axis=0)
+                              + (blanket_flag & ~blanket_faulty).sum(axis=0))
+    out["tc_missed"] = ((zone_faulty & ~zone_flag).sum(axis=0)
+                        + (blanket_faulty & ~(blanket_flag | zone_flag)).sum(axis=0))
+    blanket_time = np.where(blanket_flag, summary.detection_time_s[:, :n_real], np.inf)
+    first = np.minimum(
+        np.where(zone_flag & (zone_faulty | blanket_faulty), zone_time, np.inf).min(axis=0),
+        np.where(blanket_faulty, blanket_time, np.inf).min(axis=0))
     out["tc_first_detection_s"] = np.where(np.isfinite(first), first, np.nan)
     return out

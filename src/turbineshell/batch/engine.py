@@ -12,7 +12,7 @@ from ..core.closed_loop import LoopSummary, OutputMap, input_masks
 from ..core.controller import ControllerParameters
 from ..core.deflection import DeflectionModel
 from ..core.parameters import HotShutdownProfile, PlantConditions, ShellParameters
-from ..core.sensors import SensorFaults
+from ..core.sensors import SensorFaults, SensorNoise
 from ..core.thermal import StateLayout, ThermalModel
 from ..core.units import COOLDOWN_S
 from ..core.validation import check_range, whole_steps
@@ -60,6 +60,7 @@ def simulate_batch(
     sensor_faults: SensorFaults | None = None,
     record: bool = False,
     faults=None,
+    noise: SensorNoise | None = None,
 ) -> tuple[LoopSummary, BatchRecord | None]:
     """The closed loop of :func:`~turbineshell.core.closed_loop.simulate`, compiled.
 
@@ -74,7 +75,8 @@ def simulate_batch(
     input_override : ndarray of int, shape (n_zones, n_runs), optional
         1 = relay stuck closed, 0 = stuck open, -1 = none, from ``t = 0``.
     sensor_faults : SensorFaults, optional
-        Thermocouple faults, shape ``(n_zones, n_runs)``, with their onsets.
+        Thermocouple faults, shape ``(2 n_zones, n_runs)`` (the zone thermocouples, then
+        the blankets'), with their onsets.
     record : bool
         Keep every step's temperatures and commands (memory ~ n_steps x n_runs x 380 B).
     faults : sequence of FaultSchedule, optional
@@ -83,6 +85,9 @@ def simulate_batch(
         :func:`turbineshell.faults.batch_columns`, every fault at its onset: it gives
         the runs' stretches and the sensor faults (``input_override`` and
         ``sensor_faults`` must then be left out).
+    noise : SensorNoise, optional
+        The thermocouples' transmitters, a seed per run or one for all (default: exact
+        readings).
 
     Returns
     -------
@@ -122,10 +127,15 @@ def simulate_batch(
     logic = np.array([controller.accommodation,
                       controller.isolation and params.isolation_contactors])
     faults = SensorFaults.healthy(nz, runs) if sensor_faults is None else sensor_faults
-    if faults.mode.shape != (nz, runs):
-        raise ValueError(f"sensor_faults has shape {faults.mode.shape}: expected {(nz, runs)}")
+    if faults.mode.shape != (2 * nz, runs):
+        raise ValueError(f"sensor_faults has shape {faults.mode.shape}: expected "
+                         f"{(2 * nz, runs)} (the zone thermocouples, then the blankets')")
     check = check_operands(controller, nt, nz, outputs)
     sensor_s, residual_max = np.full((runs, nz), np.nan), np.zeros((runs, nz))
+    noise = SensorNoise() if noise is None else noise
+    if len(noise.seeds) not in (1, runs):
+        raise ValueError(f"noise has {len(noise.seeds)} seeds: one, or one per run ({runs})")
+    seeds = np.ascontiguousarray(np.broadcast_to(noise.seeds, (runs,)), np.int64)
     run_major = [np.ascontiguousarray(a.T) for a in (faults.mode, faults.onset_step,
                                                       faults.bias_K, faults.drift_K_per_s)]
     faulty = (faults.mode != 0).any(axis=0)
@@ -154,11 +164,13 @@ def simulate_batch(
                    controller.blanket_limit_K, controller.integral_limit_K,
                    controller.prediction_gain, controller.latency_compensation,
                    *controller.blanket_heat, controller.uses_end_cells,
-                   *_allocation(controller))
+                   *_allocation(controller), controller.blanket_cutout,
+                   controller.blanket_failsafe)
         results = (y_max[part], y_min[part], blanket_max[part], relay_operations[part],
                    on_steps, fault_kind[part], detection_s[part], rec_t[part],
                    rec_cmd[part])
-        sensing = (*(a[part] for a in run_major), faulty[part], *check, sensor_s[part],
+        sensing = (*(a[part] for a in run_major), faulty[part], *check,
+                   float(noise.sigma_K), float(noise.resolution_K), seeds[part], sensor_s[part],
                    residual_max[part])
         kernel(plant, layout, control, (n_steps, sample_every, dt_s), results, sensing)
         # P dt per step with the heater on [J], per stretch and zone, summed per run

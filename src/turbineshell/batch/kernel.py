@@ -29,6 +29,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
     end_cells_measured = sample.END_CELLS_MEASURED
     effective_heater, thermocouple_reading = _rules["effective_heater"], \
         _rules["thermocouple_reading"]
+    noise_normal, transmitted = _rules["noise_normal"], _rules["transmitted"]
     controller_sample, observer_test, substitute, take_end_cells = (
         _samples["controller_sample"], _samples["observer_test"], _samples["substitute"],
         _samples["end_cells"])
@@ -42,7 +43,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         blanket0)``, ``control = (out_t, offset, hold, mode, half_band, inner_corr,
         ref_min, ref_max, logic, blanket_limit, integral_limit, prediction_gain,
         compensating, shares, rise_limit, pulses, decay, inferring, allocation_rate,
-        allocation_p, allocation_gain, allocation_min_out, allocation_map)``, ``timing = (n_steps,
+        allocation_p, allocation_gain, allocation_min_out, allocation_map, cutout,
+        failsafe)``, ``timing = (n_steps,
         sample_every, dt_s)`` and the outputs it fills, ``results = (y_max, y_min,
         blanket_max, relay_operations, on_steps, fault_kind, detection_s, rec_t,
         rec_cmd)``.
@@ -68,9 +70,11 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         ``sensing = (s_mode, s_onset, s_bias, s_drift, s_any, checking, ob_phi, ob_gam,
         ob_gain, ob_c, ob_x0, n_dist, ob_mt, ob_heat, ob_gain_t, thresholds, persistence,
         jumps, flat_tol, flat_n, read_min, read_max, est_rows, open_K, tie_state, tie_zone,
-        tie_share, end_cells, end_rows, end_source, sensor_s, residual_max)``: the
-        thermocouple faults per run and zone
-        (:class:`~turbineshell.core.sensors.SensorFaults`), whether the
+        tie_share, end_cells, end_rows, end_source, check_K, learn_s, min_off, max_off,
+        settle_K, ambient_K, share_min, share_max, watch_s, noise_sigma, noise_res,
+        noise_seed, sensor_s, residual_max)``: the
+        thermocouple faults per run, the zone thermocouples then the blanket
+        thermocouples (:class:`~turbineshell.core.sensors.SensorFaults`), whether the
         controller checks its thermocouples, the observer's matrices
         (:func:`~turbineshell.core.observer.observer_design`, ``ob_gam``'s last column
         the ambient input; its last ``n_dist`` states the zones' disturbances, stepped
@@ -80,10 +84,13 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         what a reading's change adds to the controller rows (``-[K; K_i] E``, flat), the
         open-circuit reading, the end cells' ties to their zones' disturbances
         (:func:`~turbineshell.core.observer.end_cell_ties`), the end cells' states,
-        what their differentials add to the controller rows (flat) and where the
+        what their differentials add to the controller rows (flat), where the
         controller's end cells come from (``END_CELLS_*``,
         :func:`~turbineshell.core.sample.end_cells`: the observer's, or the true plant
-        state at the end cells read by their thermocouples), and the outputs:
+        state at the end cells read by their thermocouples), the relaxed-blanket
+        test's settings (``ControllerParameters.blanket_check``), the transmitters'
+        noise [K], quantisation step [K] and each run's seed
+        (:class:`~turbineshell.core.sensors.SensorNoise`), and the outputs:
         when each thermocouple was flagged [s] and its largest |residual| [K].
         The order is :class:`~turbineshell.core.observer.ThermocoupleCheck.update`'s.
         """
@@ -92,7 +99,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         (out_t, offset, hold, mode, half_band, inner_corr, ref_min, ref_max, logic,
          blanket_limit, integral_limit, prediction_gain, compensating, shares, rise_limit,
          pulses, decay, inferring, allocation_rate, allocation_p, allocation_gain,
-         allocation_min_out, allocation_map) = control
+         allocation_min_out, allocation_map, cutout, failsafe) = control
         n_steps, sample_every, dt_s = timing
         (y_max, y_min, blanket_max, relay_operations, on_steps, fault_kind, detection_s,
          rec_t, rec_cmd) = results
@@ -100,9 +107,11 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
          ob_x0, n_dist, ob_mt, ob_heat, ob_gain_t, thresholds, persistence, jumps, flat_tol,
          flat_n, read_min, read_max, est_rows, open_K, tie_state, tie_zone, tie_share,
          end_cells, end_rows, end_source, check_K, learn_s, min_off, max_off, settle_K,
-         ambient_K, sensor_s, residual_max) = sensing
+         ambient_K, share_min, share_max, watch_s, noise_sigma, noise_res, noise_seed,
+         sensor_s, residual_max) = sensing
         n = nz // 2
         n_runs, nt = x0.shape
+        noisy = noise_sigma > 0.0 or noise_res > 0.0
         n_blocks = step_t.shape[1]
         rows = n_blocks * STEP_BLOCK
         n_out = out_t.shape[0] * OUT_BLOCK
@@ -132,7 +141,11 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         # the thermocouples: readings, what the controller uses, the observer
         reading = np.empty(nz)
         used = np.empty(nz)
-        frozen = np.zeros(nz)
+        blanket = np.empty(nz)  # the blanket thermocouples' readings
+        frozen = np.zeros(2 * nz)  # stuck readings: zone thermocouples, then blankets
+        blanket_prev = np.empty(nz)  # the cutout's fail-safe: the blankets before,
+        blanket_flat = np.zeros(nz, np.int64)  # their samples unmoved, the feedback before
+        drew = np.zeros(nz, np.bool_)
         no = ob_phi.shape[0]  # observer states: the temperatures, and any disturbances
         nt_ob = no - n_dist
         blocked_ob = checking and nt_ob == EXACT_STEP_ROWS
@@ -155,6 +168,9 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         share_count = np.zeros(nz, np.int64)
         mismatch = np.zeros(nz, np.int64)
         mismatch_max = np.zeros(nz)
+        blamed = np.zeros(nz, np.bool_)  # blanket thermocouples the relaxed test blames
+        flag_miss = np.empty(nz)  # the mismatch at the flag, and whether it has grown since
+        standing = np.zeros(nz, np.bool_)
         predicted = np.empty(nz)
         base = np.empty(n)
         control_rows = np.empty(n_control)
@@ -163,13 +179,14 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         ends = np.zeros(4)  # the controller's end cells (read when it uses them)
         t_end = np.zeros(4)  # the end-cell thermocouples (read when measured)
         measuring = end_source == end_cells_measured
-        ctl_settings = (mode, accommodating, isolating, integrating, True, inner_corr,
+        ctl_settings = (mode, accommodating, isolating, integrating, cutout, inner_corr,
                         half_band, ref_min, ref_max, blanket_limit, period, integral_limit,
                         prediction_gain, compensating, shares, rise_limit, pulses,
                         decay, inferring, allocation_rate, allocation_p,
-                        allocation_gain, allocation_min_out, allocation_map)
+                        allocation_gain, allocation_min_out, allocation_map, failsafe)
         ob_settings = (thresholds, jumps, persistence, flat_tol, flat_n, read_min, read_max,
-                       check_K, learn_s, min_off, max_off, settle_K, ambient_K)
+                       check_K, learn_s, min_off, max_off, settle_K, ambient_K, share_min,
+                       share_max, watch_s)
         for r in range(n_runs):
             seg, last_seg = seg_ptr[r], seg_ptr[r + 1] - 1  # the run's first stretch
             next_start = seg_start[seg + 1] if seg < last_seg else n_steps + 1
@@ -190,7 +207,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
             n_active = 0
             countdown = 0
             switched = True  # build the list at the first sample
-            faulty_tc = s_any[r]
+            faulty_tc = s_any[r] or noisy  # the readings differ from the plant
             xh[:] = ob_x0
             started = False
             over[:] = 0
@@ -207,12 +224,20 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
             share_count[:] = 0
             mismatch[:] = 0
             mismatch_max[:] = 0.0
+            blamed[:] = False
+            flag_miss[:] = np.nan
+            standing[:] = False
             votes[0] = 0
+            blanket_prev[:] = np.nan
+            blanket_flat[:] = 0
+            drew[:] = False
             ctl_state = (cmd, before, fault_kind[r], detection_s[r], isolated, refs, cooled,
-                         base, integral, corr, zone_ops, votes, committed)
+                         base, integral, corr, zone_ops, votes, committed, blanket_prev,
+                         blanket_flat, drew)
             ob_state = (last_e, residual_max[r], jump_max, over, flat, previous, tc_flag,
                         suspect, sensor_s[r], innovation, off, settled, blanket_before,
-                        share_sum, share_count, mismatch, mismatch_max)
+                        share_sum, share_count, mismatch, mismatch_max, blamed, flag_miss,
+                        standing)
             for k in range(n_steps + 1):
                 if k == next_start:  # a fault sets in: the next stretch's plant and inputs
                     on_steps[seg] = heated
@@ -242,8 +267,20 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                     break
                 if faulty_tc:  # a stuck thermocouple freezes at its onset step
                     for z in range(nz):
+                        # (the healthy reading of the onset step, as transmitted)
                         if s_mode[r, z] == 2 and s_onset[r, z] == k:
                             frozen[z] = x[zu + z] if z < n else x[zl + z - n]
+                            if noisy:
+                                frozen[z] = transmitted(frozen[z], 0, -1.0,
+                                                        noise_normal(noise_seed[r], k, z),
+                                                        noise_sigma, noise_res)
+                        if s_mode[r, nz + z] == 2 and s_onset[r, nz + z] == k:
+                            frozen[nz + z] = x[blanket0 + z]
+                            if noisy:
+                                frozen[nz + z] = transmitted(
+                                    frozen[nz + z], 0, -1.0,
+                                    noise_normal(noise_seed[r], k, nz + z), noise_sigma,
+                                    noise_res)
                 if countdown == 0:  # a controller sample (a counter: no division per step)
                     countdown = sample_every
                     for j in range(n):
@@ -255,7 +292,21 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                             reading[z] = thermocouple_reading(
                                 tz[z], s_mode[r, z], (k - s_onset[r, z]) * dt_s, frozen[z],
                                 s_bias[r, z], s_drift[r, z], open_K)
+                        if noisy:  # the transmitter: channel z, then nz + z its blanket's
+                            reading[z] = transmitted(
+                                reading[z], s_mode[r, z], (k - s_onset[r, z]) * dt_s,
+                                noise_normal(noise_seed[r], k, z), noise_sigma, noise_res)
                         used[z] = reading[z]
+                        blanket[z] = x[blanket0 + z]
+                        if faulty_tc:
+                            blanket[z] = thermocouple_reading(
+                                blanket[z], s_mode[r, nz + z],
+                                (k - s_onset[r, nz + z]) * dt_s, frozen[nz + z],
+                                s_bias[r, nz + z], s_drift[r, nz + z], open_K)
+                        if noisy:
+                            blanket[z] = transmitted(
+                                blanket[z], s_mode[r, nz + z], (k - s_onset[r, nz + z]) * dt_s,
+                                noise_normal(noise_seed[r], k, nz + z), noise_sigma, noise_res)
                     if checking:  # predict, test, update (ThermocoupleCheck.update)
                         if started:
                             # the temperatures' block of Phi, then the disturbances (which
@@ -282,8 +333,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                             started = True
                         for z in range(nz):
                             predicted[z] = prior[ob_c[z]]
-                        observer_test(ob_state, reading, predicted,
-                                      x[blanket0:blanket0 + nz], eff, ob_settings, k * dt_s)
+                        observer_test(ob_state, reading, predicted, blanket, eff,
+                                      fault_kind[r], ob_settings, k * dt_s)
                         if blocked_ob:  # xh = prior + L e, L in blocks of OUT_BLOCK rows
                             for b in range(ob_gain_t.shape[0]):
                                 _out_product(ob_gain_t[b], innovation, gain_out[b * OUT_BLOCK:])
@@ -305,7 +356,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                     for i in range(n_control):
                         control_rows[i] = out[i] + offset[i]
                     switched |= controller_sample(
-                        ctl_state, used, tz, x[blanket0:blanket0 + nz], eff, tc_flag,
+                        ctl_state, used, tz, blanket, eff, tc_flag, blamed,
                         control_rows, ends, est_rows, end_rows, hold, ctl_settings,
                         k * dt_s)
                 countdown -= 1
@@ -364,7 +415,9 @@ _rules = {name: numba.njit(**_JIT)(getattr(rules, name)) for name in (
     "feedback_failed", "feedback_stuck", "can_raise_differential", "integral_update",
     "committed_temperature", "latency_vote", "allocation_share",
     "thermocouple_reading", "residual_count", "flatline_count", "sensor_flag",
-    "blanket_settled", "relaxed_share", "relaxed_mismatch", "relaxed_element")}
+    "blanket_settled", "relaxed_share", "relaxed_mismatch", "relaxed_element",
+    "blanket_implausible",
+    "noise_normal", "transmitted")}
 
 
 def _compiled(function):

@@ -87,8 +87,8 @@ def check_operands(controller: ControllerParameters, nt: int, nz: int,
             np.ascontiguousarray(gain), np.asarray(c, np.int64), np.ascontiguousarray(x0),
             int(n_dist), np.ascontiguousarray(mt), heat, gain_t,
             np.asarray(cp.residual_threshold_K, float), int(cp.residual_persistence),
-            np.asarray(cp.jump_threshold_K, float), float(cp.flatline_K),
-            int(cp.flatline_samples), float(cp.reading_min_K),
+            np.asarray(cp.check_jump_threshold_K, float), float(cp.flatline_K),
+            int(cp.check_flatline_samples), float(cp.reading_min_K),
             float(cp.reading_max_K), est_rows, TC_OPEN_READING_K, tie_state, tie_zone,
             tie_share, np.asarray(lay.end_cells, np.int64), end_rows,
             int(cp.end_cell_source), *_blanket_check(cp))
@@ -96,9 +96,10 @@ def check_operands(controller: ControllerParameters, nt: int, nz: int,
 
 def _blanket_check(cp: ControllerParameters) -> tuple:
     """The relaxed-blanket test's settings with the kernel's types."""
-    check_K, learn_s, low, high, settle_K, ambient_K = cp.blanket_check
+    check_K, learn_s, low, high, settle_K, ambient_K, share_min, share_max, watch_s = \
+        cp.blanket_check
     return (float(check_K), float(learn_s), int(low), int(high), float(settle_K),
-            float(ambient_K))
+            float(ambient_K), float(share_min), float(share_max), float(watch_s))
 
 
 def step_blocks(model: ThermalModel, dt_s: float):

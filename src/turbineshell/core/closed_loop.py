@@ -40,7 +40,7 @@ from .controller import MODE_FULL, MODE_OFF, CascadedController, ControllerParam
 from .deflection import DeflectionModel
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
 from .results import LoopSummary, Trajectory
-from .sensors import SensorFaults, Thermocouples
+from .sensors import SensorFaults, SensorNoise, Thermocouples
 from .thermal import ThermalModel
 from .units import COOLDOWN_S
 from .validation import check_int_range, check_range, whole_steps
@@ -85,6 +85,7 @@ def simulate(
     gemm_groups: int | None = None,
     faults=None,
     scheme: str = "gauss-seidel",
+    noise: SensorNoise | None = None,
 ) -> tuple[LoopSummary, Trajectory | None]:
     """Run the closed loop for a batch of runs.
 
@@ -130,6 +131,9 @@ def simulate(
         the commands one step late and the estimate one step old, as libcosim and
         most simple masters do; the trajectory's ``heater_command`` is then what the
         controller computed at each step and ``heater_on`` what the plant got.
+    noise : SensorNoise, optional
+        The thermocouples' transmitters: noise and quantisation of every zone and blanket
+        reading, with a seed per run or one for all (default: exact readings).
 
     Returns
     -------
@@ -181,11 +185,17 @@ def simulate(
     isolating = params.isolation_contactors and controller.isolation
     measuring_ends = controller.end_cell_thermocouples  # the end cells' thermocouples
     thermocouples = None
-    if sensor_faults is not None and sensor_faults.any:
-        if sensor_faults.mode.shape[0] != 2 * n:
-            raise ValueError(f"sensor_faults has {sensor_faults.mode.shape[0]} zones: "
-                             f"expected {2 * n}")
-        thermocouples = Thermocouples(sensor_faults, dt_s)
+    noisy = noise is not None and noise.on
+    if (sensor_faults is not None and sensor_faults.any) or noisy:
+        if sensor_faults is None:
+            sensor_faults = SensorFaults.healthy(2 * n, runs)
+        if sensor_faults.mode.shape[0] != 4 * n:
+            raise ValueError(f"sensor_faults has {sensor_faults.mode.shape[0]} thermocouples: "
+                             f"expected {4 * n}, the zones' then the blankets'")
+        if noisy and len(noise.seeds) not in (1, runs):
+            raise ValueError(f"noise has {len(noise.seeds)} seeds: one, or one per run "
+                             f"({runs})")
+        thermocouples = Thermocouples(sensor_faults, dt_s, noise)
     # Jacobi: what the plant gets in this step (the controller's outputs of the step
     # before) and the estimate the controller gets (the estimator's of the step before,
     # in step 0 that of the initial temperatures, as libcosim's initial propagation)
@@ -203,7 +213,8 @@ def simulate(
         sample = k < n_steps and k % sample_every == 0
         zone = plant.zone
         y_true, control = outputs.evaluate(plant, with_correction=sample and full)
-        reading = zone if thermocouples is None else thermocouples.read(zone, k)
+        reading, blanket = ((zone, plant.blankets) if thermocouples is None
+                            else thermocouples.read_zones(zone, plant.blankets, k))
         if thermocouples is not None and sample and full:
             control = control + outputs.reading_rows @ (reading - zone)
         stats.update(y_true, plant.blankets)
@@ -215,7 +226,7 @@ def simulate(
             if record_every and controller.mode != MODE_OFF:
                 y_est = y_before
             cmd = ctrl.execute(reading, y_before, drawing=effective,
-                               t_blanket_K=plant.blankets,
+                               t_blanket_K=blanket,
                                t_end_K=plant.end_cells if measuring_ends else None,
                                time_s=k * dt_s)
             if isolating:
@@ -226,7 +237,7 @@ def simulate(
             correction, rate = (control[:n], control[n:]) if full else (None, None)
             cmd = ctrl.execute(reading, correction_K=correction,
                                integral_rate_K_per_s=rate if controller.has_integral else None,
-                               drawing=effective, t_blanket_K=plant.blankets,
+                               drawing=effective, t_blanket_K=blanket,
                                t_end_K=plant.end_cells if measuring_ends else None,
                                time_s=k * dt_s)
             if isolating:

@@ -102,6 +102,8 @@ class ObserverDesign:
         return self.phi.shape[0]
 
 
+
+
 def nominal_model(params: ShellParameters, sample_period_s: float):
     """``(Phi, Gamma, zone_nodes)`` of the nominal plant's temperatures over one sample
     (the energy accumulators dropped).
@@ -275,6 +277,9 @@ class ThermocoupleCheck:
     mismatch_max_K : ndarray, shape (2 n, n_runs)
         Largest relaxed-blanket mismatch so far [K] (how close the zone came to a
         drift flag; ``rules.relaxed_mismatch``).
+    blanket_blamed : ndarray of bool, shape (2 n, n_runs)
+        Zones whose blanket thermocouple the relaxed-blanket test blames (latched: its
+        learnt share implausible).
     off_samples, settled, blanket_before_K, share_sum, share_count, mismatch : ndarray
         The relaxed-blanket test's states (:func:`~turbineshell.core.sample.observer_test`).
     """
@@ -284,9 +289,10 @@ class ThermocoupleCheck:
     STATE_FIELDS = ("estimate_K", "residual_K", "residual_max_K", "jump_max_K", "over",
                     "flat", "previous_K", "flagged", "suspect", "detection_time_s",
                     "off_samples", "settled", "blanket_before_K", "share_sum", "share_count",
-                    "mismatch", "mismatch_max_K", "_started", "_last_time_s")
+                    "mismatch", "mismatch_max_K", "blanket_blamed", "flag_mismatch_K",
+                    "mismatch_growing", "_started", "_last_time_s")
     #: The relaxed-blanket test switched off.
-    BLANKET_CHECK_OFF = (1000.0, 0.0, 1, 1, 0.0, 298.15)
+    BLANKET_CHECK_OFF = (1000.0, 0.0, 1, 1, 0.0, 298.15, -1.0, 1.0, 0.0)
 
     def __init__(self, design: ObserverDesign, thresholds_K, persistence: int,
                  reading_min_K: float, reading_max_K: float, n_runs: int = 1,
@@ -316,6 +322,11 @@ class ThermocoupleCheck:
         self.share_count = np.zeros((m, n_runs), np.int64)
         self.mismatch = np.zeros((m, n_runs), np.int64)
         self.mismatch_max_K = np.zeros((m, n_runs))
+        self.blanket_blamed = np.zeros((m, n_runs), bool)
+        #: the relaxed mismatch when it flagged the zone [K] (NaN: not so flagged), and
+        #: whether it has grown since (a zone thermocouple's drift: the blanket stands in)
+        self.flag_mismatch_K = np.full((m, n_runs), np.nan)
+        self.mismatch_growing = np.zeros((m, n_runs), bool)
         self._started = False
         self._last_time_s = np.nan
         self._gamma_heat = np.ascontiguousarray(design.gamma[:, :m])
@@ -347,13 +358,15 @@ flatline_samples, jumps_K, blanket_check
         self.persistence = int(persistence)
         self.reading_min_K, self.reading_max_K = reading_min_K, reading_max_K
         self.flatline_K, self.flatline_samples = flatline_K, int(flatline_samples)
-        check, learn_s, low, high, settle_K, ambient_K = (
+        check, learn_s, low, high, settle_K, ambient_K, share_min, share_max, watch_s = (
             self.BLANKET_CHECK_OFF if blanket_check is None else blanket_check)
         self.blanket_check = (float(check), float(learn_s), int(low), int(high),
-                              float(settle_K), float(ambient_K))
+                              float(settle_K), float(ambient_K), float(share_min),
+                              float(share_max), float(watch_s))
 
     def update(self, readings_K: np.ndarray, drawing: np.ndarray, time_s: float,
-               blanket_K: np.ndarray | None = None) -> np.ndarray:
+               blanket_K: np.ndarray | None = None,
+               fault_kind: np.ndarray | None = None) -> np.ndarray:
         """One sample: predict, test, update; return the readings with every suspect
         thermocouple (flagged, or over its threshold at this sample) replaced by the
         observer's estimate [K], shape ``(2 n, n_runs)``.
@@ -368,6 +381,9 @@ flatline_samples, jumps_K, blanket_check
             Time of the sample [s] (NaN: one period after the last).
         blanket_K : ndarray, shape (2 n, n_runs), optional
             The blanket thermocouples [K], for the relaxed-blanket test (none: idle).
+        fault_kind : ndarray of int, shape (2 n, n_runs), optional
+            The controller's latched faults (``FAULT_*``; none: no fault): a zone whose
+            blanket thermocouple is latched implausible takes no relaxed test.
         """
         d = self.design
         if self._started:
@@ -392,14 +408,17 @@ flatline_samples, jumps_K, blanket_check
                   self.flat, self.previous_K, self.flagged, self.suspect,
                   self.detection_time_s, innovation, self.off_samples, self.settled,
                   self.blanket_before_K, self.share_sum, self.share_count, self.mismatch,
-                  self.mismatch_max_K)
+                  self.mismatch_max_K, self.blanket_blamed, self.flag_mismatch_K,
+                  self.mismatch_growing)
         settings = (self.thresholds_K[:, 0].tolist(), self.jumps_K[:, 0].tolist(),
                     self.persistence, self.flatline_K, self.flatline_samples,
                     self.reading_min_K, self.reading_max_K, *self.blanket_check)
         blanket = (np.full_like(readings_K, np.nan) if blanket_K is None
                    else np.broadcast_to(np.asarray(blanket_K, float), readings_K.shape))
         feedback = np.broadcast_to(np.asarray(drawing, bool), readings_K.shape)
-        run_by_run(observer_test, states, (readings_K, prior[d.c], blanket, feedback),
+        kind = (np.zeros(readings_K.shape, np.int8) if fault_kind is None
+                else np.broadcast_to(np.asarray(fault_kind), readings_K.shape))
+        run_by_run(observer_test, states, (readings_K, prior[d.c], blanket, feedback, kind),
                    settings, time_s)
         self.estimate_K = prior + d.gain @ innovation
         used = np.empty_like(readings_K)

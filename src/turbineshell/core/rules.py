@@ -8,7 +8,11 @@ scalars inside the compiled campaign kernel (numba compiles these very
 functions, :mod:`turbineshell.batch`); the two that clip (:func:`reference_pair`,
 :func:`integral_update`) use the builtin ``min`` / ``max`` and take scalars only.
 Booleans are negated with ``^ True`` (``~`` is a bit flip on Python's scalar
-``bool``). No rule calls another: numba compiles each on its own. The order in
+``bool``). No rule calls another: numba compiles each on its own. The measurement
+noise (:func:`noise_normal`) is a counter-based stream in unsigned 64-bit integers,
+through numpy's ufuncs (which wrap on overflow on arrays and scalars alike, as numba's
+integers do), so that the three engines draw the same number for a run, step and
+thermocouple. The order in
 which a sample applies them is written once too, in :mod:`turbineshell.core.sample`.
 
 Zone ``z`` of station ``j``: upper zone ``j``, lower zone ``n + j`` (zones
@@ -16,6 +20,8 @@ Zone ``z`` of station ``j``: upper zone ``j``, lower zone ``n + j`` (zones
 """
 
 from __future__ import annotations
+
+import numpy as np
 
 
 def relay(on, t_zone_K, ref_K, half_band_K):
@@ -72,6 +78,36 @@ def blanket_permits(t_blanket_K, limit_K):
         Cutout limit [K].
     """
     return t_blanket_K < limit_K
+
+
+def blanket_implausible(blanket_K, reading_min_K, reading_max_K, flat_count, flat_samples,
+                        started, rise_K, rise_min_K):
+    """The blanket thermocouple cannot be read as its blanket: outside the plausible range
+    (an open circuit reads up-scale), frozen for ``flat_samples`` samples running, or
+    risen by less than ``rise_min_K`` over a sample its heater has just started drawing
+    (a heated blanket rises by about ``(P / G_c)(1 - exp(-T G_c / C_b))``, 83 K in a
+    60 s sample). The cutout then fails safe: the heater is held off
+    (``FAULT_BLANKET``).
+
+    Parameters
+    ----------
+    blanket_K : ndarray
+        Blanket thermocouple readings [K].
+    reading_min_K, reading_max_K : float
+        Plausible range [K].
+    flat_count : ndarray of int
+        Samples running the reading has not moved (:func:`flatline_count`).
+    flat_samples : int
+        Samples unmoved that make it implausible.
+    started : ndarray of bool
+        The heater drew power over the last step and not at the sample before.
+    rise_K : ndarray
+        The reading's change over the last sample [K] (NaN: unknown).
+    rise_min_K : float
+        Least rise of a blanket whose heater has just started [K].
+    """
+    return ((blanket_K < reading_min_K) | (blanket_K > reading_max_K)
+            | (flat_count >= flat_samples) | (started & (rise_K < rise_min_K)))
 
 
 def zone_command(relay_on, permitted, out_of_allocation):
@@ -284,6 +320,75 @@ def allocation_share(gradient, leverage_squares, gain):
     return gain * gradient / leverage_squares
 
 
+#: The counter hash's constants (SplitMix64's finaliser, Steele, Lea and Flood 2014; the
+#: counter's multipliers odd 64-bit constants): every draw is a pure function of its
+#: seed, step and thermocouple.
+_NOISE_WEYL = np.uint64(0x9E3779B97F4A7C15)
+_NOISE_MIX = (np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB))
+_NOISE_KEYS = (np.uint64(0xD1B54A32D192ED03), np.uint64(0xABC98388FB8FAC03),
+               np.uint64(0x8CB92BA72F3D8DD7))
+_SHIFTS = tuple(np.uint64(v) for v in (16, 27, 30, 31, 32, 48))
+_LOW16 = np.uint64(0xFFFF)
+
+
+def noise_normal(seed, step, channel):
+    """A standard-normal-like draw, the same in numpy and numba for the same integers: the
+    counter ``(seed, step, channel)`` hashed to 64 bits (SplitMix64's finaliser), its four
+    16-bit quarters summed (Irwin-Hall of 4 uniforms, mean 0, variance 1, bounded by
+    +-sqrt(12) = +-3.46; within 0.3 % of the normal's 2-sigma tail).
+
+    Parameters
+    ----------
+    seed : int or ndarray of int
+        The run's seed (>= 0).
+    step : int or ndarray of int
+        Communication step (>= 0).
+    channel : int or ndarray of int
+        The thermocouple: zone 1..2n as 0..2n-1, their blankets' as 2n..4n-1.
+    """
+    mul, add, xor, shr, band = (np.multiply, np.add, np.bitwise_xor, np.right_shift,
+                                np.bitwise_and)
+    s16, s27, s30, s31, s32, s48 = _SHIFTS
+    x = add(add(add(mul(np.uint64(seed), _NOISE_KEYS[0]), mul(np.uint64(step), _NOISE_KEYS[1])),
+                mul(np.uint64(channel), _NOISE_KEYS[2])), _NOISE_WEYL)
+    x = mul(xor(x, shr(x, s30)), _NOISE_MIX[0])
+    x = mul(xor(x, shr(x, s27)), _NOISE_MIX[1])
+    x = xor(x, shr(x, s31))
+    quarters = add(add(band(x, _LOW16), band(shr(x, s16), _LOW16)),
+                   add(band(shr(x, s32), _LOW16), shr(x, s48)))
+    return (quarters * 1.0 - 131070.0) * (1.7320508075688772 / 65536.0)
+
+
+def transmitted(signal_K, mode, elapsed_s, draw, sigma_K, resolution_K):
+    """What a thermocouple's transmitter passes on [K]: its signal
+    (:func:`thermocouple_reading`) plus ``sigma_K`` times the draw (:func:`noise_normal`),
+    rounded to the nearest multiple of ``resolution_K`` (0: not quantised; halves round
+    up), except where the fault is downstream of the noise: an open circuit drives the
+    output to full scale, and a stuck output repeats the reading it froze at (which the
+    caller takes as this function's value at the onset step, healthy).
+
+    Parameters
+    ----------
+    signal_K : ndarray
+        The thermocouple's signal [K] (:func:`thermocouple_reading`).
+    mode : ndarray of int
+        Thermocouple modes (:mod:`turbineshell.core.sensors`).
+    elapsed_s : ndarray
+        Time since the fault's onset [s] (negative before).
+    draw : ndarray
+        The draw of this reading [-].
+    sigma_K : float
+        Noise standard deviation [K].
+    resolution_K : float
+        Quantisation step [K] (0: none).
+    """
+    noisy = signal_K + sigma_K * draw
+    step = resolution_K + (resolution_K == 0.0)  # 1 where unquantised: no division by 0
+    scaled = noisy / step + 0.5
+    noisy = noisy + (resolution_K > 0.0) * (step * (scaled - scaled % 1.0) - noisy)
+    exact = (elapsed_s >= 0.0) * ((mode == 1) | (mode == 2))
+    return noisy + exact * (signal_K - noisy)
+
 def thermocouple_reading(true_K, mode, elapsed_s, frozen_K, bias_K, drift_K_per_s,
                          open_K):
     """What a zone thermocouple reads [K] (the shape of ``true_K``).
@@ -410,7 +515,7 @@ def relaxed_mismatch(reading_K, blanket_K, share, ambient_K):
 def relaxed_element(blanket_K, share, ambient_K):
     """The element temperature a relaxed blanket reads, ``(T_b - s T_amb) / (1 - s)``
     [K] (:func:`relaxed_share` solved for ``T``): the zone's measurement once its own
-    thermocouple is flagged.
+    thermocouple is found drifting.
 
     Parameters
     ----------

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from .rules import (
     allocation_share,
+    blanket_implausible,
     blanket_permits,
     blanket_settled,
     can_raise_differential,
@@ -48,8 +49,10 @@ from .rules import (
     zone_command,
 )
 
-#: Latched heater fault of a zone (``CascadedController.fault_kind``).
-FAULT_NONE, FAULT_FAILED, FAULT_STUCK = 0, 1, 2
+#: Latched fault of a zone's heater (``CascadedController.fault_kind``): none, failed
+#: (or relay stuck open), relay stuck closed, blanket thermocouple implausible (the
+#: cutout's fail-safe: the heater held off, ``rules.blanket_implausible``).
+FAULT_NONE, FAULT_FAILED, FAULT_STUCK, FAULT_BLANKET = 0, 1, 2, 3
 #: Controller modes (``ControllerParameters.mode``): heaters never on (the uncontrolled
 #: baseline); relays on the base references plus a fixed differential; both loops.
 MODE_OFF, MODE_INNER, MODE_FULL = 0, 1, 2
@@ -88,15 +91,18 @@ def end_cells(ends_K, measured_K, estimate_K, end_states, source):
             ends_K[e] = estimate_K[end_states[e]]
 
 
-def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, control_K,
-                      ends_K, reading_rows, end_rows, hold_K, settings, time_s):
+def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, blamed,
+                      control_K, ends_K, reading_rows, end_rows, hold_K, settings, time_s):
     """One controller sample of one run, its states updated in place.
 
     In order: the running minimum of each station's cooler zone and the base
     reference ``max(cooled, hold)``; not ``MODE_OFF``: with latency compensation, the
     power feedback's votes on whether the commands reach the plant one step late
-    (``rules.latency_vote``); the heater faults the power feedback contradicts, latched
-    (the contactor of a stuck relay opened when isolating); the corrections, their
+    (``rules.latency_vote``); with the blanket cutout, a blanket thermocouple that
+    cannot be read as its blanket (``rules.blanket_implausible``), latched as
+    ``FAULT_BLANKET`` (the heater held off: the cutout fails safe); the heater faults
+    the power feedback contradicts, latched (the contactor of a stuck relay opened when
+    isolating; a relay stuck closed is latched over a blanket fault); the corrections, their
     proportional part on the committed temperatures (``rules.committed_temperature``:
     the heat held in the blankets, and a pulse not yet applied), the integral's rate on
     the readings; the references (``rules.reference_pair``, a zone out of the allocation
@@ -115,15 +121,18 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
     ----------
     state : tuple of ndarray
         ``(cmd, before, kind, detected_s, isolate, refs, cooled, base, integral,
-        correction, closings, votes, committed)``, updated: the zone commands (held in,
+        correction, closings, votes, committed, blanket_before, blanket_flat,
+        drew)``, updated: the zone commands (held in,
         this sample's out; bool), the commands of the sample before (bool), the latched
         heater fault per zone (``FAULT_*``), its detection time [s], the isolation
         contactors commanded open (bool), the zone references [K], per station the
         lowest reading of its cooler zone so far [K], the base reference [K], the
         integral [K] and the correction ``c`` of this sample [K], per zone the relay
         closings so far (int), the latency votes so far (one int: negative, the
-        commands arrive one step late) and per zone the committed temperature of this
-        sample [K].
+        commands arrive one step late), per zone the committed temperature of this
+        sample [K], the blanket thermocouple of the sample before [K] (NaN: none), the
+        samples running it has not moved (int) and the power feedback of the sample
+        before (bool).
     used_K : ndarray, shape (2 n,)
         The zone readings the controller uses (suspect thermocouples replaced) [K].
     basis_K : ndarray, shape (2 n,)
@@ -135,6 +144,9 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         Power feedback over the last step (read when accommodating).
     tc_flagged : ndarray of bool, shape (2 n,)
         Zones with a flagged thermocouple.
+    blamed : ndarray of bool, shape (2 n,)
+        Zones whose blanket thermocouple the relaxed-blanket test blames
+        (:func:`observer_test`), latched as ``FAULT_BLANKET`` with the cutout.
     control_K : ndarray, shape (n_control,)
         ``K e`` [K], then (integral action) ``K_i e`` [K/s], ``e = y_des - y_est``
         from ``basis_K`` (read in ``MODE_FULL``).
@@ -156,7 +168,8 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         half_band_K, ref_min_K, ref_max_K, blanket_limit_K, period_s,
         integral_limit_K, prediction_gain, compensating, shares, rise_limit_K,
         pulses_K, decay, inferring, allocation_rate_per_s, allocation_proportional,
-        allocation_prediction_gain, allocation_min_out, allocation_map)``: the mode
+        allocation_prediction_gain, allocation_min_out, allocation_map, failsafe)``: the
+        mode
         (``MODE_*``); whether to latch heater faults, open the contactors of stuck
         relays, integrate, apply the blanket cutout; the fixed
         correction of ``MODE_INNER`` [K]; half the relay band [K]; the limits of a
@@ -176,7 +189,10 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         (``ControllerParameters.allocation_map``, ``(n (2 n + 2) + n,)``: per station the
         row whose product with the zone readings and the end cells' differentials
         beyond their neighbours' is minus the errors' descent in its differential, then
-        the stations' weighted squared leverages).
+        the stations' weighted squared leverages); the cutout's fail-safe
+        ``(reading_min_K, reading_max_K, flatline_K, flatline_samples, rise_min_K)``
+        (``ControllerParameters.blanket_failsafe``, read with the cutout when
+        accommodating).
     time_s : float
         Time of the sample [s], recorded as the detection time of a new fault.
 
@@ -186,12 +202,12 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         Whether a command or a contactor changed (the plant's inputs may differ).
     """
     cmd, before, kind, detected_s, isolate, refs, cooled, base, integral, correction, \
-        closings, votes, committed = state
+        closings, votes, committed, blanket_before, blanket_flat, drew = state
     mode, accommodating, isolating, integrating, blanket_cutout, inner_K, half_band_K, \
         ref_min_K, ref_max_K, blanket_limit_K, period_s, integral_limit_K, \
         prediction_gain, compensating, shares, rise_limit_K, pulses_K, decay, \
         inferring, allocation_rate_per_s, allocation_proportional, \
-        allocation_prediction_gain, allocation_min_out, allocation_map = settings
+        allocation_prediction_gain, allocation_min_out, allocation_map, failsafe = settings
     n = len(cooled)
     nz = 2 * n
     for j in range(n):
@@ -210,10 +226,27 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
             if kind[z] == FAULT_NONE:  # a heater fault is no evidence of the exchange
                 votes[0] += latency_vote(cmd[z], before[z], drawing[z])
         late = votes[0] < 0
+    if accommodating and blanket_cutout:  # the cutout fails safe
+        reading_min_K, reading_max_K, flatline_K, flatline_samples, rise_min_K = failsafe
+        for z in range(nz):
+            blanket_flat[z] = flatline_count(blanket_flat[z], blanket_K[z],
+                                             blanket_before[z], flatline_K)
+            started = drawing[z] & (drew[z] ^ True)
+            if kind[z] == FAULT_NONE and (blamed[z] or blanket_implausible(
+                    blanket_K[z], reading_min_K, reading_max_K, blanket_flat[z],
+                    flatline_samples, started, blanket_K[z] - blanket_before[z],
+                    rise_min_K)):
+                kind[z] = FAULT_BLANKET
+                detected_s[z] = time_s
+            blanket_before[z] = blanket_K[z]
+            drew[z] = drawing[z]
     if accommodating:  # either rule needs the feedback to differ from the command
         for z in range(nz):
-            if kind[z] == FAULT_NONE and drawing[z] != cmd[z]:
-                failed = feedback_failed(cmd[z], before[z], drawing[z])
+            open_to = kind[z] == FAULT_NONE or kind[z] == FAULT_BLANKET
+            if open_to and drawing[z] != cmd[z]:
+                # a zone held off for its blanket can still show a relay stuck closed
+                failed = feedback_failed(cmd[z], before[z], drawing[z]) \
+                    and kind[z] == FAULT_NONE
                 stuck = feedback_stuck(cmd[z], before[z], drawing[z])
                 if failed or stuck:
                     kind[z] = FAULT_FAILED if failed else FAULT_STUCK
@@ -238,7 +271,7 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, co
         for z in range(nz):
             moved |= used_K[z] != basis_K[z]
             committed[z] = used_K[z]
-            if predicting:
+            if predicting and kind[z] != FAULT_BLANKET:  # its blanket reads nothing
                 half = 0 if z < n else 1
                 committed[z] = committed_temperature(
                     used_K[z], blanket_K[z], shares[half], rise_limit_K, gain, late,
@@ -365,7 +398,7 @@ def _can_move(j, n, direction, kind, tc_flagged, refs, used_K, ref_max_K, half_b
     return False
 
 
-def observer_test(state, reading_K, predicted_K, blanket_K, drawing, settings, time_s):
+def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, settings, time_s):
     """The thermocouple check's test of one sample of one run, its states updated in
     place: each zone's residual against the observer's prediction, its counts, the
     latched flag (``rules.sensor_flag``) and whether it is suspect (flagged, or over
@@ -375,31 +408,47 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, settings, t
     The relaxed-blanket test flags a drift the observer's disturbances absorb: where a
     zone's blanket has relaxed onto its element (settled, ``rules.blanket_settled``: it
     moved with the zone's reading within ``settle_K`` over a sample, from at most
-    ``max_off_samples`` after its heater stopped), the blanket thermocouple is a second
-    reading of the element. Until ``learn_s`` each relaxed
-    sample adds to the zone's share (``rules.relaxed_share``); after it, a zone whose
-    relaxed blanket is off what its thermocouple and share predict
-    (``rules.relaxed_mismatch``) by more than ``check_K`` at ``persistence`` relaxed
-    samples running is flagged. A flagged zone's relaxed blanket stands in for its
-    thermocouple (``rules.relaxed_element``): the observer keeps measuring the element
-    (a flagged zone is not heated, so its blanket stays relaxed), and the disturbance it
-    learnt while it followed a drift unlearns.
+    ``max_off_samples`` after its heater stopped, and moved at all: a frozen reading is
+    no blanket), the blanket thermocouple is a second reading of the element. Until
+    ``learn_s`` each relaxed
+    sample adds to the zone's share (``rules.relaxed_share``). After it, a share outside
+    ``share_range`` (a blanket hotter than its relaxed element, or losing more than any
+    plant the study admits) blames the blanket thermocouple (``blamed``: the controller
+    latches ``FAULT_BLANKET``, the heater held off); else a zone whose relaxed blanket is
+    off what its thermocouple and share predict (``rules.relaxed_mismatch``) by more than
+    ``check_K`` at ``persistence`` relaxed samples running is flagged. The two
+    thermocouples then disagree, and at the flag neither can be told the faulty one (a
+    zone thermocouple's drift and a blanket thermocouple's bias both cross the threshold;
+    the step or ramp of the crossing does not separate them, docs/sensors.md): the flag
+    takes the zone out of the allocation (its heater off, safe whichever is wrong) and out
+    of the observer's measurements. The zone's blanket then stays relaxed, and time
+    tells: a drift goes on growing the mismatch, a bias does not. Once it has moved by
+    more than ``check_K`` from its value at the flag, the zone thermocouple is the
+    faulty one; if it has not after ``watch_s``, the blanket thermocouple is blamed
+    (``FAULT_BLANKET``). Where the zone thermocouple is the faulty one (that, or a
+    residual, range or flatline flag), the relaxed blanket stands in for it
+    (``rules.relaxed_element``): the observer measures the element again, and unlearns
+    the disturbance it learnt while it followed a drift.
 
     Parameters
     ----------
     state : tuple of ndarray
         ``(residual, residual_max, jump_max, over, flat, previous, flagged, suspect,
         detected_s, innovation, off, settled, blanket_before, share_sum, share_count,
-        mismatch, mismatch_max)``, updated: the residual [K] (of the sample before in, of this one
-        out), its largest magnitude so far [K], the largest change of the residual
-        between samples so far [K], the samples running over the threshold and
-        unmoved (int), the reading of the sample before [K], the latched flag and the
-        suspect mark (bool), the flag's time [s], the innovation [K]; the samples the
-        heater has drawn nothing, running (int), when the blanket settled in them
-        (int, ``rules.blanket_settled``), the blanket thermocouple of the
-        sample before [K], the sum of the relaxed shares learnt [-] and their number
-        (int), the relaxed samples running over ``check_K`` (int) and the largest
-        ``|mismatch|`` so far [K].
+        mismatch, mismatch_max, blamed, flag_miss, growing)``, updated: the residual [K] (of
+        the sample before in, of this one out), its largest magnitude so far [K], the
+        largest change of the residual between samples so far [K], the samples running over
+        the threshold and unmoved (int), the reading of the sample before [K], the latched
+        flag and the suspect mark (bool), the flag's time [s], the innovation [K]; the
+        samples the heater has drawn nothing, running (int), when the blanket settled in
+        them (int, ``rules.blanket_settled``), the blanket thermocouple of the sample before
+        [K], the sum of the relaxed shares learnt [-] and their number (int), the relaxed
+        samples running over ``check_K`` (int) and the largest ``|mismatch|`` so far [K];
+        whether the zone's blanket thermocouple is blamed (bool, latched: its learnt share
+        implausible, or a mismatch that did not grow after its flag; the controller then
+        holds the heater off, ``FAULT_BLANKET``); the mismatch at the relaxed test's flag
+        [K] (NaN: none) and whether it has grown since (bool, latched: the zone thermocouple
+        drifts, the blanket stands in).
     reading_K : ndarray, shape (2 n,)
         The zone thermocouples' readings [K].
     predicted_K : ndarray, shape (2 n,)
@@ -408,11 +457,14 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, settings, t
         The blanket thermocouples [K] (NaN: none, the relaxed-blanket test idle).
     drawing : ndarray of bool, shape (2 n,)
         The heater power feedback over the last step.
+    kind : ndarray of int, shape (2 n,)
+        The controller's latched faults (``FAULT_*``): a zone whose blanket
+        thermocouple is latched implausible (``FAULT_BLANKET``) takes no relaxed test.
     settings : tuple
         ``(thresholds_K, jumps_K, persistence, flatline_K, flatline_samples,
         reading_min_K, reading_max_K, check_K, learn_s, min_off_samples,
-        max_off_samples, settle_K, ambient_K)``
-        (:class:`~turbineshell.core.observer.ThermocoupleCheck`; the last six
+        max_off_samples, settle_K, ambient_K, share_min, share_max, watch_s)``
+        (:class:`~turbineshell.core.observer.ThermocoupleCheck`; the last nine
         ``ControllerParameters.blanket_check``).
     time_s : float
         Time of the sample [s], recorded when a thermocouple is flagged; the relaxed
@@ -425,10 +477,10 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, settings, t
     """
     residual, residual_max, jump_max, over, flat, previous, flagged, suspect, detected_s, \
         innovation, off, settled, blanket_before, share_sum, share_count, mismatch, \
-        mismatch_max = state
+        mismatch_max, blamed, flag_miss, growing = state
     thresholds_K, jumps_K, persistence, flatline_K, flatline_samples, reading_min_K, \
         reading_max_K, check_K, learn_s, min_off_samples, max_off_samples, settle_K, \
-        ambient_K = settings
+        ambient_K, share_min, share_max, watch_s = settings
     any_suspect = False
     for z in range(len(reading_K)):
         reading = reading_K[z]
@@ -439,23 +491,35 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, settings, t
         flat[z] = flatline_count(flat[z], reading, previous[z], flatline_K)
         # the blanket against its element: a relaxed blanket cools with it
         moved = abs((blanket_K[z] - blanket_before[z]) - (reading - previous[z]))
+        live = abs(blanket_K[z] - blanket_before[z]) > flatline_K  # a frozen one reads nothing
         previous[z] = reading
         flag = sensor_flag(flagged[z], over[z], persistence, e, residual[z], jumps_K[z],
                            flat[z], flatline_samples, reading, reading_min_K, reading_max_K)
         off[z] = 0 if drawing[z] else off[z] + 1
         settled[z] = blanket_settled(settled[z], off[z], moved, min_off_samples, settle_K)
         blanket_before[z] = blanket_K[z]
-        relaxed = 0 < settled[z] <= max_off_samples
+        relaxed = 0 < settled[z] <= max_off_samples and live and kind[z] != FAULT_BLANKET
+        if relaxed and flag and flag_miss[z] == flag_miss[z] and not (growing[z] or blamed[z]):
+            # flagged by this test: has the mismatch moved since? (NaN != NaN: not so)
+            miss = relaxed_mismatch(reading, blanket_K[z], share_sum[z] / share_count[z],
+                                    ambient_K)
+            growing[z] = abs(miss - flag_miss[z]) > check_K
+            blamed[z] = not growing[z] and time_s - detected_s[z] > watch_s
         if relaxed and not flag:  # the blanket reads the element: a second thermocouple
             if time_s <= learn_s:
                 share_sum[z] += relaxed_share(reading, blanket_K[z], ambient_K)
                 share_count[z] += 1
             elif share_count[z] > 0:
-                miss = relaxed_mismatch(reading, blanket_K[z],
-                                        share_sum[z] / share_count[z], ambient_K)
-                mismatch_max[z] = max(mismatch_max[z], abs(miss))
-                mismatch[z] = residual_count(mismatch[z], miss, check_K)
-                flag = mismatch[z] >= persistence
+                share = share_sum[z] / share_count[z]
+                if share < share_min or share > share_max:  # no blanket reads so
+                    blamed[z] = True
+                else:
+                    miss = relaxed_mismatch(reading, blanket_K[z], share, ambient_K)
+                    mismatch_max[z] = max(mismatch_max[z], abs(miss))
+                    mismatch[z] = residual_count(mismatch[z], miss, check_K)
+                    flag = mismatch[z] >= persistence
+                    if flag:
+                        flag_miss[z] = miss
         residual[z] = e
         if flag and not flagged[z]:
             detected_s[z] = time_s
@@ -463,7 +527,10 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, settings, t
         doubt = flag or over[z] > 0 or flat[z] > 0
         suspect[z] = doubt
         innovation[z] = 0.0 if doubt else e
-        if flag and relaxed and share_count[z] > 0:  # the blanket reads in its place
+        # the blanket reads in its place where the zone thermocouple is the faulty one: a
+        # residual, range or flatline flag, or a relaxed-test flag grown since
+        attributed = flag_miss[z] != flag_miss[z] or growing[z]
+        if flag and relaxed and share_count[z] > 0 and attributed:
             innovation[z] = relaxed_element(blanket_K[z], share_sum[z] / share_count[z],
                                             ambient_K) - predicted_K[z]
         any_suspect |= doubt

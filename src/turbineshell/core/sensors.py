@@ -1,8 +1,12 @@
 """Thermocouple faults: what the controller and the deflection estimator read.
 
 A sensor fault changes what is *read*, not the plant: it sits between the plant's
-zone temperatures and the two components that read them (the controller's relays
-and observer, and the deflection estimator). Modes, per zone and run:
+temperatures and the components that read them. A zone has two thermocouples: the zone
+thermocouple on the shell (read by the controller's relays and observer and by the
+deflection estimator) and the blanket thermocouple (read by the controller's
+over-temperature cutout, its relaxed-blanket test and its count of the heat held in
+the blanket). A batch's faults hold one row per thermocouple: zones 1..2n, then the
+blankets of zones 1..2n. Modes, per thermocouple and run:
 
 ======  ==========  ==============================================================
  code    kind        reading from the onset step on
@@ -17,7 +21,12 @@ and observer, and the deflection estimator). Modes, per zone and run:
 ======  ==========  ==============================================================
 
 The reading is :func:`turbineshell.core.rules.thermocouple_reading`, the one rule the
-FMU master, the in-process loop and the campaign kernel call. The onset is the first
+FMU master, the in-process loop and the campaign kernel call. With :class:`SensorNoise`
+(off by default) the transmitter adds noise and quantises
+(:func:`turbineshell.core.rules.transmitted`; an open circuit still reads full scale and
+a stuck output repeats its last noisy reading), its draws a counter-based stream of the run's
+seed, the step and the thermocouple (:func:`turbineshell.core.rules.noise_normal`), so
+the three engines still agree bit for bit. The onset is the first
 communication step at or after the fault's onset time, and the time since the onset
 is counted in whole steps, so all three agree bit for bit.
 """
@@ -37,6 +46,9 @@ from .validation import check_range
 TC_OPEN_READING_K = celsius_to_kelvin(1200.0)
 TC_HEALTHY, TC_OPEN, TC_STUCK, TC_OFFSET = 0, 1, 2, 3
 TC_MODE_NAMES = {TC_OPEN: "open", TC_STUCK: "stuck", TC_OFFSET: "offset"}
+#: Allowed noise standard deviation [K] and quantisation step [K] of a transmitter.
+NOISE_RANGE_K = (0.0, 10.0)
+RESOLUTION_RANGE_K = (0.0, 10.0)
 #: Allowed bias [K] and drift [K/s] of an offset fault.
 BIAS_RANGE_K = (-500.0, 500.0)
 DRIFT_RANGE_K_PER_S = (-100.0 / 3600.0, 100.0 / 3600.0)
@@ -48,13 +60,14 @@ class SensorFaults:
 
     Parameters
     ----------
-    mode : ndarray of int, shape (2 n, n_runs)
-        ``TC_HEALTHY``, ``TC_OPEN``, ``TC_STUCK`` or ``TC_OFFSET``.
-    onset_step : ndarray of int, shape (2 n, n_runs)
+    mode : ndarray of int, shape (4 n, n_runs)
+        ``TC_HEALTHY``, ``TC_OPEN``, ``TC_STUCK`` or ``TC_OFFSET``: rows ``0 .. 2 n - 1``
+        the zone thermocouples of zones 1..2n, rows ``2 n .. 4 n - 1`` their blankets'.
+    onset_step : ndarray of int, shape (4 n, n_runs)
         First communication step of the fault (>= 0).
-    bias_K : ndarray, shape (2 n, n_runs)
+    bias_K : ndarray, shape (4 n, n_runs)
         Offset at the onset [K] (``TC_OFFSET``).
-    drift_K_per_s : ndarray, shape (2 n, n_runs)
+    drift_K_per_s : ndarray, shape (4 n, n_runs)
         Growth of the offset [K/s] (``TC_OFFSET``).
     """
 
@@ -68,9 +81,9 @@ class SensorFaults:
         for name in ("mode", "onset_step", "bias_K", "drift_K_per_s"):
             value = np.asarray(getattr(self, name), int if name in ("mode", "onset_step")
                                else float)
-            if value.shape != shape or value.ndim != 2:
+            if value.shape != shape or value.ndim != 2 or shape[0] % 2:
                 raise ValueError(f"{name} has shape {value.shape}: expected {shape}, "
-                                 "(2 n, n_runs)")
+                                 "(4 n, n_runs): the zone thermocouples, then the blankets'")
             object.__setattr__(self, name, value)
         bad = ~np.isin(self.mode, list(TC_MODE_NAMES) + [TC_HEALTHY])
         if bad.any():
@@ -85,7 +98,7 @@ class SensorFaults:
 
     @classmethod
     def healthy(cls, n_zones: int, n_runs: int = 1) -> SensorFaults:
-        """No thermocouple fault.
+        """No thermocouple fault (``2 n_zones`` thermocouples: the zones', the blankets').
 
         Parameters
         ----------
@@ -93,7 +106,7 @@ class SensorFaults:
             Zones of both halves, ``2 n``.
         n_runs : int, default 1
         """
-        zeros = np.zeros((n_zones, n_runs))
+        zeros = np.zeros((2 * n_zones, n_runs))
         return cls(zeros.astype(int), zeros.astype(int), zeros, zeros)
 
     def columns(self, runs) -> SensorFaults:
@@ -112,9 +125,83 @@ class SensorFaults:
         """Whether any thermocouple is faulty."""
         return bool((self.mode != TC_HEALTHY).any())
 
+    @property
+    def n_zones(self) -> int:
+        """Zones of both halves, ``2 n`` (half the thermocouples)."""
+        return self.mode.shape[0] // 2
+
+    @property
+    def zone_mode(self) -> np.ndarray:
+        """The zone thermocouples' modes, ``(2 n, n_runs)``."""
+        return self.mode[: self.n_zones]
+
+    @property
+    def blanket_mode(self) -> np.ndarray:
+        """The blanket thermocouples' modes, ``(2 n, n_runs)``."""
+        return self.mode[self.n_zones:]
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Measurement noise and quantisation of every thermocouple (zone and blanket).
+
+    Parameters
+    ----------
+    sigma_K : float, default 0
+        Standard deviation of the noise [K] (0: none).
+    resolution_K : float, default 0
+        Quantisation step of the transmitters [K] (0: none).
+    seeds : ndarray of int, shape (n_runs,), default (0,)
+        Each run's seed of the counter-based stream (>= 0, below 2**63).
+    """
+
+    sigma_K: float = 0.0
+    resolution_K: float = 0.0
+    seeds: np.ndarray = (0,)
+
+    def __post_init__(self):
+        check_range("sigma_K", self.sigma_K, *NOISE_RANGE_K)
+        check_range("resolution_K", self.resolution_K, *RESOLUTION_RANGE_K)
+        seeds = np.atleast_1d(np.asarray(self.seeds))
+        if seeds.ndim != 1 or not np.issubdtype(seeds.dtype, np.integer):
+            raise ValueError(f"seeds = {self.seeds!r} must be integers, one per run")
+        if (seeds < 0).any():
+            raise ValueError(f"seeds: {int(seeds.min())} is negative: seeds are 0 .. 2**63 - 1")
+        object.__setattr__(self, "seeds", seeds.astype(np.int64))
+
+    @property
+    def on(self) -> bool:
+        """Whether the readings are noisy or quantised."""
+        return self.sigma_K > 0.0 or self.resolution_K > 0.0
+
+    def for_runs(self, n_runs: int) -> SensorNoise:
+        """The same transmitters for ``n_runs`` runs (one seed broadcast to all, or one
+        per run already).
+
+        Parameters
+        ----------
+        n_runs : int
+        """
+        if len(self.seeds) == n_runs:
+            return self
+        if len(self.seeds) != 1:
+            raise ValueError(f"seeds has {len(self.seeds)} entries: one, or one per run "
+                             f"({n_runs})")
+        return SensorNoise(self.sigma_K, self.resolution_K, np.repeat(self.seeds, n_runs))
+
+    def columns(self, runs) -> SensorNoise:
+        """The seeds of the runs ``runs``.
+
+        Parameters
+        ----------
+        runs : slice or ndarray of int
+            Runs to take.
+        """
+        return SensorNoise(self.sigma_K, self.resolution_K, self.seeds[runs])
+
 
 class Thermocouples:
-    """The zone readings of a batch through its :class:`SensorFaults`, step by step.
+    """The readings of a batch through its :class:`SensorFaults`, step by step.
 
     Call :meth:`read` at every communication step ``k`` in order (the stuck readings
     freeze at their onset step).
@@ -124,31 +211,59 @@ class Thermocouples:
     faults : SensorFaults
     dt_s : float
         Communication step [s] (a drift grows by ``drift_K_per_s * dt_s`` per step).
+    noise : SensorNoise, optional
+        The transmitters' noise and quantisation (default: none).
     """
 
-    def __init__(self, faults: SensorFaults, dt_s: float):
+    def __init__(self, faults: SensorFaults, dt_s: float, noise: SensorNoise | None = None):
         self.faults = faults
         self.dt_s = dt_s
+        # the seeds broadcast over the runs (one seed, or one per run)
+        self.noise = None if noise is None or not noise.on else noise
+        self._channels = np.arange(faults.mode.shape[0])[:, None]
         self.frozen_K = np.zeros(faults.mode.shape)
         self._stuck = faults.mode == TC_STUCK
 
     def read(self, true_K: np.ndarray, k: int) -> np.ndarray:
-        """The readings at step ``k`` of the zone temperatures ``true_K`` [K].
+        """The readings at step ``k`` of the temperatures ``true_K`` [K].
 
         Parameters
         ----------
-        true_K : ndarray, shape (2 n, n_runs)
-            Zone temperatures [K].
+        true_K : ndarray, shape (4 n, n_runs)
+            The zone temperatures, then the blankets' [K] (:meth:`read_zones`).
         k : int
             Communication step.
         """
         f = self.faults
         freezing = self._stuck & (f.onset_step == k)
-        if freezing.any():
-            self.frozen_K = np.where(freezing, true_K, self.frozen_K)
+        draw = (None if self.noise is None
+                else rules.noise_normal(self.noise.seeds[None, :], k, self._channels))
+        if freezing.any():  # the healthy reading of the onset step
+            self.frozen_K = np.where(freezing, self._transmitted(true_K, 0, -1.0, draw),
+                                     self.frozen_K)
         elapsed = (k - f.onset_step) * self.dt_s
-        return rules.thermocouple_reading(true_K, f.mode, elapsed, self.frozen_K, f.bias_K,
-                                          f.drift_K_per_s, TC_OPEN_READING_K)
+        signal = rules.thermocouple_reading(true_K, f.mode, elapsed, self.frozen_K, f.bias_K,
+                                            f.drift_K_per_s, TC_OPEN_READING_K)
+        return self._transmitted(signal, f.mode, elapsed, draw)
+
+    def _transmitted(self, signal_K, mode, elapsed_s, draw):
+        if self.noise is None:
+            return signal_K
+        return rules.transmitted(signal_K, mode, elapsed_s, draw, self.noise.sigma_K,
+                                 self.noise.resolution_K)
+
+    def read_zones(self, zone_K: np.ndarray, blanket_K: np.ndarray, k: int):
+        """``(zone readings, blanket readings)`` at step ``k`` [K], each ``(2 n, n_runs)``.
+
+        Parameters
+        ----------
+        zone_K, blanket_K : ndarray, shape (2 n, n_runs)
+            The zone and blanket temperatures [K].
+        k : int
+            Communication step.
+        """
+        both = self.read(np.concatenate([zone_K, blanket_K]), k)
+        return both[: len(zone_K)], both[len(zone_K):]
 
 
-__all__ = ["SensorFaults", "TC_OPEN_READING_K", "Thermocouples"]
+__all__ = ["SensorFaults", "SensorNoise", "TC_OPEN_READING_K", "Thermocouples"]

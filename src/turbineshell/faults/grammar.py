@@ -18,6 +18,9 @@ Grammar (one fault per ``--fault``, several allowed)::
     tc_bias:Z:KELVIN    thermocouple Z reads KELVIN too high      sensor override
     tc_drift:Z:K_PER_H  thermocouple Z error grows by K_PER_H     sensor override
                         kelvin per hour from the onset
+    btc_open:Z          blanket thermocouple Z open circuit       sensor override of T_blanket_Z
+    btc_stuck:Z         blanket thermocouple Z frozen             sensor override
+    btc_bias:Z:KELVIN   blanket thermocouple Z reads KELVIN high  sensor override
 
 ``Z`` is a zone 1..20 (1-10 upper half from the turbine end, 11-20 lower half,
 17 under 7) or a comma list (``failed:15,16``), written in ASCII digits (as every
@@ -25,12 +28,13 @@ number of the grammar). ``ONSET`` is a time with unit
 ``s``, ``min``, ``h`` or ``d`` (``stuck_on:7@50h``); without it the fault is
 present from t = 0. A zone takes at most one fault of each device: one heater fault
 (``failed``, ``stuck_on`` or ``stuck_off``: an element failed open and a relay stuck
-closed or open cannot both describe its power), one thermocouple fault and one air gap
-(:func:`parse_faults`). Faults of different devices of a zone combine (a failed heater
-beside an open thermocouple). Input overrides act on the plant's input only: the
-controller still sees its own command and is not told. Sensor overrides act on
-what is read (the zone temperature the controller and the deflection estimator
-get), not on the plant (:mod:`turbineshell.core.sensors`).
+closed or open cannot both describe its power), one thermocouple fault, one air gap
+and one blanket thermocouple fault (:func:`parse_faults`). Faults of different devices
+of a zone combine (a failed heater beside an open thermocouple). Input overrides act
+on the plant's input only: the controller still sees its own command and is not told.
+Sensor overrides act on what is read (the zone temperature the controller and the
+deflection estimator get, or the blanket temperature the controller's cutout gets), not
+on the plant (:mod:`turbineshell.core.sensors`).
 """
 
 from __future__ import annotations
@@ -96,7 +100,8 @@ def grammar_help() -> str:
     lines += [
         "  Z: zone 1..20 (1-10 upper half from the turbine end, 11-20 lower; 17 under 7),",
         "     or a comma list such as 15,16; a zone takes at most one heater fault",
-        "     (failed, stuck_on, stuck_off), one thermocouple fault and one air gap",
+        "     (failed, stuck_on, stuck_off), one thermocouple fault, one air gap and",
+        "     one blanket thermocouple fault",
         "  ONSET: time with unit s, min, h or d, e.g. @50h (default: from t = 0)",
         *textwrap.wrap("allowed values: " + ", ".join(
             f"{k.name} {k.range_text()}" for k in FAULT_KINDS.values() if k.factor_range),
@@ -104,7 +109,7 @@ def grammar_help() -> str:
         "  KELVIN, K_PER_H: signed numbers, e.g. tc_bias:7:-5 reads 5 K low",
         "  zones, values and onsets are written in ASCII digits",
         "  examples: stuck_on:7   failed:15,16   airgap:3:20@24h   loss_lower:6",
-        "            tc_open:7@50h   tc_drift:5:0.5@10h",
+        "            tc_open:7@50h   tc_drift:5:0.5@10h   btc_bias:12:-30@5h",
     ]
     return "\n".join(lines)
 

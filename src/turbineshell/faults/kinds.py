@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from turbineshell.core.controller import FAULT_FAILED, FAULT_STUCK
+from turbineshell.core.controller import FAULT_BLANKET, FAULT_FAILED, FAULT_STUCK
 from turbineshell.core.parameters import PlantConditions
 from turbineshell.core.sensors import (
     BIAS_RANGE_K,
@@ -99,10 +99,11 @@ class InputOverride:
 
 @dataclass(frozen=True)
 class SensorOverride:
-    """Change what the zone thermocouple of ``zone`` reads from ``onset_s`` on (its
-    reading as the controller and the deflection estimator get it; the plant is not
-    changed): ``mode`` is a :mod:`turbineshell.core.sensors` code (``TC_OPEN``,
-    ``TC_STUCK``, ``TC_OFFSET`` with ``bias_K`` [K] and ``drift_K_per_s`` [K/s]).
+    """Change what the zone thermocouple of ``zone`` (or, ``blanket``, its blanket
+    thermocouple) reads from ``onset_s`` on (its reading as the controller and the
+    deflection estimator get it; the plant is not changed): ``mode`` is a
+    :mod:`turbineshell.core.sensors` code (``TC_OPEN``, ``TC_STUCK``, ``TC_OFFSET`` with
+    ``bias_K`` [K] and ``drift_K_per_s`` [K/s]).
 
     Parameters
     ----------
@@ -116,6 +117,8 @@ class SensorOverride:
         Drift of ``TC_OFFSET`` [K/s].
     onset_s : float, default 0
         From when [s].
+    blanket : bool, default False
+        The zone's blanket thermocouple, not its zone thermocouple.
     """
 
     zone: int
@@ -123,12 +126,14 @@ class SensorOverride:
     bias_K: float = 0.0
     drift_K_per_s: float = 0.0
     onset_s: float = 0.0
+    blanket: bool = False
 
     @property
     def variable(self) -> str:
         """The controller FMU input it overrides, ``T_zone_<zone>`` (the estimator's
-        input of the same thermocouple gets the same reading)."""
-        return name_of("controller", SENSOR_FIELD, self.zone)
+        input of the same thermocouple gets the same reading) or ``T_blanket_<zone>``."""
+        return name_of("controller", BLANKET_SENSOR_FIELD if self.blanket else SENSOR_FIELD,
+                       self.zone)
 
 
 @dataclass(frozen=True)
@@ -186,6 +191,8 @@ class Fault:
 INPUT_FIELD = "heater_cmd"
 #: The controller input (and group) a thermocouple fault changes the reading of.
 SENSOR_FIELD = "T_zone"
+#: ... and a blanket thermocouple fault.
+BLANKET_SENSOR_FIELD = "T_blanket"
 
 
 @dataclass(frozen=True)
@@ -220,8 +227,8 @@ class FaultKind:
         the factor, if any, is the bias [K] or the drift [K/h].
     device : str
         The device of a zone the kind describes (``"heater"``: the element and its relay;
-        ``"thermocouple"``; ``"blanket"``), of which a zone takes at most one fault;
-        empty for half-wide kinds.
+        ``"thermocouple"``; ``"blanket"``; ``"blanket thermocouple"``), of which a zone
+        takes at most one fault; empty for half-wide kinds.
     factor_above_lower : bool
         The factor must be above the lower end of ``factor_range``, not equal to it (a
         loss factor of 0, no heat loss at all, is not a plant).
@@ -291,15 +298,21 @@ class FaultKind:
         if self.forced_input is not None:
             return [InputOverride(z, self.forced_input, fault.onset_s) for z in fault.zones]
         if self.sensor_mode is not None:
-            bias = fault.factor if self.field == "tc_bias" else 0.0
-            drift = fault.factor / 3600.0 if self.field == "tc_drift" else 0.0
-            return [SensorOverride(z, self.sensor_mode, bias, drift, fault.onset_s)
+            offset = fault.factor if self.factor_range is not None else 0.0
+            drifting = self.field.endswith("_drift")  # the factor: K/h, else a bias [K]
+            bias, drift = (0.0, offset / 3600.0) if drifting else (offset, 0.0)
+            return [SensorOverride(z, self.sensor_mode, bias, drift, fault.onset_s,
+                                   self.device == BLANKET_TC_DEVICE)
                     for z in fault.zones]
         base = _nominal() if base is None else base
         if not self.takes_zones:
             return [ParameterOverride(self.field, None, self.value(base, fault), fault.onset_s)]
         return [ParameterOverride(self.field, z, self.value(base, fault, z), fault.onset_s)
                 for z in fault.zones]
+
+
+#: The device of the blanket thermocouple kinds.
+BLANKET_TC_DEVICE = "blanket thermocouple"
 
 
 def _nominal():
@@ -340,6 +353,16 @@ FAULT_KINDS: dict[str, FaultKind] = {
                   "kelvin per hour from the onset", True, None,
                   tuple(3600.0 * v for v in DRIFT_RANGE_K_PER_S), "tc_drift",
                   sensor_mode=TC_OFFSET, device="thermocouple"),
+        FaultKind("btc_open", "btc_open:Z", "blanket thermocouple Z open circuit: reads "
+                  f"up-scale ({kelvin_to_celsius(TC_OPEN_READING_K):g} degC)", True, None, None,
+                  "btc_open", latch=FAULT_BLANKET, sensor_mode=TC_OPEN,
+                  device=BLANKET_TC_DEVICE),
+        FaultKind("btc_stuck", "btc_stuck:Z", "blanket thermocouple Z frozen at its reading "
+                  "at the onset", True, None, None, "btc_stuck", latch=FAULT_BLANKET,
+                  sensor_mode=TC_STUCK, device=BLANKET_TC_DEVICE),
+        FaultKind("btc_bias", "btc_bias:Z:KELVIN", "blanket thermocouple Z reads KELVIN too "
+                  "high (negative: too low)", True, None, BIAS_RANGE_K, "btc_bias",
+                  latch=FAULT_BLANKET, sensor_mode=TC_OFFSET, device=BLANKET_TC_DEVICE),
     )
 }
 #: The fault kinds that act on the thermocouples (what is read), not on the plant.

@@ -99,8 +99,8 @@ def sensor_faults(overrides, dt_s: float, n_zones: int = N_ZONES, runs: int = 1)
     faults = SensorFaults.healthy(n_zones, 1)
     mode, step = faults.mode.copy(), faults.onset_step.copy()
     bias, drift = faults.bias_K.copy(), faults.drift_K_per_s.copy()
-    for ov in overrides:
-        i = ov.zone - 1
+    for ov in overrides:  # the zone thermocouples' rows, then the blankets'
+        i = ov.zone - 1 + (n_zones if ov.blanket else 0)
         mode[i], step[i] = ov.mode, onset_step(ov.onset_s, dt_s)
         bias[i], drift[i] = ov.bias_K, ov.drift_K_per_s
     return SensorFaults(*(np.repeat(a, runs, axis=1) for a in (mode, step, bias, drift)))

@@ -64,7 +64,8 @@ FIXED_DURING_RUN = ("sample_period_s", "observer_process_noise_K", "observer_sen
 #: offset in importers).
 CONTROLLER_DIFFERENCES = frozenset({
     "hysteresis_K", "inner_offset_K", "observer_process_noise_K", "observer_sensor_noise_K",
-    "observer_disturbance_K", "flatline_K", "blanket_check_K"})
+    "observer_disturbance_K", "flatline_K", "blanket_check_K", "transmitter_noise_K",
+    "transmitter_resolution_K"})
 
 #: Index sets of :attr:`PortGroup.index`.
 INDEX_SETS: dict[str | None, tuple] = {
@@ -512,10 +513,12 @@ CONTROLLER = FmuPorts("CascadedShellController", [
     *_outputs("Real", ("T_ref", "T_ref_{zone}", "zone", "K",
                        "Temperature reference of {zone}")),
     *_outputs("Boolean", ("heater_fault", "heater_fault_{zone}", "zone", "-",
-                          "Latched: the power feedback of {zone} contradicted its command")),
+                          "Latched: the power feedback of {zone} contradicted its command, "
+                          "or its blanket thermocouple is implausible (fault_kind)")),
     *_outputs("Integer", ("fault_kind", "fault_kind_{zone}", "zone", "-",
                           "Latched heater fault of {zone}: 0 none, 1 failed (on, no power), "
-                          "2 relay stuck closed (off, power)")),
+                          "2 relay stuck closed (off, power), 3 blanket thermocouple "
+                          "implausible (the cutout fails safe: heater held off)")),
     *_outputs("Real", ("fault_time", "fault_time_{zone}", "zone", "s",
                        "Time the fault of {zone} was latched, -1 if none")),
     *_outputs("Integer", ("relay_operations", "relay_operations_{zone}", "zone", "-",

@@ -10,7 +10,7 @@
 Every name is re-exported here: ``from turbineshell.core.controller import X``.
 """
 
-from ..sample import FAULT_FAILED, FAULT_NONE, FAULT_STUCK
+from ..sample import FAULT_BLANKET, FAULT_FAILED, FAULT_NONE, FAULT_STUCK
 from .designs import (
     BLANKET_RATING_K,
     CONTROLLER_NAMES,
@@ -46,6 +46,7 @@ __all__ = [
     "BLANKET_RATING_K",
     "CONTROLLER_NAMES",
     "DEFAULT_CONTROLLER",
+    "FAULT_BLANKET",
     "FAULT_FAILED",
     "FAULT_NONE",
     "FAULT_STUCK",

@@ -85,7 +85,7 @@ from ..observer import ThermocoupleCheck, observer_design
 from ..parameters import HotShutdownProfile, nominal_plant
 from ..sample import END_CELLS_MEASURED, FAULT_NONE, controller_sample, end_cells, run_by_run
 from ..thermal import StateLayout
-from .parameters import BLANKET_LIMIT_OFF_K, MODE_FULL, ControllerParameters
+from .parameters import MODE_FULL, ControllerParameters
 from .parameters import controller_deflection as _deflection
 
 
@@ -197,7 +197,8 @@ class CascadedController:
     correction_K : ndarray, shape (n, n_runs)
         The correction ``c`` of the last sample (integral included) [K].
     fault_kind : ndarray of int, shape (2 n, n_runs)
-        Latched fault per zone: ``FAULT_NONE``, ``FAULT_FAILED``, ``FAULT_STUCK``.
+        Latched fault per zone: ``FAULT_NONE``, ``FAULT_FAILED``, ``FAULT_STUCK``,
+        ``FAULT_BLANKET`` (its blanket thermocouple implausible: the heater held off).
     detection_time_s : ndarray, shape (2 n, n_runs)
         Time of the sample that latched the fault [s] (NaN: none).
     isolate : ndarray of bool, shape (2 n, n_runs)
@@ -211,7 +212,8 @@ class CascadedController:
     STATE_FIELDS = ("heater_on", "heater_on_before", "references", "cooled_to", "base",
                     "integral_K", "fault_kind", "detection_time_s", "isolate",
                     "readings_used_K", "closings", "correction_K", "latency_votes",
-                    "committed_K", "previous_reading_K")
+                    "committed_K", "previous_reading_K", "blanket_before_K", "blanket_flat",
+                    "drawing_before")
 
     def __init__(self, cp: ControllerParameters, n_runs: int = 1):
         self.cp = cp
@@ -242,6 +244,12 @@ class CascadedController:
         #: the zone readings of the last sample [K] (NaN: none yet): the basis of an
         #: estimate that a Jacobi master delivers one step late
         self.previous_reading_K = np.full((2 * n, n_runs), np.nan)
+        #: the cutout's fail-safe (rules.blanket_implausible): the blanket thermocouples
+        #: of the last sample [K] (NaN: none yet), the samples running each has not
+        #: moved, the power feedback of the last sample
+        self.blanket_before_K = np.full((2 * n, n_runs), np.nan)
+        self.blanket_flat = np.zeros((2 * n, n_runs), dtype=np.int64)
+        self.drawing_before = np.zeros((2 * n, n_runs), dtype=bool)
 
     def retune(self, cp: ControllerParameters) -> None:
         """Take new tunable parameters during a run, keeping every state (the relays,
@@ -260,7 +268,8 @@ class CascadedController:
         if self.check is not None:
             self.check.retune(cp.residual_threshold_K, cp.residual_persistence,
                               cp.reading_min_K, cp.reading_max_K, cp.flatline_K,
-                              cp.flatline_samples, cp.jump_threshold_K, cp.blanket_check)
+                              cp.check_flatline_samples, cp.check_jump_threshold_K,
+                              cp.blanket_check)
 
     @property
     def out_of_allocation(self) -> np.ndarray:
@@ -300,7 +309,7 @@ class CascadedController:
         """
         cp = self.cp
         t_zone = np.asarray(t_zone, float)
-        cutout = cp.blanket_limit_K < BLANKET_LIMIT_OFF_K
+        cutout = cp.blanket_cutout
         if cutout and t_blanket_K is None:
             raise ValueError("blanket_limit_K below 1e4 K needs the blanket temperatures")
         measured = None
@@ -314,7 +323,7 @@ class CascadedController:
         used = t_zone
         if self.check is not None:
             used = self.check.update(t_zone, self.heater_on if drawing is None else drawing,
-                                     time_s, t_blanket_K)
+                                     time_s, t_blanket_K, self.fault_kind)
         flagged = self.sensor_flagged
         blanket = t_zone if t_blanket_K is None else np.asarray(t_blanket_K, float)
         feedback = self.heater_on if drawing is None else np.asarray(drawing, bool)
@@ -325,7 +334,7 @@ class CascadedController:
                     cp.blanket_limit_K, cp.sample_period_s, cp.integral_limit_K,
                     cp.prediction_gain, bool(cp.latency_compensation and drawing is not None),
                     shares, rise_limit, pulses, decay, cp.uses_end_cells,
-                    *cp.allocation)
+                    *cp.allocation, cp.blanket_failsafe)
         ends = np.zeros((4, self.n_runs))
         end_cells(ends, measured, None if self.check is None else self.check.estimate_K,
                   StateLayout(cp.n_zones_per_half).end_cells, cp.end_cell_source)
@@ -337,11 +346,14 @@ class CascadedController:
         states = (self.heater_on, self.heater_on_before, self.fault_kind,
                   self.detection_time_s, self.isolate, self.references, self.cooled_to,
                   self.base, self.integral_K, self.correction_K, self.closings,
-                  self.latency_votes, self.committed_K)
+                  self.latency_votes, self.committed_K, self.blanket_before_K,
+                  self.blanket_flat, self.drawing_before)
         # the rows are read where the readings used or the committed temperatures
         # differ from the basis of the control rows
+        blamed = (np.zeros_like(flagged) if self.check is None
+                  else self.check.blanket_blamed)
         run_by_run(controller_sample, states, (used, basis, blanket, feedback, flagged,
-                                               control, ends),
+                                               blamed, control, ends),
                    self._reading_rows_flat, self._end_rows_flat, cp.hold_profile_K.tolist(),
                    settings, time_s)
         self.readings_used_K = used
@@ -438,7 +450,8 @@ def thermocouple_check(cp: ControllerParameters, n_runs: int = 1) -> Thermocoupl
                              cp.observer_disturbance_K, cp.ties_end_cells)
     return ThermocoupleCheck(design, cp.residual_threshold_K, cp.residual_persistence,
                              cp.reading_min_K, cp.reading_max_K, n_runs, cp.flatline_K,
-                             cp.flatline_samples, cp.jump_threshold_K, cp.sample_period_s,
+                             cp.check_flatline_samples, cp.check_jump_threshold_K,
+                             cp.sample_period_s,
                              cp.blanket_check)
 
 

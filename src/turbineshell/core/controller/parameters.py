@@ -38,6 +38,29 @@ BLANKET_LIMIT_OFF_K = 1.0e4
 BLANKET_RELAX_S = 300.0
 BLANKET_RELAX_MAX_S = 900.0
 BLANKET_SETTLE_K = 0.2
+#: ... and through noisy transmitters, off at least this long [s]: 10 min, when a healthy
+#: blanket's excess over its element has decayed from some 80 K to 0.1 K, so that the
+#: settle widened by the noise does not take a decaying blanket for a relaxed one.
+BLANKET_RELAX_NOISY_S = 600.0
+#: The cutout's fail-safe (``ControllerParameters.blanket_failsafe``): a blanket whose
+#: heater has just started must rise by at least this share of a healthy blanket's rise
+#: over the sample, ``(P / G_c)(1 - exp(-T G_c / C_b))`` (83 K in 60 s; a contact
+#: conductance half or twice nominal gives 96 K or 71 K) [-].
+BLANKET_RISE_SHARE = 0.25
+#: ``flatline_samples`` that never acts (the largest allowed).
+FLATLINE_OFF_SAMPLES = 10_000_000
+#: The plausible share a relaxed blanket loses to ambient, ``s = (T - T_b) / (T - T_amb)``
+#: (``rules.relaxed_share``; physically ``G_amb / (G_c + G_amb)``, in ``(0, 1)``): learnt
+#: 0.010 .. 0.095 over 120 variability draws, up to 0.39 with a half's losses x 7 (the
+#: study's worst plant); the range is half the least and 1.5 times the most. A learnt share
+#: outside (a blanket reading about as hot as its relaxed element or hotter, or losing
+#: more) is its thermocouple's fault [-].
+BLANKET_SHARE_RANGE = (0.005, 0.6)
+#: After the relaxed-blanket test flags a zone, how long the mismatch may stay within its
+#: threshold of its value at the flag before the blanket thermocouple is blamed (a bias
+#: stays; a zone thermocouple's drift of 0.1 K/h grows by 1.6 K in that time; with 8 h
+#: and half the threshold, 23 of the 100 scenarios of -0.1 K/h blamed the blanket) [s].
+BLANKET_WATCH_S = 16 * 3600.0
 MODE_NAMES = {"off": MODE_OFF, "inner": MODE_INNER, "full": MODE_FULL}
 
 
@@ -143,6 +166,12 @@ class ControllerParameters:
     blanket_learn_s : float
         Until this time relaxed blankets teach each zone its loss share [s].
         The relaxed-blanket test compares from then on (``rules.relaxed_share``).
+    transmitter_noise_K, transmitter_resolution_K : float
+        The thermocouples' noise standard deviation and quantisation step the check is
+        set for [K] (0: exact readings): they widen the jump thresholds and the
+        relaxed-blanket threshold by the most the noise can move a difference of two
+        readings, and lengthen the flatline test (:attr:`check_jump_threshold_K`,
+        :attr:`check_flatline_samples`; ``core.sensors.SensorNoise`` is the noise).
     prediction_gain : float
         How much of the heat each blanket holds above (or below) its element the
         outer loop's proportional part counts as already in the element [-]
@@ -229,6 +258,8 @@ class ControllerParameters:
     flatline_samples: int = 10
     blanket_check_K: float = 1000.0
     blanket_learn_s: float = 7200.0
+    transmitter_noise_K: float = 0.0
+    transmitter_resolution_K: float = 0.0
     prediction_gain: float = 0.0
     latency_compensation: bool = False
     end_cell_inference: bool = False
@@ -261,6 +292,8 @@ class ControllerParameters:
         "flatline_K": (0.0, 100.0),
         "blanket_check_K": (0.0, 1000.0),
         "blanket_learn_s": (0.0, 1.0e7),
+        "transmitter_noise_K": (0.0, 10.0),
+        "transmitter_resolution_K": (0.0, 10.0),
         "prediction_gain": (0.0, 10.0),
         "allocation_rate_per_s": (0.0, 1.0),
         "allocation_proportional": (0.0, 100.0),
@@ -315,7 +348,7 @@ class ControllerParameters:
             object.__setattr__(self, name, check_vector(name, getattr(self, name), 2 * n,
                                                         *self.THRESHOLD_RANGE_K))
         check_int_range("residual_persistence", self.residual_persistence, 1, 10_000)
-        check_int_range("flatline_samples", self.flatline_samples, 1, 10_000_000)
+        check_int_range("flatline_samples", self.flatline_samples, 1, FLATLINE_OFF_SAMPLES)
         check_int_range("allocation_min_zones_out", self.allocation_min_zones_out, 1,
                         2 * n)
         check_range("reading_max_K", self.reading_max_K, self.reading_min_K, 2000.0)
@@ -444,16 +477,73 @@ class ControllerParameters:
                 self.allocation_map)
 
     @property
-    def blanket_check(self) -> tuple[float, float, int, int, float, float]:
-        """``(check_K, learn_s, min_off_samples, max_off_samples, settle_K, ambient_K)``
-        of the relaxed-blanket test (:func:`~turbineshell.core.sample.observer_test`): the
-        mismatch that counts [K], the end of the learning [s], the samples off within
-        which a blanket must settle to count as relaxed (:data:`BLANKET_RELAX_S`,
-        :data:`BLANKET_RELAX_MAX_S`) [-], :data:`BLANKET_SETTLE_K` [K] and ambient [K]."""
-        low = max(1, math.ceil(BLANKET_RELAX_S / self.sample_period_s - 1e-9))
+    def blanket_check(self) -> tuple[float, float, int, int, float, float, float, float,
+                                     float]:
+        """``(check_K, learn_s, min_off_samples, max_off_samples, settle_K, ambient_K,
+        share_min, share_max, watch_s)`` of the relaxed-blanket test
+        (:func:`~turbineshell.core.sample.observer_test`): the mismatch that counts [K],
+        the end of the learning [s], the samples off within which a blanket must settle
+        to count as relaxed (:data:`BLANKET_RELAX_S`, :data:`BLANKET_RELAX_MAX_S`) [-],
+        :data:`BLANKET_SETTLE_K` [K], ambient [K], :data:`BLANKET_SHARE_RANGE` [-] and
+        :data:`BLANKET_WATCH_S` [s]. Set for noisy transmitters, the mismatch and the
+        settle widen by the noise's bound on the difference of two readings (the settle,
+        a difference of two moves, by twice it), and a blanket must have been off
+        :data:`BLANKET_RELAX_NOISY_S` before it counts: its decay must be below the
+        wider settle by then."""
+        relax_s = BLANKET_RELAX_NOISY_S if self.noise_bound_K > 0.0 else BLANKET_RELAX_S
+        low = max(1, math.ceil(relax_s / self.sample_period_s - 1e-9))
         high = max(low, math.floor(BLANKET_RELAX_MAX_S / self.sample_period_s + 1e-9))
-        return (self.blanket_check_K, self.blanket_learn_s, low, high, BLANKET_SETTLE_K,
-                self.ambient_K)
+        return (self.blanket_check_K + self.noise_bound_K, self.blanket_learn_s, low, high,
+                BLANKET_SETTLE_K + 2.0 * self.noise_bound_K,
+                self.ambient_K, *BLANKET_SHARE_RANGE, BLANKET_WATCH_S)
+
+    @property
+    def noise_bound_K(self) -> float:
+        """The most the transmitters' noise can move a difference of two readings [K]:
+        ``2 sqrt(12) sigma + q`` (the draws are bounded by ``sqrt(12)``,
+        ``rules.noise_normal``; rounding moves each reading by at most ``q / 2``)."""
+        return 2.0 * math.sqrt(12.0) * self.transmitter_noise_K + self.transmitter_resolution_K
+
+    @property
+    def check_jump_threshold_K(self) -> tuple[float, ...]:
+        """The jump thresholds the check applies [K]: ``jump_threshold_K`` (set on exact
+        readings) plus :attr:`noise_bound_K`."""
+        return tuple(t + self.noise_bound_K for t in self.jump_threshold_K)
+
+    @property
+    def check_flatline_samples(self) -> int:
+        """The flatline test's samples under the transmitters' noise [-]: at least
+        ``flatline_samples``, and enough that a live reading repeats that often by
+        chance less than once in 1e9 samples; the chance that two successive quantised
+        noisy readings of a still signal are equal is about ``q / (2 sqrt(pi) sigma)``.
+        Quantised without noise (or with less than ``q / 3.6`` of it) a still signal
+        repeats for ever: the test is then off (the largest count)."""
+        q, sigma = self.transmitter_resolution_K, self.transmitter_noise_K
+        if q == 0.0:
+            return self.flatline_samples
+        repeat = q / (2.0 * math.sqrt(math.pi) * sigma) if sigma > 0.0 else 1.0
+        if repeat >= 1.0:
+            return FLATLINE_OFF_SAMPLES
+        return max(self.flatline_samples, 1 + math.ceil(math.log(1e-9) / math.log(repeat)))
+
+    @property
+    def blanket_cutout(self) -> bool:
+        """Whether the over-temperature cutout acts (``blanket_limit_K`` below
+        :data:`BLANKET_LIMIT_OFF_K`)."""
+        return self.blanket_limit_K < BLANKET_LIMIT_OFF_K
+
+    @property
+    def blanket_failsafe(self) -> tuple[float, float, float, int, float]:
+        """``(reading_min_K, reading_max_K, flatline_K, flatline_samples, rise_min_K)`` of
+        the cutout's fail-safe (:func:`~turbineshell.core.rules.blanket_implausible`, with
+        the cutout and accommodation): the zone thermocouples' plausible range and
+        flatline test, and the least rise of a blanket whose heater has just started
+        [K], :data:`BLANKET_RISE_SHARE` of the nominal blanket's
+        ``(P / G_c)(1 - exp(-T G_c / C_b))``."""
+        _, rise_limit, _, decay = self.blanket_heat
+        return (self.reading_min_K, self.reading_max_K, self.flatline_K,
+                self.check_flatline_samples,
+                BLANKET_RISE_SHARE * rise_limit * (1.0 - decay))
 
     @cached_property
     def blanket_heat(self) -> tuple[tuple[float, float], float, tuple[float, float], float]:
