@@ -159,8 +159,11 @@ def test_fmu_state_rollback_and_serialised_state_replay_exactly(fmus, name):
 def test_controller_fault_latch_is_part_of_the_state(fmus):
     """A heater fault latched after the saved point is gone after the rollback (the
     thermocouple check off: the synthetic readings contradict its observer, which would
-    take every zone out of the allocation; the rollback test above runs with it on)."""
-    inst = _started(fmus, "controller", "latch", {"sensor_check": False})
+    take every zone out of the allocation; the rollback test above runs with it on; the
+    cutout off: its fail-safe would read the synthetic blankets, which do not rise when
+    heated, as failed thermocouples)."""
+    inst = _started(fmus, "controller", "latch", {"sensor_check": False,
+                                                  "blanket_limit_K": 1.0e4})
     try:
         _run_steps(inst, "controller", range(3))
         state = inst.fmu.getFMUstate()
