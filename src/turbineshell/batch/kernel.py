@@ -139,9 +139,9 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         ymin = np.empty(n_st)
         zu, zl, du, dl = zones[0], zones[1], diffs[0], diffs[1]
         # the thermocouples: readings, what the controller uses, the observer
-        reading = np.empty(nz)
+        readings = np.empty(2 * nz)  # the zone thermocouples' readings, then the blankets'
+        reading, blanket = readings[:nz], readings[nz:]
         used = np.empty(nz)
-        blanket = np.empty(nz)  # the blanket thermocouples' readings
         frozen = np.zeros(2 * nz)  # stuck readings: zone thermocouples, then blankets
         blanket_prev = np.empty(nz)  # the cutout's fail-safe: the blankets before,
         blanket_flat = np.zeros(nz, np.int64)  # their samples unmoved, the feedback before
@@ -170,7 +170,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         mismatch_max = np.zeros(nz)
         blamed = np.zeros(nz, np.bool_)  # blanket thermocouples the relaxed test blames
         flag_miss = np.empty(nz)  # the mismatch at the flag, and whether it has grown since
-        standing = np.zeros(nz, np.bool_)
+        growing = np.zeros(nz, np.bool_)
         predicted = np.empty(nz)
         base = np.empty(n)
         control_rows = np.empty(n_control)
@@ -226,7 +226,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
             mismatch_max[:] = 0.0
             blamed[:] = False
             flag_miss[:] = np.nan
-            standing[:] = False
+            growing[:] = False
             votes[0] = 0
             blanket_prev[:] = np.nan
             blanket_flat[:] = 0
@@ -237,7 +237,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
             ob_state = (last_e, residual_max[r], jump_max, over, flat, previous, tc_flag,
                         suspect, sensor_s[r], innovation, off, settled, blanket_before,
                         share_sum, share_count, mismatch, mismatch_max, blamed, flag_miss,
-                        standing)
+                        growing)
             for k in range(n_steps + 1):
                 if k == next_start:  # a fault sets in: the next stretch's plant and inputs
                     on_steps[seg] = heated
@@ -265,48 +265,36 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                         rec_t[r, k, i] = x[i]
                 if k == n_steps:
                     break
-                if faulty_tc:  # a stuck thermocouple freezes at its onset step
-                    for z in range(nz):
-                        # (the healthy reading of the onset step, as transmitted)
-                        if s_mode[r, z] == 2 and s_onset[r, z] == k:
-                            frozen[z] = x[zu + z] if z < n else x[zl + z - n]
+                # the thermocouples, channel ch: zones 1..2n, then their blankets
+                if faulty_tc:  # a stuck one freezes at its onset step's healthy reading
+                    for ch in range(2 * nz):
+                        if s_mode[r, ch] == 2 and s_onset[r, ch] == k:
+                            z = ch % nz
+                            frozen[ch] = x[blanket0 + z] if ch >= nz else (
+                                x[zu + z] if z < n else x[zl + z - n])
                             if noisy:
-                                frozen[z] = transmitted(frozen[z], 0, -1.0,
-                                                        noise_normal(noise_seed[r], k, z),
-                                                        noise_sigma, noise_res)
-                        if s_mode[r, nz + z] == 2 and s_onset[r, nz + z] == k:
-                            frozen[nz + z] = x[blanket0 + z]
-                            if noisy:
-                                frozen[nz + z] = transmitted(
-                                    frozen[nz + z], 0, -1.0,
-                                    noise_normal(noise_seed[r], k, nz + z), noise_sigma,
-                                    noise_res)
+                                frozen[ch] = transmitted(frozen[ch], 0, -1.0,
+                                                         noise_normal(noise_seed[r], k, ch),
+                                                         noise_sigma, noise_res)
                 if countdown == 0:  # a controller sample (a counter: no division per step)
                     countdown = sample_every
                     for j in range(n):
                         tz[j] = x[zu + j]
                         tz[n + j] = x[zl + j]
+                    for ch in range(2 * nz):
+                        value = tz[ch] if ch < nz else x[blanket0 + ch - nz]
+                        if faulty_tc:
+                            elapsed = (k - s_onset[r, ch]) * dt_s
+                            value = thermocouple_reading(value, s_mode[r, ch], elapsed,
+                                                         frozen[ch], s_bias[r, ch],
+                                                         s_drift[r, ch], open_K)
+                            if noisy:  # the transmitter
+                                value = transmitted(value, s_mode[r, ch], elapsed,
+                                                    noise_normal(noise_seed[r], k, ch),
+                                                    noise_sigma, noise_res)
+                        readings[ch] = value
                     for z in range(nz):
-                        reading[z] = tz[z]
-                        if faulty_tc:
-                            reading[z] = thermocouple_reading(
-                                tz[z], s_mode[r, z], (k - s_onset[r, z]) * dt_s, frozen[z],
-                                s_bias[r, z], s_drift[r, z], open_K)
-                        if noisy:  # the transmitter: channel z, then nz + z its blanket's
-                            reading[z] = transmitted(
-                                reading[z], s_mode[r, z], (k - s_onset[r, z]) * dt_s,
-                                noise_normal(noise_seed[r], k, z), noise_sigma, noise_res)
                         used[z] = reading[z]
-                        blanket[z] = x[blanket0 + z]
-                        if faulty_tc:
-                            blanket[z] = thermocouple_reading(
-                                blanket[z], s_mode[r, nz + z],
-                                (k - s_onset[r, nz + z]) * dt_s, frozen[nz + z],
-                                s_bias[r, nz + z], s_drift[r, nz + z], open_K)
-                        if noisy:
-                            blanket[z] = transmitted(
-                                blanket[z], s_mode[r, nz + z], (k - s_onset[r, nz + z]) * dt_s,
-                                noise_normal(noise_seed[r], k, nz + z), noise_sigma, noise_res)
                     if checking:  # predict, test, update (ThermocoupleCheck.update)
                         if started:
                             # the temperatures' block of Phi, then the disturbances (which

@@ -102,8 +102,6 @@ class ObserverDesign:
         return self.phi.shape[0]
 
 
-
-
 def nominal_model(params: ShellParameters, sample_period_s: float):
     """``(Phi, Gamma, zone_nodes)`` of the nominal plant's temperatures over one sample
     (the energy accumulators dropped).
@@ -254,8 +252,8 @@ class ThermocoupleCheck:
         The period the design is discretised at [s]: :meth:`update` predicts once per
         period elapsed since the last sample (its ``time_s``).
     blanket_check : tuple, optional
-        ``(check_K, learn_s, min_off_samples, max_off_samples, settle_K, ambient_K)`` of the
-        relaxed-blanket test (``ControllerParameters.blanket_check``; default: off).
+        The relaxed-blanket test's settings, ``ControllerParameters.blanket_check``'s
+        tuple (default :data:`BLANKET_CHECK_OFF`: off).
 
     Attributes
     ----------
@@ -279,7 +277,7 @@ class ThermocoupleCheck:
         drift flag; ``rules.relaxed_mismatch``).
     blanket_blamed : ndarray of bool, shape (2 n, n_runs)
         Zones whose blanket thermocouple the relaxed-blanket test blames (latched: its
-        learnt share implausible).
+        learnt share implausible, or a mismatch that did not grow after its flag).
     off_samples, settled, blanket_before_K, share_sum, share_count, mismatch : ndarray
         The relaxed-blanket test's states (:func:`~turbineshell.core.sample.observer_test`).
     """

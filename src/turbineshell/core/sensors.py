@@ -174,21 +174,6 @@ class SensorNoise:
         """Whether the readings are noisy or quantised."""
         return self.sigma_K > 0.0 or self.resolution_K > 0.0
 
-    def for_runs(self, n_runs: int) -> SensorNoise:
-        """The same transmitters for ``n_runs`` runs (one seed broadcast to all, or one
-        per run already).
-
-        Parameters
-        ----------
-        n_runs : int
-        """
-        if len(self.seeds) == n_runs:
-            return self
-        if len(self.seeds) != 1:
-            raise ValueError(f"seeds has {len(self.seeds)} entries: one, or one per run "
-                             f"({n_runs})")
-        return SensorNoise(self.sigma_K, self.resolution_K, np.repeat(self.seeds, n_runs))
-
     def columns(self, runs) -> SensorNoise:
         """The seeds of the runs ``runs``.
 
