@@ -99,7 +99,7 @@ def _out_folder(text: str) -> Path:
 
 #: Options whose value may start with '-' (argparse would read "-5h" as an option).
 _SIGNED_VALUE_OPTIONS = ("--duration", "--step", "--gain", "--inner-offset", "--hold", "--noise",
-                         "--resolution")
+                         "--resolution", "--supervisor-reset")
 
 
 def _join_signed_values(argv: list[str]) -> list[str]:
@@ -183,6 +183,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help="transmitter quantisation step in K (default 0: none)")
     parser.add_argument("--seed", type=_seed, default=0, metavar="N",
                         help="seed of the noise stream, 0..2**63-1 (default 0)")
+    parser.add_argument("--supervisor-reset", type=positive_time, action="append",
+                        default=[], metavar="TIME",
+                        help="an operator's explicit reset of the robust controller's safe "
+                             "mode at TIME, e.g. 60h (repeatable; the safe mode, latched by "
+                             "the supervisor, is left only so)")
     parser.add_argument("--out", type=_out_folder, default=None, metavar="DIR",
                         help="output folder (default results/<controller>_<mode>_<faults>, "
                              "then each changed setting, e.g. _duration-48h_gain-30); one "

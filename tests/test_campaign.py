@@ -60,9 +60,9 @@ COLUMNS = ("row", "combo", "draw", "zones", "faults", "peak_to_peak_pct", "mid_s
            "relay_operations_total", "relay_operations_max_zone",
            "max_blanket_temperature_degC", "heater_energy_kWh", "flagged_zones",
            "false_alarms", "first_detection_h", "tc_flagged", "tc_false_alarms", "tc_missed",
-           "tc_first_detection_h")
-# (first_detection_h and tc_first_detection_h are whole numbers of steps, or NULL:
-# compared exactly)
+           "tc_first_detection_h", "safe_mode_h", "shares_relearnt_h")
+# (first_detection_h, tc_first_detection_h and the supervisor's times are whole numbers
+# of steps, or NULL: compared exactly)
 FLOAT_COLUMNS = [i for i, c in enumerate(COLUMNS) if c.endswith(("_pct", "_mm", "_degC", "_kWh"))]
 NOT_FACTORS = ("n_zones", "heater_failed", "heater_stuck_on")
 FACTOR_COLUMNS = (*(f"contact_resistance_factor_{z}" for z in range(1, 21)),

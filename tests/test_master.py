@@ -294,3 +294,35 @@ def test_cosimulation_equals_in_process_loop_with_noise(fmus, scheme):
     np.testing.assert_array_equal(result.fault_kind[..., 0], summary.fault_kind[:, 0])
     np.testing.assert_array_equal(result.sensor_time_s[..., 0], summary.sensor_time_s[:, 0])
     assert summary.fault_kind[3, 0] == 3 and summary.sensor_time_s[14, 0] > 2 * 3600.0
+
+
+def test_cosimulation_equals_in_process_loop_through_the_safe_mode_and_its_reset(fmus):
+    """A half's insulation lost at 50 h, the other half's at 52 h: the supervisor has the
+    shares learnt anew for the first, and latches its safe mode when the second steps
+    the blankets again within the watch, in the controller FMU at the samples the
+    in-process loop does, with the same commands (every heater off from then); an
+    operator's reset (the ``supervisor_reset`` input over one step at 54 h) hands the
+    heaters back in both at the same sample."""
+    faults = parse_faults(["loss_lower:7@50h", "loss_upper:7@52h"])
+    cp = controller_preset("robust")
+    hours, resets = 55.0, (54 * 3600.0,)
+    result = run_cosimulation(fmus, duration_s=hours * 3600.0, dt_s=60.0,
+                              controller_parameters=controller_fmu_parameters(cp),
+                              faults=faults, record_every=1, supervisor_resets_s=resets)
+    p, profile = preset()
+    summary, traj = simulate(p, profile, cp, duration_s=hours * 3600.0, dt_s=60.0,
+                             record_every=1, supervisor_resets_s=resets,
+                             **to_core(faults, 60.0))
+    latched, held = simulate(p, profile, cp, duration_s=hours * 3600.0, dt_s=60.0,
+                             record_every=1, **to_core(faults, 60.0))
+    assert 50 * 3600.0 < latched.relearnt_time_s[0] < 51 * 3600.0
+    assert 52 * 3600.0 < latched.safe_time_s[0] < resets[0]
+    np.testing.assert_array_equal(result.heater_command[..., 0][:-1],
+                                  traj.heater_command[:-1, :, 0])
+    np.testing.assert_array_equal(result.safe_time_s, summary.safe_time_s)
+    np.testing.assert_array_equal(result.relearnt_time_s, summary.relearnt_time_s)
+    # the same run up to the reset, every heater off from the safe mode; after the reset
+    # the cascade heats again
+    reset, safe = 54 * 60, int(latched.safe_time_s[0] // 60) + 1
+    np.testing.assert_array_equal(traj.heater_command[:reset], held.heater_command[:reset])
+    assert not held.heater_command[safe:].any() and traj.heater_command[reset:].any()

@@ -111,11 +111,15 @@ def test_links_join_outputs_to_inputs_of_the_same_type_and_unit():
         assert len(link.start_indices) == len(link.end_indices), link
         fed += [(link.end, b) for _, b in link.pairs()]
     assert len(fed) == len(set(fed)), "an input fed twice"
-    # every input of the plant and the controller is wired; the estimator's end nodes
-    # (estimated from the zones) are not
+    # every input of the plant and the controller is wired but an operator's (the
+    # supervisor's reset); the estimator's end nodes (estimated from the zones) are not
     for element in ("plant", "controller"):
         for group in ELEMENTS[element].of("input"):
-            assert {(element, n) for n in group.names()} <= set(fed), group.key
+            names = {(element, n) for n in group.names()}
+            if (element, group.key) in interface.OPERATOR_INPUTS:
+                assert not names & set(fed), group.key
+            else:
+                assert names <= set(fed), group.key
     ends = {ESTIMATOR[k].name(j) for k in ("T_upper", "T_lower") for j in (0, 11)}
     assert {b for e, b in fed if e == "estimator"} == (
         set(ESTIMATOR["T_upper"].names() + ESTIMATOR["T_lower"].names()) - ends)

@@ -14,11 +14,12 @@ import numpy as np
 import pytest
 
 from orchestration.case.baseline import uncontrolled_baseline
-from turbineshell.core import PlantConditions, preset, rules
+from turbineshell.core import PlantConditions, preset, rules, sample
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import (
     FAULT_BLANKET,
     ROBUST_JUMP_THRESHOLDS_K,
+    CascadedController,
     ControllerParameters,
     controller_preset,
 )
@@ -43,6 +44,7 @@ from turbineshell.faults import (
     sensor_faults,
     to_core,
 )
+from turbineshell.fmu.interface import hot_shutdown_inputs
 from turbineshell.scenarios import StudyRow, run_batch, scenario_key, variability
 
 PARAMS, PROFILE = preset()
@@ -471,7 +473,9 @@ def test_the_check_widens_for_the_transmitters_it_is_set_for():
     """Set for noisy, quantised transmitters the check widens its jump and relaxed-blanket
     thresholds by the noise's bound on a difference of two readings (2 sqrt(12) sigma +
     q, the draws being bounded), and lengthens the flatline test so that a live reading
-    repeats that long less than once in 1e9 samples; quantised without noise it is off."""
+    repeats that long less than once in 1e12 samples; quantised without noise it is off.
+    A blanket must have been off 15 min before it counts as relaxed (5 min on exact
+    readings), and the watch after a relaxed-test flag lengthens with the threshold."""
     exact = controller_preset("robust")
     noisy = replace(exact, transmitter_noise_K=0.1, transmitter_resolution_K=0.1)
     bound = 2 * 12 ** 0.5 * 0.1 + 0.1
@@ -481,8 +485,108 @@ def test_the_check_widens_for_the_transmitters_it_is_set_for():
     assert noisy.blanket_check[0] == pytest.approx(exact.blanket_check[0] + bound)
     repeat = 0.1 / (2 * np.pi ** 0.5 * 0.1)
     n = noisy.check_flatline_samples
-    assert repeat ** (n - 1) < 1e-9 <= repeat ** (n - 2) and exact.check_flatline_samples == 10
+    assert repeat ** (n - 1) < 1e-12 <= repeat ** (n - 2) and exact.check_flatline_samples == 10
+    assert (noisy.blanket_check[2], exact.blanket_check[2]) == (15, 5)
+    assert noisy.blanket_check[8] / exact.blanket_check[8] == pytest.approx(
+        noisy.blanket_check[0] / exact.blanket_check[0])
     assert replace(exact, transmitter_resolution_K=0.1).check_flatline_samples == 10_000_000
     draws = rules.noise_normal(np.arange(200_000), 1, 0) - rules.noise_normal(
         np.arange(200_000), 2, 0)
     assert np.abs(draws).max() * 0.1 + 0.1 <= bound  # the bound holds on the stream
+
+
+# ------------------------------------------------------------------- the supervisor
+
+def _check_sample(flagged, flag_miss, supervisor_zones, relearnt_s=np.nan):
+    """One ``sample.observer_test`` of four zones whose heaters draw (no blanket relaxed),
+    some flagged by the relaxed-blanket test on the mismatches ``flag_miss`` [K] (NaN: by
+    another test), the shares learnt from t = 0 (or anew at ``relearnt_s``): the states
+    after it, at 2 h (threshold 1.3 K, steps from 6.5 K)."""
+    nz = len(flagged)
+    learn_from = 0.0 if np.isnan(relearnt_s) else relearnt_s
+    state = ([0.0] * nz, [0.0] * nz, [0.0] * nz, [0] * nz, [0] * nz, [700.0] * nz,
+             list(flagged), list(flagged), [3600.0 if f else np.nan for f in flagged],
+             [0.0] * nz, [0] * nz, [0] * nz, [690.0] * nz, [0.5] * nz, [10] * nz, [0] * nz,
+             [0.0] * nz, [False] * nz, list(flag_miss), [False] * nz, [False], [np.nan],
+             [learn_from], [relearnt_s], [0] * nz)
+    settings = ([1000.0] * nz, [1000.0] * nz, 3, 0.0, 10, 250.0, 1400.0, 1.3, 7200.0, 5,
+                15, 0.2, 298.15, 0.005, 0.6, 57600.0, supervisor_zones, 6.5)
+    sample.observer_test(state, [700.5] * nz, [700.5] * nz, [695.0] * nz, [True] * nz,
+                         [0] * nz, settings, 7200.0)
+    return state
+
+
+def test_the_supervisor_releases_flags_no_one_sensor_explains_and_learns_anew():
+    """Three zones whose blankets stepped against their elements at once (relaxed-test
+    flags on mismatches of tens of kelvin, as a half's lost insulation gives): the
+    supervisor releases their flags (detection times too) and has every unflagged zone's
+    share learnt anew from that sample; the control goes on. The same again within the
+    watch on shares it had learnt anew latches the safe mode. Two such zones (a pair of
+    faults, which the campaigns admit), flags on mismatches near the threshold (drifting
+    thermocouples cross it where they are), a flag of another test (NaN) and a
+    supervisor set to 0 leave everything alone."""
+    nan = np.nan
+    steps = [-40.0, -45.0, -38.0, nan]
+    state = _check_sample([True, True, True, False], steps, 3)
+    flagged, detected, shares, flag_miss = state[6], state[8], state[14], state[18]
+    common, common_s, learn_from, relearnt, grace = state[20:]
+    assert common == [False] and np.isnan(common_s[0])
+    assert learn_from == [7200.0] and relearnt == [7200.0]
+    assert flagged == [False] * 4 and all(np.isnan(flag_miss)) and all(np.isnan(detected))
+    assert shares == [0] * 4 and grace == [sample.RELEASE_GRACE_SAMPLES] * 3 + [0]
+    state = _check_sample([True, True, True, False], steps, 3, relearnt_s=3600.0)
+    assert state[20] == [True] and state[21] == [7200.0] and state[6] == [False] * 4
+    for flags, misses, zones in (([True, True, False, False], [-40.0, -45.0, nan, nan], 3),
+                                 ([True, True, True, False], [-1.6, -1.4, -3.8, nan], 3),
+                                 ([True, True, True, False], [-40.0, -45.0, nan, nan], 3),
+                                 ([True, True, True, True], [-40.0, -45.0, -38.0, -41.0], 0)):
+        state = _check_sample(flags, misses, zones)
+        assert state[20] == [False] and state[6] == flags and np.isnan(state[23][0])
+        assert state[14] == [10] * 4
+
+
+def test_the_safe_mode_switches_every_heater_off_until_the_reset():
+    """In the safe mode every command is off and every reference at its minimum (the
+    relays would follow readings in doubt); the explicit reset hands the heaters back to
+    the cascade at the next sample, the shares to be learnt anew from then."""
+    params, _ = preset()
+    cp = controller_preset("robust", params, hold_min_K=900.0)  # above the shell: heat it
+    ctrl = CascadedController(cp)
+    t_zone = np.array(hot_shutdown_inputs()[0])[:, None]
+    y_est = np.zeros((params.n_zones_per_half, 1))
+    ctrl.execute(t_zone, y_est, t_blanket_K=t_zone, time_s=0.0)
+    assert ctrl.heater_on.any()
+    ctrl.check.safe_mode[:] = True
+    ctrl.execute(t_zone, y_est, t_blanket_K=t_zone, time_s=60.0)
+    assert not ctrl.heater_on.any() and (ctrl.references == cp.reference_min_K).all()
+    ctrl.reset_supervisor(120.0)
+    assert not ctrl.safe_mode.any() and (ctrl.check.learn_from_s == 120.0).all()
+    ctrl.execute(t_zone, y_est, t_blanket_K=t_zone, time_s=120.0)
+    assert ctrl.heater_on.any()
+
+
+def test_a_mid_run_insulation_loss_has_the_shares_learnt_anew_in_the_kernel_and_the_loop():
+    """``loss_lower:7@50h``: the lower half's blankets lose what their shares were learnt
+    for, and the relaxed-blanket test flags healthy thermocouples one after another. With
+    the supervisor the third pending flag has the shares learnt anew (flags released, no
+    safe mode); the compiled kernel and the in-process loop do it at the same sample,
+    with the same relays. Without the supervisor five healthy zones stay flagged."""
+    from turbineshell.batch import simulate_batch
+
+    params, profile = preset()
+    hours = 53.0
+    schedule = compile_schedule(parse_faults(["loss_lower:7@50h"]), 60.0)
+    cp = controller_preset("robust", params)
+    loop, _ = simulate(params, profile, cp, duration_s=hours * 3600.0, faults=schedule)
+    kernel, _ = simulate_batch(params, profile, cp, [PlantConditions(n_zones=20)],
+                               duration_s=hours * 3600.0, faults=[schedule])
+    assert 50.0 * 3600.0 < loop.relearnt_time_s[0] < 51.0 * 3600.0
+    assert np.isnan(loop.safe_time_s[0]) and not np.isfinite(loop.sensor_time_s).any()
+    np.testing.assert_array_equal(kernel.relearnt_time_s, loop.relearnt_time_s)
+    np.testing.assert_array_equal(kernel.safe_time_s, loop.safe_time_s)
+    np.testing.assert_array_equal(kernel.relay_operations, loop.relay_operations)
+    unsupervised, _ = simulate_batch(params, profile, replace(cp, supervisor_zones=0),
+                                     [PlantConditions(n_zones=20)], duration_s=hours * 3600.0,
+                                     faults=[schedule])
+    assert np.isnan(unsupervised.relearnt_time_s).all()
+    assert np.isfinite(unsupervised.sensor_time_s).sum() >= 3

@@ -55,7 +55,7 @@ class CascadedShellController(GuardedSlave):
     # with the tunable parameters last applied (``_applied``).
     state_built = "ctrl"
     state_leaves = (
-        "_seen", "_applied", "_tunables_dirty", "_next_sample",
+        "_seen", "_applied", "_tunables_dirty", "_next_sample", "_reset_pending",
         *(f"ctrl.{f}" for f in CascadedController.STATE_FIELDS),
         *(f"ctrl.check.{f}" for f in ThermocoupleCheck.STATE_FIELDS),
     )
@@ -65,6 +65,8 @@ class CascadedShellController(GuardedSlave):
         "ctrl.check.previous_K", "ctrl.check.detection_time_s", "ctrl.check._last_time_s",
         "ctrl.check.blanket_before_K",  # NaN before the first sample, as previous_K
         "ctrl.check.flag_mismatch_K",  # NaN: not flagged by the relaxed-blanket test
+        "ctrl.check.safe_time_s",  # NaN: the safe mode never latched
+        "ctrl.check.relearnt_time_s",  # NaN: the shares never learnt anew
     })
 
     def __init__(self, **kwargs):
@@ -82,6 +84,11 @@ class CascadedShellController(GuardedSlave):
         self.vr_fault_time, self.vr_ops = vr["fault_time"], vr["relay_operations"]
         self.vr_tc_fault, self.vr_tc_time = vr["tc_fault"], vr["tc_fault_time"]
         self.vr_t_used = vr["T_used"]
+        self.vr_reset = vr["supervisor_reset"]
+        self.vr_safe, self.vr_safe_time = vr["safe_mode"], vr["safe_time"]
+        self.vr_relearnt = vr["relearn_time"]
+        self.values[self.vr_safe_time] = -1.0
+        self.values[self.vr_relearnt] = -1.0
         # outputs before the first step (not in the model description: calculated)
         self.values[self.vr_fault_time] = -1.0
         self.values[self.vr_tc_time] = -1.0
@@ -96,6 +103,7 @@ class CascadedShellController(GuardedSlave):
         self.vr_persistence = vr["residual_persistence"]
         self.vr_flatline = vr["flatline_samples"]
         self.vr_min_zones_out = vr["allocation_min_zones_out"]
+        self.vr_supervisor = vr["supervisor_zones"]
         self.vr_sensor_check = vr["sensor_check"]
         self.vr_end_cells = vr["end_cell_inference"]
         self.vr_end_thermocouples = vr["end_cell_thermocouples"]
@@ -128,6 +136,7 @@ class CascadedShellController(GuardedSlave):
             residual_persistence=int(v[self.vr_persistence]),
             flatline_samples=int(v[self.vr_flatline]),
             allocation_min_zones_out=int(v[self.vr_min_zones_out]),
+            supervisor_zones=int(v[self.vr_supervisor]),
             sensor_check=bool(v[self.vr_sensor_check]),
             end_cell_inference=bool(v[self.vr_end_cells]),
             end_cell_thermocouples=bool(v[self.vr_end_thermocouples]),
@@ -142,6 +151,7 @@ class CascadedShellController(GuardedSlave):
         self._tunables_dirty = False
         self._period = cp.sample_period_s
         self._next_sample = 0
+        self._reset_pending = False  # a supervisor_reset seen since the last sample
         self.values[self.vr_ref] = self._preview_references(cp)
 
     def _preview_references(self, cp: ControllerParameters) -> np.ndarray:
@@ -206,9 +216,14 @@ class CascadedShellController(GuardedSlave):
         # Sample at the first communication point at or after each sample instant;
         # integer sample counting, so no drift over long runs.
         index = math.floor(current_time / self._period + 1e-9)
+        # the explicit reset of the safe mode, held until the next sample acts on it
+        self._reset_pending = bool(self._reset_pending or v[self.vr_reset])
         if index >= self._next_sample:
             self._next_sample = index + 1
             ctrl = self.ctrl
+            if self._reset_pending:
+                self._reset_pending = False
+                ctrl.reset_supervisor(current_time)
             drawing = v[self.vr_power] > ctrl.cp.feedback_fraction * v[self.vr_heater_power]
             cmd = ctrl.execute(v[self.vr_t_zone][:, None], v[self.vr_y_est][:, None],
                                drawing=drawing[:, None],
@@ -224,6 +239,11 @@ class CascadedShellController(GuardedSlave):
             v[self.vr_tc_time] = np.where(ctrl.sensor_flagged[:, 0],
                                           ctrl.sensor_detection_time_s[:, 0], -1.0)
             v[self.vr_t_used] = ctrl.readings_used_K[:, 0]
+            v[self.vr_safe] = ctrl.safe_mode[0, 0]
+            safe_time = ctrl.safe_time_s[0, 0]
+            v[self.vr_safe_time] = safe_time if math.isfinite(safe_time) else -1.0
+            relearnt = ctrl.relearnt_time_s[0, 0]
+            v[self.vr_relearnt] = relearnt if math.isfinite(relearnt) else -1.0
             v[self.vr_cmd] = cmd
             v[self.vr_ref] = self.ctrl.references[:, 0]
             v[self.vr_ops] = ctrl.closings[:, 0]  # counted in the sample

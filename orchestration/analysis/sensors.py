@@ -27,7 +27,14 @@
     robust controller's observer at several disturbance noises, for the choice of
     :data:`turbineshell.core.controller.ROBUST_OBSERVER_DISTURBANCE_K`.
 
-Both use the in-process loop (:func:`turbineshell.core.closed_loop.simulate`), the
+``python -m orchestration.analysis.sensors supervisor``
+    runs :data:`SUPERVISOR_CASES` (insulation lost mid-run, thermocouples drifting
+    together, blanket thermocouples biased together) on the nominal plant through the
+    compiled kernel with the robust controller's supervisor and without it: the
+    peak-to-peak of each, and when the supervisor had the shares learnt anew and
+    latched its safe mode.
+
+The first two use the in-process loop (:func:`turbineshell.core.closed_loop.simulate`), the
 same code the controller FMU runs.
 """
 
@@ -242,6 +249,53 @@ def _observer(args) -> int:
     return 0
 
 
+#: The supervisor study's cases (``supervisor``): insulation lost mid-run, one half or
+#: both, and several thermocouples drifting together, which it must leave to the
+#: single-fault attribution; several blanket thermocouples biased at once.
+SUPERVISOR_CASES = (
+    "loss_lower:7@50h", "loss_upper:7@50h", "loss_lower:6@50h", "loss_lower:7@10h",
+    "loss_lower:7@100h", "loss_lower:7@50h loss_upper:7@52h",
+    "loss_lower:7@50h loss_upper:7@80h", "tc_drift:15,16,17:0.1@5h",
+    "tc_drift:3,4,5:0.5@5h", "tc_drift:15,16,17:1@5h", "tc_drift:15,16,17:-1@5h",
+    "tc_drift:12,13,14,15:1@5h", "tc_drift:15,16,17:5@5h", "tc_drift:15,16,17:-5@5h",
+    "btc_bias:3,4,5:-30@20h", "btc_bias:3,4,5:-30@20h btc_bias:13,14,15:-30@24h",
+)
+
+
+def _supervisor(args) -> int:
+    """:data:`SUPERVISOR_CASES` on the nominal plant through the compiled kernel, with the
+    robust controller's supervisor and without it (``supervisor_zones`` 0)."""
+    from orchestration.case.baseline import uncontrolled_baseline
+    from turbineshell.batch import simulate_batch
+    from turbineshell.core import PlantConditions
+    from turbineshell.faults import compile_schedule, parse_faults
+
+    start = time.perf_counter()
+    params, profile = preset()
+    peak = uncontrolled_baseline(60.0, 300 * 3600.0).peak_m
+    schedules = [compile_schedule(parse_faults(c.split()), 60.0) for c in SUPERVISOR_CASES]
+    plants = [PlantConditions(n_zones=params.n_zones)] * len(schedules)
+    runs = {}
+    for label, zones in (("none", 0), ("supervisor", None)):
+        cp = controller_preset("robust", params, **(
+            {} if zones is None else {"supervisor_zones": zones}))
+        runs[label], _ = simulate_batch(params, profile, cp, plants, faults=schedules)
+    print(f"the supervisor study: {len(schedules)} cases, nominal plant, robust controller, "
+          f"{time.perf_counter() - start:.1f} s; peak-to-peak [%], the supervisor's "
+          "relearning and safe mode [h], thermocouples flagged at the end")
+    print(f"{'case':48s} {'none %':>8s} {'supervised %':>13s}  relearnt   safe   flagged")
+    for r, case in enumerate(SUPERVISOR_CASES):
+        cells = [100.0 * (s.mid_max_m[r] - s.mid_min_m[r]) / peak for s in runs.values()]
+        s = runs["supervisor"]
+        times = [f"{t / 3600.0:8.2f}" if np.isfinite(t) else f"{'—':>8s}"
+                 for t in (s.relearnt_time_s[r], s.safe_time_s[r])]
+        flagged = ",".join(str(z + 1) for z in np.flatnonzero(np.isfinite(
+            s.sensor_time_s[:, r]))) or "—"
+        print(f"{case:48s} {cells[0]:8.1f} {cells[1]:13.1f} {times[0]} {times[1]}   "
+              f"{flagged}")
+    return 0
+
+
 def main(argv=None) -> int:
     """The command line (see the module docstring)."""
     parser = argparse.ArgumentParser(prog="python -m orchestration.analysis.sensors",
@@ -266,7 +320,11 @@ def main(argv=None) -> int:
     ob.add_argument("--campaign", default="campaigns/sensors.toml")
     ob.add_argument("--q", type=float, nargs="+", default=[0.0, 0.001, 0.003],
                     help="disturbance noises [K per sample] (default 0 0.001 0.003)")
+    sub.add_parser("supervisor", help="mid-run insulation losses and thermocouples "
+                                      "drifting together, with the supervisor and without")
     args = parser.parse_args(argv)
+    if args.command == "supervisor":
+        return _supervisor(args)
     if args.command == "observer":
         if any(not 0.0 <= q <= 100.0 for q in args.q):
             parser.error(f"--q {args.q}: each must be in [0, 100] K per sample")

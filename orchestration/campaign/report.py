@@ -59,8 +59,10 @@ TABLE_COLUMNS = ("row", "scenarios", "planned", "paper_pct", "worst_pct", "p99_p
                  "false_alarms", "median_first_detection_h")
 #: Added for campaigns with thermocouple rows (kinds ``tc_*`` and ``nominal``): faulty
 #: thermocouples not flagged, healthy ones flagged, and the first detection of a faulty
-#: one after the row's onset (min and max over the row) [h].
-SENSOR_COLUMNS = ("tc_missed", "tc_false_alarms", "tc_delay_min_h", "tc_delay_max_h")
+#: one after the row's onset (min and max over the row) [h]; the scenarios in which the
+#: supervisor had the relaxed shares learnt anew, and in which it latched its safe mode.
+SENSOR_COLUMNS = ("tc_missed", "tc_false_alarms", "tc_delay_min_h", "tc_delay_max_h",
+                  "relearnt", "safe_modes")
 
 
 @dataclass(frozen=True)
@@ -152,13 +154,15 @@ def load(folder: Path) -> tuple[dict, dict[str, np.ndarray], list[dict]]:
 
 def _sensor_summary(db, name: str, onset_s: float) -> dict:
     """The thermocouple columns of a row (None where the store predates them)."""
-    missed, false, first, last = db.execute(
+    missed, false, first, last, relearnt, safe = db.execute(
         "SELECT SUM(tc_missed), SUM(tc_false_alarms), MIN(tc_first_detection_h), "
-        "MAX(tc_first_detection_h) FROM scenarios WHERE row = ?", (name,)).fetchone()
+        "MAX(tc_first_detection_h), COUNT(shares_relearnt_h), COUNT(safe_mode_h) "
+        "FROM scenarios WHERE row = ?", (name,)).fetchone()
     onset_h = hours(onset_s)
     return {"tc_missed": missed, "tc_false_alarms": false,
             "tc_delay_min_h": None if first is None else first - onset_h,
-            "tc_delay_max_h": None if last is None else last - onset_h}
+            "tc_delay_max_h": None if last is None else last - onset_h,
+            "relearnt": relearnt, "safe_modes": safe}
 
 
 def has_sensor_rows(definition: dict) -> bool:
@@ -329,7 +333,7 @@ def report(folder: Path) -> Report:
 def _markdown(rows: list[dict], label: str, sensors: bool, missing: list[Shortfall]) -> str:
     """Table 1 as Markdown: the controller, a note naming the incomplete rows, the table."""
     extra_head = (" thermocouples missed | thermocouple false alarms | detected after "
-                  "the onset [h] |") if sensors else ""
+                  "the onset [h] | shares relearnt | safe modes |") if sensors else ""
     lines = [f"Controller: {label}.", ""]
     if missing:
         lines += [f"**Incomplete store**: {', '.join(map(str, missing))} scenarios stored; "
@@ -340,12 +344,12 @@ def _markdown(rows: list[dict], label: str, sensors: bool, missing: list[Shortfa
               "| median relay ops | worst zone ops/day | median kWh "
               "| hottest blanket °C | false alarms |" + extra_head,
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
-              + ("---|---|---|" if sensors else "")]
+              + ("---|---|---|---|---|" if sensors else "")]
     for r in rows:
         paper = "—" if r["paper_pct"] is None else f"{r['paper_pct']:g}"
         if r["scenarios"] == 0:
             lines.append(f"| {r['row']} | 0 of {r['planned']} (not run) | {paper} |"
-                         + " — |" * (11 + (3 if sensors else 0)))
+                         + " — |" * (11 + (5 if sensors else 0)))
             continue
         count = str(r["scenarios"]) if r["scenarios"] >= r["planned"] else \
             f"{r['scenarios']} of {r['planned']} (partial)"
@@ -366,7 +370,8 @@ def _sensor_cells(r: dict) -> str:
     low, high = r["tc_delay_min_h"], r["tc_delay_max_h"]
     delay = "—" if low is None else (f"{low:.2f}" if abs(high - low) < 5e-3
                                      else f"{low:.2f}–{high:.2f}")
-    return f" {r['tc_missed']} | {r['tc_false_alarms']} | {delay} |"
+    return (f" {r['tc_missed']} | {r['tc_false_alarms']} | {delay} | {r['relearnt']} | "
+            f"{r['safe_modes']} |")
 
 
 def _controller_label(definition: dict) -> str:

@@ -29,7 +29,7 @@ METRIC_COLUMNS = (
     "max_abs_deflection_mm", "relay_operations_total", "relay_operations_max_zone",
     "max_blanket_temperature_degC", "heater_energy_kWh", "flagged_zones", "false_alarms",
     "first_detection_h", "tc_flagged", "tc_false_alarms", "tc_missed",
-    "tc_first_detection_h",
+    "tc_first_detection_h", "safe_mode_h", "shares_relearnt_h",
 )
 #: The ``scenarios`` table's columns, in order: a scenario's key, zones and faults, then
 #: its metrics. Rows are built by name from these (:func:`scenario_row`), never by
@@ -38,7 +38,8 @@ SCENARIO_COLUMNS = KEY_COLUMNS + METRIC_COLUMNS
 #: Columns added after stores were first written, with their SQL types: a store that
 #: lacks them gets them (NULL in its old rows), so it stays readable and resumable.
 ADDED_COLUMNS = {"tc_flagged": "INTEGER", "tc_false_alarms": "INTEGER",
-                 "tc_missed": "INTEGER", "tc_first_detection_h": "REAL"}
+                 "tc_missed": "INTEGER", "tc_first_detection_h": "REAL",
+                 "safe_mode_h": "REAL", "shares_relearnt_h": "REAL"}
 #: Columns renamed after stores were first written (old name -> the metric's one
 #: name): a store that has an old name gets it renamed when opened, values kept, so a
 #: store already run stays readable and a partial one resumable.

@@ -70,7 +70,12 @@ SENSOR_KINDS = {
         ["stuck closed + open @5h"], None),
     "a failed heater and a blanket thermocouple 30 K low, 380 pairs": (
         ["failed + blanket bias -30 K @5h"], None),
+    "a half's insulation lost at 50 h (losses x7, lower or upper; no sensor fault)": (
+        ["lower losses x7 @50h", "upper losses x7 @50h"], None),
 }
+#: The rows of plant changes the supervisor is for (the detection cell: what it did).
+SUPERVISED = ("a half's insulation lost at 50 h (losses x7, lower or upper; no sensor "
+              "fault)",)
 ABRUPT_SINGLE = ("one open", "one stuck", "one biased ±5 K / ±20 K")
 #: The drift rows' rates [K/h] for the detection cell (the slowest and the fastest).
 DRIFT_ROWS = {0.1: ["drift +0.1 K/h @5h", "drift -0.1 K/h @5h"],
@@ -143,6 +148,7 @@ def sensors_readme(paper: dict, robust: dict) -> str:
             cells.append(f"{_pct(row):.1f} ({_pct(row, 'median_pct'):.1f})")
         if detected is None:
             detected = (_drift_detection(robust, rows) if label.startswith("one drifting")
+                        else _supervised(robust, rows) if label in SUPERVISED
                         else _missed(robust, rows))
         lines.append(f"| {label} | {cells[0]} | {cells[1]} | {detected} |")
     nominal = _pct(robust["nominal"])
@@ -165,6 +171,16 @@ def _missed(robust: dict, rows: list[str]) -> str:
     missed = sum(int(robust[r]["tc_missed"]) for r in rows)
     total = sum(int(robust[r]["scenarios"]) for r in rows)
     return f"{missed} of {total} faulty thermocouples never flagged"
+
+
+def _supervised(robust: dict, rows: list[str]) -> str:
+    """What the supervisor did in the rows: the scenarios whose shares it had learnt
+    anew, and those it latched in its safe mode."""
+    total = sum(int(robust[r]["scenarios"]) for r in rows)
+    relearnt = sum(int(robust[r]["relearnt"]) for r in rows)
+    safe = sum(int(robust[r]["safe_modes"]) for r in rows)
+    return (f"the supervisor had the shares learnt anew in {relearnt} of {total}, "
+            f"latched its safe mode in {safe}")
 
 
 def _drift_detection(robust: dict, rows: list[str]) -> str:

@@ -90,6 +90,7 @@ class RunConfig:
     noise_K: float = 0.0
     resolution_K: float = 0.0
     seed: int = 0
+    supervisor_resets_s: tuple[float, ...] = ()
 
     @classmethod
     def from_cli(cls, args, faults) -> RunConfig:
@@ -106,7 +107,8 @@ class RunConfig:
                      gain_K_per_m=gain, inner_offset_K=args.inner_offset,
                      hold_min_K=args.hold, out_dir=args.out, record_every=record_every,
                      controller_name=args.controller, isolation=not args.no_isolation,
-                     noise_K=args.noise, resolution_K=args.resolution, seed=args.seed)
+                     noise_K=args.noise, resolution_K=args.resolution, seed=args.seed,
+                     supervisor_resets_s=tuple(sorted(args.supervisor_reset)))
         try:
             config.noise()
         except ValueError as err:
@@ -139,6 +141,10 @@ class RunConfig:
             raise ValueError(f"--record-every {shown} is more than the {n_steps} steps of the "
                              f"run (--duration {config.duration_s:g} s at --step "
                              f"{config.dt_s:g} s): allowed 1..{n_steps}")
+        for reset_s in config.supervisor_resets_s:
+            if reset_s >= config.duration_s:
+                raise ValueError(f"--supervisor-reset {reset_s / 3600:g} h is not before the "
+                                 f"end of the run ({config.duration_s / 3600:g} h)")
         for fault in faults:
             if fault.onset_s >= config.duration_s:
                 raise ValueError(f"fault {fault.spec!r} starts at {fault.onset_s / 3600:g} h, "
@@ -222,6 +228,7 @@ class RunConfig:
         if self.noise().on:
             out.append(f"noise-{_number_name(self.noise_K)}K-resolution-"
                        f"{_number_name(self.resolution_K)}K-seed-{self.seed}")
+        out += [f"reset-{_time_name(t)}" for t in self.supervisor_resets_s]
         return out
 
     def results_dir(self) -> Path:
@@ -253,6 +260,7 @@ class RunConfig:
             "thermocouple_noise_K": self.noise_K,
             "thermocouple_resolution_K": self.resolution_K,
             "noise_seed": self.seed,
+            "supervisor_resets_h": [t / 3600.0 for t in self.supervisor_resets_s],
         }
 
 
@@ -268,7 +276,8 @@ def controller_fmu_parameters(cp: ControllerParameters) -> dict:
               "end_cell_thermocouples": cp.end_cell_thermocouples,
               "sensor_check": cp.sensor_check, "residual_persistence": cp.residual_persistence,
               "flatline_samples": cp.flatline_samples,
-              "allocation_min_zones_out": cp.allocation_min_zones_out}
+              "allocation_min_zones_out": cp.allocation_min_zones_out,
+              "supervisor_zones": cp.supervisor_zones}
     params.update(dict(scalar_fields(cp)))
     for key, values in (("tc_threshold", cp.residual_threshold_K),
                         ("tc_jump", cp.jump_threshold_K),
@@ -430,9 +439,23 @@ def format_summary(metrics: dict, config: RunConfig, out_dir: Path) -> str:
         "  thermocouples flagged : " + ("; ".join(
             f"zone {f['zone']} at {f['detected_h']:.2f} h"
             for f in metrics["detected_thermocouple_faults"]) or "none"),
+        "  supervisor            : " + _supervisor_line(metrics),
         f"  results               : {shown_path(out_dir)}",
     ]
     return "\n".join(lines)
+
+
+def _supervisor_line(metrics: dict) -> str:
+    """What the supervisor did, as ``run.py`` prints it."""
+    relearnt, safe = metrics.get("shares_relearnt_h"), metrics.get("safe_mode_h")
+    said = []
+    if relearnt is not None:
+        said.append(f"blankets' shares learnt anew at {relearnt:.2f} h (flags of several "
+                    "zones at once released: a plant change, no sensor's fault)")
+    if safe is not None:
+        said.append(f"safe mode latched at {safe:.2f} h (every heater off; left only by "
+                    "a reset, --supervisor-reset)")
+    return "; ".join(said) or "no action"
 
 
 def run_case(config: RunConfig, *, progress: bool = True, plots: bool = True,
@@ -479,7 +502,7 @@ def cosimulate(fmus, config: RunConfig, progress: bool = False) -> Trajectory:
             controller_parameters=config.controller_fmu_parameters(),
             plant_parameters=config.plant_fmu_parameters(), faults=config.faults,
             progress=bar.update if bar else None, record_every=config.record_every,
-            noise=config.noise())
+            noise=config.noise(), supervisor_resets_s=config.supervisor_resets_s)
     finally:
         if bar is not None:
             bar.close()

@@ -69,7 +69,7 @@ from turbineshell.core import DeflectionModel, ShellParameters
 from turbineshell.core.closed_loop import SCHEMES
 from turbineshell.core.results import Trajectory
 from turbineshell.core.sensors import SensorFaults, SensorNoise, Thermocouples
-from turbineshell.core.validation import steps_of
+from turbineshell.core.validation import first_step_at, steps_of
 from turbineshell.faults import Fault, FaultSchedule, compile_schedule
 from turbineshell.fmu import descriptions
 from turbineshell.fmu.interface import N_PER_HALF
@@ -149,6 +149,7 @@ def run_cosimulation(
     record_every: int = 10,
     scheme: str = "gauss-seidel",
     noise: SensorNoise | None = None,
+    supervisor_resets_s: tuple[float, ...] = (),
 ) -> Trajectory:
     """Run the closed loop through the three FMUs.
 
@@ -180,6 +181,10 @@ def run_cosimulation(
         The thermocouples' transmitters (one seed): noise and quantisation of every zone
         and blanket reading the master passes on, as the in-process loop draws them
         (default: exact readings).
+    supervisor_resets_s : tuple of float
+        Times of the operator's explicit resets of the controller's safe mode [s]: the
+        master sets its ``supervisor_reset`` input true over the step from each (the
+        controller acts on it at its next sample).
 
     Returns
     -------
@@ -231,8 +236,10 @@ def run_cosimulation(
         controller.initialize(0.0, duration_s, controller_parameters or {})
         # the evaluation beam must be the plant's, whatever the user set on it
         geometry = {k: v for k, v in initial_plant.items() if k in _BEAM_FIELDS}
+        resets = {first_step_at(t, dt_s) for t in supervisor_resets_s}
         return _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_faults,
-                     progress, record_every, geometry, scheme == "jacobi", thermocouples)
+                     progress, record_every, geometry, scheme == "jacobi", thermocouples,
+                     resets)
     except FmuCallError as err:
         raise SimulationError(str(err)) from None
     finally:
@@ -296,7 +303,7 @@ def _port(inst, element: str, key: str):
 
 
 def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_faults, progress,
-          record_every, geometry, jacobi=False, thermocouples=None):
+          record_every, geometry, jacobi=False, thermocouples=None, resets=frozenset()):
     pcol = _Columns(**{key: _names("plant", key) for key in (
         "T_zone", "T_upper", "T_lower", "T_end", "T_blanket", "T_rotor", "P_heater",
         "E_heater", "E_loss", "E_stored")})
@@ -342,6 +349,8 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
             t = k * dt_s
             if k in param_faults:
                 plant.set_values(param_faults[k])
+            if k in resets or k - 1 in resets:  # the reset input over one step
+                controller.set_values({"supervisor_reset": k in resets})
             read, read_blanket = (out[zone], out[blanket]) if thermocouples is None else (
                 r[:, 0] for r in thermocouples.read_zones(out[zone][:, None],
                                                           out[blanket][:, None], k))
@@ -426,5 +435,7 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
         fault_time_s=run(_never(_port(controller, "controller", "fault_time").pull())),
         reference_time_s=np.arange(refs.shape[0]) * record_every * dt_s,
         sensor_time_s=run(_never(_port(controller, "controller", "tc_fault_time").pull())),
+        safe_time_s=_never(_port(controller, "controller", "safe_time").pull()),
+        relearnt_time_s=_never(_port(controller, "controller", "relearn_time").pull()),
     )
     return result

@@ -132,6 +132,8 @@ def simulate_batch(
                          f"{(2 * nz, runs)} (the zone thermocouples, then the blankets')")
     check = check_operands(controller, nt, nz, outputs)
     sensor_s, residual_max = np.full((runs, nz), np.nan), np.zeros((runs, nz))
+    # the supervisor's safe mode latched, and its last relearning of the shares [s]
+    safe_s, relearn_s = np.full((runs, 1), np.nan), np.full((runs, 1), np.nan)
     noise = SensorNoise() if noise is None else noise
     if len(noise.seeds) not in (1, runs):
         raise ValueError(f"noise has {len(noise.seeds)} seeds: one, or one per run ({runs})")
@@ -171,7 +173,7 @@ def simulate_batch(
                    rec_cmd[part])
         sensing = (*(a[part] for a in run_major), faulty[part], *check,
                    float(noise.sigma_K), float(noise.resolution_K), seeds[part], sensor_s[part],
-                   residual_max[part])
+                   residual_max[part], safe_s[part], relearn_s[part])
         kernel(plant, layout, control, (n_steps, sample_every, dt_s), results, sensing)
         # P dt per step with the heater on [J], per stretch and zone, summed per run
         energy[part] = np.add.reduceat(
@@ -188,6 +190,8 @@ def simulate_batch(
         detection_time_s=detection_s.T.copy(),
         sensor_time_s=sensor_s.T.copy(),
         residual_max_K=residual_max.T.copy() if controller.sensor_check else None,
+        safe_time_s=safe_s[:, 0].copy(),
+        relearnt_time_s=relearn_s[:, 0].copy(),
     )
     rec = None
     if record:

@@ -107,8 +107,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
          ob_x0, n_dist, ob_mt, ob_heat, ob_gain_t, thresholds, persistence, jumps, flat_tol,
          flat_n, read_min, read_max, est_rows, open_K, tie_state, tie_zone, tie_share,
          end_cells, end_rows, end_source, check_K, learn_s, min_off, max_off, settle_K,
-         ambient_K, share_min, share_max, watch_s, noise_sigma, noise_res, noise_seed,
-         sensor_s, residual_max) = sensing
+         ambient_K, share_min, share_max, watch_s, supervisor_zones, step_K, noise_sigma,
+         noise_res, noise_seed, sensor_s, residual_max, safe_s, relearn_s) = sensing
         n = nz // 2
         n_runs, nt = x0.shape
         noisy = noise_sigma > 0.0 or noise_res > 0.0
@@ -171,6 +171,9 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         blamed = np.zeros(nz, np.bool_)  # blanket thermocouples the relaxed test blames
         flag_miss = np.empty(nz)  # the mismatch at the flag, and whether it has grown since
         growing = np.zeros(nz, np.bool_)
+        safe = np.zeros(1, np.bool_)  # the supervisor's safe mode, and when it latched;
+        learn_from = np.zeros(1)  # when the present learning of the shares started
+        grace = np.zeros(nz, np.int64)  # released zones' samples left without a jump test
         predicted = np.empty(nz)
         base = np.empty(n)
         control_rows = np.empty(n_control)
@@ -186,7 +189,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                         allocation_gain, allocation_min_out, allocation_map, failsafe)
         ob_settings = (thresholds, jumps, persistence, flat_tol, flat_n, read_min, read_max,
                        check_K, learn_s, min_off, max_off, settle_K, ambient_K, share_min,
-                       share_max, watch_s)
+                       share_max, watch_s, supervisor_zones, step_K)
         for r in range(n_runs):
             seg, last_seg = seg_ptr[r], seg_ptr[r + 1] - 1  # the run's first stretch
             next_start = seg_start[seg + 1] if seg < last_seg else n_steps + 1
@@ -227,6 +230,9 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
             blamed[:] = False
             flag_miss[:] = np.nan
             growing[:] = False
+            safe[0] = False
+            learn_from[0] = 0.0
+            grace[:] = 0
             votes[0] = 0
             blanket_prev[:] = np.nan
             blanket_flat[:] = 0
@@ -237,7 +243,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
             ob_state = (last_e, residual_max[r], jump_max, over, flat, previous, tc_flag,
                         suspect, sensor_s[r], innovation, off, settled, blanket_before,
                         share_sum, share_count, mismatch, mismatch_max, blamed, flag_miss,
-                        growing)
+                        growing, safe, safe_s[r], learn_from, relearn_s[r], grace)
             for k in range(n_steps + 1):
                 if k == next_start:  # a fault sets in: the next stretch's plant and inputs
                     on_steps[seg] = heated
@@ -344,7 +350,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                     for i in range(n_control):
                         control_rows[i] = out[i] + offset[i]
                     switched |= controller_sample(
-                        ctl_state, used, tz, blanket, eff, tc_flag, blamed,
+                        ctl_state, used, tz, blanket, eff, tc_flag, blamed, safe,
                         control_rows, ends, est_rows, end_rows, hold, ctl_settings,
                         k * dt_s)
                 countdown -= 1
@@ -425,7 +431,9 @@ def _compiled(function):
 
 #: The sample's own helpers, compiled before the samples that call them.
 _helpers: dict = {}
-for _name in ("_can_move", "_allocation_gradient", "_allocation_squares"):  # callees first
+# callees first
+for _name in ("_can_move", "_allocation_gradient", "_allocation_squares", "_stepped",
+              "relearn"):
     _helpers[_name] = _compiled(getattr(sample, _name))
 #: The controller's sample and its thermocouple test, the very functions the controller
 #: FMU and the in-process loop run (:mod:`turbineshell.core.sample`).

@@ -43,7 +43,7 @@ from .results import LoopSummary, Trajectory
 from .sensors import SensorFaults, SensorNoise, Thermocouples
 from .thermal import ThermalModel
 from .units import COOLDOWN_S
-from .validation import check_int_range, check_range, whole_steps
+from .validation import check_int_range, check_range, first_step_at, whole_steps
 
 #: Exchange orders of the loop and the FMU master: the estimator and the controller
 #: see the plant at ``t_k`` and the plant gets this step's commands (Gauss-Seidel),
@@ -86,6 +86,7 @@ def simulate(
     faults=None,
     scheme: str = "gauss-seidel",
     noise: SensorNoise | None = None,
+    supervisor_resets_s: tuple[float, ...] = (),
 ) -> tuple[LoopSummary, Trajectory | None]:
     """Run the closed loop for a batch of runs.
 
@@ -134,6 +135,10 @@ def simulate(
     noise : SensorNoise, optional
         The thermocouples' transmitters: noise and quantisation of every zone and blanket
         reading, with a seed per run or one for all (default: exact readings).
+    supervisor_resets_s : tuple of float
+        Times of an operator's explicit resets of the controller's safe mode [s] (every
+        run): the controller acts on each at its first sample at or after it, as the
+        controller FMU acts on its ``supervisor_reset`` input.
 
     Returns
     -------
@@ -201,6 +206,7 @@ def simulate(
     # in step 0 that of the initial temperatures, as libcosim's initial propagation)
     delivered, delivered_isolation = cmd, isolated
     y_before = estimate_map @ plant.zone if jacobi else None
+    resets, resetting = {first_step_at(t, dt_s) for t in supervisor_resets_s}, False
     for k in range(n_steps + 1):
         while pending and pending[0].step == k:
             model = _switch_conditions(model, params, pending.pop(0), runs)
@@ -222,6 +228,10 @@ def simulate(
             hold_time[np.isnan(hold_time) & hold_reached(controller, zone)] = k * dt_s
         if k == n_steps:
             break
+        resetting |= k in resets  # held until the next sample, as the FMU holds it
+        if sample and resetting:
+            resetting = False
+            ctrl.reset_supervisor(k * dt_s)
         if sample and jacobi:  # the controller's own rows from the old estimate
             if record_every and controller.mode != MODE_OFF:
                 y_est = y_before
@@ -269,13 +279,17 @@ def simulate(
     summary.fault_kind = ctrl.fault_kind.copy()
     summary.detection_time_s = ctrl.detection_time_s.copy()
     summary.sensor_time_s = ctrl.sensor_detection_time_s.copy()
+    summary.safe_time_s = ctrl.safe_time_s[0].copy()
+    summary.relearnt_time_s = ctrl.relearnt_time_s[0].copy()
     if ctrl.check is not None:
         summary.residual_max_K = ctrl.check.residual_max_K.copy()
         summary.jump_max_K = ctrl.check.jump_max_K.copy()
         summary.mismatch_max_K = ctrl.check.mismatch_max_K.copy()
     trajectory = None
     if record_every:
-        trajectory = Trajectory(**rec, sensor_time_s=ctrl.sensor_detection_time_s.copy())
+        trajectory = Trajectory(**rec, sensor_time_s=ctrl.sensor_detection_time_s.copy(),
+                                safe_time_s=ctrl.safe_time_s[0].copy(),
+                                relearnt_time_s=ctrl.relearnt_time_s[0].copy())
     return summary, trajectory
 
 

@@ -57,7 +57,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
-from .sample import observer_test, run_by_run, substitute
+from .sample import observer_test, relearn, run_by_run, substitute
 from .thermal import (
     StateLayout,
     ThermalModel,
@@ -288,9 +288,10 @@ class ThermocoupleCheck:
                     "flat", "previous_K", "flagged", "suspect", "detection_time_s",
                     "off_samples", "settled", "blanket_before_K", "share_sum", "share_count",
                     "mismatch", "mismatch_max_K", "blanket_blamed", "flag_mismatch_K",
-                    "mismatch_growing", "_started", "_last_time_s")
-    #: The relaxed-blanket test switched off.
-    BLANKET_CHECK_OFF = (1000.0, 0.0, 1, 1, 0.0, 298.15, -1.0, 1.0, 0.0)
+                    "mismatch_growing", "safe_mode", "safe_time_s", "learn_from_s",
+                    "relearnt_time_s", "jump_grace", "_started", "_last_time_s")
+    #: The relaxed-blanket test switched off (and no supervisor).
+    BLANKET_CHECK_OFF = (1000.0, 0.0, 1, 1, 0.0, 298.15, -1.0, 1.0, 0.0, 0, 0.0)
 
     def __init__(self, design: ObserverDesign, thresholds_K, persistence: int,
                  reading_min_K: float, reading_max_K: float, n_runs: int = 1,
@@ -325,6 +326,15 @@ class ThermocoupleCheck:
         #: whether it has grown since (a zone thermocouple's drift: the blanket stands in)
         self.flag_mismatch_K = np.full((m, n_runs), np.nan)
         self.mismatch_growing = np.zeros((m, n_runs), bool)
+        #: the supervisor's latched safe mode per run, and when it latched [s] (NaN: never)
+        self.safe_mode = np.zeros((1, n_runs), bool)
+        self.safe_time_s = np.full((1, n_runs), np.nan)
+        #: when the present learning of the relaxed shares started [s], and when the
+        #: supervisor last had them learnt anew [s] (NaN: never)
+        self.learn_from_s = np.zeros((1, n_runs))
+        self.relearnt_time_s = np.full((1, n_runs), np.nan)
+        #: samples left without a jump test for zones the supervisor released
+        self.jump_grace = np.zeros((m, n_runs), np.int64)
         self._started = False
         self._last_time_s = np.nan
         self._gamma_heat = np.ascontiguousarray(design.gamma[:, :m])
@@ -356,11 +366,32 @@ flatline_samples, jumps_K, blanket_check
         self.persistence = int(persistence)
         self.reading_min_K, self.reading_max_K = reading_min_K, reading_max_K
         self.flatline_K, self.flatline_samples = flatline_K, int(flatline_samples)
-        check, learn_s, low, high, settle_K, ambient_K, share_min, share_max, watch_s = (
-            self.BLANKET_CHECK_OFF if blanket_check is None else blanket_check)
+        check, learn_s, low, high, settle_K, ambient_K, share_min, share_max, watch_s, \
+            supervisor_zones, step_K = (self.BLANKET_CHECK_OFF if blanket_check is None
+                                        else blanket_check)
         self.blanket_check = (float(check), float(learn_s), int(low), int(high),
                               float(settle_K), float(ambient_K), float(share_min),
-                              float(share_max), float(watch_s))
+                              float(share_max), float(watch_s), int(supervisor_zones),
+                              float(step_K))
+
+    def reset_supervisor(self, time_s: float) -> None:
+        """The explicit reset of the supervisor (every run): the safe mode left, the
+        relaxed-blanket flags not blamed on their blankets released and the shares
+        learnt anew (``sample.relearn``), the supervisor re-armed; the times of its last
+        actions stay in :attr:`safe_time_s` and :attr:`relearnt_time_s`.
+
+        Parameters
+        ----------
+        time_s : float
+            Time of the reset [s]: the new learning starts there.
+        """
+        self.safe_mode = np.zeros_like(self.safe_mode)
+        self.flagged = self.flagged.copy()
+        run_by_run(relearn, (self.flagged, self.flag_mismatch_K, self.mismatch_growing,
+                             self.blanket_blamed, self.detection_time_s, self.share_sum,
+                             self.share_count, self.mismatch, self.learn_from_s,
+                             self.jump_grace), (),
+                   float(time_s))
 
     def update(self, readings_K: np.ndarray, drawing: np.ndarray, time_s: float,
                blanket_K: np.ndarray | None = None,
@@ -407,7 +438,8 @@ flatline_samples, jumps_K, blanket_check
                   self.detection_time_s, innovation, self.off_samples, self.settled,
                   self.blanket_before_K, self.share_sum, self.share_count, self.mismatch,
                   self.mismatch_max_K, self.blanket_blamed, self.flag_mismatch_K,
-                  self.mismatch_growing)
+                  self.mismatch_growing, self.safe_mode, self.safe_time_s,
+                  self.learn_from_s, self.relearnt_time_s, self.jump_grace)
         settings = (self.thresholds_K[:, 0].tolist(), self.jumps_K[:, 0].tolist(),
                     self.persistence, self.flatline_K, self.flatline_samples,
                     self.reading_min_K, self.reading_max_K, *self.blanket_check)

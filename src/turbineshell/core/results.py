@@ -62,6 +62,10 @@ class Trajectory:
     reference_time_s : ndarray, shape (n_ref,), optional
     sensor_time_s : ndarray, shape (2 n, n_runs), optional
         When the controller flagged each zone thermocouple [s], NaN where never.
+    safe_time_s : ndarray, shape (n_runs,), optional
+        When the supervisor last latched its safe mode [s], NaN where never.
+    relearnt_time_s : ndarray, shape (n_runs,), optional
+        When it last had the relaxed shares learnt anew [s], NaN where never.
     """
 
     time_s: np.ndarray
@@ -83,6 +87,8 @@ class Trajectory:
     fault_time_s: np.ndarray | None = None
     reference_time_s: np.ndarray | None = None
     sensor_time_s: np.ndarray | None = None
+    safe_time_s: np.ndarray | None = None
+    relearnt_time_s: np.ndarray | None = None
 
     @property
     def zone_K(self) -> np.ndarray:
@@ -127,6 +133,11 @@ class LoopSummary:
     mismatch_max_K : ndarray
         Largest relaxed-blanket mismatch of each zone, ``(n_zones, n_runs)`` [K]
         (``rules.relaxed_mismatch``).
+    safe_time_s : ndarray
+        When the supervisor latched its safe mode, ``(n_runs,)`` [s] (NaN: never).
+    relearnt_time_s : ndarray
+        When the supervisor last had the relaxed blankets' shares learnt anew,
+        ``(n_runs,)`` [s] (NaN: never).
     """
 
     mid_max_m: np.ndarray
@@ -148,6 +159,10 @@ class LoopSummary:
     jump_max_K: np.ndarray = field(default=None, repr=False)
     #: (2 n, n_runs) largest |relaxed-blanket mismatch| of each zone [K] (idem)
     mismatch_max_K: np.ndarray = field(default=None, repr=False)
+    #: (n_runs,) when the supervisor latched its safe mode [s] (NaN: never)
+    safe_time_s: np.ndarray = field(default=None, repr=False)
+    #: (n_runs,) when it last had the relaxed shares learnt anew [s] (NaN: never)
+    relearnt_time_s: np.ndarray = field(default=None, repr=False)
 
     def peak_to_peak(self, normaliser_m: float) -> np.ndarray:
         """Mid-span peak-to-peak deflection as a fraction of ``normaliser_m``.
@@ -212,6 +227,8 @@ def summary_of(trajectory: Trajectory, controller: ControllerParameters | None =
         np.where(trajectory.fault_time_s >= 0, trajectory.fault_time_s, np.nan),
         sensor_time_s=None if trajectory.sensor_time_s is None else
         np.where(trajectory.sensor_time_s >= 0, trajectory.sensor_time_s, np.nan),
+        safe_time_s=trajectory.safe_time_s,
+        relearnt_time_s=trajectory.relearnt_time_s,
     )
 
 
@@ -224,7 +241,9 @@ def loop_metrics(summary: LoopSummary) -> dict[str, np.ndarray]:
     ``relay_operations_total``, ``relay_operations_max_zone`` (the busiest zone's) and
     ``relay_operations_by_zone`` (shape ``(n_zones, n_runs)``) [-]; ``blanket_max_K``
     [K]; ``heater_energy_J`` [J]; ``hold_time_s`` [s] (NaN: never; absent where the
-    summary did not track it).
+    summary did not track it); ``safe_time_s`` and ``relearnt_time_s``, when the
+    supervisor latched its safe mode and last had the relaxed shares learnt anew [s]
+    (NaN: never; absent where not tracked).
 
     Parameters
     ----------
@@ -248,6 +267,8 @@ def loop_metrics(summary: LoopSummary) -> dict[str, np.ndarray]:
         "blanket_max_K": summary.blanket_max_K,
         "heater_energy_J": summary.heater_energy_J,
         "hold_time_s": summary.hold_time_s,
+        "safe_time_s": summary.safe_time_s,
+        "relearnt_time_s": summary.relearnt_time_s,
     }
     return {name: value for name, value in metrics.items() if value is not None}
 
@@ -340,6 +361,8 @@ REPORTED_METRICS = (
     ReportedMetric("tc_false_alarms", "tc_false_alarms", "-", _count),
     ReportedMetric("tc_missed", "tc_missed", "-", _count),
     ReportedMetric("tc_first_detection_h", "tc_first_detection_s", "h", _hours),
+    ReportedMetric("safe_mode_h", "safe_time_s", "h", _hours),
+    ReportedMetric("shares_relearnt_h", "relearnt_time_s", "h", _hours),
 )
 
 

@@ -27,6 +27,8 @@ from the turbine end, n+1..2n lower; 17 under 7 for n = 10).
 
 from __future__ import annotations
 
+import math
+
 from .rules import (
     allocation_share,
     blanket_implausible,
@@ -53,6 +55,11 @@ from .rules import (
 #: (or relay stuck open), relay stuck closed, blanket thermocouple implausible (the
 #: cutout's fail-safe: the heater held off, ``rules.blanket_implausible``).
 FAULT_NONE, FAULT_FAILED, FAULT_STUCK, FAULT_BLANKET = 0, 1, 2, 3
+#: Samples a zone whose relaxed-blanket flag the supervisor released takes no jump test:
+#: measured again, its residual falls from what the estimate drifted off while it was out
+#: (after a half's insulation lost at 50 h, jumps of 3.4-3.6 K against 0.8 K flagged two
+#: released end zones at the next sample, and the run ended at 1076.8 %) [-].
+RELEASE_GRACE_SAMPLES = 60
 #: Controller modes (``ControllerParameters.mode``): heaters never on (the uncontrolled
 #: baseline); relays on the base references plus a fixed differential; both loops.
 MODE_OFF, MODE_INNER, MODE_FULL = 0, 1, 2
@@ -92,7 +99,8 @@ def end_cells(ends_K, measured_K, estimate_K, end_states, source):
 
 
 def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, blamed,
-                      control_K, ends_K, reading_rows, end_rows, hold_K, settings, time_s):
+                      safe, control_K, ends_K, reading_rows, end_rows, hold_K, settings,
+                      time_s):
     """One controller sample of one run, its states updated in place.
 
     In order: the running minimum of each station's cooler zone and the base
@@ -114,8 +122,8 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, bl
     errors of the estimated deflection (the mid-span's and, weighted, the stations'),
     shared among the stations that can still move their differential the way the
     descent asks (``rules.allocation_share``); the other stations' integrals hold.
-    ``MODE_OFF``:
-    every command off, the references at their minimum.
+    ``MODE_OFF``, or the supervisor's safe mode: every command off, the references at
+    their minimum.
 
     Parameters
     ----------
@@ -147,6 +155,10 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, bl
     blamed : ndarray of bool, shape (2 n,)
         Zones whose blanket thermocouple the relaxed-blanket test blames
         (:func:`observer_test`), latched as ``FAULT_BLANKET`` with the cutout.
+    safe : ndarray of bool, shape (1,)
+        The supervisor's safe mode (:func:`observer_test`'s ``common``): as ``MODE_OFF``,
+        every command off (the uncontrolled cooldown from then on: the thermocouples the
+        relays would follow are in doubt).
     control_K : ndarray, shape (n_control,)
         ``K e`` [K], then (integral action) ``K_i e`` [K/s], ``e = y_des - y_est``
         from ``basis_K`` (read in ``MODE_FULL``).
@@ -214,7 +226,7 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, bl
         cooled[j] = min(cooled[j], used_K[j], used_K[n + j])
         base[j] = max(cooled[j], hold_K[j])
     switched = False
-    if mode == MODE_OFF:
+    if mode == MODE_OFF or safe[0]:  # the supervisor's safe mode: no control at all
         for z in range(nz):
             switched |= cmd[z]
             cmd[z] = False
@@ -430,14 +442,29 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
     (``rules.relaxed_element``): the observer measures the element again, and unlearns
     the disturbance it learnt while it followed a drift.
 
+    The supervisor: when ``supervisor_zones`` zones (0: never) stand flagged by the
+    relaxed test on a mismatch of ``step_K`` or more (a step of their blankets against
+    their elements; a drifting thermocouple crosses the threshold where it is) and not
+    blamed on their blankets, the disagreement is no one sensor's (the campaigns admit
+    pairs of faults) but a change the learnt shares do not cover, such as a half's
+    insulation lost mid-run (which steps every relaxed blanket of the half by tens of
+    kelvin). Their flags are released and the shares learnt anew from that sample
+    (:func:`relearn`); the control goes on. If it happens again within ``watch_s`` on the
+    shares learnt anew (learning anew did not explain it: nothing the controller knows
+    does), the safe mode latches (``common``, with its time): the relaxed test idles and
+    the controller switches every heater off (:func:`controller_sample`'s ``safe``: the
+    uncontrolled cooldown from then), until an explicit reset.
+
     Parameters
     ----------
     state : tuple of ndarray
         ``(residual, residual_max, jump_max, over, flat, previous, flagged, suspect,
         detected_s, innovation, off, settled, blanket_before, share_sum, share_count,
-        mismatch, mismatch_max, blamed, flag_miss, growing)``, updated: the residual [K] (of
-        the sample before in, of this one out), its largest magnitude so far [K], the
-        largest change of the residual between samples so far [K], the samples running over
+        mismatch, mismatch_max, blamed, flag_miss, growing, common, common_s, learn_from,
+        relearnt_s, grace)``, updated:
+        the residual [K] (of the sample before in, of this one out), its largest magnitude
+        so far [K], the largest change of the residual between samples so far [K], the
+        samples running over
         the threshold and unmoved (int), the reading of the sample before [K], the latched
         flag and the suspect mark (bool), the flag's time [s], the innovation [K]; the
         samples the heater has drawn nothing, running (int), when the blanket settled in
@@ -448,7 +475,12 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
         implausible, or a mismatch that did not grow after its flag; the controller then
         holds the heater off, ``FAULT_BLANKET``); the mismatch at the relaxed test's flag
         [K] (NaN: none) and whether it has grown since (bool, latched: the zone thermocouple
-        drifts, the blanket stands in).
+        drifts, the blanket stands in); the supervisor's safe mode (bool, shape ``(1,)``,
+        latched) and when it latched [s] (shape ``(1,)``, NaN: never), when the present
+        learning of the shares started [s] (``(1,)``: 0, the supervisor's last relearning
+        or an explicit reset) and when the supervisor last had them learnt anew [s]
+        (``(1,)``, NaN: never); per zone the samples left without a jump test since the
+        supervisor released it (int, :func:`relearn`).
     reading_K : ndarray, shape (2 n,)
         The zone thermocouples' readings [K].
     predicted_K : ndarray, shape (2 n,)
@@ -463,12 +495,12 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
     settings : tuple
         ``(thresholds_K, jumps_K, persistence, flatline_K, flatline_samples,
         reading_min_K, reading_max_K, check_K, learn_s, min_off_samples,
-        max_off_samples, settle_K, ambient_K, share_min, share_max, watch_s)``
-        (:class:`~turbineshell.core.observer.ThermocoupleCheck`; the last nine
-        ``ControllerParameters.blanket_check``).
+        max_off_samples, settle_K, ambient_K, share_min, share_max, watch_s,
+        supervisor_zones, step_K)`` (:class:`~turbineshell.core.observer.ThermocoupleCheck`;
+        the last eleven ``ControllerParameters.blanket_check``).
     time_s : float
         Time of the sample [s], recorded when a thermocouple is flagged; the relaxed
-        shares are learnt while it is at most ``learn_s``.
+        shares are learnt while it is at most ``learn_s`` past ``learn_from``.
 
     Returns
     -------
@@ -477,10 +509,11 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
     """
     residual, residual_max, jump_max, over, flat, previous, flagged, suspect, detected_s, \
         innovation, off, settled, blanket_before, share_sum, share_count, mismatch, \
-        mismatch_max, blamed, flag_miss, growing = state
+        mismatch_max, blamed, flag_miss, growing, common, common_s, learn_from, \
+        relearnt_s, grace = state
     thresholds_K, jumps_K, persistence, flatline_K, flatline_samples, reading_min_K, \
         reading_max_K, check_K, learn_s, min_off_samples, max_off_samples, settle_K, \
-        ambient_K, share_min, share_max, watch_s = settings
+        ambient_K, share_min, share_max, watch_s, supervisor_zones, step_K = settings
     any_suspect = False
     for z in range(len(reading_K)):
         reading = reading_K[z]
@@ -493,12 +526,17 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
         moved = abs((blanket_K[z] - blanket_before[z]) - (reading - previous[z]))
         live = abs(blanket_K[z] - blanket_before[z]) > flatline_K  # a frozen one reads nothing
         previous[z] = reading
-        flag = sensor_flag(flagged[z], over[z], persistence, e, residual[z], jumps_K[z],
+        # a zone the supervisor has just released is measured again: its residual falls
+        # from what the estimate drifted off while it was out, which is no jump
+        jump_K = jumps_K[z] if grace[z] == 0 else math.inf
+        grace[z] = max(grace[z] - 1, 0)
+        flag = sensor_flag(flagged[z], over[z], persistence, e, residual[z], jump_K,
                            flat[z], flatline_samples, reading, reading_min_K, reading_max_K)
         off[z] = 0 if drawing[z] else off[z] + 1
         settled[z] = blanket_settled(settled[z], off[z], moved, min_off_samples, settle_K)
         blanket_before[z] = blanket_K[z]
-        relaxed = 0 < settled[z] <= max_off_samples and live and kind[z] != FAULT_BLANKET
+        relaxed = 0 < settled[z] <= max_off_samples and live and kind[z] != FAULT_BLANKET \
+            and not common[0]  # in the safe mode the relaxed test is idle
         if relaxed and flag and flag_miss[z] == flag_miss[z] and not (growing[z] or blamed[z]):
             # flagged by this test: has the mismatch moved since? (NaN != NaN: not so)
             miss = relaxed_mismatch(reading, blanket_K[z], share_sum[z] / share_count[z],
@@ -506,7 +544,7 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
             growing[z] = abs(miss - flag_miss[z]) > check_K
             blamed[z] = not growing[z] and time_s - detected_s[z] > watch_s
         if relaxed and not flag:  # the blanket reads the element: a second thermocouple
-            if time_s <= learn_s:
+            if time_s - learn_from[0] <= learn_s:
                 share_sum[z] += relaxed_share(reading, blanket_K[z], ambient_K)
                 share_count[z] += 1
             elif share_count[z] > 0:
@@ -534,7 +572,63 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
             innovation[z] = relaxed_element(blanket_K[z], share_sum[z] / share_count[z],
                                             ambient_K) - predicted_K[z]
         any_suspect |= doubt
+    if supervisor_zones > 0 and not common[0] and \
+            _stepped(flagged, flag_miss, blamed, step_K) >= supervisor_zones:
+        # so many zones' two thermocouples disagreeing at once is no one sensor's fault
+        # but a change the shares were not learnt for (an insulation lost mid-run): the
+        # relaxed flags are released and the shares learnt anew; if that happens again
+        # within the watch on the shares it had learnt anew (that did not explain it),
+        # the safe mode latches until a reset (which has the shares learnt anew too)
+        if relearnt_s[0] == learn_from[0] and time_s - relearnt_s[0] <= watch_s:
+            common[0] = True
+            common_s[0] = time_s
+        else:
+            relearnt_s[0] = time_s
+        relearn((flagged, flag_miss, growing, blamed, detected_s, share_sum, share_count,
+                 mismatch, learn_from, grace), time_s)
     return any_suspect
+
+
+def relearn(state, time_s):
+    """The supervisor's release of one run's relaxed-blanket flags not blamed on their
+    blankets (they are no sensor's: the shares they were tested on no longer hold), and
+    its new learning of the shares from ``time_s`` for every zone not flagged, in place
+    (:func:`observer_test`; the explicit reset of the safe mode does it too).
+
+    Parameters
+    ----------
+    state : tuple of ndarray
+        ``(flagged, flag_miss, growing, blamed, detected_s, share_sum, share_count,
+        mismatch, learn_from, grace)`` of :func:`observer_test`, updated: a released zone
+        takes no jump test for :data:`RELEASE_GRACE_SAMPLES` samples.
+    time_s : float
+        When the new learning starts [s].
+    """
+    flagged, flag_miss, growing, blamed, detected_s, share_sum, share_count, mismatch, \
+        learn_from, grace = state
+    for z in range(len(flagged)):
+        if flagged[z] and flag_miss[z] == flag_miss[z] and not blamed[z]:
+            grace[z] = RELEASE_GRACE_SAMPLES
+            flagged[z] = False
+            flag_miss[z] = math.nan
+            growing[z] = False
+            detected_s[z] = math.nan
+        if not flagged[z]:  # a flagged zone's blanket stands in on the share it has
+            share_sum[z] = 0.0
+            share_count[z] = 0
+            mismatch[z] = 0
+    learn_from[0] = time_s
+
+
+def _stepped(flagged, flag_miss, blamed, step_K):
+    """How many zones the relaxed-blanket test has flagged on a mismatch of ``step_K``
+    [K] or more (a step: a drift crosses the threshold where it is) and not blamed on
+    their blankets (:func:`observer_test`)."""
+    stepped = 0
+    for z in range(len(flagged)):
+        if flagged[z] and abs(flag_miss[z]) >= step_K and not blamed[z]:
+            stepped += 1
+    return stepped
 
 
 def substitute(state, reading_K, estimate_K, suspect, sensor_state):

@@ -156,6 +156,20 @@ def steps_of(value: float, dt_s: float) -> int | None:
     return steps
 
 
+def first_step_at(time_s: float, dt_s: float) -> int:
+    """The first communication step at or after ``time_s`` [s]: where the master and the
+    in-process loop both start a fault, or act on an operator's reset.
+
+    Parameters
+    ----------
+    time_s : float
+        A time [s].
+    dt_s : float
+        Communication step [s].
+    """
+    return int(math.ceil(time_s / dt_s - 1e-9))
+
+
 def whole_steps(name: str, value: float, dt_s: float) -> int:
     """:func:`steps_of`, or a ValueError naming ``name``, the value and the step.
 

@@ -27,13 +27,13 @@ The FMU master (``orchestration.cosim.master.run_cosimulation``), the in-process
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from turbineshell.core.parameters import PlantConditions
 from turbineshell.core.sensors import SensorFaults
+from turbineshell.core.validation import first_step_at
 from turbineshell.fmu.descriptions import name_of
 from turbineshell.fmu.interface import PLANT_ZONE_CONDITIONS
 
@@ -77,7 +77,7 @@ def onset_step(onset_s: float, dt_s: float) -> int:
     dt_s : float
         Communication step [s].
     """
-    return int(math.ceil(onset_s / dt_s - 1e-9))
+    return first_step_at(onset_s, dt_s)
 
 
 def sensor_faults(overrides, dt_s: float, n_zones: int = N_ZONES, runs: int = 1):

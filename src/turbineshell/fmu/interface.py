@@ -60,6 +60,9 @@ T_BLANKET_RANGE_K = (200.0, 4000.0)
 #: (the sample clock and the observer are set up at initialisation).
 FIXED_DURING_RUN = ("sample_period_s", "observer_process_noise_K", "observer_sensor_noise_K",
                     "observer_disturbance_K")
+#: Inputs an operator or the host sets, which no other FMU of the loop feeds (element,
+#: group key): the explicit reset of the supervisor's safe mode.
+OPERATOR_INPUTS = frozenset({("controller", "supervisor_reset")})
 #: Controller parameters that are temperature differences (``[K, difference]``: no degC
 #: offset in importers).
 CONTROLLER_DIFFERENCES = frozenset({
@@ -504,6 +507,13 @@ CONTROLLER = FmuPorts("CascadedShellController", [
          "End-cell thermocouple of {end}, for the deflection estimate's end cells (read "
          "only with end_cell_thermocouples)", hot_shutdown_end_cells, T_RANGE_K),
     ),
+    *_inputs(
+        "Boolean",
+        ("supervisor_reset", "supervisor_reset", None, "-",
+         "The explicit reset of the supervisor's safe mode: true over a step clears it at "
+         "the next sample (the heaters controlled again; the blankets' shares learnt "
+         "anew)"),
+    ),
     *_outputs(
         "Boolean",
         ("heater_cmd", "heater_cmd_{zone}", "zone", "-", "Relay command of {zone}, true = on"),
@@ -534,6 +544,18 @@ CONTROLLER = FmuPorts("CascadedShellController", [
          "Temperature of {zone} the relay and the outer loop used: the reading, or the "
          "observer's estimate while the thermocouple is suspect"),
     ),
+    *_outputs("Boolean", ("safe_mode", "safe_mode", None, "-",
+                          "Latched: the supervisor's safe mode (the blankets of "
+                          "supervisor_zones zones stepped against their elements again "
+                          "within the watch after the shares were learnt anew): every "
+                          "heater off, until supervisor_reset")),
+    *_outputs("Real", ("safe_time", "safe_time", None, "s",
+                       "Time the safe mode last latched, -1 if never"),
+              ("relearn_time", "relearn_time", None, "s",
+               "Time the supervisor last released the relaxed-blanket flags of "
+               "supervisor_zones zones or more whose blankets stepped against their "
+               "elements at once, and had the shares learnt anew (a plant change, no "
+               "sensor's fault), -1 if never")),
     # the tunable parameters, contiguous from mode to flatline_samples
     *_tunable("Integer", ("mode", "mode", None, "-",
                           "Controller mode: 0 off (heaters never on), 1 inner loop only, 2 full",
@@ -595,6 +617,11 @@ CONTROLLER = FmuPorts("CascadedShellController", [
          "Zones out of the allocation (latched heater or thermocouple faults) at which the "
          "loop under lost authority takes over from the station-by-station loop",
          _NOMINAL.allocation_min_zones_out, (1, 2 * N_PER_HALF)),
+        ("supervisor_zones", "supervisor_zones", None, "-",
+         "Zones flagged by the relaxed-blanket test on steps of 5 x its threshold or more "
+         "at which the supervisor releases the flags and has the shares learnt anew (again "
+         "within the watch: the safe mode); 0: no supervisor (acts with sensor_check)",
+         _NOMINAL.supervisor_zones, (0, 2 * N_PER_HALF)),
         ("flatline_samples", "flatline_samples", None, "-",
          "Samples running with a zone reading moved by at most flatline_K that latch a "
          "thermocouple fault (frozen)", _NOMINAL.flatline_samples, (1, 10_000_000)),

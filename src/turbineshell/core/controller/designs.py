@@ -176,6 +176,7 @@ class RobustDesign:
             observer_disturbance_K=ROBUST_OBSERVER_DISTURBANCE_K,
             jump_threshold_K=ROBUST_JUMP_THRESHOLDS_K,
             blanket_check_K=ROBUST_BLANKET_CHECK_K,
+            supervisor_zones=ROBUST_SUPERVISOR_ZONES,
             prediction_gain=self.prediction_gain,
             allocation_rate_per_s=self.allocation_rate_per_h / 3600.0,
             allocation_proportional=self.allocation_proportional,
@@ -198,6 +199,11 @@ ROBUST_OBSERVER_DISTURBANCE_K = 0.001
 #: thresholds: 1.5 x the largest mismatch over the nominal cooldown under component
 #: variability and the campaign's plant-fault rows, rounded up to 0.1 K (docs/sensors.md).
 ROBUST_BLANKET_CHECK_K = 1.3
+#: Relaxed-blanket flags pending at once at which the robust controller's supervisor
+#: latches its safe mode [-]: the campaigns admit pairs of thermocouple faults, so three
+#: zones whose two thermocouples disagree at once are beyond any fault the study takes
+#: for a sensor's (a lost insulation mid-run, docs/sensors.md).
+ROBUST_SUPERVISOR_ZONES = 3
 #: Jump thresholds of the robust controller's thermocouple check, zone 1 first [K]:
 #: 1.5 x the largest change of a thermocouple's residual between two samples, over its
 #: half, in the nominal study under component variability and the heater and plant

@@ -353,7 +353,7 @@ class CascadedController:
         blamed = (np.zeros_like(flagged) if self.check is None
                   else self.check.blanket_blamed)
         run_by_run(controller_sample, states, (used, basis, blanket, feedback, flagged,
-                                               blamed, control, ends),
+                                               blamed, self.safe_mode, control, ends),
                    self._reading_rows_flat, self._end_rows_flat, cp.hold_profile_K.tolist(),
                    settings, time_s)
         self.readings_used_K = used
@@ -432,6 +432,42 @@ class CascadedController:
         if self.check is None:
             return np.full(self.heater_on.shape, np.nan)
         return self.check.detection_time_s
+
+    @property
+    def safe_mode(self) -> np.ndarray:
+        """The supervisor's latched safe mode (bool, ``(1, n_runs)``; all false without
+        the check): the outer loop off, the relays holding the natural profile
+        (:func:`~turbineshell.core.sample.observer_test`)."""
+        if self.check is None:
+            return np.zeros((1, self.n_runs), bool)
+        return self.check.safe_mode
+
+    @property
+    def safe_time_s(self) -> np.ndarray:
+        """When the safe mode last latched [s] (NaN: never), ``(1, n_runs)``."""
+        if self.check is None:
+            return np.full((1, self.n_runs), np.nan)
+        return self.check.safe_time_s
+
+    @property
+    def relearnt_time_s(self) -> np.ndarray:
+        """When the supervisor last had the relaxed blankets' shares learnt anew [s] (NaN:
+        never), ``(1, n_runs)``."""
+        if self.check is None:
+            return np.full((1, self.n_runs), np.nan)
+        return self.check.relearnt_time_s
+
+    def reset_supervisor(self, time_s: float) -> None:
+        """The explicit reset of the safe mode (every run): the heaters controlled again,
+        the shares learnt anew from then.
+
+        Parameters
+        ----------
+        time_s : float
+            Time of the reset [s].
+        """
+        if self.check is not None:
+            self.check.reset_supervisor(time_s)
 
 
 def thermocouple_check(cp: ControllerParameters, n_runs: int = 1) -> ThermocoupleCheck:

@@ -38,10 +38,14 @@ BLANKET_LIMIT_OFF_K = 1.0e4
 BLANKET_RELAX_S = 300.0
 BLANKET_RELAX_MAX_S = 900.0
 BLANKET_SETTLE_K = 0.2
-#: ... and through noisy transmitters, off at least this long [s]: 10 min, when a healthy
-#: blanket's excess over its element has decayed from some 80 K to 0.1 K, so that the
-#: settle widened by the noise does not take a decaying blanket for a relaxed one.
-BLANKET_RELAX_NOISY_S = 600.0
+#: ... and through noisy transmitters, off at least this long [s]: 15 min. A blanket's
+#: excess over its element decays by 0.615 per 60 s sample (measured: a 5-failed scenario
+#: of campaigns/paper.toml), from up to 200 K after a four-sample pulse: 1.6 K after
+#: 10 min (the first choice, which flagged healthy thermocouples there once the settle
+#: was widened by the noise: 74 in 1000 such scenarios), 0.14 K after 15 min. 20 min
+#: (0.01 K) flagged one, the flatline test's, but a drift of -5 K/h, whose heater the
+#: controller keeps on, then went 158.8 h without an off period that long (745.7 %).
+BLANKET_RELAX_NOISY_S = 900.0
 #: The cutout's fail-safe (``ControllerParameters.blanket_failsafe``): a blanket whose
 #: heater has just started must rise by at least this share of a healthy blanket's rise
 #: over the sample, ``(P / G_c)(1 - exp(-T G_c / C_b))`` (83 K in 60 s; a contact
@@ -61,6 +65,12 @@ BLANKET_SHARE_RANGE = (0.005, 0.6)
 #: stays; a zone thermocouple's drift of 0.1 K/h grows by 1.6 K in that time; with 8 h
 #: and half the threshold, 23 of the 100 scenarios of -0.1 K/h blamed the blanket) [s].
 BLANKET_WATCH_S = 16 * 3600.0
+#: The supervisor (``ControllerParameters.supervisor_zones``) counts relaxed-blanket flags
+#: whose mismatch at the flag was at least this many times the threshold [-]: a step of
+#: the blanket against its element. Measured with the supervisor off: a half's losses x 7
+#: from 50 h flag at -38 to -58 K; three thermocouples drifting together at 0.1 to 5 K/h
+#: at 1.31 to 3.8 K (the threshold 1.3 K).
+SUPERVISOR_STEP = 5.0
 MODE_NAMES = {"off": MODE_OFF, "inner": MODE_INNER, "full": MODE_FULL}
 
 
@@ -166,6 +176,13 @@ class ControllerParameters:
     blanket_learn_s : float
         Until this time relaxed blankets teach each zone its loss share [s].
         The relaxed-blanket test compares from then on (``rules.relaxed_share``).
+    supervisor_zones : int
+        Zones whose relaxed-blanket flags are pending at once (flagged, not yet
+        attributed to either thermocouple) at which the supervisor takes the
+        disagreement for no one sensor's fault: it releases those flags and latches the
+        safe mode, the outer loop off and the relays holding the natural profile, until
+        an explicit reset (0: no supervisor; with ``sensor_check``;
+        :func:`~turbineshell.core.sample.observer_test`) [-].
     transmitter_noise_K, transmitter_resolution_K : float
         The thermocouples' noise standard deviation and quantisation step the check is
         set for [K] (0: exact readings): they widen the jump thresholds and the
@@ -258,6 +275,7 @@ class ControllerParameters:
     flatline_samples: int = 10
     blanket_check_K: float = 1000.0
     blanket_learn_s: float = 7200.0
+    supervisor_zones: int = 0
     transmitter_noise_K: float = 0.0
     transmitter_resolution_K: float = 0.0
     prediction_gain: float = 0.0
@@ -349,6 +367,8 @@ class ControllerParameters:
                                                         *self.THRESHOLD_RANGE_K))
         check_int_range("residual_persistence", self.residual_persistence, 1, 10_000)
         check_int_range("flatline_samples", self.flatline_samples, 1, FLATLINE_OFF_SAMPLES)
+        check_int_range("supervisor_zones", self.supervisor_zones, 0,
+                        2 * self.n_zones_per_half)
         check_int_range("allocation_min_zones_out", self.allocation_min_zones_out, 1,
                         2 * n)
         check_range("reading_max_K", self.reading_max_K, self.reading_min_K, 2000.0)
@@ -478,24 +498,33 @@ class ControllerParameters:
 
     @property
     def blanket_check(self) -> tuple[float, float, int, int, float, float, float, float,
-                                     float]:
+                                     float, int, float]:
         """``(check_K, learn_s, min_off_samples, max_off_samples, settle_K, ambient_K,
-        share_min, share_max, watch_s)`` of the relaxed-blanket test
+        share_min, share_max, watch_s, supervisor_zones, step_K)`` of the
+        relaxed-blanket test and its supervisor
         (:func:`~turbineshell.core.sample.observer_test`): the mismatch that counts [K],
         the end of the learning [s], the samples off within which a blanket must settle
         to count as relaxed (:data:`BLANKET_RELAX_S`, :data:`BLANKET_RELAX_MAX_S`) [-],
         :data:`BLANKET_SETTLE_K` [K], ambient [K], :data:`BLANKET_SHARE_RANGE` [-] and
-        :data:`BLANKET_WATCH_S` [s]. Set for noisy transmitters, the mismatch and the
+        :data:`BLANKET_WATCH_S` [s], ``supervisor_zones`` [-] and the mismatch at a
+        flag the supervisor counts, :data:`SUPERVISOR_STEP` times the threshold [K]. Set
+        for noisy transmitters, the mismatch and the
         settle widen by the noise's bound on the difference of two readings (the settle,
         a difference of two moves, by twice it), and a blanket must have been off
         :data:`BLANKET_RELAX_NOISY_S` before it counts: its decay must be below the
-        wider settle by then."""
+        wider settle by then; the watch lengthens with the threshold, so that a drift
+        grows past it at the same rate."""
         relax_s = BLANKET_RELAX_NOISY_S if self.noise_bound_K > 0.0 else BLANKET_RELAX_S
         low = max(1, math.ceil(relax_s / self.sample_period_s - 1e-9))
         high = max(low, math.floor(BLANKET_RELAX_MAX_S / self.sample_period_s + 1e-9))
-        return (self.blanket_check_K + self.noise_bound_K, self.blanket_learn_s, low, high,
+        check_K = self.blanket_check_K + self.noise_bound_K
+        widen = 1.0
+        if self.noise_bound_K > 0.0 and self.blanket_check_K > 0.0:
+            widen = check_K / self.blanket_check_K
+        return (check_K, self.blanket_learn_s, low, high,
                 BLANKET_SETTLE_K + 2.0 * self.noise_bound_K,
-                self.ambient_K, *BLANKET_SHARE_RANGE, BLANKET_WATCH_S)
+                self.ambient_K, *BLANKET_SHARE_RANGE, BLANKET_WATCH_S * widen,
+                self.supervisor_zones, SUPERVISOR_STEP * check_K)
 
     @property
     def noise_bound_K(self) -> float:
@@ -514,7 +543,9 @@ class ControllerParameters:
     def check_flatline_samples(self) -> int:
         """The flatline test's samples under the transmitters' noise [-]: at least
         ``flatline_samples``, and enough that a live reading repeats that often by
-        chance less than once in 1e9 samples; the chance that two successive quantised
+        chance less than once in 1e12 samples (a campaign of 10^4 cooldowns reads some
+        4e9 samples; at 1e-9, 1000 five-failed scenarios of campaigns/paper.toml flagged
+        one live thermocouple); the chance that two successive quantised
         noisy readings of a still signal are equal is about ``q / (2 sqrt(pi) sigma)``.
         Quantised without noise (or with less than ``q / 3.6`` of it) a still signal
         repeats for ever: the test is then off (the largest count)."""
@@ -524,7 +555,7 @@ class ControllerParameters:
         repeat = q / (2.0 * math.sqrt(math.pi) * sigma) if sigma > 0.0 else 1.0
         if repeat >= 1.0:
             return FLATLINE_OFF_SAMPLES
-        return max(self.flatline_samples, 1 + math.ceil(math.log(1e-9) / math.log(repeat)))
+        return max(self.flatline_samples, 1 + math.ceil(math.log(1e-12) / math.log(repeat)))
 
     @property
     def blanket_cutout(self) -> bool:
