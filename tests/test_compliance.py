@@ -111,8 +111,9 @@ def test_controller_default_experiment_follows_the_core(results, fmus):
 
     from turbineshell.core.controller import CascadedController, controller_preset
 
+    # the Real inputs (the operator's Boolean supervisor_reset starts false: no reset)
     start = {v.name: float(v.start) for v in read_model_description(fmus["controller"])
-             .modelVariables if v.causality == "input"}
+             .modelVariables if v.causality == "input" and v.type == "Real"}
     t_zone = np.array([[start[f"T_zone_{z}"]] for z in range(1, 21)])
     y_est = np.array([[start[f"y_est_{j}"]] for j in range(1, 11)])
     t_blanket = np.array([[start[f"T_blanket_{z}"]] for z in range(1, 21)])
