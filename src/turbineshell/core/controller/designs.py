@@ -199,10 +199,11 @@ ROBUST_OBSERVER_DISTURBANCE_K = 0.001
 #: thresholds: 1.5 x the largest mismatch over the nominal cooldown under component
 #: variability and the campaign's plant-fault rows, rounded up to 0.1 K (docs/sensors.md).
 ROBUST_BLANKET_CHECK_K = 1.3
-#: Relaxed-blanket flags pending at once at which the robust controller's supervisor
-#: latches its safe mode [-]: the campaigns admit pairs of thermocouple faults, so three
-#: zones whose two thermocouples disagree at once are beyond any fault the study takes
-#: for a sensor's (a lost insulation mid-run, docs/sensors.md).
+#: Zones flagged at once by the relaxed-blanket test on steps at which the robust
+#: controller's supervisor has the shares learnt anew (and, again within the watch,
+#: latches its safe mode) [-]: the campaigns admit pairs of thermocouple faults, so three
+#: zones whose blankets stepped against their elements at once are beyond any fault the
+#: study takes for a sensor's (a lost insulation mid-run, docs/sensors.md).
 ROBUST_SUPERVISOR_ZONES = 3
 #: Jump thresholds of the robust controller's thermocouple check, zone 1 first [K]:
 #: 1.5 x the largest change of a thermocouple's residual between two samples, over its

@@ -436,7 +436,7 @@ class CascadedController:
     @property
     def safe_mode(self) -> np.ndarray:
         """The supervisor's latched safe mode (bool, ``(1, n_runs)``; all false without
-        the check): the outer loop off, the relays holding the natural profile
+        the check): every heater off until an explicit reset
         (:func:`~turbineshell.core.sample.observer_test`)."""
         if self.check is None:
             return np.zeros((1, self.n_runs), bool)

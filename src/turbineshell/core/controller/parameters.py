@@ -177,11 +177,12 @@ class ControllerParameters:
         Until this time relaxed blankets teach each zone its loss share [s].
         The relaxed-blanket test compares from then on (``rules.relaxed_share``).
     supervisor_zones : int
-        Zones whose relaxed-blanket flags are pending at once (flagged, not yet
-        attributed to either thermocouple) at which the supervisor takes the
-        disagreement for no one sensor's fault: it releases those flags and latches the
-        safe mode, the outer loop off and the relays holding the natural profile, until
-        an explicit reset (0: no supervisor; with ``sensor_check``;
+        Zones flagged at once by the relaxed-blanket test on steps of
+        :data:`SUPERVISOR_STEP` times its threshold or more, not blamed on their
+        blankets, at which the supervisor takes the disagreement for no one sensor's
+        fault: it releases those flags and has the shares learnt anew; the same again
+        within the watch latches the safe mode, every heater off, until an explicit
+        reset (0: no supervisor; with ``sensor_check``;
         :func:`~turbineshell.core.sample.observer_test`) [-].
     transmitter_noise_K, transmitter_resolution_K : float
         The thermocouples' noise standard deviation and quantisation step the check is
