@@ -108,11 +108,11 @@ def test_the_controllers_end_cells_are_the_true_end_cell_temperatures(monkeypatc
     seen = []
     original = controller_law.controller_sample
 
-    def spy(state, used, basis, blanket, drawing, flagged, blamed, safe, control, ends,
-            *rest):
+    def spy(state, used, basis, blanket, drawing, flagged, blamed, unread, safe, control,
+            ends, *rest):
         seen.append(list(ends))
-        return original(state, used, basis, blanket, drawing, flagged, blamed, safe, control,
-                        ends, *rest)
+        return original(state, used, basis, blanket, drawing, flagged, blamed, unread, safe,
+                        control, ends, *rest)
 
     monkeypatch.setattr(controller_law, "controller_sample", spy)
     base = PlantConditions(n_zones=params.n_zones, loss_lower_factor=6.0)

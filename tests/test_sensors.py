@@ -237,13 +237,20 @@ def test_the_relaxed_blanket_rules_by_hand():
     blanket 10 K below an element 300 K above ambient (share 1/30), and a reading
     2 K high."""
     settle = rules.blanket_settled
-    assert settle(0, 4, 0.01, 5, 0.2) == 0  # too soon after the pulse
-    assert settle(0, 5, 0.5, 5, 0.2) == 0  # still moving
-    assert settle(0, 6, 0.1, 5, 0.2) == 6  # settles now
-    assert settle(6, 9, 0.1, 5, 0.2) == 6  # stays settled
-    assert settle(6, 10, 0.3, 5, 0.2) == 0  # moved again
-    assert settle(6, 0, 0.0, 5, 0.2) == 0  # heated
-    assert settle(0, 7, np.nan, 5, 0.2) == 0  # no blanket reading before
+    exact = (0.2, 0.2)
+    assert settle(0, 4, 0.01, 5, exact) == 0  # too soon after the pulse
+    assert settle(0, 5, 0.5, 5, exact) == 0  # still moving
+    assert settle(0, 6, 0.1, 5, exact) == 6  # settles now
+    assert settle(6, 9, 0.1, 5, exact) == 6  # stays settled
+    assert settle(6, 10, 0.3, 5, exact) == 0  # moved again
+    assert settle(6, 0, 0.0, 5, exact) == 0  # heated
+    assert settle(0, 7, np.nan, 5, exact) == 0  # no blanket reading before
+    # through noise: settling takes the tighter bound, staying settled the wider one
+    noisy = (0.82, 1.79)
+    assert settle(0, 15, 1.2, 15, noisy) == 0  # an air gap's blanket, still cooling
+    assert settle(0, 15, 0.5, 15, noisy) == 15
+    assert settle(15, 40, 1.2, 15, noisy) == 15  # a noisy move keeps a long rest read
+    assert settle(15, 41, 1.9, 15, noisy) == 0  # beyond what the noise can move
     ambient = 298.15
     element = ambient + 300.0
     share = rules.relaxed_share(element, element - 10.0, ambient)
@@ -252,6 +259,25 @@ def test_the_relaxed_blanket_rules_by_hand():
     # a thermocouple 2 K high: the blanket reads about 2 K below what it predicts
     assert rules.relaxed_mismatch(element + 2.0, element - 10.0, share, ambient) \
         == pytest.approx(-2.0 * (1.0 - share))
+
+
+def test_the_proof_test_rules_by_hand():
+    """The proof test's clock counts the samples the heater drew since its blanket last
+    read relaxed for ``persistence`` samples running; at the interval the heater is held
+    off (``proof_due``); a relaxed run that long restarts the clock, and so does a hold
+    longer than ``max_off + persistence`` samples that never read (an air gap's blanket),
+    so that one unreadable blanket does not keep its heater off."""
+    unread = rules.proof_unread
+    persistence, proof, max_off = 3, 60, 15
+    assert unread(10, False, True, 0, 0, persistence, proof, max_off) == 11  # drew
+    assert unread(10, False, False, 4, 0, persistence, proof, max_off) == 10  # resting
+    assert unread(10, True, False, 15, 15, persistence, proof, max_off) == 10  # one read
+    assert unread(10, True, False, 17, 15, persistence, proof, max_off) == 0  # three
+    assert unread(60, False, False, 18, 0, persistence, proof, max_off) == 60  # held off
+    assert unread(60, False, False, 19, 0, persistence, proof, max_off) == 0  # spent
+    assert unread(60, False, False, 19, 0, persistence, 0, max_off) == 60  # no proofs
+    assert not rules.proof_due(59, proof) and rules.proof_due(60, proof)
+    assert not rules.proof_due(10_000, 0)
 
 
 def test_the_robust_design_thresholds_are_the_studys_shape():
@@ -508,9 +534,9 @@ def _check_sample(flagged, flag_miss, supervisor_zones, relearnt_s=np.nan):
              list(flagged), list(flagged), [3600.0 if f else np.nan for f in flagged],
              [0.0] * nz, [0] * nz, [0] * nz, [690.0] * nz, [0.5] * nz, [10] * nz, [0] * nz,
              [0.0] * nz, [False] * nz, list(flag_miss), [False] * nz, [False], [np.nan],
-             [learn_from], [relearnt_s], [0] * nz)
+             [learn_from], [relearnt_s], [0] * nz, [0] * nz)
     settings = ([1000.0] * nz, [1000.0] * nz, 3, 0.0, 10, 250.0, 1400.0, 1.3, 7200.0, 5,
-                15, 0.2, 298.15, 0.005, 0.6, 57600.0, supervisor_zones, 6.5)
+                15, (0.2, 0.2), 298.15, 0.005, 0.6, 57600.0, supervisor_zones, 6.5, 0)
     sample.observer_test(state, [700.5] * nz, [700.5] * nz, [695.0] * nz, [True] * nz,
                          [0] * nz, settings, 7200.0)
     return state
@@ -529,7 +555,7 @@ def test_the_supervisor_releases_flags_no_one_sensor_explains_and_learns_anew():
     steps = [-40.0, -45.0, -38.0, nan]
     state = _check_sample([True, True, True, False], steps, 3)
     flagged, detected, shares, flag_miss = state[6], state[8], state[14], state[18]
-    common, common_s, learn_from, relearnt, grace = state[20:]
+    common, common_s, learn_from, relearnt, grace, _ = state[20:]
     assert common == [False] and np.isnan(common_s[0])
     assert learn_from == [7200.0] and relearnt == [7200.0]
     assert flagged == [False] * 4 and all(np.isnan(flag_miss)) and all(np.isnan(detected))
@@ -590,3 +616,26 @@ def test_a_mid_run_insulation_loss_has_the_shares_learnt_anew_in_the_kernel_and_
                                      faults=[schedule])
     assert np.isnan(unsupervised.relearnt_time_s).all()
     assert np.isfinite(unsupervised.sensor_time_s).sum() >= 3
+
+
+@pytest.mark.parametrize("fault", ["loss_upper:7@50h", "loss_lower:7@50h"])
+def test_proof_tests_let_the_supervisor_see_a_lost_insulation_through_noise(fault):
+    """Through noisy transmitters (sigma = q = 0.1 K) a blanket reads relaxed only 15 min
+    into a rest, and the heaters of a half whose insulation is lost at 50 h rarely rest
+    that long: without proof tests the supervisor had not had the shares learnt anew
+    10 h later (seeds 1-3); with them (the robust default, 1 h of heating) the busy
+    heaters are held off until their blankets read, and it has, within 2.5 h."""
+    core = to_core(parse_faults([fault]), 60.0)
+    for seed in (1, 2, 3):
+        noise = SensorNoise(0.1, 0.1, seeds=np.array([seed]))
+        times = []
+        for proof_s in (None, 0.0):
+            cp = controller_preset("robust", PARAMS, transmitter_noise_K=0.1,
+                                   transmitter_resolution_K=0.1,
+                                   **({} if proof_s is None else {"blanket_proof_s": proof_s}))
+            summary, _ = simulate(PARAMS, PROFILE, cp, duration_s=60 * 3600.0, noise=noise,
+                                  **core)
+            times.append(summary.relearnt_time_s[0])
+        assert controller_preset("robust").blanket_proof_s == 3600.0
+        assert 50 * 3600.0 < times[0] < 52.5 * 3600.0, (seed, times)
+        assert np.isnan(times[1]), (seed, times)

@@ -107,7 +107,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
          ob_x0, n_dist, ob_mt, ob_heat, ob_gain_t, thresholds, persistence, jumps, flat_tol,
          flat_n, read_min, read_max, est_rows, open_K, tie_state, tie_zone, tie_share,
          end_cells, end_rows, end_source, check_K, learn_s, min_off, max_off, settle_K,
-         ambient_K, share_min, share_max, watch_s, supervisor_zones, step_K, noise_sigma,
+         ambient_K, share_min, share_max, watch_s, supervisor_zones, step_K, proof_samples,
+         noise_sigma,
          noise_res, noise_seed, sensor_s, residual_max, safe_s, relearn_s) = sensing
         n = nz // 2
         n_runs, nt = x0.shape
@@ -174,6 +175,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         safe = np.zeros(1, np.bool_)  # the supervisor's safe mode, and when it latched;
         learn_from = np.zeros(1)  # when the present learning of the shares started
         grace = np.zeros(nz, np.int64)  # released zones' samples left without a jump test
+        unread = np.zeros(nz, np.int64)  # samples since each blanket last read relaxed
         predicted = np.empty(nz)
         base = np.empty(n)
         control_rows = np.empty(n_control)
@@ -186,10 +188,11 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                         half_band, ref_min, ref_max, blanket_limit, period, integral_limit,
                         prediction_gain, compensating, shares, rise_limit, pulses,
                         decay, inferring, allocation_rate, allocation_p,
-                        allocation_gain, allocation_min_out, allocation_map, failsafe)
+                        allocation_gain, allocation_min_out, allocation_map, failsafe,
+                        proof_samples if checking else 0)
         ob_settings = (thresholds, jumps, persistence, flat_tol, flat_n, read_min, read_max,
                        check_K, learn_s, min_off, max_off, settle_K, ambient_K, share_min,
-                       share_max, watch_s, supervisor_zones, step_K)
+                       share_max, watch_s, supervisor_zones, step_K, proof_samples)
         for r in range(n_runs):
             seg, last_seg = seg_ptr[r], seg_ptr[r + 1] - 1  # the run's first stretch
             next_start = seg_start[seg + 1] if seg < last_seg else n_steps + 1
@@ -233,6 +236,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
             safe[0] = False
             learn_from[0] = 0.0
             grace[:] = 0
+            unread[:] = 0
             votes[0] = 0
             blanket_prev[:] = np.nan
             blanket_flat[:] = 0
@@ -243,7 +247,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
             ob_state = (last_e, residual_max[r], jump_max, over, flat, previous, tc_flag,
                         suspect, sensor_s[r], innovation, off, settled, blanket_before,
                         share_sum, share_count, mismatch, mismatch_max, blamed, flag_miss,
-                        growing, safe, safe_s[r], learn_from, relearn_s[r], grace)
+                        growing, safe, safe_s[r], learn_from, relearn_s[r], grace,
+                        unread)
             for k in range(n_steps + 1):
                 if k == next_start:  # a fault sets in: the next stretch's plant and inputs
                     on_steps[seg] = heated
@@ -350,7 +355,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                     for i in range(n_control):
                         control_rows[i] = out[i] + offset[i]
                     switched |= controller_sample(
-                        ctl_state, used, tz, blanket, eff, tc_flag, blamed, safe,
+                        ctl_state, used, tz, blanket, eff, tc_flag, blamed, unread, safe,
                         control_rows, ends, est_rows, end_rows, hold, ctl_settings,
                         k * dt_s)
                 countdown -= 1
@@ -410,7 +415,7 @@ _rules = {name: numba.njit(**_JIT)(getattr(rules, name)) for name in (
     "committed_temperature", "latency_vote", "allocation_share",
     "thermocouple_reading", "residual_count", "flatline_count", "sensor_flag",
     "blanket_settled", "relaxed_share", "relaxed_mismatch", "relaxed_element",
-    "blanket_implausible",
+    "blanket_implausible", "proof_due", "proof_unread",
     "noise_normal", "transmitted")}
 
 
@@ -433,7 +438,7 @@ def _compiled(function):
 _helpers: dict = {}
 # callees first
 for _name in ("_can_move", "_allocation_gradient", "_allocation_squares", "_stepped",
-              "relearn"):
+              "_all_in", "relearn"):
     _helpers[_name] = _compiled(getattr(sample, _name))
 #: The controller's sample and its thermocouple test, the very functions the controller
 #: FMU and the in-process loop run (:mod:`turbineshell.core.sample`).

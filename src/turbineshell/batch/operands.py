@@ -97,10 +97,11 @@ def check_operands(controller: ControllerParameters, nt: int, nz: int,
 def _blanket_check(cp: ControllerParameters) -> tuple:
     """The relaxed-blanket test's settings with the kernel's types."""
     check_K, learn_s, low, high, settle_K, ambient_K, share_min, share_max, watch_s, \
-        supervisor_zones, step_K = cp.blanket_check
-    return (float(check_K), float(learn_s), int(low), int(high), float(settle_K),
+        supervisor_zones, step_K, proof_samples = cp.blanket_check
+    return (float(check_K), float(learn_s), int(low), int(high),
+            (float(settle_K[0]), float(settle_K[1])),
             float(ambient_K), float(share_min), float(share_max), float(watch_s),
-            int(supervisor_zones), float(step_K))
+            int(supervisor_zones), float(step_K), int(proof_samples))
 
 
 def step_blocks(model: ThermalModel, dt_s: float):

@@ -289,9 +289,10 @@ class ThermocoupleCheck:
                     "off_samples", "settled", "blanket_before_K", "share_sum", "share_count",
                     "mismatch", "mismatch_max_K", "blanket_blamed", "flag_mismatch_K",
                     "mismatch_growing", "safe_mode", "safe_time_s", "learn_from_s",
-                    "relearnt_time_s", "jump_grace", "_started", "_last_time_s")
+                    "relearnt_time_s", "jump_grace", "blanket_unread", "_started",
+                    "_last_time_s")
     #: The relaxed-blanket test switched off (and no supervisor).
-    BLANKET_CHECK_OFF = (1000.0, 0.0, 1, 1, 0.0, 298.15, -1.0, 1.0, 0.0, 0, 0.0)
+    BLANKET_CHECK_OFF = (1000.0, 0.0, 1, 1, (0.0, 0.0), 298.15, -1.0, 1.0, 0.0, 0, 0.0, 0)
 
     def __init__(self, design: ObserverDesign, thresholds_K, persistence: int,
                  reading_min_K: float, reading_max_K: float, n_runs: int = 1,
@@ -335,6 +336,8 @@ class ThermocoupleCheck:
         self.relearnt_time_s = np.full((1, n_runs), np.nan)
         #: samples left without a jump test for zones the supervisor released
         self.jump_grace = np.zeros((m, n_runs), np.int64)
+        #: samples since each zone's blanket last read relaxed (the proof test's clock)
+        self.blanket_unread = np.zeros((m, n_runs), np.int64)
         self._started = False
         self._last_time_s = np.nan
         self._gamma_heat = np.ascontiguousarray(design.gamma[:, :m])
@@ -367,12 +370,13 @@ flatline_samples, jumps_K, blanket_check
         self.reading_min_K, self.reading_max_K = reading_min_K, reading_max_K
         self.flatline_K, self.flatline_samples = flatline_K, int(flatline_samples)
         check, learn_s, low, high, settle_K, ambient_K, share_min, share_max, watch_s, \
-            supervisor_zones, step_K = (self.BLANKET_CHECK_OFF if blanket_check is None
-                                        else blanket_check)
+            supervisor_zones, step_K, proof_samples = (
+                self.BLANKET_CHECK_OFF if blanket_check is None else blanket_check)
         self.blanket_check = (float(check), float(learn_s), int(low), int(high),
-                              float(settle_K), float(ambient_K), float(share_min),
+                              (float(settle_K[0]), float(settle_K[1])),
+                              float(ambient_K), float(share_min),
                               float(share_max), float(watch_s), int(supervisor_zones),
-                              float(step_K))
+                              float(step_K), int(proof_samples))
 
     def reset_supervisor(self, time_s: float) -> None:
         """The explicit reset of the supervisor (every run): the safe mode left, the
@@ -439,7 +443,8 @@ flatline_samples, jumps_K, blanket_check
                   self.blanket_before_K, self.share_sum, self.share_count, self.mismatch,
                   self.mismatch_max_K, self.blanket_blamed, self.flag_mismatch_K,
                   self.mismatch_growing, self.safe_mode, self.safe_time_s,
-                  self.learn_from_s, self.relearnt_time_s, self.jump_grace)
+                  self.learn_from_s, self.relearnt_time_s, self.jump_grace,
+                  self.blanket_unread)
         settings = (self.thresholds_K[:, 0].tolist(), self.jumps_K[:, 0].tolist(),
                     self.persistence, self.flatline_K, self.flatline_samples,
                     self.reading_min_K, self.reading_max_K, *self.blanket_check)

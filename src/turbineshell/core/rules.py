@@ -126,6 +126,60 @@ def zone_command(relay_on, permitted, out_of_allocation):
     return relay_on & permitted & (out_of_allocation ^ True)
 
 
+def proof_due(unread_samples, proof_samples):
+    """A proof test of the zone's thermocouples is due: its heater has drawn power for
+    ``proof_samples`` samples or more since its blanket last read relaxed (0: no proof
+    tests), and the controller holds it off until the blanket relaxes (the
+    relaxed-blanket test then reads it, ``sample.observer_test``).
+
+    Parameters
+    ----------
+    unread_samples : ndarray of int
+        Samples drawn since the zone's blanket last read relaxed (:func:`proof_unread`).
+    proof_samples : int
+        The proof interval in samples drawn (``ControllerParameters.proof_samples``).
+    """
+    return (proof_samples > 0) & (unread_samples >= proof_samples)
+
+
+def proof_unread(unread_samples, relaxed, drawing, off_samples, settled, persistence,
+                 proof_samples, max_off_samples):
+    """Samples the zone's heater has drawn power since its blanket last read relaxed,
+    after this sample: 0 where it has read relaxed ``persistence`` samples running in this
+    off period (what the relaxed-blanket test needs to flag), else one more where it
+    drew; 0 too where a proof test (:func:`proof_due`) has held the heater off longer
+    than ``max_off_samples + persistence`` without that (the blanket settled late or not
+    at all: an air gap), so that the next is due a full interval later. Counting what the
+    heater drew, not the time, spares the zones that rest often enough by themselves and
+    tests first the heater the controller keeps on (a thermocouple drifting low reads
+    the zone ever colder).
+
+    Parameters
+    ----------
+    unread_samples : ndarray of int
+        The value of the sample before.
+    relaxed : ndarray of bool
+        The zone's blanket reads relaxed at this sample.
+    drawing : ndarray of bool
+        The heater power feedback over the last step.
+    off_samples : ndarray of int
+        Samples the heater has drawn no power, running.
+    settled : ndarray of int
+        When the blanket settled in this off period (``blanket_settled``; 0: not).
+    persistence : int
+        Relaxed samples running that the relaxed-blanket test flags on.
+    proof_samples : int
+        The proof interval in samples drawn (0: none).
+    max_off_samples : int
+        The most samples off at which a blanket that settles counts as relaxed.
+    """
+    read = relaxed & (off_samples - settled + 1 >= persistence)
+    unread = (unread_samples + drawing) * (read ^ True)
+    spent = (proof_samples > 0) & (unread >= proof_samples) \
+        & (off_samples > max_off_samples + persistence)
+    return unread * (spent ^ True)
+
+
 def feedback_failed(command_held, command_before, drawing):
     """A heater commanded on at the last two samples that drew no power over the last
     step: failed open (or its relay will not close).
@@ -453,12 +507,15 @@ def flatline_count(count, reading_K, previous_K, tolerance_K):
 
 def blanket_settled(settled, off_samples, moved_K, min_off_samples, settle_K):
     """When a zone's blanket settled onto its element in the present off period: the
-    count of samples off at the first sample it moved by less than ``settle_K`` against
-    its element, at least ``min_off_samples`` after its heater stopped drawing, kept
-    while it stays that still (0: not settled, or heated since). A healthy blanket (time
-    constant ``C_b / G_c``, 90 s) settles a few samples after a pulse; one behind an air
-    gap cools for half an hour and settles late, if at all: the caller takes only early
-    settling as relaxed.
+    count of samples off at the first sample it moved by less than ``settle_K[0]``
+    against its element, at least ``min_off_samples`` after its heater stopped drawing,
+    kept while it moves by less than ``settle_K[1]`` (0: not settled, or heated since). A
+    healthy blanket (time constant ``C_b / G_c``, 90 s) settles a few samples after a
+    pulse; one behind an air gap cools for half an hour and settles late, if at all: the
+    caller takes only early settling as relaxed. Through noisy transmitters the two
+    differ: entering takes a move a still blanket's noise exceeds rarely (a miss costs a
+    reading), staying one it never exceeds (a long rest would otherwise end in a late
+    settling at the first such move and never read again).
 
     Parameters
     ----------
@@ -471,11 +528,12 @@ def blanket_settled(settled, off_samples, moved_K, min_off_samples, settle_K):
         reading [K] (NaN: unknown).
     min_off_samples : int
         Samples off before a blanket may count as settled [-].
-    settle_K : float
-        Largest move of a settled blanket against its element over one sample [K].
+    settle_K : tuple of float
+        Largest move against its element over one sample of a blanket that settles, and
+        of one that stays settled [K].
     """
-    still = moved_K < settle_K
-    first = (settled == 0) & (off_samples >= min_off_samples) & still
+    still = moved_K < settle_K[1]
+    first = (settled == 0) & (off_samples >= min_off_samples) & (moved_K < settle_K[0])
     return (settled * ((settled > 0) & still) + off_samples * first) * (off_samples > 0)
 
 

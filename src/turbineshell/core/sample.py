@@ -41,6 +41,8 @@ from .rules import (
     flatline_count,
     integral_update,
     latency_vote,
+    proof_due,
+    proof_unread,
     reference_pair,
     relaxed_element,
     relaxed_mismatch,
@@ -99,8 +101,8 @@ def end_cells(ends_K, measured_K, estimate_K, end_states, source):
 
 
 def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, blamed,
-                      safe, control_K, ends_K, reading_rows, end_rows, hold_K, settings,
-                      time_s):
+                      unread, safe, control_K, ends_K, reading_rows, end_rows, hold_K,
+                      settings, time_s):
     """One controller sample of one run, its states updated in place.
 
     In order: the running minimum of each station's cooler zone and the base
@@ -116,7 +118,10 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, bl
     the readings; the references (``rules.reference_pair``, a zone out of the allocation
     when it has a latched heater or thermocouple fault); the relays through the blanket
     cutout (``rules.zone_command``), each on its reading plus a pulse not yet applied;
-    the outer loop's integral (``rules.integral_update``). Under lost authority (a zone
+    the outer loop's integral (``rules.integral_update``). A zone whose proof test is
+    due (``rules.proof_due``: its blanket unread by the relaxed-blanket test for the
+    proof interval) has its heater held off until the blanket relaxes; it stays in the
+    allocation. Under lost authority (a zone
     with a latched heater or thermocouple fault, and an allocation rate set) both the
     correction's proportional part and the integral's rate descend the weighted squared
     errors of the estimated deflection (the mid-span's and, weighted, the stations'),
@@ -155,6 +160,8 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, bl
     blamed : ndarray of bool, shape (2 n,)
         Zones whose blanket thermocouple the relaxed-blanket test blames
         (:func:`observer_test`), latched as ``FAULT_BLANKET`` with the cutout.
+    unread : ndarray of int, shape (2 n,)
+        Samples since each zone's blanket last read relaxed (:func:`observer_test`).
     safe : ndarray of bool, shape (1,)
         The supervisor's safe mode (:func:`observer_test`'s ``common``): as ``MODE_OFF``,
         every command off (the uncontrolled cooldown from then on: the thermocouples the
@@ -180,8 +187,8 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, bl
         half_band_K, ref_min_K, ref_max_K, blanket_limit_K, period_s,
         integral_limit_K, prediction_gain, compensating, shares, rise_limit_K,
         pulses_K, decay, inferring, allocation_rate_per_s, allocation_proportional,
-        allocation_prediction_gain, allocation_min_out, allocation_map, failsafe)``: the
-        mode
+        allocation_prediction_gain, allocation_min_out, allocation_map, failsafe,
+        proof_samples)``: the mode
         (``MODE_*``); whether to latch heater faults, open the contactors of stuck
         relays, integrate, apply the blanket cutout; the fixed
         correction of ``MODE_INNER`` [K]; half the relay band [K]; the limits of a
@@ -204,7 +211,8 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, bl
         the stations' weighted squared leverages); the cutout's fail-safe
         ``(reading_min_K, reading_max_K, flatline_K, flatline_samples, rise_min_K)``
         (``ControllerParameters.blanket_failsafe``, read with the cutout when
-        accommodating).
+        accommodating); the proof interval in samples (0: no proof tests;
+        ``ControllerParameters.proof_samples``).
     time_s : float
         Time of the sample [s], recorded as the detection time of a new fault.
 
@@ -219,7 +227,8 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, bl
         ref_min_K, ref_max_K, blanket_limit_K, period_s, integral_limit_K, \
         prediction_gain, compensating, shares, rise_limit_K, pulses_K, decay, \
         inferring, allocation_rate_per_s, allocation_proportional, \
-        allocation_prediction_gain, allocation_min_out, allocation_map, failsafe = settings
+        allocation_prediction_gain, allocation_min_out, allocation_map, failsafe, \
+        proof_samples = settings
     n = len(cooled)
     nz = 2 * n
     for j in range(n):
@@ -321,9 +330,9 @@ def controller_sample(state, used_K, basis_K, blanket_K, drawing, tc_flagged, bl
     for z in range(nz):
         held = cmd[z]
         before[z] = held
-        permitted = True
+        permitted = proof_due(unread[z], proof_samples) ^ True
         if blanket_cutout:
-            permitted = blanket_permits(blanket_K[z], blanket_limit_K)
+            permitted &= blanket_permits(blanket_K[z], blanket_limit_K)
         temperature = used_K[z]
         if late:  # the element one sample on, the held command's pulse still to come
             half = 0 if z < n else 1
@@ -419,7 +428,8 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
 
     The relaxed-blanket test flags a drift the observer's disturbances absorb: where a
     zone's blanket has relaxed onto its element (settled, ``rules.blanket_settled``: it
-    moved with the zone's reading within ``settle_K`` over a sample, from at most
+    moved with the zone's reading within ``settle_K`` over a sample (one bound to
+    settle, one to stay settled), from at most
     ``max_off_samples`` after its heater stopped, and moved at all: a frozen reading is
     no blanket), the blanket thermocouple is a second reading of the element. Until
     ``learn_s`` each relaxed
@@ -434,13 +444,25 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
     the step or ramp of the crossing does not separate them, docs/sensors.md): the flag
     takes the zone out of the allocation (its heater off, safe whichever is wrong) and out
     of the observer's measurements. The zone's blanket then stays relaxed, and time
-    tells: a drift goes on growing the mismatch, a bias does not. Once it has moved by
-    more than ``check_K`` from its value at the flag, the zone thermocouple is the
-    faulty one; if it has not after ``watch_s``, the blanket thermocouple is blamed
-    (``FAULT_BLANKET``). Where the zone thermocouple is the faulty one (that, or a
-    residual, range or flatline flag), the relaxed blanket stands in for it
+    tells: a drift goes on growing the mismatch, a bias does not, and a plant change's
+    step (a half's insulation lost) shrinks with the zone's rise over ambient as the
+    zone cools. Once it has grown in magnitude by more than ``check_K`` beyond its value
+    at the flag, the zone thermocouple is the faulty one; if it has not after
+    ``watch_s``, the blanket thermocouple is blamed (``FAULT_BLANKET``). Where the zone
+    thermocouple is the faulty one (that, or a residual, range or flatline flag), the
+    relaxed blanket stands in for it
     (``rules.relaxed_element``): the observer measures the element again, and unlearns
     the disturbance it learnt while it followed a drift.
+
+    The proof test: each zone counts the samples its heater drew since its blanket last
+    read relaxed (``rules.proof_unread``); at ``proof_samples`` the controller holds it off
+    (``rules.proof_due``) until the blanket relaxes and this test reads it, or the
+    attempt runs out. A heater the controller keeps on (a thermocouple drifting low
+    reads the zone ever colder, a half's insulation lost) otherwise leaves its blanket
+    unread. The tests pause (the clocks held at 0) while a thermocouple or heater is out
+    of the allocation for any reason but a step the supervisor weighs or a blanket held
+    off, and a zone is not tested while its station partner is out: the zones left carry
+    the stations, and holding them off costs more than it finds (docs/sensors.md).
 
     The supervisor: when ``supervisor_zones`` zones (0: never) stand flagged by the
     relaxed test on a mismatch of ``step_K`` or more (a step of their blankets against
@@ -461,7 +483,7 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
         ``(residual, residual_max, jump_max, over, flat, previous, flagged, suspect,
         detected_s, innovation, off, settled, blanket_before, share_sum, share_count,
         mismatch, mismatch_max, blamed, flag_miss, growing, common, common_s, learn_from,
-        relearnt_s, grace)``, updated:
+        relearnt_s, grace, unread)``, updated:
         the residual [K] (of the sample before in, of this one out), its largest magnitude
         so far [K], the largest change of the residual between samples so far [K], the
         samples running over
@@ -480,7 +502,9 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
         learning of the shares started [s] (``(1,)``: 0, the supervisor's last relearning
         or an explicit reset) and when the supervisor last had them learnt anew [s]
         (``(1,)``, NaN: never); per zone the samples left without a jump test since the
-        supervisor released it (int, :func:`relearn`).
+        supervisor released it (int, :func:`relearn`) and the samples its heater drew
+        since its blanket last read relaxed (int, ``rules.proof_unread``: the
+        controller's proof test).
     reading_K : ndarray, shape (2 n,)
         The zone thermocouples' readings [K].
     predicted_K : ndarray, shape (2 n,)
@@ -496,8 +520,9 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
         ``(thresholds_K, jumps_K, persistence, flatline_K, flatline_samples,
         reading_min_K, reading_max_K, check_K, learn_s, min_off_samples,
         max_off_samples, settle_K, ambient_K, share_min, share_max, watch_s,
-        supervisor_zones, step_K)`` (:class:`~turbineshell.core.observer.ThermocoupleCheck`;
-        the last eleven ``ControllerParameters.blanket_check``).
+        supervisor_zones, step_K, proof_samples)``
+        (:class:`~turbineshell.core.observer.ThermocoupleCheck`; the last twelve
+        ``ControllerParameters.blanket_check``).
     time_s : float
         Time of the sample [s], recorded when a thermocouple is flagged; the relaxed
         shares are learnt while it is at most ``learn_s`` past ``learn_from``.
@@ -510,11 +535,19 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
     residual, residual_max, jump_max, over, flat, previous, flagged, suspect, detected_s, \
         innovation, off, settled, blanket_before, share_sum, share_count, mismatch, \
         mismatch_max, blamed, flag_miss, growing, common, common_s, learn_from, \
-        relearnt_s, grace = state
+        relearnt_s, grace, unread = state
     thresholds_K, jumps_K, persistence, flatline_K, flatline_samples, reading_min_K, \
         reading_max_K, check_K, learn_s, min_off_samples, max_off_samples, settle_K, \
-        ambient_K, share_min, share_max, watch_s, supervisor_zones, step_K = settings
+        ambient_K, share_min, share_max, watch_s, supervisor_zones, step_K, \
+        proof_samples = settings
     any_suspect = False
+    # proof tests only while no zone is out but for a step the supervisor weighs and
+    # blankets held off (a half's lost insulation latches several at once): with a
+    # thermocouple or heater out the others carry its station and the allocation, and
+    # holding them off costs more than it finds
+    proving = proof_samples > 0 and not common[0] and \
+        _all_in(flagged, flag_miss, blamed, kind, step_K)
+    n = len(reading_K) // 2
     for z in range(len(reading_K)):
         reading = reading_K[z]
         e = reading - predicted_K[z]
@@ -537,11 +570,19 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
         blanket_before[z] = blanket_K[z]
         relaxed = 0 < settled[z] <= max_off_samples and live and kind[z] != FAULT_BLANKET \
             and not common[0]  # in the safe mode the relaxed test is idle
+        unread[z] = proof_unread(unread[z], relaxed, drawing[z], off[z], settled[z],
+                                 persistence, proof_samples, max_off_samples)
+        # no proof test of a zone whose station partner is out: it carries the station
+        partner = z + n if z < n else z - n
+        if not proving or flagged[partner] or kind[partner] != FAULT_NONE:
+            unread[z] = 0
         if relaxed and flag and flag_miss[z] == flag_miss[z] and not (growing[z] or blamed[z]):
             # flagged by this test: has the mismatch moved since? (NaN != NaN: not so)
             miss = relaxed_mismatch(reading, blanket_K[z], share_sum[z] / share_count[z],
                                     ambient_K)
-            growing[z] = abs(miss - flag_miss[z]) > check_K
+            # a drift moves it away from zero; a plant change's step (an insulation
+            # lost) shrinks with the zone's rise over ambient as the zone cools
+            growing[z] = abs(miss) - abs(flag_miss[z]) > check_K
             blamed[z] = not growing[z] and time_s - detected_s[z] > watch_s
         if relaxed and not flag:  # the blanket reads the element: a second thermocouple
             if time_s - learn_from[0] <= learn_s:
@@ -618,6 +659,20 @@ def relearn(state, time_s):
             share_count[z] = 0
             mismatch[z] = 0
     learn_from[0] = time_s
+
+
+def _all_in(flagged, flag_miss, blamed, kind, step_K):
+    """Whether every zone is in the allocation but for relaxed-blanket flags on steps of
+    ``step_K`` [K] or more not blamed on their blankets (what the supervisor weighs:
+    :func:`_stepped`) and blankets the cutout holds off (``FAULT_BLANKET``: a half's lost
+    insulation makes several blankets rise too little at once), no heater fault latched
+    (``kind``)."""
+    for z in range(len(flagged)):
+        if kind[z] != FAULT_NONE and kind[z] != FAULT_BLANKET:
+            return False
+        if flagged[z] and not (abs(flag_miss[z]) >= step_K and not blamed[z]):
+            return False
+    return True
 
 
 def _stepped(flagged, flag_miss, blamed, step_K):

@@ -177,6 +177,7 @@ class RobustDesign:
             jump_threshold_K=ROBUST_JUMP_THRESHOLDS_K,
             blanket_check_K=ROBUST_BLANKET_CHECK_K,
             supervisor_zones=ROBUST_SUPERVISOR_ZONES,
+            blanket_proof_s=ROBUST_BLANKET_PROOF_S,
             prediction_gain=self.prediction_gain,
             allocation_rate_per_s=self.allocation_rate_per_h / 3600.0,
             allocation_proportional=self.allocation_proportional,
@@ -205,6 +206,13 @@ ROBUST_BLANKET_CHECK_K = 1.3
 #: zones whose blankets stepped against their elements at once are beyond any fault the
 #: study takes for a sensor's (a lost insulation mid-run, docs/sensors.md).
 ROBUST_SUPERVISOR_ZONES = 3
+#: The robust controller's proof interval (``ControllerParameters.blanket_proof_s``) [s]:
+#: a zone whose heater has drawn this long since its blanket last read relaxed has it
+#: held off until it does. Through noisy transmitters a blanket reads relaxed only
+#: 15 min into a rest, and a half's insulation lost mid-run left the relaxed blankets
+#: unread so long that the supervisor saw the steps late or never (docs/sensors.md,
+#: "Proof tests": the designed experiment, 1 h against 30 min and 2 h).
+ROBUST_BLANKET_PROOF_S = 3600.0
 #: Jump thresholds of the robust controller's thermocouple check, zone 1 first [K]:
 #: 1.5 x the largest change of a thermocouple's residual between two samples, over its
 #: half, in the nominal study under component variability and the heater and plant

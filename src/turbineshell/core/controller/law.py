@@ -334,7 +334,8 @@ class CascadedController:
                     cp.blanket_limit_K, cp.sample_period_s, cp.integral_limit_K,
                     cp.prediction_gain, bool(cp.latency_compensation and drawing is not None),
                     shares, rise_limit, pulses, decay, cp.uses_end_cells,
-                    *cp.allocation, cp.blanket_failsafe)
+                    *cp.allocation, cp.blanket_failsafe,
+                    0 if self.check is None else self.check.blanket_check[-1])
         ends = np.zeros((4, self.n_runs))
         end_cells(ends, measured, None if self.check is None else self.check.estimate_K,
                   StateLayout(cp.n_zones_per_half).end_cells, cp.end_cell_source)
@@ -350,10 +351,12 @@ class CascadedController:
                   self.blanket_flat, self.drawing_before)
         # the rows are read where the readings used or the committed temperatures
         # differ from the basis of the control rows
-        blamed = (np.zeros_like(flagged) if self.check is None
-                  else self.check.blanket_blamed)
+        blamed, unread = ((np.zeros_like(flagged), np.zeros(flagged.shape, np.int64))
+                          if self.check is None
+                          else (self.check.blanket_blamed, self.check.blanket_unread))
         run_by_run(controller_sample, states, (used, basis, blanket, feedback, flagged,
-                                               blamed, self.safe_mode, control, ends),
+                                               blamed, unread, self.safe_mode, control,
+                                               ends),
                    self._reading_rows_flat, self._end_rows_flat, cp.hold_profile_K.tolist(),
                    settings, time_s)
         self.readings_used_K = used

@@ -46,6 +46,16 @@ BLANKET_SETTLE_K = 0.2
 #: (0.01 K) flagged one, the flatline test's, but a drift of -5 K/h, whose heater the
 #: controller keeps on, then went 158.8 h without an off period that long (745.7 %).
 BLANKET_RELAX_NOISY_S = 900.0
+#: ... and a blanket settles (``ControllerParameters.blanket_check``) on a move within
+#: this many standard deviations of the noise of a move (``move_noise_K``; 3: a still
+#: blanket's reading is missed at 0.3 % of samples), and stays settled within the noise's
+#: bound (which it never exceeds). With the bound for both (1.79 K at sigma = q = 0.1 K),
+#: a blanket behind an air gap, still moving 1.2-1.6 K a sample 15 min after its heater
+#: stopped, counted as relaxed, and its learnt share flagged its healthy thermocouple
+#: (campaigns/paper.toml through noise, "2 air gaps" zones 5 and 10, draw 1); with 3
+#: sigma for both (0.82 K), a rest long enough to read was cut at the first noisy move,
+#: and drifts went unread: 2 of 100 of +0.1 K/h, 3 of 100 of +1 K/h from 100 h missed.
+SETTLE_SIGMAS = 3.0
 #: The cutout's fail-safe (``ControllerParameters.blanket_failsafe``): a blanket whose
 #: heater has just started must rise by at least this share of a healthy blanket's rise
 #: over the sample, ``(P / G_c)(1 - exp(-T G_c / C_b))`` (83 K in 60 s; a contact
@@ -176,6 +186,14 @@ class ControllerParameters:
     blanket_learn_s : float
         Until this time relaxed blankets teach each zone its loss share [s].
         The relaxed-blanket test compares from then on (``rules.relaxed_share``).
+    blanket_proof_s : float
+        Heater-on time since the blanket last read relaxed that starts a proof test [s].
+        The controller then holds the heater off until the relaxed-blanket test has read
+        its blanket (0: never; with ``sensor_check`` and noisy transmitters,
+        ``transmitter_noise_K`` or ``transmitter_resolution_K`` set; paused while a
+        thermocouple or heater is out; :func:`~turbineshell.core.rules.proof_due`). A
+        heater the controller keeps busy leaves no rest long enough to read its blanket
+        through noisy transmitters (15 min).
     supervisor_zones : int
         Zones flagged at once by the relaxed-blanket test on steps of
         :data:`SUPERVISOR_STEP` times its threshold or more, not blamed on their
@@ -276,6 +294,7 @@ class ControllerParameters:
     flatline_samples: int = 10
     blanket_check_K: float = 1000.0
     blanket_learn_s: float = 7200.0
+    blanket_proof_s: float = 0.0
     supervisor_zones: int = 0
     transmitter_noise_K: float = 0.0
     transmitter_resolution_K: float = 0.0
@@ -311,6 +330,7 @@ class ControllerParameters:
         "flatline_K": (0.0, 100.0),
         "blanket_check_K": (0.0, 1000.0),
         "blanket_learn_s": (0.0, 1.0e7),
+        "blanket_proof_s": (0.0, 1.0e7),
         "transmitter_noise_K": (0.0, 10.0),
         "transmitter_resolution_K": (0.0, 10.0),
         "prediction_gain": (0.0, 10.0),
@@ -498,20 +518,23 @@ class ControllerParameters:
                 self.allocation_map)
 
     @property
-    def blanket_check(self) -> tuple[float, float, int, int, float, float, float, float,
-                                     float, int, float]:
+    def blanket_check(self) -> tuple[float, float, int, int, tuple[float, float], float,
+                                     float, float, float, int, float, int]:
         """``(check_K, learn_s, min_off_samples, max_off_samples, settle_K, ambient_K,
-        share_min, share_max, watch_s, supervisor_zones, step_K)`` of the
+        share_min, share_max, watch_s, supervisor_zones, step_K, proof_samples)`` of the
         relaxed-blanket test and its supervisor
         (:func:`~turbineshell.core.sample.observer_test`): the mismatch that counts [K],
         the end of the learning [s], the samples off within which a blanket must settle
         to count as relaxed (:data:`BLANKET_RELAX_S`, :data:`BLANKET_RELAX_MAX_S`) [-],
-        :data:`BLANKET_SETTLE_K` [K], ambient [K], :data:`BLANKET_SHARE_RANGE` [-] and
+        the settle to enter and to stay settled (:data:`BLANKET_SETTLE_K` both) [K],
+        ambient [K], :data:`BLANKET_SHARE_RANGE` [-] and
         :data:`BLANKET_WATCH_S` [s], ``supervisor_zones`` [-] and the mismatch at a
-        flag the supervisor counts, :data:`SUPERVISOR_STEP` times the threshold [K]. Set
-        for noisy transmitters, the mismatch and the
-        settle widen by the noise's bound on the difference of two readings (the settle,
-        a difference of two moves, by twice it), and a blanket must have been off
+        flag the supervisor counts, :data:`SUPERVISOR_STEP` times the threshold [K], and
+        :attr:`proof_samples` (0: no proof tests). Set
+        for noisy transmitters, the mismatch and the settle to stay widen by the noise's
+        bound on the difference of two readings (the settle, a difference of two moves,
+        by twice it), the settle to enter by :data:`SETTLE_SIGMAS` standard deviations
+        of the noise of a move (:attr:`move_noise_K`), and a blanket must have been off
         :data:`BLANKET_RELAX_NOISY_S` before it counts: its decay must be below the
         wider settle by then; the watch lengthens with the threshold, so that a drift
         grows past it at the same rate."""
@@ -523,9 +546,29 @@ class ControllerParameters:
         if self.noise_bound_K > 0.0 and self.blanket_check_K > 0.0:
             widen = check_K / self.blanket_check_K
         return (check_K, self.blanket_learn_s, low, high,
-                BLANKET_SETTLE_K + 2.0 * self.noise_bound_K,
+                (BLANKET_SETTLE_K + SETTLE_SIGMAS * self.move_noise_K,
+                 BLANKET_SETTLE_K + 2.0 * self.noise_bound_K),
                 self.ambient_K, *BLANKET_SHARE_RANGE, BLANKET_WATCH_S * widen,
-                self.supervisor_zones, SUPERVISOR_STEP * check_K)
+                self.supervisor_zones, SUPERVISOR_STEP * check_K, self.proof_samples)
+
+    @property
+    def proof_samples(self) -> int:
+        """``blanket_proof_s`` in whole samples, through noisy transmitters only (0: no
+        proof tests; else at least 1). On exact readings a blanket reads relaxed 5 min
+        into a rest, and the tests only cost: `campaigns/paper.toml`'s lower losses x6
+        / x7 from t = 0 rose from 24.3 / 27.4 % to 28.4 / 40.9 % with them, the busy
+        heaters of the lossy half held off."""
+        if self.blanket_proof_s <= 0.0 or self.noise_bound_K == 0.0:
+            return 0
+        return max(1, math.ceil(self.blanket_proof_s / self.sample_period_s - 1e-9))
+
+    @property
+    def move_noise_K(self) -> float:
+        """The standard deviation of the transmitters' noise on a blanket's move against
+        its element over one sample, a difference of two differences of readings [K]:
+        ``2 sqrt(sigma^2 + q^2 / 12)`` (rounding as a uniform error of width ``q``)."""
+        return 2.0 * math.hypot(self.transmitter_noise_K,
+                                self.transmitter_resolution_K / math.sqrt(12.0))
 
     @property
     def noise_bound_K(self) -> float:
