@@ -437,8 +437,8 @@ def _compiled(function):
 #: The sample's own helpers, compiled before the samples that call them.
 _helpers: dict = {}
 # callees first
-for _name in ("_can_move", "_allocation_gradient", "_allocation_squares", "_stepped",
-              "_all_in", "relearn"):
+for _name in ("_can_move", "_allocation_gradient", "_allocation_squares", "_step",
+              "_stepped", "_all_in", "relearn"):
     _helpers[_name] = _compiled(getattr(sample, _name))
 #: The controller's sample and its thermocouple test, the very functions the controller
 #: FMU and the in-process loop run (:mod:`turbineshell.core.sample`).

@@ -670,7 +670,7 @@ def _all_in(flagged, flag_miss, blamed, kind, step_K):
     for z in range(len(flagged)):
         if kind[z] != FAULT_NONE and kind[z] != FAULT_BLANKET:
             return False
-        if flagged[z] and not (abs(flag_miss[z]) >= step_K and not blamed[z]):
+        if flagged[z] and not _step(flag_miss[z], blamed[z], step_K):
             return False
     return True
 
@@ -681,9 +681,16 @@ def _stepped(flagged, flag_miss, blamed, step_K):
     their blankets (:func:`observer_test`)."""
     stepped = 0
     for z in range(len(flagged)):
-        if flagged[z] and abs(flag_miss[z]) >= step_K and not blamed[z]:
+        if flagged[z] and _step(flag_miss[z], blamed[z], step_K):
             stepped += 1
     return stepped
+
+
+def _step(flag_miss, blamed, step_K):
+    """Whether a zone's relaxed-blanket flag is a step the supervisor weighs: its
+    mismatch at the flag ``step_K`` [K] or more (NaN, another test's flag: not) and its
+    blanket not blamed."""
+    return abs(flag_miss) >= step_K and not blamed
 
 
 def substitute(state, reading_K, estimate_K, suspect, sensor_state):

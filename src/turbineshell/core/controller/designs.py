@@ -211,7 +211,7 @@ ROBUST_SUPERVISOR_ZONES = 3
 #: held off until it does. Through noisy transmitters a blanket reads relaxed only
 #: 15 min into a rest, and a half's insulation lost mid-run left the relaxed blankets
 #: unread so long that the supervisor saw the steps late or never (docs/sensors.md,
-#: "Proof tests": the designed experiment, 1 h against 30 min and 2 h).
+#: "Proof tests": the designed experiment, 1 h of heating against 15 min and 30 min).
 ROBUST_BLANKET_PROOF_S = 3600.0
 #: Jump thresholds of the robust controller's thermocouple check, zone 1 first [K]:
 #: 1.5 x the largest change of a thermocouple's residual between two samples, over its
