@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -136,3 +139,35 @@ def test_bad_arguments_are_named():
     with pytest.raises(ValueError, match="duration_s"):
         simulate_batch(params, profile, ControllerParameters(), [variability(1, 1)],
                        duration_s=90.0)
+
+
+_CACHE_KEY = """
+import hashlib, sys
+from numba.core.serialize import dumps
+from turbineshell.batch import kernel
+k = kernel.kernel_for(16, 10, 9, 65, 8)
+cells = tuple(c.cell_contents for c in k.py_func.__closure__)
+print(hashlib.sha256(dumps(cells)).hexdigest(), kernel._SOURCES_FINGERPRINT)
+"""
+
+
+def test_the_kernel_cache_key_is_the_same_in_every_process(tmp_path):
+    """numba finds a cached kernel by a hash of its closure's pickled contents: the same
+    in two processes (a compiled function in the closure pickles with a random UUID, and
+    every process compiled the kernel anew, 40 s), different when a compiled-in source
+    changes (the cache checks only kernel.py's time stamp). Nothing is compiled here."""
+    from numba.core.dispatcher import Dispatcher
+
+    from turbineshell.batch import kernel
+
+    k = kernel.kernel_for(16, 10, 9, 65, 8)
+    assert not [c for c in k.py_func.__closure__ if isinstance(c.cell_contents, Dispatcher)]
+    keys = [subprocess.run([sys.executable, "-c", _CACHE_KEY], capture_output=True, text=True,
+                           check=True).stdout.split() for _ in range(2)]
+    assert keys[0] == keys[1]
+    assert int(keys[0][1]) == kernel._SOURCES_FINGERPRINT
+    # the fingerprint follows the sources: the rules' text with one more line differs
+    rules_copy = tmp_path / "rules.py"
+    rules_copy.write_bytes(Path(kernel.rules.__file__).read_bytes() + b"\n")
+    with mock.patch.object(kernel.rules, "__file__", str(rules_copy)):
+        assert kernel._sources_fingerprint() != kernel._SOURCES_FINGERPRINT

@@ -4,13 +4,16 @@ loop of every run, run by run, compiled by numba once per layout."""
 from __future__ import annotations
 
 import functools
+import hashlib
+import sys
 import types
+from pathlib import Path
 
 import numba
 import numpy as np
 
 from ..core import rules, sample
-from . import _products
+from . import _products, codegen
 from .codegen import EXACT_OUT_ROWS, EXACT_STEP_ROWS, OUT_BLOCK, STEP_BLOCK
 
 
@@ -24,15 +27,15 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
     exact_step = n_temperatures == EXACT_STEP_ROWS <= STEP_BLOCK
     n_out_rows = n_control + n_st
     exact_out = n_out_rows in EXACT_OUT_ROWS and n_out_rows <= OUT_BLOCK
-    out_exact = _out_exact[n_out_rows] if exact_out else _out_product
     integrating = n_control > nz // 2
     end_cells_measured = sample.END_CELLS_MEASURED
-    effective_heater, thermocouple_reading = _rules["effective_heater"], \
-        _rules["thermocouple_reading"]
-    noise_normal, transmitted = _rules["noise_normal"], _rules["transmitted"]
-    controller_sample, observer_test, substitute, take_end_cells = (
-        _samples["controller_sample"], _samples["observer_test"], _samples["substitute"],
-        _samples["end_cells"])
+    # the compiled functions it calls are this module's globals, not closure variables:
+    # numba keys its on-disk cache on the closure's pickled contents, and a dispatcher
+    # pickles with a random per-process UUID, so with them in the closure every new
+    # process missed the cache and compiled the kernel again (40-46 s a process). The
+    # cache checks only this file's time stamp, so the closure carries the fingerprint
+    # of every source the kernel compiles in (a change of a rule compiles anew)
+    fingerprint = _SOURCES_FINGERPRINT
 
     def kernel(plant, layout, control, timing, results, sensing):
         """Closed loop of every run, run by run (compiled by numba; see the module docstring).
@@ -110,6 +113,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
          ambient_K, share_min, share_max, watch_s, supervisor_zones, step_K, proof_samples,
          noise_sigma,
          noise_res, noise_seed, sensor_s, residual_max, safe_s, relearn_s) = sensing
+        if fingerprint < 0:  # never: the fingerprint is in the cache's key (above)
+            return
         n = nz // 2
         n_runs, nt = x0.shape
         noisy = noise_sigma > 0.0 or noise_res > 0.0
@@ -261,8 +266,10 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                 # the true deflection (out[n_control:]), whose extremes are the metrics
                 for m in range(n_diff):
                     d[m] = x[du + m] - x[dl + m]
-                if exact_out:
-                    out_exact(out_t[0], d, out)
+                if exact_out and n_out_rows == EXACT_OUT_ROWS[0]:
+                    _out_exact_0(out_t[0], d, out)
+                elif exact_out:
+                    _out_exact_1(out_t[0], d, out)
                 else:
                     for b in range(out_t.shape[0]):
                         _out_product(out_t[b], d, out[b * OUT_BLOCK:])
@@ -395,6 +402,18 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
     return kernel
 
 
+def _sources_fingerprint() -> int:
+    """A 60-bit hash of the sources the kernel compiles in: this module, the products and
+    their block sizes, the rules and the sample functions."""
+    digest = hashlib.sha256()
+    for module in (sys.modules[__name__], _products, codegen, rules, sample):
+        digest.update(Path(module.__file__).read_bytes())
+    return int(digest.hexdigest()[:15], 16)
+
+
+_SOURCES_FINGERPRINT = _sources_fingerprint()
+
+
 # Compiled lazily, at the first call; numba caches the machine code next to these files.
 # The products need the superword-level vectoriser (off in numba by default) to pack
 # their named accumulators into vector registers: twice as fast, same sums in the same
@@ -406,8 +425,10 @@ _JIT = dict(cache=True, nogil=True, boundscheck=False, fastmath={"contract"})
 _step, _step_exact, _out_product = (
     numba.njit(**_JIT)(getattr(_products, name, lambda: None)) for name in (
         f"step_{STEP_BLOCK}", f"step_{EXACT_STEP_ROWS}", f"product_{OUT_BLOCK}"))
-_out_exact = {rows: numba.njit(**_JIT)(getattr(_products, f"product_{rows}", lambda: None))
-              for rows in EXACT_OUT_ROWS}
+# the two exact output products, by their place in EXACT_OUT_ROWS
+_out_exact_0, _out_exact_1 = (
+    numba.njit(**_JIT)(getattr(_products, f"product_{rows}", lambda: None))
+    for rows in EXACT_OUT_ROWS)
 #: The control rules, compiled from the very functions the controller calls on arrays.
 _rules = {name: numba.njit(**_JIT)(getattr(rules, name)) for name in (
     "relay", "reference_pair", "zone_command", "blanket_permits", "effective_heater",
@@ -444,6 +465,13 @@ for _name in ("_can_move", "_allocation_gradient", "_allocation_squares", "_step
 #: FMU and the in-process loop run (:mod:`turbineshell.core.sample`).
 _samples = {name: _compiled(getattr(sample, name))
             for name in ("controller_sample", "observer_test", "substitute", "end_cells")}
+# the kernel's callees as the globals it names (see _make_kernel)
+effective_heater, thermocouple_reading, noise_normal, transmitted = (
+    _rules[name] for name in ("effective_heater", "thermocouple_reading", "noise_normal",
+                              "transmitted"))
+controller_sample, observer_test, substitute, take_end_cells = (
+    _samples[name] for name in ("controller_sample", "observer_test", "substitute",
+                                "end_cells"))
 
 
 @functools.lru_cache(maxsize=8)
