@@ -176,6 +176,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="fixed upper-minus-lower reference offset of --mode inner [K]")
     parser.add_argument("--hold", type=_temperature, default=None, metavar="TEMP",
                         help="minimum hold temperature, e.g. 300C (default 300C)")
+    parser.add_argument("--duplex-thermocouples", action="store_true",
+                        help="a duplex thermocouple (two elements) in each zone: the hardware "
+                             "option; faults tc2_* fail the second elements")
     parser.add_argument("--noise", type=_finite, default=0.0, metavar="K",
                         help="thermocouple noise, standard deviation in K on every zone and "
                              "blanket reading (default 0: exact readings)")

@@ -28,7 +28,7 @@ def _example(kind: str, onset_s: float):
     k = FAULT_KINDS[kind]
     zones = (7,) if k.takes_zones else ()
     factor = {"airgap": 20.0, "loss_lower": 6.0, "loss_upper": 2.0, "tc_bias": 5.0,
-              "tc_drift": 1.0, "btc_bias": -30.0}.get(kind)
+              "tc_drift": 1.0, "btc_bias": -30.0, "tc2_bias": -5.0, "tc2_drift": 2.0}.get(kind)
     return make_fault(kind, zones, factor, onset_s)
 
 
@@ -42,8 +42,10 @@ def test_every_kind_has_its_onset_step_in_the_schedule(kind):
     if k.forced_input is not None:
         assert s.forced_input[6] == int(k.forced_input) and s.forced_step[6] == 91
         assert s.plant_steps == () and s.sensor_faults is None
-    elif k.sensor_mode is not None:  # the zone thermocouples' rows, then the blankets'
-        row = 6 + (s.n_zones if k.device == "blanket thermocouple" else 0)
+    elif k.sensor_mode is not None:  # the zone thermocouples' rows, the blankets', the
+        # duplex thermocouples' second elements'
+        row = 6 + {"blanket thermocouple": s.n_zones,
+                   "second thermocouple element": 2 * s.n_zones}.get(k.device, 0)
         assert s.sensor_faults.mode[row, 0] == k.sensor_mode
         assert s.sensor_faults.onset_step[row, 0] == 91
         assert (s.sensor_faults.mode != 0).sum() == 1

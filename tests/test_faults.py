@@ -49,6 +49,11 @@ VALID = {
     "btc_open:7": ("btc_open", (7,), None, [SO(7, 1, 0.0, 0.0, 0.0, True)]),
     "btc_stuck:12@5h": ("btc_stuck", (12,), None, [SO(12, 2, 0.0, 0.0, 18000.0, True)]),
     "btc_bias:3:-30": ("btc_bias", (3,), -30.0, [SO(3, 3, -30.0, 0.0, 0.0, True)]),
+    "tc2_open:7": ("tc2_open", (7,), None, [SO(7, 1, 0.0, 0.0, 0.0, False, True)]),
+    "tc2_stuck:5@1h": ("tc2_stuck", (5,), None, [SO(5, 2, 0.0, 0.0, 3600.0, False, True)]),
+    "tc2_bias:15:20": ("tc2_bias", (15,), 20.0, [SO(15, 3, 20.0, 0.0, 0.0, False, True)]),
+    "tc2_drift:2:-3.6@2h": ("tc2_drift", (2,), -3.6,
+                            [SO(2, 3, 0.0, -0.001, 7200.0, False, True)]),
 }
 
 

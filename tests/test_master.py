@@ -296,6 +296,35 @@ def test_cosimulation_equals_in_process_loop_with_noise(fmus, scheme):
     assert summary.fault_kind[3, 0] == 3 and summary.sensor_time_s[14, 0] > 2 * 3600.0
 
 
+def test_cosimulation_equals_in_process_loop_with_duplex_thermocouples(fmus):
+    """Duplex thermocouples through noise (0.1 K, 0.1 K steps): the master reads each
+    zone's second element through its own faults and transmitter into the controller's
+    ``T_zone2``, the controller FMU arbitrates as the loop does: the same commands,
+    temperatures and flags, a drifting first element and an open second one each
+    flagged."""
+    specs = ["tc_drift:15:3@2h", "tc2_open:4@1h"]
+    noise = SensorNoise(0.1, 0.1, seeds=(2027,))
+    cp = controller_preset("robust", duplex_thermocouples=True, transmitter_noise_K=0.1,
+                           transmitter_resolution_K=0.1)
+    faults = parse_faults(specs)
+    result = run_cosimulation(fmus, duration_s=6 * 3600.0, dt_s=60.0,
+                              controller_parameters=controller_fmu_parameters(cp),
+                              faults=faults, record_every=1, noise=noise)
+    p, profile = preset()
+    summary, traj = simulate(p, profile, cp, duration_s=6 * 3600.0, dt_s=60.0,
+                             record_every=1, noise=noise, **to_core(faults, 60.0))
+    np.testing.assert_array_equal(result.heater_command[..., 0][:-1],
+                                  traj.heater_command[:-1, :, 0])
+    np.testing.assert_allclose(result.shell_K[..., 0], traj.shell_K[:, :, 0], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(result.sensor_time_s[..., 0], summary.sensor_time_s[:, 0])
+    flagged = np.flatnonzero(~np.isnan(summary.sensor_time_s[:, 0])) + 1
+    np.testing.assert_array_equal(flagged, [4, 15])
+    # the observer told each faulty element: the second of zone 4, the first of zone 15
+    np.testing.assert_array_equal(result.element_out[..., 0], summary.element_out[:, 0])
+    assert summary.element_out[3, 0] == 2 and summary.element_out[14, 0] == 1
+    assert np.count_nonzero(summary.element_out) == 2
+
+
 def test_cosimulation_equals_in_process_loop_through_the_safe_mode_and_its_reset(fmus):
     """A half's insulation lost at 50 h, the other half's at 52 h: the supervisor has the
     shares learnt anew for the first, and latches its safe mode when the second steps

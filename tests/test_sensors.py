@@ -123,8 +123,10 @@ def test_a_blanket_thermocouple_fault_changes_the_blanket_reading_only():
     assert faults.mode.shape == (8, 1) and faults.blanket_mode[1, 0] == TC_STUCK
     assert not faults.zone_mode.any()
     tc = Thermocouples(faults, 60.0)
-    zone, blanket = zip(*(tc.read_zones(np.full((4, 1), 700.0 - k), np.full((4, 1), 800.0 - k),
-                                        k) for k in range(5)), strict=True)
+    zone, blanket, second = zip(*(tc.read_all(np.full((4, 1), 700.0 - k),
+                                              np.full((4, 1), 800.0 - k), k)
+                                  for k in range(5)), strict=True)
+    assert second == (None,) * 5  # one element per zone
     assert [z[1, 0] for z in zone] == [700.0, 699.0, 698.0, 697.0, 696.0]
     assert [b[1, 0] for b in blanket] == [800.0, 799.0, 798.0, 798.0, 798.0]
     assert [b[0, 0] for b in blanket] == [800.0, 799.0, 798.0, 797.0, 796.0]
@@ -534,11 +536,11 @@ def _check_sample(flagged, flag_miss, supervisor_zones, relearnt_s=np.nan):
              list(flagged), list(flagged), [3600.0 if f else np.nan for f in flagged],
              [0.0] * nz, [0] * nz, [0] * nz, [690.0] * nz, [0.5] * nz, [10] * nz, [0] * nz,
              [0.0] * nz, [False] * nz, list(flag_miss), [False] * nz, [False], [np.nan],
-             [learn_from], [relearnt_s], [0] * nz, [0] * nz)
+             [learn_from], [relearnt_s], [0] * nz, [0] * nz, [0] * nz, [0] * nz)
     settings = ([1000.0] * nz, [1000.0] * nz, 3, 0.0, 10, 250.0, 1400.0, 1.3, 7200.0, 5,
-                15, (0.2, 0.2), 298.15, 0.005, 0.6, 57600.0, supervisor_zones, 6.5, 0)
+                15, (0.2, 0.2), 298.15, 0.005, 0.6, 57600.0, supervisor_zones, 6.5, 0, 0.5)
     sample.observer_test(state, [700.5] * nz, [700.5] * nz, [695.0] * nz, [True] * nz,
-                         [0] * nz, settings, 7200.0)
+                         [0] * nz, [np.nan] * nz, settings, 7200.0)
     return state
 
 
@@ -555,7 +557,7 @@ def test_the_supervisor_releases_flags_no_one_sensor_explains_and_learns_anew():
     steps = [-40.0, -45.0, -38.0, nan]
     state = _check_sample([True, True, True, False], steps, 3)
     flagged, detected, shares, flag_miss = state[6], state[8], state[14], state[18]
-    common, common_s, learn_from, relearnt, grace, _ = state[20:]
+    common, common_s, learn_from, relearnt, grace = state[20:25]
     assert common == [False] and np.isnan(common_s[0])
     assert learn_from == [7200.0] and relearnt == [7200.0]
     assert flagged == [False] * 4 and all(np.isnan(flag_miss)) and all(np.isnan(detected))
@@ -639,3 +641,117 @@ def test_proof_tests_let_the_supervisor_see_a_lost_insulation_through_noise(faul
         assert controller_preset("robust").blanket_proof_s == 3600.0
         assert 50 * 3600.0 < times[0] < 52.5 * 3600.0, (seed, times)
         assert np.isnan(times[1]), (seed, times)
+
+
+# --------------------------------------------------------------------------- duplex thermocouples
+
+def test_the_duplex_pair_rule_by_hand():
+    """``sample._pair``: two agreeing elements read their mean; apart for ``persistence``
+    samples the pair stands apart (the zone's single tests skipped); the observer then
+    tells the element that misses its prediction by more than ``pair_K`` and
+    ``PAIR_TOLD_RATIO`` times the other's, for ``persistence`` samples: that element is out
+    and the single tests start afresh on the other, without a jump test for a while."""
+    pair, count = [sample.PAIR_AGREE], [0]
+    tests = ([False], [2], [1], [0])  # flagged, over, flat, grace
+    step = (pair, count, tests, 0.5, 3)
+    assert sample._pair(0, 600.0, 600.4, 600.0, *step) == (600.2, False)  # within 0.5 K
+    for n in (1, 2):  # apart, not yet for persistence: the nearer, no single test
+        assert sample._pair(0, 601.0, 600.0, 600.1, *step) == (600.0, True)
+        assert pair == [sample.PAIR_AGREE] and count == [n]
+    assert sample._pair(0, 601.0, 600.0, 600.1, *step) == (600.0, True)
+    assert pair == [sample.PAIR_APART] and count == [0]
+    # apart: a is 0.9 K off the prediction, b 0.1 K: 0.8 K > 0.5 K and 0.9 > 3 x 0.1
+    for n in (1, 2):
+        assert sample._pair(0, 601.0, 600.0, 600.1, *step) == (600.0, True)
+        assert count == [n]
+    # an undecided sample starts the count again (b 0.4 K off: 0.9 < 3 x 0.4)
+    assert sample._pair(0, 601.0, 600.0, 600.4, *step) == (600.0, True) and count == [0]
+    for _ in range(2):
+        sample._pair(0, 601.0, 600.0, 600.1, *step)
+    assert sample._pair(0, 601.0, 600.0, 600.1, *step) == (600.0, False)
+    assert pair == [sample.PAIR_A_OUT] and count == [0]
+    assert tests == ([False], [0], [0], [sample.RELEASE_GRACE_SAMPLES])
+    # from then on the second element reads alone, whatever the first says
+    assert sample._pair(0, 1473.15, 599.0, 600.0, *step) == (599.0, False)
+    # the second out, the first reads; a zone flagged by a single test is not weighed
+    assert sample._pair(0, 601.0, 0.0, 600.0, [sample.PAIR_B_OUT], [0], tests, 0.5,
+                        3) == (601.0, False)
+    flagged = ([True], [0], [0], [0])
+    state = [sample.PAIR_AGREE], [0]
+    for _ in range(5):
+        assert sample._pair(0, 601.0, 600.0, 600.0, *state, flagged, 0.5, 3) == (600.0, False)
+    assert state == ([sample.PAIR_AGREE], [0])
+
+
+def test_duplex_faults_need_duplex_thermocouples():
+    """A second element's fault (``tc2_*``) on a controller with one element per zone is
+    refused by the loop, the kernel and the master's rule (``sensors.for_hardware``);
+    with duplex thermocouples the first elements' faults gain healthy second elements."""
+    from turbineshell.batch import simulate_batch
+    from turbineshell.core.sensors import for_hardware
+
+    faults = parse_faults(["tc2_open:7"])
+    (ov,) = faults[0].overrides()
+    assert ov == SensorOverride(7, TC_OPEN, onset_s=0.0, second=True)
+    assert ov.variable == "T_zone2_7"
+    cp = controller_preset("robust")
+    with pytest.raises(ValueError, match="tc2_.*needs duplex_thermocouples"):
+        simulate(PARAMS, PROFILE, cp, duration_s=3600.0, **to_core(faults, 60.0))
+    with pytest.raises(ValueError, match="tc2_.*needs duplex_thermocouples"):
+        simulate_batch(PARAMS, PROFILE, cp, [PlantConditions()], duration_s=3600.0,
+                       faults=[compile_schedule(faults, 60.0)])
+    single = sensor_faults(parse_faults(["tc_open:7"])[0].overrides(), 60.0)
+    both = for_hardware(single, True)
+    assert both.duplex and both.mode.shape == (60, 1)
+    np.testing.assert_array_equal(both.mode[:40], single.mode)
+    assert not both.second_mode.any() and for_hardware(both, False).mode.shape == (40, 1)
+
+
+@pytest.mark.parametrize("specs, element", [
+    (["tc_drift:7:1"], 1), (["tc_drift:7:-5@5h"], 1), (["tc_open:7@5h"], 1),
+    (["tc_stuck:7@5h"], 1), (["tc2_bias:7:-20@5h"], 2), (["tc2_drift:7:0.5"], 2),
+])
+def test_duplex_thermocouples_tell_the_faulty_element(specs, element):
+    """With duplex thermocouples the observer tells which element failed, the zone reads
+    the other and costs little: the mid-span peak-to-peak at most 1 point above the
+    fault-free cooldown's over 30 h (11.0 %; measured 9.9-11.9 %; one element per zone
+    the +1 K/h drift gives 15.3 %); no other zone flagged."""
+    cp = controller_preset("robust", duplex_thermocouples=True)
+    core = to_core(parse_faults(specs), 60.0)
+    summary, _ = simulate(PARAMS, PROFILE, cp, duration_s=30 * 3600.0, **core)
+    quiet, _ = simulate(PARAMS, PROFILE, cp, duration_s=30 * 3600.0)
+    assert summary.element_out[6, 0] == element
+    assert np.count_nonzero(summary.element_out) == 1
+    np.testing.assert_array_equal(np.flatnonzero(~np.isnan(summary.sensor_time_s[:, 0])), [6])
+    peak = uncontrolled_baseline(60.0, 300 * 3600.0).peak_m
+    ppk, ppk0 = summary.peak_to_peak(peak)[0], quiet.peak_to_peak(peak)[0]
+    assert ppk < ppk0 + 0.01
+    assert np.isnan(quiet.sensor_time_s).all() and not quiet.element_out.any()
+
+
+@pytest.mark.parametrize("sigma", [0.0, 0.1])
+def test_the_kernel_equals_the_loop_with_duplex_thermocouples(sigma):
+    """The kernel reads the second elements on their own channels (faults and noise) and
+    runs the pair rule the loop runs: the same relays, flags and detection times."""
+    from turbineshell.batch import simulate_batch
+
+    cp = controller_preset("robust", duplex_thermocouples=True, transmitter_noise_K=sigma,
+                           transmitter_resolution_K=sigma)
+    rows = [StudyRow("drift", "tc_drift", k=1, factor=3.0, onset_s=3600.0),
+            StudyRow("open", "tc_open", k=1, onset_s=3 * 3600.0),
+            StudyRow("2drift", "tc2_drift", k=1, factor=-2.0, onset_s=3600.0),
+            StudyRow("2stuck", "tc2_stuck", k=1, onset_s=2 * 3600.0),
+            StudyRow("nominal", "nominal")]
+    scenarios = [(rows[0], 6, 1), (rows[1], 14, 2), (rows[2], 2, 1), (rows[3], 9, 1),
+                 (rows[4], 0, 3)]
+    noise = {"noise": (sigma, sigma)} if sigma else {}
+    loop = run_batch(PARAMS, PROFILE, cp, scenarios, 7, duration_s=12 * 3600.0, **noise)
+    kernel = run_batch(PARAMS, PROFILE, cp, scenarios, 7, duration_s=12 * 3600.0,
+                       engine=simulate_batch, **noise)
+    for key in ("relay_operations_total", "tc_flagged", "tc_false_alarms", "tc_missed"):
+        np.testing.assert_array_equal(kernel[key], loop[key], err_msg=key)
+    np.testing.assert_array_equal(np.nan_to_num(kernel["tc_first_detection_s"], nan=-1),
+                                  np.nan_to_num(loop["tc_first_detection_s"], nan=-1))
+    np.testing.assert_allclose(kernel["mid_max_m"], loop["mid_max_m"], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(loop["tc_flagged"], [1, 1, 1, 1, 0])
+    assert not loop["tc_false_alarms"].any() and not loop["tc_missed"].any()

@@ -79,10 +79,12 @@ class CascadedShellController(GuardedSlave):
         self.vr_t_zone, self.vr_y_est = vr["T_zone"], vr["y_est"]
         self.vr_power, self.vr_t_blanket = vr["P_heater"], vr["T_blanket"]
         self.vr_t_end = vr["T_end"]  # the end-cell thermocouples (end_cell_thermocouples)
+        self.vr_t_zone2 = vr["T_zone2"]  # duplex thermocouples' second elements
         self.vr_cmd, self.vr_isolate, self.vr_ref = vr["heater_cmd"], vr["isolate"], vr["T_ref"]
         self.vr_fault, self.vr_fault_kind = vr["heater_fault"], vr["fault_kind"]
         self.vr_fault_time, self.vr_ops = vr["fault_time"], vr["relay_operations"]
         self.vr_tc_fault, self.vr_tc_time = vr["tc_fault"], vr["tc_fault_time"]
+        self.vr_element_out = vr["tc_element_out"]
         self.vr_t_used = vr["T_used"]
         self.vr_reset = vr["supervisor_reset"]
         self.vr_safe, self.vr_safe_time = vr["safe_mode"], vr["safe_time"]
@@ -107,6 +109,7 @@ class CascadedShellController(GuardedSlave):
         self.vr_sensor_check = vr["sensor_check"]
         self.vr_end_cells = vr["end_cell_inference"]
         self.vr_end_thermocouples = vr["end_cell_thermocouples"]
+        self.vr_duplex = vr["duplex_thermocouples"]
         self.vr_heater_power = vr["heater_power_W"]
         self.vr_tunables = slice(self.vr_mode, self.vr_flatline + 1)
         self.ctrl: CascadedController | None = None
@@ -140,6 +143,7 @@ class CascadedShellController(GuardedSlave):
             sensor_check=bool(v[self.vr_sensor_check]),
             end_cell_inference=bool(v[self.vr_end_cells]),
             end_cell_thermocouples=bool(v[self.vr_end_thermocouples]),
+            duplex_thermocouples=bool(v[self.vr_duplex]),
             **read_scalar_fields(self, self.vr_scalars),
         )
 
@@ -229,15 +233,16 @@ class CascadedShellController(GuardedSlave):
                                drawing=drawing[:, None],
                                t_blanket_K=v[self.vr_t_blanket][:, None],
                                t_end_K=v[self.vr_t_end][:, None],
-                               time_s=current_time)[:, 0]
+                               time_s=current_time,
+                               t_zone2_K=v[self.vr_t_zone2][:, None])[:, 0]
             heater_fault = ctrl.fault_kind[:, 0] != 0
             v[self.vr_fault] = heater_fault
             v[self.vr_fault_kind] = ctrl.fault_kind[:, 0]
             v[self.vr_fault_time] = np.where(heater_fault, ctrl.detection_time_s[:, 0], -1.0)
             v[self.vr_isolate] = ctrl.isolate[:, 0]
             v[self.vr_tc_fault] = ctrl.sensor_flagged[:, 0]
-            v[self.vr_tc_time] = np.where(ctrl.sensor_flagged[:, 0],
-                                          ctrl.sensor_detection_time_s[:, 0], -1.0)
+            v[self.vr_tc_time] = np.nan_to_num(ctrl.sensor_detection_time_s[:, 0], nan=-1.0)
+            v[self.vr_element_out] = ctrl.element_out[:, 0]
             v[self.vr_t_used] = ctrl.readings_used_K[:, 0]
             v[self.vr_safe] = ctrl.safe_mode[0, 0]
             safe_time = ctrl.safe_time_s[0, 0]

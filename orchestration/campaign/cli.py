@@ -55,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("definition", type=Path, help="campaign TOML file, e.g. campaigns/paper.toml")
     run.add_argument("--out", type=Path, default=None,
                      help="results folder (default results/campaign-<name>-<controller>[-no-"
-                          "isolation][-end-cell-thermocouples]); resumes if present")
+                          "isolation][-end-cell-thermocouples][-duplex]); resumes if present")
     run.add_argument("--chunk-size", type=_chunk_size, default=2000,
                      help=f"scenarios per batch (default 2000, at most {MAX_CHUNK_SIZE})")
     run.add_argument("--scheduler", default="none",
@@ -77,6 +77,10 @@ def build_parser() -> argparse.ArgumentParser:
                      default=None, help="fit a thermocouple on each of the four end cells "
                                         "(the hardware option; default: the file's key "
                                         "end_cell_thermocouples, else none)")
+    run.add_argument("--duplex-thermocouples", action="store_const", const=True,
+                     default=None, help="fit a duplex thermocouple (two elements) in each "
+                                        "zone (the hardware option; default: the file's key "
+                                        "duplex_thermocouples, else one element)")
     run.add_argument("--noise", type=_kelvin, default=None, metavar="K",
                      help="thermocouple noise, standard deviation in K on every zone and "
                           "blanket reading (default: the file's noise_K, else 0)")
@@ -152,11 +156,13 @@ def _command(parser, args) -> int:
         campaign = load_campaign(args.definition, draws=args.draws, seed=args.seed, rows=rows,
                                  controller=args.controller, isolation=args.isolation,
                                  end_cell_thermocouples=args.end_cell_thermocouples,
+                                 duplex_thermocouples=args.duplex_thermocouples,
                                  noise_K=args.noise, resolution_K=args.resolution)
         noisy = campaign.noise_K or campaign.resolution_K
         out = args.out or Path("results") / f"campaign-{campaign.name}-{campaign.controller}" \
             f"{'' if campaign.isolation else '-no-isolation'}" \
             f"{'-end-cell-thermocouples' if campaign.end_cell_thermocouples else ''}" \
+            f"{'-duplex' if campaign.duplex_thermocouples else ''}" \
             f"{f'-noise-{campaign.noise_K:g}K-{campaign.resolution_K:g}K' if noisy else ''}"
         check_folder(out)
         t0 = time.perf_counter()

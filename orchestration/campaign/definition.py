@@ -62,6 +62,9 @@ class Campaign:
     #: The controller's hardware option of thermocouples on the four end cells
     #: (``ControllerParameters.end_cell_thermocouples``).
     end_cell_thermocouples: bool = False
+    #: The controller's hardware option of a duplex thermocouple in each zone
+    #: (``ControllerParameters.duplex_thermocouples``).
+    duplex_thermocouples: bool = False
     #: The thermocouples' transmitters: noise [K] and quantisation step [K] of every zone
     #: and blanket reading (:class:`~turbineshell.core.sensors.SensorNoise`; 0: exact).
     noise_K: float = 0.0
@@ -82,6 +85,8 @@ class Campaign:
                   "rows": [_row_json(r) for r in self.rows]}
         if self.end_cell_thermocouples:
             fields["end_cell_thermocouples"] = True
+        if self.duplex_thermocouples:  # as the end cells: old stores still match
+            fields["duplex_thermocouples"] = True
         if self.noise_K or self.resolution_K:  # as the end cells: old stores still match
             fields["noise_K"], fields["resolution_K"] = self.noise_K, self.resolution_K
         return json.dumps(fields, sort_keys=True)
@@ -105,6 +110,7 @@ class Campaign:
 
         return replace(controller_preset(self.controller, params),
                        end_cell_thermocouples=self.end_cell_thermocouples,
+                       duplex_thermocouples=self.duplex_thermocouples,
                        transmitter_noise_K=self.noise_K,
                        transmitter_resolution_K=self.resolution_K)
 
@@ -166,14 +172,15 @@ def resolve(segments, start: int, stop: int) -> list[tuple[StudyRow, int, int]]:
 
 
 _CAMPAIGN_KEYS = {"name", "seed", "draws", "duration_h", "step_s", "controller", "isolation",
-                  "end_cell_thermocouples", "noise_K", "resolution_K"}
+                  "end_cell_thermocouples", "duplex_thermocouples", "noise_K", "resolution_K"}
 _ROW_KEYS = {"name", "kind", "k", "factor", "draws", "paper_pct", "onset"}
 
 
 def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
                   rows: list[str] | None = None, controller: str | None = None,
                   isolation: bool | None = None, end_cell_thermocouples: bool | None = None,
-                  noise_K: float | None = None, resolution_K: float | None = None
+                  duplex_thermocouples: bool | None = None, noise_K: float | None = None,
+                  resolution_K: float | None = None
                   ) -> Campaign:
     """Parse and validate a campaign file (and command-line overrides)."""
     from turbineshell.core.controller import CONTROLLER_NAMES, DEFAULT_CONTROLLER
@@ -236,6 +243,11 @@ def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
     if not isinstance(end_cells, bool):
         raise CampaignError(f"{where}: end_cell_thermocouples = {end_cells!r} must be a TOML "
                             "bool: true or false (unquoted)")
+    duplex = (head.get("duplex_thermocouples", False) if duplex_thermocouples is None
+              else duplex_thermocouples)
+    if not isinstance(duplex, bool):
+        raise CampaignError(f"{where}: duplex_thermocouples = {duplex!r} must be a TOML "
+                            "bool: true or false (unquoted)")
     transmitters = {}
     for key, given, limits in (("noise_K", noise_K, NOISE_RANGE_K),
                                ("resolution_K", resolution_K, RESOLUTION_RANGE_K)):
@@ -247,7 +259,7 @@ def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
     return Campaign(name=str(head.get("name", Path(path).stem)), seed=seed_value,
                     draws=n_draws, duration_s=duration_s, dt_s=dt_s, rows=tuple(parsed),
                     controller=name, isolation=isolated, end_cell_thermocouples=end_cells,
-                    **transmitters)
+                    duplex_thermocouples=duplex, **transmitters)
 
 
 def _parse_rows(raws, n_draws: int, overridden: bool,

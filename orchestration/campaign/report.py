@@ -168,9 +168,14 @@ def _sensor_summary(db, name: str, onset_s: float) -> dict:
 def has_sensor_rows(definition: dict) -> bool:
     """Whether a campaign has thermocouple or nominal rows (its tables then show the
     thermocouple columns)."""
-    from turbineshell.scenarios import MIXED_PAIR_KINDS, NOMINAL_KIND, SENSOR_ROW_KINDS
+    from turbineshell.scenarios import (
+        MIXED_PAIR_KINDS,
+        NOMINAL_KIND,
+        SECOND_ROW_KINDS,
+        SENSOR_ROW_KINDS,
+    )
 
-    kinds = (*SENSOR_ROW_KINDS, *MIXED_PAIR_KINDS, NOMINAL_KIND)
+    kinds = (*SENSOR_ROW_KINDS, *MIXED_PAIR_KINDS, *SECOND_ROW_KINDS, NOMINAL_KIND)
     return any(r["kind"] in kinds for r in definition["rows"])
 
 
@@ -378,6 +383,7 @@ def _controller_label(definition: dict) -> str:
     name = definition.get("controller", "paper")
     isolation = definition.get("isolation", False) and name == "robust"
     ends = ", end-cell thermocouples" if definition.get("end_cell_thermocouples") else ""
+    ends += ", duplex thermocouples" if definition.get("duplex_thermocouples") else ""
     noise = definition.get("noise_K", 0.0), definition.get("resolution_K", 0.0)
     noisy = (f", thermocouple noise {noise[0]:g} K and resolution {noise[1]:g} K"
              if any(noise) else "")

@@ -87,6 +87,7 @@ class RunConfig:
     record_every: int = RECORD_EVERY_DEFAULT
     controller_name: str = DEFAULT_CONTROLLER
     isolation: bool = True
+    duplex: bool = False
     noise_K: float = 0.0
     resolution_K: float = 0.0
     seed: int = 0
@@ -107,6 +108,7 @@ class RunConfig:
                      gain_K_per_m=gain, inner_offset_K=args.inner_offset,
                      hold_min_K=args.hold, out_dir=args.out, record_every=record_every,
                      controller_name=args.controller, isolation=not args.no_isolation,
+                     duplex=args.duplex_thermocouples,
                      noise_K=args.noise, resolution_K=args.resolution, seed=args.seed,
                      supervisor_resets_s=tuple(sorted(args.supervisor_reset)))
         try:
@@ -146,6 +148,9 @@ class RunConfig:
                 raise ValueError(f"--supervisor-reset {reset_s / 3600:g} h is not before the "
                                  f"end of the run ({config.duration_s / 3600:g} h)")
         for fault in faults:
+            if fault.kind.startswith("tc2_") and not config.duplex:
+                raise ValueError(f"fault {fault.spec!r} fails the second element of a duplex "
+                                 "thermocouple: it needs --duplex-thermocouples")
             if fault.onset_s >= config.duration_s:
                 raise ValueError(f"fault {fault.spec!r} starts at {fault.onset_s / 3600:g} h, "
                                  f"not before the end of the run ({config.duration_s / 3600:g} h)")
@@ -168,6 +173,7 @@ class RunConfig:
         # the check set for the transmitters the readings come through
         kwargs["transmitter_noise_K"] = self.noise_K
         kwargs["transmitter_resolution_K"] = self.resolution_K
+        kwargs["duplex_thermocouples"] = self.duplex
         return controller_preset(self.controller_name, **kwargs)
 
     def noise(self) -> SensorNoise:
@@ -193,7 +199,8 @@ class RunConfig:
         """
         faults = "+".join(re.sub(r"\s+", "", f.spec).replace(":", "-").replace(",", "_")
                           .replace("@", "at") for f in self.faults) or "nominal"
-        hardware = "" if self.isolation else "-no-isolation"
+        hardware = ("" if self.isolation else "-no-isolation") + ("-duplex" if self.duplex
+                                                                  else "")
         name = "_".join([f"{self.controller_name}{hardware}_{self.mode}_{faults}",
                          *self._changed_settings()])
         if len(name) > MAX_SLUG_CHARS:
@@ -242,6 +249,7 @@ class RunConfig:
         return {
             "controller": self.controller_name,
             "isolation_contactors": self.isolation,
+            "duplex_thermocouples": self.duplex,
             "integral_diagonal_K_per_mm_h": list(np.diag(cp.integral_matrix) * 3600.0
                                                  / GAIN_SCALE),
             "accommodation": cp.accommodation,
@@ -274,6 +282,7 @@ def controller_fmu_parameters(cp: ControllerParameters) -> dict:
               "latency_compensation": cp.latency_compensation,
               "end_cell_inference": cp.end_cell_inference,
               "end_cell_thermocouples": cp.end_cell_thermocouples,
+              "duplex_thermocouples": cp.duplex_thermocouples,
               "sensor_check": cp.sensor_check, "residual_persistence": cp.residual_persistence,
               "flatline_samples": cp.flatline_samples,
               "allocation_min_zones_out": cp.allocation_min_zones_out,
@@ -360,12 +369,15 @@ def detected_faults(result: Trajectory) -> list[dict]:
 
 
 def detected_thermocouple_faults(result: Trajectory) -> list[dict]:
-    """The zone thermocouples the controller flagged: zone and detection time [h], in
+    """The zone thermocouples the controller flagged: zone, detection time [h] and, with
+    duplex thermocouples, the element told faulty and out (1, 2; 0 none yet), in
     detection order."""
     if result.sensor_time_s is None:
         return []
     times = result.sensor_time_s[..., 0]
-    found = [{"zone": z + 1, "detected_h": float(hours(t))}
+    out = (np.zeros(len(times), int) if result.element_out is None
+           else result.element_out[..., 0])
+    found = [{"zone": z + 1, "detected_h": float(hours(t)), "element_out": int(out[z])}
              for z, t in enumerate(times) if t >= 0]
     return sorted(found, key=lambda f: (f["detected_h"], f["zone"]))
 
@@ -438,6 +450,7 @@ def format_summary(metrics: dict, config: RunConfig, out_dir: Path) -> str:
         f"  faults detected       : {detected}",
         "  thermocouples flagged : " + ("; ".join(
             f"zone {f['zone']} at {f['detected_h']:.2f} h"
+            + (f" (duplex element {f['element_out']} out)" if f["element_out"] else "")
             for f in metrics["detected_thermocouple_faults"]) or "none"),
         "  supervisor            : " + _supervisor_line(metrics),
         f"  results               : {shown_path(out_dir)}",

@@ -68,7 +68,7 @@ from orchestration.cosim.fmi import FmuCallError, FmuInstance
 from turbineshell.core import DeflectionModel, ShellParameters
 from turbineshell.core.closed_loop import SCHEMES
 from turbineshell.core.results import Trajectory
-from turbineshell.core.sensors import SensorFaults, SensorNoise, Thermocouples
+from turbineshell.core.sensors import SensorFaults, SensorNoise, Thermocouples, for_hardware
 from turbineshell.core.validation import first_step_at, steps_of
 from turbineshell.faults import Fault, FaultSchedule, compile_schedule
 from turbineshell.fmu import descriptions
@@ -212,9 +212,14 @@ def run_cosimulation(
         raise SimulationError(f"noise has {len(noise.seeds)} seeds: a co-simulation is one "
                               "run, one seed")
     thermocouples = None
-    if schedule.sensor_faults is not None or noisy:
+    duplex = bool((controller_parameters or {}).get("duplex_thermocouples", False))
+    if schedule.sensor_faults is not None or noisy or duplex:
         sensors = (schedule.sensor_faults if schedule.sensor_faults is not None
                    else SensorFaults.healthy(2 * N, 1))
+        try:
+            sensors = for_hardware(sensors, duplex)
+        except ValueError as error:
+            raise SimulationError(str(error)) from None
         thermocouples = Thermocouples(sensors, dt_s, noise)
     initial_plant = dict(plant_parameters or {}) | param_faults.pop(0, {})
 
@@ -317,7 +322,8 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
                     y_est=_link_names("estimator", "y_station", "controller", "y_est"),
                     P_heater=_link_names("plant", "P_heater", "controller", "P_heater"),
                     T_blanket=_link_names("plant", "T_blanket", "controller", "T_blanket"),
-                    T_end=_link_names("plant", "T_end", "controller", "T_end"))
+                    T_end=_link_names("plant", "T_end", "controller", "T_end"),
+                    T_zone2=_link_names("plant", "T_zone", "controller", "T_zone2"))
     ctrl_in = _declared_port(controller, "controller", ccol.names)
     ctrl_cmd, ctrl_isolate = (_port(controller, "controller", "heater_cmd"),
                               _port(controller, "controller", "isolate"))
@@ -335,8 +341,8 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
     out, cin = plant_out.values, ctrl_in.values
     zone, blanket, power, ends = (pcol[k] for k in ("T_zone", "T_blanket", "P_heater",
                                                     "T_end"))
-    c_zone, c_est, c_power, c_blanket, c_end = (ccol[k] for k in (
-        "T_zone", "y_est", "P_heater", "T_blanket", "T_end"))
+    c_zone, c_est, c_power, c_blanket, c_end, c_zone2 = (ccol[k] for k in (
+        "T_zone", "y_est", "P_heater", "T_blanket", "T_end", "T_zone2"))
     rows[0] = plant_out.pull()
     isolate = np.zeros(2 * N, bool)
     if jacobi:  # what the estimator and the controller hold after initialisation
@@ -351,9 +357,12 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
                 plant.set_values(param_faults[k])
             if k in resets or k - 1 in resets:  # the reset input over one step
                 controller.set_values({"supervisor_reset": k in resets})
-            read, read_blanket = (out[zone], out[blanket]) if thermocouples is None else (
-                r[:, 0] for r in thermocouples.read_zones(out[zone][:, None],
-                                                          out[blanket][:, None], k))
+            read, read_blanket, read_second = (
+                (out[zone], out[blanket], None) if thermocouples is None
+                else (None if r is None else r[:, 0] for r in thermocouples.read_all(
+                    out[zone][:, None], out[blanket][:, None], k)))
+            # the second elements of duplex thermocouples (without: the zone's reading)
+            second = read if read_second is None else read_second
             if jacobi:
                 # every FMU steps from t_k on what the others returned after step k-1
                 est_in.values[:] = read
@@ -363,6 +372,7 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
                 cin[c_power] = out[power]
                 cin[c_blanket] = read_blanket
                 cin[c_end] = out[ends]
+                cin[c_zone2] = second
                 ctrl_in.push()
                 plant_input = (_apply_input_overrides(held_cmd, input_faults, k)
                                if input_faults else held_cmd)
@@ -384,6 +394,7 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
                 cin[c_power] = out[power]
                 cin[c_blanket] = read_blanket
                 cin[c_end] = out[ends]
+                cin[c_zone2] = second
                 ctrl_in.push()
                 controller.do_step(t, dt_s)
                 cmd = ctrl_cmd.pull() != 0
@@ -437,5 +448,6 @@ def _loop(plant, estimator, controller, n_steps, dt_s, param_faults, input_fault
         sensor_time_s=run(_never(_port(controller, "controller", "tc_fault_time").pull())),
         safe_time_s=_never(_port(controller, "controller", "safe_time").pull()),
         relearnt_time_s=_never(_port(controller, "controller", "relearn_time").pull()),
+        element_out=run(_port(controller, "controller", "tc_element_out").pull().astype(int)),
     )
     return result

@@ -54,10 +54,13 @@ SENSOR_ROW_KINDS = ("tc_open", "tc_stuck", "tc_bias", "tc_drift", "btc_open", "b
 #: drift [K/h]), a relay stuck closed and an open thermocouple, a failed heater and a
 #: biased blanket thermocouple (the factor its bias [K]) (issue 24).
 MIXED_PAIR_KINDS = ("failed_tc_drift", "stuck_tc_open", "failed_btc_bias")
+#: The same faults of the second elements of duplex thermocouples (with
+#: ``duplex_thermocouples``; the tc_ kinds then fail the first elements).
+SECOND_ROW_KINDS = ("tc2_open", "tc2_stuck", "tc2_bias", "tc2_drift")
 #: Ordered pairs: k = 2, every ordered pair of distinct zones.
 ORDERED_KINDS = ("stuck_mixed",) + MIXED_PAIR_KINDS
 ZONE_KINDS = ("failed", "stuck_on", "airgap", "stuck_mixed") + SENSOR_ROW_KINDS \
-    + MIXED_PAIR_KINDS
+    + MIXED_PAIR_KINDS + SECOND_ROW_KINDS
 FACTOR_KINDS = ("loss_lower", "loss_upper")
 #: No fault at all: the nominal cooldown under variability (false alarms, thresholds).
 NOMINAL_KIND = "nominal"
@@ -65,11 +68,11 @@ NOMINAL_KIND = "nominal"
 INPUT_KINDS = ("failed", "stuck_on", "stuck_mixed")
 #: Kinds without a factor (keyed at 1.0 whatever the row says).
 _NO_FACTOR = INPUT_KINDS + ("tc_open", "tc_stuck", "btc_open", "btc_stuck", "stuck_tc_open",
-                            NOMINAL_KIND)
+                            NOMINAL_KIND, "tc2_open", "tc2_stuck")
 #: Kind numbers of the scenario keys (appended to, never reordered: a key names its
 #: faults in every campaign ever run).
 KEY_KINDS = ("failed", "stuck_on", "airgap", "loss_lower", "loss_upper", "stuck_mixed",
-             NOMINAL_KIND) + SENSOR_ROW_KINDS + MIXED_PAIR_KINDS
+             NOMINAL_KIND) + SENSOR_ROW_KINDS + MIXED_PAIR_KINDS + SECOND_ROW_KINDS
 HTC_SPREAD, CONTACT_SPREAD = 0.25, 0.50
 
 #: What a campaign row of each kind means, for a combination of zones ``combo`` and the
@@ -99,6 +102,10 @@ STUDY_KINDS = {
     "failed_btc_bias": lambda combo, factor, at: (
         make_fault("failed", combo[:1], onset_s=at),
         make_fault("btc_bias", combo[1:], factor, at)),
+    "tc2_open": lambda combo, factor, at: (make_fault("tc2_open", combo, onset_s=at),),
+    "tc2_stuck": lambda combo, factor, at: (make_fault("tc2_stuck", combo, onset_s=at),),
+    "tc2_bias": lambda combo, factor, at: (make_fault("tc2_bias", combo, factor, at),),
+    "tc2_drift": lambda combo, factor, at: (make_fault("tc2_drift", combo, factor, at),),
 }
 
 
@@ -189,7 +196,8 @@ class StudyRow:
             raise ValueError(f"row {self.name!r}: k = {self.k!r}: {self.kind} needs k = 2 (an "
                              "ordered pair of zones, one fault each)")
         signed = {"tc_bias": "tc_bias", "tc_drift": "tc_drift", "btc_bias": "btc_bias",
-                  "failed_tc_drift": "tc_drift", "failed_btc_bias": "btc_bias"}
+                  "failed_tc_drift": "tc_drift", "failed_btc_bias": "btc_bias",
+                  "tc2_bias": "tc2_bias", "tc2_drift": "tc2_drift"}
         if self.kind in signed:
             lo, hi = FAULT_KINDS[signed[self.kind]].factor_range
             check_range(f"row {self.name!r}: factor", self.factor, lo, hi)
@@ -538,6 +546,8 @@ def run_batch(
     zone_flag = ~np.isnan(zone_time)
     blanket_flag = summary.fault_kind[:, :n_real] == FAULT_BLANKET
     zone_faulty = sensors.zone_mode[:, :n_real] != 0
+    if sensors.duplex:  # a duplex thermocouple is faulty if either element is
+        zone_faulty |= sensors.second_mode[:, :n_real] != 0
     blanket_faulty = sensors.blanket_mode[:, :n_real] != 0
     out["tc_flagged"] = zone_flag.sum(axis=0) + blanket_flag.sum(axis=0)
     out["tc_false_alarms"] = ((zone_flag & ~(zone_faulty | blanket_faulty)).sum(axis=0)

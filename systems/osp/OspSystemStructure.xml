@@ -570,5 +570,86 @@
             <Variable simulator="plant" name="T_end_4"/>
             <Variable simulator="controller" name="T_end_4"/>
         </VariableConnection>
+        <!-- plant -> controller: the zones' temperatures -> the second elements of duplex thermocouples (with the controller's duplex_thermocouples; each element through its own faults) -->
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_1"/>
+            <Variable simulator="controller" name="T_zone2_1"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_2"/>
+            <Variable simulator="controller" name="T_zone2_2"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_3"/>
+            <Variable simulator="controller" name="T_zone2_3"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_4"/>
+            <Variable simulator="controller" name="T_zone2_4"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_5"/>
+            <Variable simulator="controller" name="T_zone2_5"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_6"/>
+            <Variable simulator="controller" name="T_zone2_6"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_7"/>
+            <Variable simulator="controller" name="T_zone2_7"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_8"/>
+            <Variable simulator="controller" name="T_zone2_8"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_9"/>
+            <Variable simulator="controller" name="T_zone2_9"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_10"/>
+            <Variable simulator="controller" name="T_zone2_10"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_11"/>
+            <Variable simulator="controller" name="T_zone2_11"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_12"/>
+            <Variable simulator="controller" name="T_zone2_12"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_13"/>
+            <Variable simulator="controller" name="T_zone2_13"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_14"/>
+            <Variable simulator="controller" name="T_zone2_14"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_15"/>
+            <Variable simulator="controller" name="T_zone2_15"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_16"/>
+            <Variable simulator="controller" name="T_zone2_16"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_17"/>
+            <Variable simulator="controller" name="T_zone2_17"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_18"/>
+            <Variable simulator="controller" name="T_zone2_18"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_19"/>
+            <Variable simulator="controller" name="T_zone2_19"/>
+        </VariableConnection>
+        <VariableConnection>
+            <Variable simulator="plant" name="T_zone_20"/>
+            <Variable simulator="controller" name="T_zone2_20"/>
+        </VariableConnection>
     </Connections>
 </OspSystemStructure>

@@ -12,7 +12,7 @@ from ..core.closed_loop import LoopSummary, OutputMap, input_masks
 from ..core.controller import ControllerParameters
 from ..core.deflection import DeflectionModel
 from ..core.parameters import HotShutdownProfile, PlantConditions, ShellParameters
-from ..core.sensors import SensorFaults, SensorNoise
+from ..core.sensors import SensorFaults, SensorNoise, for_hardware
 from ..core.thermal import StateLayout, ThermalModel
 from ..core.units import COOLDOWN_S
 from ..core.validation import check_range, whole_steps
@@ -127,9 +127,13 @@ def simulate_batch(
     logic = np.array([controller.accommodation,
                       controller.isolation and params.isolation_contactors])
     faults = SensorFaults.healthy(nz, runs) if sensor_faults is None else sensor_faults
-    if faults.mode.shape != (2 * nz, runs):
+    # the second elements of duplex thermocouples: read channels 2 nz .. 3 nz - 1
+    faults = for_hardware(faults, controller.duplex_thermocouples)
+    rows = (3 if controller.duplex_thermocouples else 2) * nz
+    if faults.mode.shape != (rows, runs):
         raise ValueError(f"sensor_faults has shape {faults.mode.shape}: expected "
-                         f"{(2 * nz, runs)} (the zone thermocouples, then the blankets')")
+                         f"{(rows, runs)} (the zone thermocouples, then the blankets'"
+                         + (", then the second elements'" if faults.duplex else "") + ")")
     check = check_operands(controller, nt, nz, outputs)
     sensor_s, residual_max = np.full((runs, nz), np.nan), np.zeros((runs, nz))
     # the supervisor's safe mode latched, and its last relearning of the shares [s]

@@ -74,10 +74,12 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         ob_gain, ob_c, ob_x0, n_dist, ob_mt, ob_heat, ob_gain_t, thresholds, persistence,
         jumps, flat_tol, flat_n, read_min, read_max, est_rows, open_K, tie_state, tie_zone,
         tie_share, end_cells, end_rows, end_source, check_K, learn_s, min_off, max_off,
-        settle_K, ambient_K, share_min, share_max, watch_s, noise_sigma, noise_res,
-        noise_seed, sensor_s, residual_max)``: the
-        thermocouple faults per run, the zone thermocouples then the blanket
-        thermocouples (:class:`~turbineshell.core.sensors.SensorFaults`), whether the
+        settle_K, ambient_K, share_min, share_max, watch_s, supervisor_zones, step_K,
+        proof_samples, pair_K, noise_sigma, noise_res, noise_seed, sensor_s, residual_max,
+        safe_s, relearn_s)``: the
+        thermocouple faults per run, the zone thermocouples, the blanket
+        thermocouples, then any duplex thermocouples' second elements
+        (:class:`~turbineshell.core.sensors.SensorFaults`), whether the
         controller checks its thermocouples, the observer's matrices
         (:func:`~turbineshell.core.observer.observer_design`, ``ob_gam``'s last column
         the ambient input; its last ``n_dist`` states the zones' disturbances, stepped
@@ -111,7 +113,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
          flat_n, read_min, read_max, est_rows, open_K, tie_state, tie_zone, tie_share,
          end_cells, end_rows, end_source, check_K, learn_s, min_off, max_off, settle_K,
          ambient_K, share_min, share_max, watch_s, supervisor_zones, step_K, proof_samples,
-         noise_sigma,
+         pair_K, noise_sigma,
          noise_res, noise_seed, sensor_s, residual_max, safe_s, relearn_s) = sensing
         if fingerprint < 0:  # never: the fingerprint is in the cache's key (above)
             return
@@ -145,10 +147,14 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         ymin = np.empty(n_st)
         zu, zl, du, dl = zones[0], zones[1], diffs[0], diffs[1]
         # the thermocouples: readings, what the controller uses, the observer
-        readings = np.empty(2 * nz)  # the zone thermocouples' readings, then the blankets'
-        reading, blanket = readings[:nz], readings[nz:]
+        # the zone thermocouples' readings, the blankets', any duplex second elements'
+        n_ch = s_mode.shape[1]
+        readings = np.empty(n_ch)
+        reading, blanket = readings[:nz], readings[nz:2 * nz]
+        second = np.full(nz, np.nan)  # NaN: one element a zone
+        duplex = n_ch == 3 * nz
         used = np.empty(nz)
-        frozen = np.zeros(2 * nz)  # stuck readings: zone thermocouples, then blankets
+        frozen = np.zeros(n_ch)  # stuck readings: zone thermocouples, blankets, seconds
         blanket_prev = np.empty(nz)  # the cutout's fail-safe: the blankets before,
         blanket_flat = np.zeros(nz, np.int64)  # their samples unmoved, the feedback before
         drew = np.zeros(nz, np.bool_)
@@ -181,6 +187,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
         learn_from = np.zeros(1)  # when the present learning of the shares started
         grace = np.zeros(nz, np.int64)  # released zones' samples left without a jump test
         unread = np.zeros(nz, np.int64)  # samples since each blanket last read relaxed
+        pair = np.zeros(nz, np.int64)  # each duplex thermocouple's state (sample.PAIR_*)
+        pair_count = np.zeros(nz, np.int64)
         predicted = np.empty(nz)
         base = np.empty(n)
         control_rows = np.empty(n_control)
@@ -197,7 +205,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                         proof_samples if checking else 0)
         ob_settings = (thresholds, jumps, persistence, flat_tol, flat_n, read_min, read_max,
                        check_K, learn_s, min_off, max_off, settle_K, ambient_K, share_min,
-                       share_max, watch_s, supervisor_zones, step_K, proof_samples)
+                       share_max, watch_s, supervisor_zones, step_K, proof_samples,
+                       pair_K)
         for r in range(n_runs):
             seg, last_seg = seg_ptr[r], seg_ptr[r + 1] - 1  # the run's first stretch
             next_start = seg_start[seg + 1] if seg < last_seg else n_steps + 1
@@ -242,6 +251,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
             learn_from[0] = 0.0
             grace[:] = 0
             unread[:] = 0
+            pair[:] = 0
+            pair_count[:] = 0
             votes[0] = 0
             blanket_prev[:] = np.nan
             blanket_flat[:] = 0
@@ -253,7 +264,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                         suspect, sensor_s[r], innovation, off, settled, blanket_before,
                         share_sum, share_count, mismatch, mismatch_max, blamed, flag_miss,
                         growing, safe, safe_s[r], learn_from, relearn_s[r], grace,
-                        unread)
+                        unread, pair, pair_count)
             for k in range(n_steps + 1):
                 if k == next_start:  # a fault sets in: the next stretch's plant and inputs
                     on_steps[seg] = heated
@@ -283,12 +294,13 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                         rec_t[r, k, i] = x[i]
                 if k == n_steps:
                     break
-                # the thermocouples, channel ch: zones 1..2n, then their blankets
+                # the thermocouples, channel ch: zones 1..2n, their blankets, then any
+                # duplex second elements of the zones
                 if faulty_tc:  # a stuck one freezes at its onset step's healthy reading
-                    for ch in range(2 * nz):
+                    for ch in range(n_ch):
                         if s_mode[r, ch] == 2 and s_onset[r, ch] == k:
                             z = ch % nz
-                            frozen[ch] = x[blanket0 + z] if ch >= nz else (
+                            frozen[ch] = x[blanket0 + z] if nz <= ch < 2 * nz else (
                                 x[zu + z] if z < n else x[zl + z - n])
                             if noisy:
                                 frozen[ch] = transmitted(frozen[ch], 0, -1.0,
@@ -299,8 +311,9 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                     for j in range(n):
                         tz[j] = x[zu + j]
                         tz[n + j] = x[zl + j]
-                    for ch in range(2 * nz):
-                        value = tz[ch] if ch < nz else x[blanket0 + ch - nz]
+                    for ch in range(n_ch):
+                        value = (x[blanket0 + ch - nz] if nz <= ch < 2 * nz
+                                 else tz[ch % nz])
                         if faulty_tc:
                             elapsed = (k - s_onset[r, ch]) * dt_s
                             value = thermocouple_reading(value, s_mode[r, ch], elapsed,
@@ -313,6 +326,8 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                         readings[ch] = value
                     for z in range(nz):
                         used[z] = reading[z]
+                        if duplex:
+                            second[z] = readings[2 * nz + z]
                     if checking:  # predict, test, update (ThermocoupleCheck.update)
                         if started:
                             # the temperatures' block of Phi, then the disturbances (which
@@ -340,7 +355,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                         for z in range(nz):
                             predicted[z] = prior[ob_c[z]]
                         observer_test(ob_state, reading, predicted, blanket, eff,
-                                      fault_kind[r], ob_settings, k * dt_s)
+                                      fault_kind[r], second, ob_settings, k * dt_s)
                         if blocked_ob:  # xh = prior + L e, L in blocks of OUT_BLOCK rows
                             for b in range(ob_gain_t.shape[0]):
                                 _out_product(ob_gain_t[b], innovation, gain_out[b * OUT_BLOCK:])
@@ -352,7 +367,7 @@ def _make_kernel(nz: int, n_diff: int, n_st: int, n_temperatures: int, n_control
                                 for z in range(nz):
                                     acc += ob_gain[i, z] * innovation[z]
                                 xh[i] = acc
-                        substitute((used,), reading, xh, suspect, ob_c)
+                        substitute((used,), previous, xh, suspect, ob_c)
                     if measuring:  # the end-cell thermocouples read the plant
                         for e in range(4):
                             t_end[e] = x[end_cells[e]]
@@ -459,7 +474,7 @@ def _compiled(function):
 _helpers: dict = {}
 # callees first
 for _name in ("_can_move", "_allocation_gradient", "_allocation_squares", "_step",
-              "_stepped", "_all_in", "relearn"):
+              "_stepped", "_all_in", "relearn", "_pair"):
     _helpers[_name] = _compiled(getattr(sample, _name))
 #: The controller's sample and its thermocouple test, the very functions the controller
 #: FMU and the in-process loop run (:mod:`turbineshell.core.sample`).

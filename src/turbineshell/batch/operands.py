@@ -91,7 +91,7 @@ def check_operands(controller: ControllerParameters, nt: int, nz: int,
             int(cp.check_flatline_samples), float(cp.reading_min_K),
             float(cp.reading_max_K), est_rows, TC_OPEN_READING_K, tie_state, tie_zone,
             tie_share, np.asarray(lay.end_cells, np.int64), end_rows,
-            int(cp.end_cell_source), *_blanket_check(cp))
+            int(cp.end_cell_source), *_blanket_check(cp), float(cp.pair_K))
 
 
 def _blanket_check(cp: ControllerParameters) -> tuple:

@@ -40,7 +40,7 @@ from .controller import MODE_FULL, MODE_OFF, CascadedController, ControllerParam
 from .deflection import DeflectionModel
 from .parameters import HotShutdownProfile, PlantConditions, ShellParameters
 from .results import LoopSummary, Trajectory
-from .sensors import SensorFaults, SensorNoise, Thermocouples
+from .sensors import SensorFaults, SensorNoise, Thermocouples, for_hardware
 from .thermal import ThermalModel
 from .units import COOLDOWN_S
 from .validation import check_int_range, check_range, first_step_at, whole_steps
@@ -191,12 +191,15 @@ def simulate(
     measuring_ends = controller.end_cell_thermocouples  # the end cells' thermocouples
     thermocouples = None
     noisy = noise is not None and noise.on
-    if (sensor_faults is not None and sensor_faults.any) or noisy:
+    duplex = controller.duplex_thermocouples  # two elements a zone, each read
+    if (sensor_faults is not None and sensor_faults.any) or noisy or duplex:
         if sensor_faults is None:
             sensor_faults = SensorFaults.healthy(2 * n, runs)
-        if sensor_faults.mode.shape[0] != 4 * n:
+        sensor_faults = for_hardware(sensor_faults, duplex)
+        if sensor_faults.mode.shape[0] != (6 if duplex else 4) * n:
             raise ValueError(f"sensor_faults has {sensor_faults.mode.shape[0]} thermocouples: "
-                             f"expected {4 * n}, the zones' then the blankets'")
+                             f"expected {(6 if duplex else 4) * n}, the zones' then the "
+                             "blankets'" + (" then the second elements'" if duplex else ""))
         if noisy and len(noise.seeds) not in (1, runs):
             raise ValueError(f"noise has {len(noise.seeds)} seeds: one, or one per run "
                              f"({runs})")
@@ -219,8 +222,8 @@ def simulate(
         sample = k < n_steps and k % sample_every == 0
         zone = plant.zone
         y_true, control = outputs.evaluate(plant, with_correction=sample and full)
-        reading, blanket = ((zone, plant.blankets) if thermocouples is None
-                            else thermocouples.read_zones(zone, plant.blankets, k))
+        reading, blanket, second = ((zone, plant.blankets, None) if thermocouples is None
+                                    else thermocouples.read_all(zone, plant.blankets, k))
         if thermocouples is not None and sample and full:
             control = control + outputs.reading_rows @ (reading - zone)
         stats.update(y_true, plant.blankets)
@@ -238,7 +241,7 @@ def simulate(
             cmd = ctrl.execute(reading, y_before, drawing=effective,
                                t_blanket_K=blanket,
                                t_end_K=plant.end_cells if measuring_ends else None,
-                               time_s=k * dt_s)
+                               time_s=k * dt_s, t_zone2_K=second)
             if isolating:
                 isolated = ctrl.isolate
         elif sample:
@@ -249,7 +252,7 @@ def simulate(
                                integral_rate_K_per_s=rate if controller.has_integral else None,
                                drawing=effective, t_blanket_K=blanket,
                                t_end_K=plant.end_cells if measuring_ends else None,
-                               time_s=k * dt_s)
+                               time_s=k * dt_s, t_zone2_K=second)
             if isolating:
                 isolated = ctrl.isolate
         if jacobi:  # the plant steps on the last step's outputs; the estimator on t_k
@@ -281,6 +284,7 @@ def simulate(
     summary.sensor_time_s = ctrl.sensor_detection_time_s.copy()
     summary.safe_time_s = ctrl.safe_time_s[0].copy()
     summary.relearnt_time_s = ctrl.relearnt_time_s[0].copy()
+    summary.element_out = ctrl.element_out.copy()
     if ctrl.check is not None:
         summary.residual_max_K = ctrl.check.residual_max_K.copy()
         summary.jump_max_K = ctrl.check.jump_max_K.copy()
@@ -289,7 +293,8 @@ def simulate(
     if record_every:
         trajectory = Trajectory(**rec, sensor_time_s=ctrl.sensor_detection_time_s.copy(),
                                 safe_time_s=ctrl.safe_time_s[0].copy(),
-                                relearnt_time_s=ctrl.relearnt_time_s[0].copy())
+                                relearnt_time_s=ctrl.relearnt_time_s[0].copy(),
+                                element_out=ctrl.element_out.copy())
     return summary, trajectory
 
 

@@ -254,6 +254,10 @@ class ThermocoupleCheck:
     blanket_check : tuple, optional
         The relaxed-blanket test's settings, ``ControllerParameters.blanket_check``'s
         tuple (default :data:`BLANKET_CHECK_OFF`: off).
+    pair_K : float, default 1000
+        Duplex thermocouples: the most their two elements differ while both are
+        healthy [K] (``ControllerParameters.pair_K``; read only where :meth:`update`
+        gets the second elements).
 
     Attributes
     ----------
@@ -278,6 +282,9 @@ class ThermocoupleCheck:
     blanket_blamed : ndarray of bool, shape (2 n, n_runs)
         Zones whose blanket thermocouple the relaxed-blanket test blames (latched: its
         learnt share implausible, or a mismatch that did not grow after its flag).
+    pair : ndarray of int, shape (2 n, n_runs)
+        Each duplex thermocouple's state (``sample.PAIR_*``: agreeing, apart, element
+        a out, element b out; 0 without duplex thermocouples).
     off_samples, settled, blanket_before_K, share_sum, share_count, mismatch : ndarray
         The relaxed-blanket test's states (:func:`~turbineshell.core.sample.observer_test`).
     """
@@ -289,20 +296,20 @@ class ThermocoupleCheck:
                     "off_samples", "settled", "blanket_before_K", "share_sum", "share_count",
                     "mismatch", "mismatch_max_K", "blanket_blamed", "flag_mismatch_K",
                     "mismatch_growing", "safe_mode", "safe_time_s", "learn_from_s",
-                    "relearnt_time_s", "jump_grace", "blanket_unread", "_started",
-                    "_last_time_s")
+                    "relearnt_time_s", "jump_grace", "blanket_unread", "pair", "pair_count",
+                    "_started", "_last_time_s")
     #: The relaxed-blanket test switched off (and no supervisor).
     BLANKET_CHECK_OFF = (1000.0, 0.0, 1, 1, (0.0, 0.0), 298.15, -1.0, 1.0, 0.0, 0, 0.0, 0)
 
     def __init__(self, design: ObserverDesign, thresholds_K, persistence: int,
                  reading_min_K: float, reading_max_K: float, n_runs: int = 1,
                  flatline_K: float = 0.0, flatline_samples: int = 10, jumps_K=1000.0,
-                 sample_period_s: float = 60.0, blanket_check=None):
+                 sample_period_s: float = 60.0, blanket_check=None, pair_K: float = 1000.0):
         self.design = design
         self.sample_period_s = sample_period_s
         m = len(design.c)
         self.retune(thresholds_K, persistence, reading_min_K, reading_max_K, flatline_K,
-                    flatline_samples, jumps_K, blanket_check)
+                    flatline_samples, jumps_K, blanket_check, pair_K)
         self.estimate_K = np.repeat(design.initial[:, None], n_runs, axis=1)
         self.residual_K = np.zeros((m, n_runs))
         self.residual_max_K = np.zeros((m, n_runs))
@@ -338,6 +345,9 @@ class ThermocoupleCheck:
         self.jump_grace = np.zeros((m, n_runs), np.int64)
         #: samples since each zone's blanket last read relaxed (the proof test's clock)
         self.blanket_unread = np.zeros((m, n_runs), np.int64)
+        #: each duplex thermocouple's state (PAIR_*) and its samples apart or told
+        self.pair = np.zeros((m, n_runs), np.int64)
+        self.pair_count = np.zeros((m, n_runs), np.int64)
         self._started = False
         self._last_time_s = np.nan
         self._gamma_heat = np.ascontiguousarray(design.gamma[:, :m])
@@ -352,17 +362,19 @@ class ThermocoupleCheck:
 
     def retune(self, thresholds_K, persistence: int, reading_min_K: float,
                reading_max_K: float, flatline_K: float = 0.0,
-               flatline_samples: int = 10, jumps_K=1000.0, blanket_check=None) -> None:
-        """New thresholds [K], persistence, plausible range [K], flatline, jump and
-        relaxed-blanket tests; the estimate, the shares learnt and the latched flags are
-        kept.
+               flatline_samples: int = 10, jumps_K=1000.0, blanket_check=None,
+               pair_K: float = 1000.0) -> None:
+        """New thresholds [K], persistence, plausible range [K], flatline, jump,
+        relaxed-blanket and duplex tests; the estimate, the shares learnt and the latched
+        flags are kept.
 
         Parameters
         ----------
         thresholds_K, persistence, reading_min_K, reading_max_K, flatline_K, \
-flatline_samples, jumps_K, blanket_check
+flatline_samples, jumps_K, blanket_check, pair_K
             As for the constructor.
         """
+        self.pair_K = float(pair_K)
         m = len(self.design.c)
         self.thresholds_K = np.broadcast_to(np.asarray(thresholds_K, float), (m,))[:, None]
         self.jumps_K = np.broadcast_to(np.asarray(jumps_K, float), (m,))[:, None]
@@ -399,7 +411,8 @@ flatline_samples, jumps_K, blanket_check
 
     def update(self, readings_K: np.ndarray, drawing: np.ndarray, time_s: float,
                blanket_K: np.ndarray | None = None,
-               fault_kind: np.ndarray | None = None) -> np.ndarray:
+               fault_kind: np.ndarray | None = None,
+               second_K: np.ndarray | None = None) -> np.ndarray:
         """One sample: predict, test, update; return the readings with every suspect
         thermocouple (flagged, or over its threshold at this sample) replaced by the
         observer's estimate [K], shape ``(2 n, n_runs)``.
@@ -417,6 +430,9 @@ flatline_samples, jumps_K, blanket_check
         fault_kind : ndarray of int, shape (2 n, n_runs), optional
             The controller's latched faults (``FAULT_*``; none: no fault): a zone whose
             blanket thermocouple is latched implausible takes no relaxed test.
+        second_K : ndarray, shape (2 n, n_runs), optional
+            Duplex thermocouples: the second elements' readings [K] (``readings_K`` the
+            first's); none: single elements.
         """
         d = self.design
         if self._started:
@@ -444,20 +460,23 @@ flatline_samples, jumps_K, blanket_check
                   self.mismatch_max_K, self.blanket_blamed, self.flag_mismatch_K,
                   self.mismatch_growing, self.safe_mode, self.safe_time_s,
                   self.learn_from_s, self.relearnt_time_s, self.jump_grace,
-                  self.blanket_unread)
+                  self.blanket_unread, self.pair, self.pair_count)
         settings = (self.thresholds_K[:, 0].tolist(), self.jumps_K[:, 0].tolist(),
                     self.persistence, self.flatline_K, self.flatline_samples,
-                    self.reading_min_K, self.reading_max_K, *self.blanket_check)
+                    self.reading_min_K, self.reading_max_K, *self.blanket_check,
+                    self.pair_K)
         blanket = (np.full_like(readings_K, np.nan) if blanket_K is None
                    else np.broadcast_to(np.asarray(blanket_K, float), readings_K.shape))
         feedback = np.broadcast_to(np.asarray(drawing, bool), readings_K.shape)
         kind = (np.zeros(readings_K.shape, np.int8) if fault_kind is None
                 else np.broadcast_to(np.asarray(fault_kind), readings_K.shape))
-        run_by_run(observer_test, states, (readings_K, prior[d.c], blanket, feedback, kind),
-                   settings, time_s)
+        second = (np.full_like(readings_K, np.nan) if second_K is None
+                  else np.broadcast_to(np.asarray(second_K, float), readings_K.shape))
+        run_by_run(observer_test, states, (readings_K, prior[d.c], blanket, feedback, kind,
+                                           second), settings, time_s)
         self.estimate_K = prior + d.gain @ innovation
         used = np.empty_like(readings_K)
-        run_by_run(substitute, (used,), (readings_K, self.estimate_K, self.suspect),
+        run_by_run(substitute, (used,), (self.previous_K, self.estimate_K, self.suspect),
                    d.c.tolist())
         return used
 

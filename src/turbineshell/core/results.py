@@ -66,6 +66,9 @@ class Trajectory:
         When the supervisor last latched its safe mode [s], NaN where never.
     relearnt_time_s : ndarray, shape (n_runs,), optional
         When it last had the relaxed shares learnt anew [s], NaN where never.
+    element_out : ndarray of int, shape (2 n, n_runs), optional
+        The element of each zone's duplex thermocouple told faulty and out at the end: 1
+        the first, 2 the second, 0 none.
     """
 
     time_s: np.ndarray
@@ -89,6 +92,7 @@ class Trajectory:
     sensor_time_s: np.ndarray | None = None
     safe_time_s: np.ndarray | None = None
     relearnt_time_s: np.ndarray | None = None
+    element_out: np.ndarray | None = None
 
     @property
     def zone_K(self) -> np.ndarray:
@@ -138,6 +142,10 @@ class LoopSummary:
     relearnt_time_s : ndarray
         When the supervisor last had the relaxed blankets' shares learnt anew,
         ``(n_runs,)`` [s] (NaN: never).
+    element_out : ndarray
+        The element of each zone's duplex thermocouple told faulty and out at the end,
+        ``(n_zones, n_runs)``: 1 the first, 2 the second, 0 none (the in-process loop and
+        the FMU master; None from the batch engine).
     """
 
     mid_max_m: np.ndarray
@@ -163,6 +171,8 @@ class LoopSummary:
     safe_time_s: np.ndarray = field(default=None, repr=False)
     #: (n_runs,) when it last had the relaxed shares learnt anew [s] (NaN: never)
     relearnt_time_s: np.ndarray = field(default=None, repr=False)
+    #: (2 n, n_runs) the duplex element out: 1 first, 2 second, 0 none (None: not tracked)
+    element_out: np.ndarray = field(default=None, repr=False)
 
     def peak_to_peak(self, normaliser_m: float) -> np.ndarray:
         """Mid-span peak-to-peak deflection as a fraction of ``normaliser_m``.
@@ -229,6 +239,7 @@ def summary_of(trajectory: Trajectory, controller: ControllerParameters | None =
         np.where(trajectory.sensor_time_s >= 0, trajectory.sensor_time_s, np.nan),
         safe_time_s=trajectory.safe_time_s,
         relearnt_time_s=trajectory.relearnt_time_s,
+        element_out=trajectory.element_out,
     )
 
 

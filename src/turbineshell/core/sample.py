@@ -57,6 +57,14 @@ from .rules import (
 #: (or relay stuck open), relay stuck closed, blanket thermocouple implausible (the
 #: cutout's fail-safe: the heater held off, ``rules.blanket_implausible``).
 FAULT_NONE, FAULT_FAILED, FAULT_STUCK, FAULT_BLANKET = 0, 1, 2, 3
+#: A zone's duplex thermocouple (``ControllerParameters.duplex_thermocouples``): its two
+#: elements agree (the zone reads their mean), are apart (the zone flagged until the
+#: observer tells the faulty element), or element a (the ``T_zone`` input) or b
+#: (``T_zone2``) is out and the other reads alone (:func:`observer_test`).
+PAIR_AGREE, PAIR_APART, PAIR_A_OUT, PAIR_B_OUT = 0, 1, 2, 3
+#: How many times the nearer element's miss of the observer's prediction the farther's
+#: must be for the observer to tell it the faulty one (and by more than ``pair_K``).
+PAIR_TOLD_RATIO = 3.0
 #: Samples a zone whose relaxed-blanket flag the supervisor released takes no jump test:
 #: measured again, its residual falls from what the estimate drifted off while it was out
 #: (after a half's insulation lost at 50 h, jumps of 3.4-3.6 K against 0.8 K flagged two
@@ -419,7 +427,8 @@ def _can_move(j, n, direction, kind, tc_flagged, refs, used_K, ref_max_K, half_b
     return False
 
 
-def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, settings, time_s):
+def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, second_K, settings,
+                  time_s):
     """The thermocouple check's test of one sample of one run, its states updated in
     place: each zone's residual against the observer's prediction, its counts, the
     latched flag (``rules.sensor_flag``) and whether it is suspect (flagged, or over
@@ -454,6 +463,16 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
     (``rules.relaxed_element``): the observer measures the element again, and unlearns
     the disturbance it learnt while it followed a drift.
 
+    A duplex thermocouple (``second_K`` read, not NaN) has two elements in one sheath
+    (:func:`_pair`): while they agree within ``pair_K`` the zone reads their mean; when
+    they stay apart for ``persistence`` samples the zone is flagged as for any fault (out
+    of the allocation and of the observer's measurements, its relaxed blanket standing
+    in), and the observer, run without it, arbitrates: once one element misses the
+    prediction by more than ``pair_K`` and :data:`PAIR_TOLD_RATIO` times the other's miss,
+    for ``persistence`` samples, it is out, the flag is released (the first
+    detection time kept) and the zone reads the one element left, tested from then on
+    as a single thermocouple. Neither element's samples apart take the single tests.
+
     The proof test: each zone counts the samples its heater drew since its blanket last
     read relaxed (``rules.proof_unread``); at ``proof_samples`` the controller holds it off
     (``rules.proof_due``) until the blanket relaxes and this test reads it, or the
@@ -483,7 +502,7 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
         ``(residual, residual_max, jump_max, over, flat, previous, flagged, suspect,
         detected_s, innovation, off, settled, blanket_before, share_sum, share_count,
         mismatch, mismatch_max, blamed, flag_miss, growing, common, common_s, learn_from,
-        relearnt_s, grace, unread)``, updated:
+        relearnt_s, grace, unread, pair, pair_count)``, updated:
         the residual [K] (of the sample before in, of this one out), its largest magnitude
         so far [K], the largest change of the residual between samples so far [K], the
         samples running over
@@ -504,9 +523,13 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
         (``(1,)``, NaN: never); per zone the samples left without a jump test since the
         supervisor released it (int, :func:`relearn`) and the samples its heater drew
         since its blanket last read relaxed (int, ``rules.proof_unread``: the
-        controller's proof test).
+        controller's proof test); the state of its duplex thermocouple (int,
+        ``PAIR_*``) and the samples running its elements have stood apart, or the
+        observer has told the faulty one (int).
+        The ``previous`` readings out are the zone readings the tests took (a duplex
+        thermocouple's mean or the element read): :func:`substitute` passes them on.
     reading_K : ndarray, shape (2 n,)
-        The zone thermocouples' readings [K].
+        The zone thermocouples' readings [K] (a duplex thermocouple's element a).
     predicted_K : ndarray, shape (2 n,)
         The observer's prediction at the thermocouples [K].
     blanket_K : ndarray, shape (2 n,)
@@ -516,13 +539,16 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
     kind : ndarray of int, shape (2 n,)
         The controller's latched faults (``FAULT_*``): a zone whose blanket
         thermocouple is latched implausible (``FAULT_BLANKET``) takes no relaxed test.
+    second_K : ndarray, shape (2 n,)
+        The duplex thermocouples' element b [K] (NaN: a single element).
     settings : tuple
         ``(thresholds_K, jumps_K, persistence, flatline_K, flatline_samples,
         reading_min_K, reading_max_K, check_K, learn_s, min_off_samples,
         max_off_samples, settle_K, ambient_K, share_min, share_max, watch_s,
-        supervisor_zones, step_K, proof_samples)``
-        (:class:`~turbineshell.core.observer.ThermocoupleCheck`; the last twelve
-        ``ControllerParameters.blanket_check``).
+        supervisor_zones, step_K, proof_samples, pair_K)``
+        (:class:`~turbineshell.core.observer.ThermocoupleCheck`; ``check_K`` to
+        ``proof_samples`` ``ControllerParameters.blanket_check``, ``pair_K`` [K] its
+        ``pair_K``).
     time_s : float
         Time of the sample [s], recorded when a thermocouple is flagged; the relaxed
         shares are learnt while it is at most ``learn_s`` past ``learn_from``.
@@ -535,11 +561,11 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
     residual, residual_max, jump_max, over, flat, previous, flagged, suspect, detected_s, \
         innovation, off, settled, blanket_before, share_sum, share_count, mismatch, \
         mismatch_max, blamed, flag_miss, growing, common, common_s, learn_from, \
-        relearnt_s, grace, unread = state
+        relearnt_s, grace, unread, pair, pair_count = state
     thresholds_K, jumps_K, persistence, flatline_K, flatline_samples, reading_min_K, \
         reading_max_K, check_K, learn_s, min_off_samples, max_off_samples, settle_K, \
         ambient_K, share_min, share_max, watch_s, supervisor_zones, step_K, \
-        proof_samples = settings
+        proof_samples, pair_K = settings
     any_suspect = False
     # proof tests only while no zone is out but for a step the supervisor weighs and
     # blankets held off (a half's lost insulation latches several at once): with a
@@ -549,7 +575,11 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
         _all_in(flagged, flag_miss, blamed, kind, step_K)
     n = len(reading_K) // 2
     for z in range(len(reading_K)):
-        reading = reading_K[z]
+        reading, apart = reading_K[z], False
+        if second_K[z] == second_K[z]:  # a duplex thermocouple: which element to read
+            reading, apart = _pair(z, reading_K[z], second_K[z], predicted_K[z], pair,
+                                   pair_count, (flagged, over, flat, grace), pair_K,
+                                   persistence)
         e = reading - predicted_K[z]
         residual_max[z] = max(residual_max[z], abs(e))
         jump_max[z] = max(jump_max[z], abs(e - residual[z]))
@@ -565,6 +595,8 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
         grace[z] = max(grace[z] - 1, 0)
         flag = sensor_flag(flagged[z], over[z], persistence, e, residual[z], jump_K,
                            flat[z], flatline_samples, reading, reading_min_K, reading_max_K)
+        if apart:  # no single test of elements apart: the pair's own flag, or none yet
+            flag = flagged[z] or pair[z] == PAIR_APART
         off[z] = 0 if drawing[z] else off[z] + 1
         settled[z] = blanket_settled(settled[z], off[z], moved, min_off_samples, settle_K)
         blanket_before[z] = blanket_K[z]
@@ -600,10 +632,10 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
                     if flag:
                         flag_miss[z] = miss
         residual[z] = e
-        if flag and not flagged[z]:
+        if flag and not flagged[z] and detected_s[z] != detected_s[z]:  # the first
             detected_s[z] = time_s
         flagged[z] = flag
-        doubt = flag or over[z] > 0 or flat[z] > 0
+        doubt = flag or over[z] > 0 or flat[z] > 0 or apart
         suspect[z] = doubt
         innovation[z] = 0.0 if doubt else e
         # the blanket reads in its place where the zone thermocouple is the faulty one: a
@@ -628,6 +660,42 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, setti
         relearn((flagged, flag_miss, growing, blamed, detected_s, share_sum, share_count,
                  mismatch, learn_from, grace), time_s)
     return any_suspect
+
+
+def _pair(z, a_K, b_K, predicted_K, pair, count, tests, pair_K, persistence):
+    """Zone ``z``'s duplex thermocouple at one sample (:func:`observer_test`): which
+    reading the zone takes [K], and whether its elements stand apart (no single test
+    this sample). ``pair`` and ``count`` are updated; ``tests`` are the single tests'
+    ``(flagged, over, flat, grace)``, reset where an element goes out (its zone read
+    anew, no jump test for :data:`RELEASE_GRACE_SAMPLES`)."""
+    if pair[z] == PAIR_A_OUT:
+        return b_K, False
+    if pair[z] == PAIR_B_OUT:
+        return a_K, False
+    flagged, over, flat, grace = tests
+    miss_a, miss_b = abs(a_K - predicted_K), abs(b_K - predicted_K)
+    nearer = a_K if miss_a <= miss_b else b_K
+    if pair[z] == PAIR_AGREE:
+        # a zone already flagged by a single test is out: its pair is not weighed
+        if abs(a_K - b_K) <= pair_K or flagged[z]:
+            count[z] = 0
+            return (0.5 * (a_K + b_K) if abs(a_K - b_K) <= pair_K else nearer), False
+        count[z] += 1
+        if count[z] >= persistence:
+            pair[z], count[z] = PAIR_APART, 0
+        return nearer, True
+    # apart: the observer, without this zone's readings since (its relaxed blanket
+    # standing in), tells the faulty one: the farther from its prediction by more than
+    # the pair's tolerance and PAIR_TOLD_RATIO times the nearer's miss (the observer's
+    # own error, which adds to both)
+    far, near = max(miss_a, miss_b), min(miss_a, miss_b)
+    told = far - near > pair_K and far > PAIR_TOLD_RATIO * near
+    count[z] = count[z] + 1 if told else 0
+    if count[z] < persistence:
+        return nearer, True
+    pair[z], count[z] = (PAIR_A_OUT if miss_a > miss_b else PAIR_B_OUT), 0
+    flagged[z], over[z], flat[z], grace[z] = False, 0, 0, RELEASE_GRACE_SAMPLES
+    return (b_K if miss_a > miss_b else a_K), False
 
 
 def relearn(state, time_s):
@@ -702,7 +770,8 @@ def substitute(state, reading_K, estimate_K, suspect, sensor_state):
     state : tuple of ndarray
         ``(used,)``, out: the readings used [K], shape ``(2 n,)``.
     reading_K : ndarray, shape (2 n,)
-        The readings [K].
+        The zone readings the tests took [K] (:func:`observer_test`'s ``previous``: a
+        single element's reading, a duplex thermocouple's mean or the element read).
     estimate_K : ndarray, shape (n_states,)
         The observer's posterior state estimate [K].
     suspect : ndarray of bool, shape (2 n,)

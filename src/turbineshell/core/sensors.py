@@ -6,7 +6,9 @@ thermocouple on the shell (read by the controller's relays and observer and by t
 deflection estimator) and the blanket thermocouple (read by the controller's
 over-temperature cutout, its relaxed-blanket test and its count of the heat held in
 the blanket). A batch's faults hold one row per thermocouple: zones 1..2n, then the
-blankets of zones 1..2n. Modes, per thermocouple and run:
+blankets of zones 1..2n; with duplex thermocouples (``duplex``) a third block, the
+second elements of the zones' duplex thermocouples (the first elements are the zone
+thermocouples' rows). Modes, per thermocouple and run:
 
 ======  ==========  ==============================================================
  code    kind        reading from the onset step on
@@ -60,31 +62,40 @@ class SensorFaults:
 
     Parameters
     ----------
-    mode : ndarray of int, shape (4 n, n_runs)
+    mode : ndarray of int, shape (4 n, n_runs) or (6 n, n_runs)
         ``TC_HEALTHY``, ``TC_OPEN``, ``TC_STUCK`` or ``TC_OFFSET``: rows ``0 .. 2 n - 1``
-        the zone thermocouples of zones 1..2n, rows ``2 n .. 4 n - 1`` their blankets'.
-    onset_step : ndarray of int, shape (4 n, n_runs)
+        the zone thermocouples of zones 1..2n (a duplex thermocouple's first element),
+        rows ``2 n .. 4 n - 1`` their blankets', with ``duplex`` rows ``4 n .. 6 n - 1``
+        the duplex thermocouples' second elements.
+    onset_step : ndarray of int, shape as ``mode``
         First communication step of the fault (>= 0).
-    bias_K : ndarray, shape (4 n, n_runs)
+    bias_K : ndarray, shape as ``mode``
         Offset at the onset [K] (``TC_OFFSET``).
-    drift_K_per_s : ndarray, shape (4 n, n_runs)
+    drift_K_per_s : ndarray, shape as ``mode``
         Growth of the offset [K/s] (``TC_OFFSET``).
+    duplex : bool, default False
+        Whether the rows hold the second elements too.
     """
 
     mode: np.ndarray
     onset_step: np.ndarray
     bias_K: np.ndarray
     drift_K_per_s: np.ndarray
+    duplex: bool = False
 
     def __post_init__(self):
         shape = np.shape(self.mode)
+        blocks = 3 if self.duplex else 2
         for name in ("mode", "onset_step", "bias_K", "drift_K_per_s"):
             value = np.asarray(getattr(self, name), int if name in ("mode", "onset_step")
                                else float)
-            if value.shape != shape or value.ndim != 2 or shape[0] % 2:
-                raise ValueError(f"{name} has shape {value.shape}: expected {shape}, "
-                                 "(4 n, n_runs): the zone thermocouples, then the blankets'")
+            if value.shape != shape or value.ndim != 2 or shape[0] % blocks:
+                raise ValueError(
+                    f"{name} has shape {value.shape}: expected {shape}, ({2 * blocks} n, "
+                    "n_runs): the zone thermocouples, the blankets'"
+                    + (", the second elements'" if self.duplex else ""))
             object.__setattr__(self, name, value)
+        object.__setattr__(self, "duplex", bool(self.duplex))
         bad = ~np.isin(self.mode, list(TC_MODE_NAMES) + [TC_HEALTHY])
         if bad.any():
             raise ValueError(f"mode = {int(self.mode[bad][0])} is not a thermocouple mode: valid "
@@ -97,17 +108,20 @@ class SensorFaults:
                     DRIFT_RANGE_K_PER_S[1])
 
     @classmethod
-    def healthy(cls, n_zones: int, n_runs: int = 1) -> SensorFaults:
-        """No thermocouple fault (``2 n_zones`` thermocouples: the zones', the blankets').
+    def healthy(cls, n_zones: int, n_runs: int = 1, duplex: bool = False) -> SensorFaults:
+        """No thermocouple fault (``2 n_zones`` thermocouples: the zones', the blankets';
+        ``3 n_zones`` with ``duplex``).
 
         Parameters
         ----------
         n_zones : int
             Zones of both halves, ``2 n``.
         n_runs : int, default 1
+        duplex : bool, default False
+            With the duplex thermocouples' second elements.
         """
-        zeros = np.zeros((2 * n_zones, n_runs))
-        return cls(zeros.astype(int), zeros.astype(int), zeros, zeros)
+        zeros = np.zeros(((3 if duplex else 2) * n_zones, n_runs))
+        return cls(zeros.astype(int), zeros.astype(int), zeros, zeros, duplex)
 
     def columns(self, runs) -> SensorFaults:
         """The faults of the runs ``runs``.
@@ -118,7 +132,19 @@ class SensorFaults:
             Columns to take.
         """
         return SensorFaults(self.mode[:, runs], self.onset_step[:, runs], self.bias_K[:, runs],
-                            self.drift_K_per_s[:, runs])
+                            self.drift_K_per_s[:, runs], self.duplex)
+
+    def with_second_elements(self) -> SensorFaults:
+        """These faults with the duplex thermocouples' second elements (healthy where
+        they have none)."""
+        if self.duplex:
+            return self
+        n_runs = self.mode.shape[1]
+        healthy = SensorFaults.healthy(self.n_zones, n_runs)
+        return SensorFaults(*(np.concatenate([a, b[: self.n_zones]]) for a, b in zip(
+            (self.mode, self.onset_step, self.bias_K, self.drift_K_per_s),
+            (healthy.mode, healthy.onset_step, healthy.bias_K, healthy.drift_K_per_s),
+            strict=True)), duplex=True)
 
     @property
     def any(self) -> bool:
@@ -127,8 +153,9 @@ class SensorFaults:
 
     @property
     def n_zones(self) -> int:
-        """Zones of both halves, ``2 n`` (half the thermocouples)."""
-        return self.mode.shape[0] // 2
+        """Zones of both halves, ``2 n`` (half the thermocouples, a third with
+        ``duplex``)."""
+        return self.mode.shape[0] // (3 if self.duplex else 2)
 
     @property
     def zone_mode(self) -> np.ndarray:
@@ -138,7 +165,13 @@ class SensorFaults:
     @property
     def blanket_mode(self) -> np.ndarray:
         """The blanket thermocouples' modes, ``(2 n, n_runs)``."""
-        return self.mode[self.n_zones:]
+        return self.mode[self.n_zones: 2 * self.n_zones]
+
+    @property
+    def second_mode(self) -> np.ndarray:
+        """The duplex thermocouples' second elements' modes, ``(2 n, n_runs)`` (none
+        without ``duplex``: ``(0, n_runs)``)."""
+        return self.mode[2 * self.n_zones:]
 
 
 @dataclass(frozen=True)
@@ -214,8 +247,9 @@ class Thermocouples:
 
         Parameters
         ----------
-        true_K : ndarray, shape (4 n, n_runs)
-            The zone temperatures, then the blankets' [K] (:meth:`read_zones`).
+        true_K : ndarray, shape (4 n, n_runs) or (6 n, n_runs)
+            The zone temperatures, then the blankets' (and with duplex thermocouples the
+            zones' again, for their second elements) [K] (:meth:`read_all`).
         k : int
             Communication step.
         """
@@ -237,8 +271,11 @@ class Thermocouples:
         return rules.transmitted(signal_K, mode, elapsed_s, draw, self.noise.sigma_K,
                                  self.noise.resolution_K)
 
-    def read_zones(self, zone_K: np.ndarray, blanket_K: np.ndarray, k: int):
-        """``(zone readings, blanket readings)`` at step ``k`` [K], each ``(2 n, n_runs)``.
+    def read_all(self, zone_K: np.ndarray, blanket_K: np.ndarray, k: int):
+        """``(zone readings, blanket readings, second elements' readings)`` at step ``k``
+        [K], each ``(2 n, n_runs)``; the third None without duplex thermocouples (whose
+        two elements read the zone's one temperature, each through its own faults and
+        transmitter).
 
         Parameters
         ----------
@@ -247,8 +284,34 @@ class Thermocouples:
         k : int
             Communication step.
         """
-        both = self.read(np.concatenate([zone_K, blanket_K]), k)
-        return both[: len(zone_K)], both[len(zone_K):]
+        temperatures = [zone_K, blanket_K] + ([zone_K] if self.faults.duplex else [])
+        read = self.read(np.concatenate(temperatures), k)
+        m = len(zone_K)
+        return read[:m], read[m:2 * m], (read[2 * m:] if self.faults.duplex else None)
 
 
-__all__ = ["SensorFaults", "SensorNoise", "TC_OPEN_READING_K", "Thermocouples"]
+def for_hardware(faults: SensorFaults, duplex: bool) -> SensorFaults:
+    """``faults`` as read by thermocouples with (``duplex``) or without duplex elements:
+    with them, the second elements' rows added where absent (healthy).
+
+    Parameters
+    ----------
+    faults : SensorFaults
+    duplex : bool
+        Whether the zones carry duplex thermocouples (``duplex_thermocouples``).
+
+    Raises
+    ------
+    ValueError
+        For a fault of a second element (``tc2_*``) without duplex thermocouples.
+    """
+    if faults.duplex and not duplex:
+        if (faults.second_mode != TC_HEALTHY).any():
+            raise ValueError("a fault of a duplex thermocouple's second element (tc2_*) "
+                             "needs duplex_thermocouples (a controller parameter)")
+        return SensorFaults(*(a[: 2 * faults.n_zones] for a in (
+            faults.mode, faults.onset_step, faults.bias_K, faults.drift_K_per_s)))
+    return faults.with_second_elements() if duplex else faults
+
+
+__all__ = ["SensorFaults", "SensorNoise", "TC_OPEN_READING_K", "Thermocouples", "for_hardware"]

@@ -119,6 +119,9 @@ class SensorOverride:
         From when [s].
     blanket : bool, default False
         The zone's blanket thermocouple, not its zone thermocouple.
+    second : bool, default False
+        The second element of the zone's duplex thermocouple (the zone thermocouple is
+        its first).
     """
 
     zone: int
@@ -127,13 +130,16 @@ class SensorOverride:
     drift_K_per_s: float = 0.0
     onset_s: float = 0.0
     blanket: bool = False
+    second: bool = False
 
     @property
     def variable(self) -> str:
         """The controller FMU input it overrides, ``T_zone_<zone>`` (the estimator's
-        input of the same thermocouple gets the same reading) or ``T_blanket_<zone>``."""
-        return name_of("controller", BLANKET_SENSOR_FIELD if self.blanket else SENSOR_FIELD,
-                       self.zone)
+        input of the same thermocouple gets the same reading), ``T_blanket_<zone>`` or
+        ``T_zone2_<zone>``."""
+        field = (BLANKET_SENSOR_FIELD if self.blanket
+                 else SECOND_SENSOR_FIELD if self.second else SENSOR_FIELD)
+        return name_of("controller", field, self.zone)
 
 
 @dataclass(frozen=True)
@@ -191,8 +197,10 @@ class Fault:
 INPUT_FIELD = "heater_cmd"
 #: The controller input (and group) a thermocouple fault changes the reading of.
 SENSOR_FIELD = "T_zone"
-#: ... and a blanket thermocouple fault.
+#: ... and a blanket thermocouple fault, and a fault of a duplex thermocouple's second
+#: element.
 BLANKET_SENSOR_FIELD = "T_blanket"
+SECOND_SENSOR_FIELD = "T_zone2"
 
 
 @dataclass(frozen=True)
@@ -302,7 +310,8 @@ class FaultKind:
             drifting = self.field.endswith("_drift")  # the factor: K/h, else a bias [K]
             bias, drift = (0.0, offset / 3600.0) if drifting else (offset, 0.0)
             return [SensorOverride(z, self.sensor_mode, bias, drift, fault.onset_s,
-                                   self.device == BLANKET_TC_DEVICE)
+                                   self.device == BLANKET_TC_DEVICE,
+                                   self.device == SECOND_TC_DEVICE)
                     for z in fault.zones]
         base = _nominal() if base is None else base
         if not self.takes_zones:
@@ -311,8 +320,19 @@ class FaultKind:
                 for z in fault.zones]
 
 
-#: The device of the blanket thermocouple kinds.
+#: The device of the blanket thermocouple kinds, and of the second element's kinds.
 BLANKET_TC_DEVICE = "blanket thermocouple"
+SECOND_TC_DEVICE = "second thermocouple element"
+
+
+def _second_element(kind: FaultKind) -> FaultKind:
+    """The ``tc2_*`` kind of a zone thermocouple kind: the same fault of the second
+    element of the zone's duplex thermocouple (``duplex_thermocouples``)."""
+    rest = kind.name.removeprefix("tc_")
+    return replace(kind, name=f"tc2_{rest}", usage=kind.usage.replace("tc_", "tc2_", 1),
+                   help=kind.help.replace("thermocouple Z", "duplex thermocouple Z's second "
+                                          "element", 1),
+                   field=f"tc2_{rest}", device=SECOND_TC_DEVICE)
 
 
 def _nominal():
@@ -365,5 +385,7 @@ FAULT_KINDS: dict[str, FaultKind] = {
                   latch=FAULT_BLANKET, sensor_mode=TC_OFFSET, device=BLANKET_TC_DEVICE),
     )
 }
+FAULT_KINDS |= {k.name: k for k in map(_second_element, [
+    FAULT_KINDS[name] for name in ("tc_open", "tc_stuck", "tc_bias", "tc_drift")])}
 #: The fault kinds that act on the thermocouples (what is read), not on the plant.
 SENSOR_KINDS = tuple(k for k, v in FAULT_KINDS.items() if v.sensor_mode is not None)

@@ -96,14 +96,17 @@ def sensor_faults(overrides, dt_s: float, n_zones: int = N_ZONES, runs: int = 1)
     """
 
 
-    faults = SensorFaults.healthy(n_zones, 1)
+    overrides = list(overrides)
+    duplex = any(ov.second for ov in overrides)  # rows for the second elements
+    faults = SensorFaults.healthy(n_zones, 1, duplex)
     mode, step = faults.mode.copy(), faults.onset_step.copy()
     bias, drift = faults.bias_K.copy(), faults.drift_K_per_s.copy()
-    for ov in overrides:  # the zone thermocouples' rows, then the blankets'
-        i = ov.zone - 1 + (n_zones if ov.blanket else 0)
+    for ov in overrides:  # the zone thermocouples' rows, the blankets', the second elements'
+        i = ov.zone - 1 + (n_zones if ov.blanket else 2 * n_zones if ov.second else 0)
         mode[i], step[i] = ov.mode, onset_step(ov.onset_s, dt_s)
         bias[i], drift[i] = ov.bias_K, ov.drift_K_per_s
-    return SensorFaults(*(np.repeat(a, runs, axis=1) for a in (mode, step, bias, drift)))
+    return SensorFaults(*(np.repeat(a, runs, axis=1) for a in (mode, step, bias, drift)),
+                        duplex=duplex)
 
 
 def plant_fmu_parameters(conditions) -> dict:
@@ -376,16 +379,19 @@ def batch_columns(schedules, bases, dt_s: float) -> BatchColumns:
         if schedule.dt_s != dt_s or schedule.n_zones != n_zones:
             raise ValueError(f"faults {' '.join(schedule.specs)!r}: a batch takes schedules "
                              f"of {n_zones} zones compiled for its step ({dt_s} s)")
-    sensors = SensorFaults.healthy(n_zones, len(schedules))
+    # rows for the duplex thermocouples' second elements if any run has a fault of one
+    duplex = any(s.sensor_faults is not None and s.sensor_faults.duplex for s in schedules)
+    sensors = SensorFaults.healthy(n_zones, len(schedules), duplex)
     arrays = [sensors.mode.copy(), sensors.onset_step.copy(), sensors.bias_K.copy(),
               sensors.drift_K_per_s.copy()]
     for i, schedule in enumerate(schedules):
         column = schedule.sensor_faults
         if column is not None:
+            column = column.with_second_elements() if duplex else column
             for a, name in zip(arrays, ("mode", "onset_step", "bias_K", "drift_K_per_s"),
                                strict=True):
                 a[:, i] = getattr(column, name)[:, 0]
     return BatchColumns(
         segments=[s.segments(b) for s, b in zip(schedules, bases, strict=True)],
-        sensor_faults=SensorFaults(*arrays),
+        sensor_faults=SensorFaults(*arrays, duplex=duplex),
         expected_latch=np.array([s.expected_latch for s in schedules]).T)

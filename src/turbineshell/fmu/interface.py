@@ -506,6 +506,9 @@ CONTROLLER = FmuPorts("CascadedShellController", [
         ("T_end", "T_end_{end}", "end", "K",
          "End-cell thermocouple of {end}, for the deflection estimate's end cells (read "
          "only with end_cell_thermocouples)", hot_shutdown_end_cells, T_RANGE_K),
+        ("T_zone2", "T_zone2_{zone}", "zone", "K",
+         "Second element of the duplex thermocouple of {zone} (T_zone its first; read only "
+         "with duplex_thermocouples)", lambda: hot_shutdown_inputs()[0], T_RANGE_K),
     ),
     *_inputs(
         "Boolean",
@@ -536,10 +539,15 @@ CONTROLLER = FmuPorts("CascadedShellController", [
     *_outputs("Boolean", ("tc_fault", "tc_fault_{zone}", "zone", "-",
                           "Latched: the thermocouple of {zone} failed the observer's residual "
                           "test or left the plausible range")),
+    *_outputs("Integer", ("tc_element_out", "tc_element_out_{zone}", "zone", "-",
+                          "The element of the duplex thermocouple of {zone} the observer "
+                          "told faulty and took out: 1 the first (T_zone), 2 the second "
+                          "(T_zone2), 0 none (one element per zone: always 0)")),
     *_outputs(
         "Real",
         ("tc_fault_time", "tc_fault_time_{zone}", "zone", "s",
-         "Time the thermocouple fault of {zone} was latched, -1 if none"),
+         "Time the thermocouple fault of {zone} was first latched, -1 if none (a duplex "
+         "thermocouple's zone keeps it after the faulty element is out)"),
         ("T_used", "T_used_{zone}", "zone", "K",
          "Temperature of {zone} the relay and the outer loop used: the reading, or the "
          "observer's estimate while the thermocouple is suspect"),
@@ -598,6 +606,11 @@ CONTROLLER = FmuPorts("CascadedShellController", [
          "The end cells carry thermocouples (inputs T_end_1..4): the deflection estimate "
          "takes their readings for the end cells, before end_cell_inference (false: "
          "unmeasured, the paper's hardware)", _NOMINAL.end_cell_thermocouples),
+        ("duplex_thermocouples", "duplex_thermocouples", None, "-",
+         "Each zone carries a duplex thermocouple (inputs T_zone and T_zone2): the zone reads "
+         "their mean while they agree, the observer arbitrates when they do not, and the "
+         "element left reads alone (acts with sensor_check; false: one element, the "
+         "paper's hardware)", _NOMINAL.duplex_thermocouples),
     ),
     *_tunable(
         "Real",

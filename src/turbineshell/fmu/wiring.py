@@ -101,6 +101,9 @@ LINKS: tuple[Link, ...] = (
     _link("plant", "T_end", "controller", "T_end",
           "end-cell thermocouples -> the deflection estimate's end cells (with the "
           "controller's end_cell_thermocouples)", END_CELLS),
+    _link("plant", "T_zone", "controller", "T_zone2",
+          "the zones' temperatures -> the second elements of duplex thermocouples (with the "
+          "controller's duplex_thermocouples; each element through its own faults)"),
 )
 
 

@@ -83,7 +83,15 @@ import numpy as np
 from .. import rules
 from ..observer import ThermocoupleCheck, observer_design
 from ..parameters import HotShutdownProfile, nominal_plant
-from ..sample import END_CELLS_MEASURED, FAULT_NONE, controller_sample, end_cells, run_by_run
+from ..sample import (
+    END_CELLS_MEASURED,
+    FAULT_NONE,
+    PAIR_A_OUT,
+    PAIR_B_OUT,
+    controller_sample,
+    end_cells,
+    run_by_run,
+)
 from ..thermal import StateLayout
 from .parameters import MODE_FULL, ControllerParameters
 from .parameters import controller_deflection as _deflection
@@ -269,7 +277,7 @@ class CascadedController:
             self.check.retune(cp.residual_threshold_K, cp.residual_persistence,
                               cp.reading_min_K, cp.reading_max_K, cp.flatline_K,
                               cp.check_flatline_samples, cp.check_jump_threshold_K,
-                              cp.blanket_check)
+                              cp.blanket_check, cp.pair_K)
 
     @property
     def out_of_allocation(self) -> np.ndarray:
@@ -282,7 +290,8 @@ class CascadedController:
                 correction_K: np.ndarray | None = None,
                 integral_rate_K_per_s: np.ndarray | None = None,
                 drawing: np.ndarray | None = None, t_blanket_K: np.ndarray | None = None,
-                t_end_K: np.ndarray | None = None, time_s: float = np.nan) -> np.ndarray:
+                t_end_K: np.ndarray | None = None, time_s: float = np.nan,
+                t_zone2_K: np.ndarray | None = None) -> np.ndarray:
         """Run one controller sample; return the heater commands (bool).
 
         Parameters
@@ -306,9 +315,16 @@ class CascadedController:
             ``end_cell_thermocouples``, read only then.
         time_s : float
             Time of this sample [s], recorded as the detection time of a new fault.
+        t_zone2_K : ndarray, shape (2 n, n_runs), optional
+            The duplex thermocouples' second elements [K] (``t_zone`` the first's);
+            needed with ``duplex_thermocouples``, read only then (and only by the
+            thermocouple check: without ``sensor_check`` the first element is read).
         """
         cp = self.cp
         t_zone = np.asarray(t_zone, float)
+        if cp.duplex_thermocouples and t_zone2_K is None:
+            raise ValueError("duplex_thermocouples needs the second elements' readings "
+                             "t_zone2_K")
         cutout = cp.blanket_cutout
         if cutout and t_blanket_K is None:
             raise ValueError("blanket_limit_K below 1e4 K needs the blanket temperatures")
@@ -323,7 +339,8 @@ class CascadedController:
         used = t_zone
         if self.check is not None:
             used = self.check.update(t_zone, self.heater_on if drawing is None else drawing,
-                                     time_s, t_blanket_K, self.fault_kind)
+                                     time_s, t_blanket_K, self.fault_kind,
+                                     t_zone2_K if cp.duplex_thermocouples else None)
         flagged = self.sensor_flagged
         blanket = t_zone if t_blanket_K is None else np.asarray(t_blanket_K, float)
         feedback = self.heater_on if drawing is None else np.asarray(drawing, bool)
@@ -437,6 +454,16 @@ class CascadedController:
         return self.check.detection_time_s
 
     @property
+    def element_out(self) -> np.ndarray:
+        """The element of each zone's duplex thermocouple told faulty and out: 1 the first
+        (``t_zone``), 2 the second (``t_zone2_K``), 0 none (int, ``(2 n, n_runs)``; 0
+        without duplex thermocouples or the check)."""
+        if self.check is None:
+            return np.zeros(self.heater_on.shape, np.int64)
+        pair = self.check.pair
+        return np.where(pair == PAIR_A_OUT, 1, np.where(pair == PAIR_B_OUT, 2, 0))
+
+    @property
     def safe_mode(self) -> np.ndarray:
         """The supervisor's latched safe mode (bool, ``(1, n_runs)``; all false without
         the check): every heater off until an explicit reset
@@ -491,7 +518,7 @@ def thermocouple_check(cp: ControllerParameters, n_runs: int = 1) -> Thermocoupl
                              cp.reading_min_K, cp.reading_max_K, n_runs, cp.flatline_K,
                              cp.check_flatline_samples, cp.check_jump_threshold_K,
                              cp.sample_period_s,
-                             cp.blanket_check)
+                             cp.blanket_check, cp.pair_K)
 
 
 def hold_reached(cp: ControllerParameters, t_zone: np.ndarray) -> np.ndarray:

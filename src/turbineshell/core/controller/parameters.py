@@ -56,6 +56,11 @@ BLANKET_RELAX_NOISY_S = 900.0
 #: sigma for both (0.82 K), a rest long enough to read was cut at the first noisy move,
 #: and drifts went unread: 2 of 100 of +0.1 K/h, 3 of 100 of +1 K/h from 100 h missed.
 SETTLE_SIGMAS = 3.0
+#: The most a duplex thermocouple's two healthy elements differ on exact readings [K]:
+#: two junctions of one sheath at one point read one temperature, and what their wires
+#: and transmitters differ by is trimmed at commissioning; 0.5 K is an assumption (the
+#: model's elements read the same temperature), not a measured tolerance.
+PAIR_K = 0.5
 #: The cutout's fail-safe (``ControllerParameters.blanket_failsafe``): a blanket whose
 #: heater has just started must rise by at least this share of a healthy blanket's rise
 #: over the sample, ``(P / G_c)(1 - exp(-T G_c / C_b))`` (83 K in 60 s; a contact
@@ -232,6 +237,13 @@ class ControllerParameters:
         the observer's estimates or their neighbours, with or without ``sensor_check``;
         it takes precedence over ``end_cell_inference`` (:attr:`end_cell_source`).
         False: the end cells are unmeasured (the paper's hardware).
+    duplex_thermocouples : bool
+        The hardware option of a duplex thermocouple in each zone: two elements in one
+        sheath at the zone's point (inputs ``T_zone`` and ``T_zone2``), each with its
+        own transmitter and faults. With ``sensor_check`` the zone reads their mean while
+        they agree within :attr:`pair_K`; apart, the zone is flagged and the observer
+        arbitrates (:func:`~turbineshell.core.sample.observer_test`); the element left
+        reads alone. False: one element per zone (the paper's hardware).
     allocation_rate_per_s : float
         Integral rate of the outer loop that takes over a latched fault [1/s].
         Once a zone has a latched heater or thermocouple fault, the outer loop descends
@@ -302,6 +314,7 @@ class ControllerParameters:
     latency_compensation: bool = False
     end_cell_inference: bool = False
     end_cell_thermocouples: bool = False
+    duplex_thermocouples: bool = False
     allocation_rate_per_s: float = 0.0
     allocation_proportional: float = 0.0
     allocation_station_weight: float = 0.0
@@ -394,7 +407,8 @@ class ControllerParameters:
                         2 * n)
         check_range("reading_max_K", self.reading_max_K, self.reading_min_K, 2000.0)
         for name in ("accommodation", "isolation", "sensor_check", "latency_compensation",
-                     "end_cell_inference", "end_cell_thermocouples"):
+                     "end_cell_inference", "end_cell_thermocouples",
+                     "duplex_thermocouples"):
             value = getattr(self, name)
             if value not in (0, 1, True, False):
                 raise ValueError(f"{name} = {value!r} must be a bool (0 or 1)")
@@ -576,6 +590,14 @@ class ControllerParameters:
         ``2 sqrt(12) sigma + q`` (the draws are bounded by ``sqrt(12)``,
         ``rules.noise_normal``; rounding moves each reading by at most ``q / 2``)."""
         return 2.0 * math.sqrt(12.0) * self.transmitter_noise_K + self.transmitter_resolution_K
+
+    @property
+    def pair_K(self) -> float:
+        """The most a duplex thermocouple's two healthy elements differ [K]:
+        :data:`PAIR_K` (their junctions' and transmitters' tolerance) plus
+        :attr:`noise_bound_K` (a difference of two readings); beyond it for
+        ``residual_persistence`` samples running the pair stands apart."""
+        return PAIR_K + self.noise_bound_K
 
     @property
     def check_jump_threshold_K(self) -> tuple[float, ...]:
