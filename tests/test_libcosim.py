@@ -75,7 +75,8 @@ def test_osp_config_wires_the_loop_like_the_master():
     """
     expected = [(c.start_element, c.start_connector, c.end_element, c.end_connector)
                 for c in closed_loop_connections()]
-    assert osp_connections() == expected and len(expected) == 134  # 4 end cells
+    # 4 end cells, 20 second elements of duplex thermocouples
+    assert osp_connections() == expected and len(expected) == 154
     assert osp_sources() == {k: v.resolve() for k, v in default_fmus().items()}
     text = OSP_CONFIG.read_text()
     assert 'source="../../build/fmus/' in text and "<BaseStepSize>60.0</BaseStepSize>" in text
