@@ -755,3 +755,34 @@ def test_the_kernel_equals_the_loop_with_duplex_thermocouples(sigma):
     np.testing.assert_allclose(kernel["mid_max_m"], loop["mid_max_m"], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(loop["tc_flagged"], [1, 1, 1, 1, 0])
     assert not loop["tc_false_alarms"].any() and not loop["tc_missed"].any()
+
+
+def test_the_duplex_campaign_key_and_option(tmp_path):
+    """``duplex_thermocouples`` in a campaign: applied to its controller, in the stored
+    definition only when true (older stores keep theirs), named in the report, a TOML
+    bool only; ``--duplex-thermocouples`` overrides the file."""
+    import json
+
+    from orchestration.campaign import report
+    from orchestration.campaign.cli import build_parser
+    from orchestration.campaign.definition import CampaignError, load_campaign
+
+    def toml(name, head):
+        path = tmp_path / name
+        path.write_text(f"[campaign]\nname = \"duplex\"\nduration_h = 1\n{head}\n"
+                        "[[row]]\nname = \"drift\"\nkind = \"tc2_drift\"\nk = 1\nfactor = 1.0\n")
+        return path
+
+    on, default = load_campaign(toml("on.toml", "duplex_thermocouples = true")), \
+        load_campaign(toml("default.toml", ""))
+    assert on.controller_parameters(PARAMS).duplex_thermocouples is True
+    assert not default.controller_parameters(PARAMS).duplex_thermocouples
+    assert '"duplex_thermocouples": true' in on.to_json()
+    assert "duplex_thermocouples" not in default.to_json()
+    assert report._controller_label(json.loads(on.to_json())) == \
+        "`robust`, isolation contactors, duplex thermocouples"
+    with pytest.raises(CampaignError, match="duplex_thermocouples = 'yes' must be a TOML bool"):
+        load_campaign(toml("bad.toml", 'duplex_thermocouples = "yes"'))
+    assert load_campaign(toml("cli.toml", ""), duplex_thermocouples=True).duplex_thermocouples
+    args = build_parser().parse_args(["run", "campaigns/sensors.toml", "--duplex-thermocouples"])
+    assert args.duplex_thermocouples is True

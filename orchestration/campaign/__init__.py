@@ -5,8 +5,10 @@
 
 A campaign is a TOML file (``campaigns/paper.toml`` is the paper's study):
 ``[campaign]`` with ``name``, ``seed``, ``draws``, ``duration_h``, ``step_s``,
-``controller``, ``isolation`` and ``end_cell_thermocouples`` (true: the controller
-reads thermocouples on the four end cells; part of the store's definition), and
+``controller``, ``isolation``, ``end_cell_thermocouples`` (true: the controller
+reads thermocouples on the four end cells; part of the store's definition),
+``duplex_thermocouples`` (a second element in each zone, the same way), ``noise_K`` and
+``resolution_K``, and
 one ``[[row]]`` per line of the paper's Table 1 (``name``, ``kind``, ``k``,
 ``factor``, ``draws``, ``paper_pct``; see :class:`turbineshell.scenarios.StudyRow`).
 
