@@ -767,22 +767,27 @@ def test_the_duplex_campaign_key_and_option(tmp_path):
     from orchestration.campaign.cli import build_parser
     from orchestration.campaign.definition import CampaignError, load_campaign
 
-    def toml(name, head):
+    def toml(name, head, kind="tc2_drift"):
         path = tmp_path / name
         path.write_text(f"[campaign]\nname = \"duplex\"\nduration_h = 1\n{head}\n"
-                        "[[row]]\nname = \"drift\"\nkind = \"tc2_drift\"\nk = 1\nfactor = 1.0\n")
+                        f"[[row]]\nname = \"drift\"\nkind = \"{kind}\"\nk = 1\n"
+                        "factor = 1.0\n")
         return path
 
-    on, default = load_campaign(toml("on.toml", "duplex_thermocouples = true")), \
-        load_campaign(toml("default.toml", ""))
+    on = load_campaign(toml("on.toml", "duplex_thermocouples = true"))
+    off = load_campaign(toml("off.toml", "duplex_thermocouples = false", "tc_drift"))
     assert on.controller_parameters(PARAMS).duplex_thermocouples is True
-    assert not default.controller_parameters(PARAMS).duplex_thermocouples
     assert '"duplex_thermocouples": true' in on.to_json()
-    assert "duplex_thermocouples" not in default.to_json()
+    assert not off.controller_parameters(PARAMS).duplex_thermocouples
+    assert "duplex_thermocouples" not in off.to_json()
     assert report._controller_label(json.loads(on.to_json())) == \
         "`robust`, isolation contactors, duplex thermocouples"
     with pytest.raises(CampaignError, match="duplex_thermocouples = 'yes' must be a TOML bool"):
         load_campaign(toml("bad.toml", 'duplex_thermocouples = "yes"'))
     assert load_campaign(toml("cli.toml", ""), duplex_thermocouples=True).duplex_thermocouples
+    # a row failing second elements without them is refused at load, naming the row
+    with pytest.raises(CampaignError, match="row 'drift' of kind tc2_drift .* needs "
+                                            "duplex_thermocouples = true"):
+        load_campaign(toml("single.toml", ""))
     args = build_parser().parse_args(["run", "campaigns/sensors.toml", "--duplex-thermocouples"])
     assert args.duplex_thermocouples is True

@@ -9,7 +9,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from turbineshell.core.sensors import NOISE_RANGE_K, RESOLUTION_RANGE_K
-from turbineshell.scenarios import INPUT_KINDS, StudyRow
+from turbineshell.scenarios import INPUT_KINDS, SECOND_ROW_KINDS, StudyRow
 
 __all__ = ["MAX_CHUNK_SIZE", "MAX_DURATION_H", "MAX_ROW_SCENARIOS", "MAX_SCENARIOS", "MAX_STEPS",
            "Campaign", "CampaignError", "Chunk", "groups", "load_campaign", "plan", "resolve"]
@@ -248,6 +248,11 @@ def load_campaign(path: Path, draws: int | None = None, seed: int | None = None,
     if not isinstance(duplex, bool):
         raise CampaignError(f"{where}: duplex_thermocouples = {duplex!r} must be a TOML "
                             "bool: true or false (unquoted)")
+    second = [r for r in parsed if r.kind in SECOND_ROW_KINDS]
+    if second and not duplex:
+        raise CampaignError(f"{where}: row {second[0].name!r} of kind {second[0].kind} fails "
+                            "the second elements of duplex thermocouples: it needs "
+                            "duplex_thermocouples = true (or --duplex-thermocouples)")
     transmitters = {}
     for key, given, limits in (("noise_K", noise_K, NOISE_RANGE_K),
                                ("resolution_K", resolution_K, RESOLUTION_RANGE_K)):
