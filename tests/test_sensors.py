@@ -707,11 +707,18 @@ def test_duplex_faults_need_duplex_thermocouples():
     assert not both.second_mode.any() and for_hardware(both, False).mode.shape == (40, 1)
 
 
+@pytest.fixture(scope="module")
+def duplex_quiet():
+    """The fault-free 30 h cooldown with duplex thermocouples (run once for the module)."""
+    cp = controller_preset("robust", duplex_thermocouples=True)
+    return simulate(PARAMS, PROFILE, cp, duration_s=30 * 3600.0)[0]
+
+
 @pytest.mark.parametrize("specs, element", [
     (["tc_drift:7:1"], 1), (["tc_drift:7:-5@5h"], 1), (["tc_open:7@5h"], 1),
     (["tc_stuck:7@5h"], 1), (["tc2_bias:7:-20@5h"], 2), (["tc2_drift:7:0.5"], 2),
 ])
-def test_duplex_thermocouples_tell_the_faulty_element(specs, element):
+def test_duplex_thermocouples_tell_the_faulty_element(specs, element, duplex_quiet):
     """With duplex thermocouples the observer tells which element failed, the zone reads
     the other and costs little: the mid-span peak-to-peak at most 1 point above the
     fault-free cooldown's over 30 h (11.0 %; measured 9.9-11.9 %; one element per zone
@@ -719,7 +726,7 @@ def test_duplex_thermocouples_tell_the_faulty_element(specs, element):
     cp = controller_preset("robust", duplex_thermocouples=True)
     core = to_core(parse_faults(specs), 60.0)
     summary, _ = simulate(PARAMS, PROFILE, cp, duration_s=30 * 3600.0, **core)
-    quiet, _ = simulate(PARAMS, PROFILE, cp, duration_s=30 * 3600.0)
+    quiet = duplex_quiet
     assert summary.element_out[6, 0] == element
     assert np.count_nonzero(summary.element_out) == 1
     np.testing.assert_array_equal(np.flatnonzero(~np.isnan(summary.sensor_time_s[:, 0])), [6])

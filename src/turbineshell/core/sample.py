@@ -471,7 +471,9 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, secon
     prediction by more than ``pair_K`` and :data:`PAIR_TOLD_RATIO` times the other's miss,
     for ``persistence`` samples, it is out, the flag is released (the first
     detection time kept) and the zone reads the one element left, tested from then on
-    as a single thermocouple. Neither element's samples apart take the single tests.
+    as a single thermocouple. While the elements are apart the single tests count on the
+    element nearer the prediction but latch no flag (their counts are reset where an
+    element goes out).
 
     The proof test: each zone counts the samples its heater drew since its blanket last
     read relaxed (``rules.proof_unread``); at ``proof_samples`` the controller holds it off
@@ -595,7 +597,7 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, secon
         grace[z] = max(grace[z] - 1, 0)
         flag = sensor_flag(flagged[z], over[z], persistence, e, residual[z], jump_K,
                            flat[z], flatline_samples, reading, reading_min_K, reading_max_K)
-        if apart:  # no single test of elements apart: the pair's own flag, or none yet
+        if apart:  # no single test latches on elements apart: the pair's flag, or none
             flag = flagged[z] or pair[z] == PAIR_APART
         off[z] = 0 if drawing[z] else off[z] + 1
         settled[z] = blanket_settled(settled[z], off[z], moved, min_off_samples, settle_K)
@@ -676,10 +678,11 @@ def _pair(z, a_K, b_K, predicted_K, pair, count, tests, pair_K, persistence):
     miss_a, miss_b = abs(a_K - predicted_K), abs(b_K - predicted_K)
     nearer = a_K if miss_a <= miss_b else b_K
     if pair[z] == PAIR_AGREE:
+        agree = abs(a_K - b_K) <= pair_K
         # a zone already flagged by a single test is out: its pair is not weighed
-        if abs(a_K - b_K) <= pair_K or flagged[z]:
+        if agree or flagged[z]:
             count[z] = 0
-            return (0.5 * (a_K + b_K) if abs(a_K - b_K) <= pair_K else nearer), False
+            return (0.5 * (a_K + b_K) if agree else nearer), False
         count[z] += 1
         if count[z] >= persistence:
             pair[z], count[z] = PAIR_APART, 0

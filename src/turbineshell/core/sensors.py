@@ -139,12 +139,9 @@ class SensorFaults:
         they have none)."""
         if self.duplex:
             return self
-        n_runs = self.mode.shape[1]
-        healthy = SensorFaults.healthy(self.n_zones, n_runs)
-        return SensorFaults(*(np.concatenate([a, b[: self.n_zones]]) for a, b in zip(
-            (self.mode, self.onset_step, self.bias_K, self.drift_K_per_s),
-            (healthy.mode, healthy.onset_step, healthy.bias_K, healthy.drift_K_per_s),
-            strict=True)), duplex=True)
+        healthy = np.zeros((self.n_zones, self.mode.shape[1]))  # TC_HEALTHY, no offset
+        return SensorFaults(*(np.concatenate([a, healthy.astype(a.dtype)]) for a in (
+            self.mode, self.onset_step, self.bias_K, self.drift_K_per_s)), duplex=True)
 
     @property
     def any(self) -> bool:
