@@ -18,6 +18,7 @@ from turbineshell.core import PlantConditions, preset, rules, sample
 from turbineshell.core.closed_loop import simulate
 from turbineshell.core.controller import (
     FAULT_BLANKET,
+    FAULT_NONE,
     ROBUST_JUMP_THRESHOLDS_K,
     CascadedController,
     ControllerParameters,
@@ -734,6 +735,28 @@ def test_duplex_thermocouples_tell_the_faulty_element(specs, element, duplex_qui
     ppk, ppk0 = summary.peak_to_peak(peak)[0], quiet.peak_to_peak(peak)[0]
     assert ppk < ppk0 + 0.01
     assert np.isnan(quiet.sensor_time_s).all() and not quiet.element_out.any()
+
+
+def test_a_duplex_pair_that_agrees_outvotes_a_blanket_biased_from_the_start():
+    """A blanket thermocouple 30 K high from t = 0 is learnt into its zone's share; as the
+    zone cools the mismatch grows as a drift's would (the campaign's worst such case, a
+    zone whose blanket sits looser than nominal, contact resistance x1.4 here). One element
+    takes it for a drift and the biased blanket stands in for a healthy thermocouple
+    (23.2 % over 20 h); a duplex pair whose elements agree outvotes the blanket, which is
+    blamed (FAULT_BLANKET, heater held off; 9.2 %)."""
+    core = to_core(parse_faults(["airgap:15:1.4", "btc_bias:15:30"]), 60.0)
+    peak = uncontrolled_baseline(60.0, 300 * 3600.0).peak_m
+    runs = {}
+    for duplex in (False, True):
+        cp = controller_preset("robust", duplex_thermocouples=duplex)
+        runs[duplex], _ = simulate(PARAMS, PROFILE, cp, duration_s=20 * 3600.0, **core)
+    single, pair = runs[False], runs[True]
+    for s in (single, pair):  # the relaxed test flags zone 15, and no other zone
+        np.testing.assert_array_equal(np.flatnonzero(~np.isnan(s.sensor_time_s[:, 0])), [14])
+    assert single.fault_kind[14, 0] == FAULT_NONE  # taken for a drift: the blanket stands in
+    assert pair.fault_kind[14, 0] == FAULT_BLANKET and not pair.element_out.any()
+    assert np.count_nonzero(pair.fault_kind) == 1
+    assert pair.peak_to_peak(peak)[0] < single.peak_to_peak(peak)[0] - 0.05
 
 
 @pytest.mark.parametrize("sigma", [0.0, 0.1])

@@ -457,7 +457,10 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, secon
     step (a half's insulation lost) shrinks with the zone's rise over ambient as the
     zone cools. Once it has grown in magnitude by more than ``check_K`` beyond its value
     at the flag, the zone thermocouple is the faulty one; if it has not after
-    ``watch_s``, the blanket thermocouple is blamed (``FAULT_BLANKET``). Where the zone
+    ``watch_s``, the blanket thermocouple is blamed (``FAULT_BLANKET``); a duplex
+    thermocouple whose two elements agree outvotes the blanket, and a grown mismatch
+    blames the blanket at once (a blanket bias learnt into the share grows as the zone
+    cools, as a drift does: with one element the two look alike). Where the zone
     thermocouple is the faulty one (that, or a residual, range or flatline flag), the
     relaxed blanket stands in for it
     (``rules.relaxed_element``): the observer measures the element again, and unlearns
@@ -515,7 +518,8 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, secon
         [K], the sum of the relaxed shares learnt [-] and their number (int), the relaxed
         samples running over ``check_K`` (int) and the largest ``|mismatch|`` so far [K];
         whether the zone's blanket thermocouple is blamed (bool, latched: its learnt share
-        implausible, or a mismatch that did not grow after its flag; the controller then
+        implausible, a mismatch that did not grow after its flag, or one that grew while
+        a duplex thermocouple's elements agree; the controller then
         holds the heater off, ``FAULT_BLANKET``); the mismatch at the relaxed test's flag
         [K] (NaN: none) and whether it has grown since (bool, latched: the zone thermocouple
         drifts, the blanket stands in); the supervisor's safe mode (bool, shape ``(1,)``,
@@ -616,8 +620,14 @@ def observer_test(state, reading_K, predicted_K, blanket_K, drawing, kind, secon
                                     ambient_K)
             # a drift moves it away from zero; a plant change's step (an insulation
             # lost) shrinks with the zone's rise over ambient as the zone cools
-            growing[z] = abs(miss) - abs(flag_miss[z]) > check_K
-            blamed[z] = not growing[z] and time_s - detected_s[z] > watch_s
+            grown = abs(miss) - abs(flag_miss[z]) > check_K
+            # a duplex thermocouple whose elements still agree outvotes its blanket: a
+            # grown mismatch is then the blanket's (a bias learnt into the share grows
+            # as the zone cools, as a drift does: one element cannot tell them apart)
+            outvoted = grown and second_K[z] == second_K[z] and pair[z] == PAIR_AGREE \
+                and abs(reading_K[z] - second_K[z]) <= pair_K
+            growing[z] = grown and not outvoted
+            blamed[z] = outvoted or (not grown and time_s - detected_s[z] > watch_s)
         if relaxed and not flag:  # the blanket reads the element: a second thermocouple
             if time_s - learn_from[0] <= learn_s:
                 share_sum[z] += relaxed_share(reading, blanket_K[z], ambient_K)
