@@ -24,7 +24,8 @@ CLOSED_LOOP = {"controller", "hours", "dt_s", "steps", "repeats", "runs_s", "bes
 CAMPAIGN = {"controller", "scheduler", "workers", "chunk_size", "scenarios", "hours", "dt_s",
             "elapsed_s", "cooldowns_per_s", "peak_rss_self_mb", "peak_rss_children_mb",
             "batch_flop", "batch_gflop_per_s", "matmul_gflop_per_s", "flop_at_matmul_rate_s",
-            "fmu_run_s", "fmu_all_scenarios_s", "speedup_over_fmus"}
+            "fmu_run_s", "fmu_all_scenarios_s", "speedup_over_fmus", "flop_per_scenario_step",
+            "efficiency", "matmul_as_set_gflop_per_s", "matmul_blas", "matmul_unset"}
 
 
 def test_the_pages_equal_what_the_result_files_give():
@@ -82,7 +83,10 @@ def test_each_kept_file_holds_its_figures_the_machine_and_its_own_command(bench,
         assert MACHINE <= set(figures["machine"]), (name, sorted(MACHINE - set(figures["machine"])))
         command = figures["machine"]["command"]
         assert command.startswith(f"python benchmarks/bench_{bench}.py "), command
-        assert f"--controller {controller}" in command and f"docs/benchmarks/{name}" in command
+        # one controller to its file, or both in one run to the folder
+        both = "--controller both" in command and command.endswith("--json docs/benchmarks")
+        assert both or (f"--controller {controller}" in command
+                        and f"docs/benchmarks/{name}" in command), command
         assert all(math.isfinite(v) and v > 0 for k, v in figures.items()
                    if k.endswith("_s") and k != "runs_s"), name
 
@@ -150,3 +154,33 @@ def test_the_kept_file_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
         run.write(path, {"best_s": 2.0})
     assert json.loads(path.read_text())["best_s"] == 1.0
     assert [p.name for p in tmp_path.iterdir()] == ["figures.json"]
+
+
+def test_the_campaign_benchmark_counts_every_product_the_kernel_does():
+    """The honest count (issue 25): the plant step and output map for both controllers,
+    and for the robust one its observer's prediction (the nominal temperatures' product,
+    the disturbances added, the four end cells' shares) and update ``L e`` at each
+    sample, from the observer's own matrices; the kept figures use it."""
+    import importlib.util
+
+    from turbineshell.core.controller import controller_preset, thermocouple_check
+
+    spec = importlib.util.spec_from_file_location(
+        "bench_campaign", dn.REPO / "benchmarks" / "bench_campaign.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    robust, paper = (bench.flops_per_scenario_step(c) for c in ("robust", "paper"))
+    assert set(paper) == {"plant step", "output map"}
+    design = thermocouple_check(controller_preset("robust")).design
+    n_states, n_zones = design.gain.shape
+    nt = n_states - n_zones
+    assert robust["plant step"] == paper["plant step"] == 2 * nt * (nt + 1)
+    assert robust["observer update"] == 2 * design.gain.size
+    assert robust["observer prediction"] == 2 * nt * (nt + 1) + n_zones + 2 * 4
+    # a controller sampling every other step does the observer's work half as often
+    halved = bench.flops_per_scenario_step("robust", dt_s=30.0)
+    assert halved["observer update"] == robust["observer update"] / 2
+    kept = _kept("campaign")["robust"]
+    assert kept["flop_per_scenario_step"] == robust
+    assert kept["batch_flop"] == pytest.approx(
+        sum(robust.values()) * kept["scenarios"] * kept["hours"] * 3600 / kept["dt_s"])

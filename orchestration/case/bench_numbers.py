@@ -220,20 +220,21 @@ def closed_loop_block(robust: dict, paper: dict) -> str:
 
 def campaign_block(robust: dict, paper: dict) -> str:
     """docs/benchmarks.md's table of ``bench_campaign.py``: throughput, peak memory, the
-    batch products' floating-point rate beside numpy's, and the speed-up over the FMUs."""
+    kernel products' floating-point rate beside numpy's, and the speed-up over the FMUs."""
     lines = [f"The {robust['scenarios']:,} combinations of 1-4 failed heaters "
              f"(`campaigns/k1-4.toml`), each under its own variability draw, "
              f"{robust['hours']:g} h at {robust['dt_s']:g} s (issue target: at least "
              f"{CAMPAIGN_TARGET_PER_S:g} cooldowns/s):", "",
              "| controller | run | cooldowns/s | peak RSS: parent / largest child | "
-             "batch products | numpy dense matmul | one FMU run | speed-up over the FMUs |",
+             "kernel products | of numpy's dense matmul | one FMU run | speed-up over the FMUs |",
              "|---|---|---|---|---|---|---|---|"]
     for name, f in (("robust", robust), ("paper", paper)):
         lines.append(
             f"| {CONTROLLERS[name]} | {f['elapsed_s']:.1f} s | "
             f"**{f['cooldowns_per_s']:.0f}** | {f['peak_rss_self_mb']:.0f} / "
             f"{f['peak_rss_children_mb']:.0f} MB | {f['batch_gflop_per_s']:.1f} GFLOP/s "
-            f"({f['batch_flop']:.3g} flop) | {f['matmul_gflop_per_s']:.1f} GFLOP/s | "
+            f"({f['batch_flop']:.3g} flop) | {100 * f['efficiency']:.1f} % of "
+            f"{f['matmul_gflop_per_s']:.1f} GFLOP/s | "
             f"{f['fmu_run_s']:.2f} s | ×{f['speedup_over_fmus']:.0f} |")
     both = (("robust", robust), ("paper", paper))
     setups = {n: f"`--scheduler {f['scheduler']}`, {f['workers']} worker"
@@ -241,10 +242,27 @@ def campaign_block(robust: dict, paper: dict) -> str:
               for n, f in both}
     setup = (setups["robust"] if setups["robust"] == setups["paper"] else
              "; ".join(f"{n}: {text}" for n, text in setups.items()))
-    lines += ["", f"Run with {setup}. At numpy's dense matmul rate the batch products alone "
-              "would take " + " and ".join(f"{f['flop_at_matmul_rate_s']:.1f} s ({n})"
-                                           for n, f in both)
-              + "; the same scenarios one by one through the FMUs about "
+    parts = "; ".join(
+        f"{n}: " + ", ".join(f"{part} {v:,.0f}" for part, v in
+                             f["flop_per_scenario_step"].items()) for n, f in both)
+    blas = robust.get("matmul_blas") or []
+    kernels = ", ".join(f"{b['internal_api']} {b['version']} ({b['architecture']}, "
+                        f"{b['num_threads']} threads)" for b in blas) or "not reported"
+    unset = robust.get("matmul_unset") or []
+    lines += ["", f"Run with {setup}."
+              + (f" In the same run the default controller ran at "
+                 f"{robust['robust_over_paper']:.2f} of the paper's cooldowns/s."
+                 if "robust_over_paper" in robust and robust.get("machine", {}).get("date")
+                 == paper.get("machine", {}).get("date") else "")
+              + f" Flop per scenario and step, every product the kernel does ({parts}); "
+              "at numpy's dense matmul rate they alone would take "
+              + " and ".join(f"{f['flop_at_matmul_rate_s']:.1f} s ({n})" for n, f in both)
+              + ". The matmul reference (1000³, all threads) ran in a fresh process "
+              + (f"without {', '.join(f'`{u}`' for u in unset)}" if unset else
+                 "(no BLAS override was set)")
+              + f" on {kernels}; with the benchmark's own environment "
+              + f"{robust['matmul_as_set_gflop_per_s']:.1f} GFLOP/s"
+              + ". The same scenarios one by one through the FMUs: about "
               + " and ".join(f"{f['fmu_all_scenarios_s']:,.0f} s ({n})" for n, f in both)
               + ".", "", _measured({FILES["campaign", n]: f for n, f in both})]
     return "\n".join(lines)
