@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shutil
 import signal
 import socket
@@ -599,3 +600,50 @@ def test_a_campaigns_transmitters_bind_its_store_and_are_checked(tmp_path):
                          ({**HEAD, "noise_K": "0.1"}, "noise_K = '0.1' is not a finite")):
         with pytest.raises(CampaignError, match=needle):
             load_campaign(write_toml(tmp_path / "bad.toml", head, [ROW]))
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_a_campaign_on_real_dask_scheduler_and_worker_processes_equals_one_process(tmp_path):
+    """Issue 25: a ``dask scheduler`` and a ``dask worker`` started as a cluster's would
+    be (docs/campaign.md, "Past one machine"), the campaign sent to them by address: the
+    same table as in one process, and nothing warned on the client's stderr."""
+    toml = write_toml(tmp_path / "tiny.toml", HEAD, [ROW])
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    dask_cli = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    scheduler = subprocess.Popen([*dask_cli, "--host", "127.0.0.1", "--port", str(port),
+                                  "--no-dashboard"], stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL, cwd=tmp_path)
+    worker = None
+    try:
+        worker = subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers", "1",
+             "--nthreads", "1", "--memory-limit", "0", "--no-dashboard"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path, env=env)
+        from distributed import Client
+
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(1, timeout=60)
+        remote = run_cli(["run", toml, "--out", tmp_path / "remote", "--scheduler", address,
+                          "--chunk-size", "7", "--no-progress"], tmp_path, timeout=300)
+        assert remote.returncode == 0, remote.stderr
+        assert "warn" not in remote.stderr.lower() and "Traceback" not in remote.stderr
+    finally:
+        for proc in (worker, scheduler):
+            if proc is not None:
+                proc.terminate()
+                proc.wait(timeout=30)
+    alone = run_cli(["run", toml, "--out", tmp_path / "alone", "--scheduler", "none",
+                     "--no-progress"], tmp_path, timeout=300)
+    assert alone.returncode == 0, alone.stderr
+    assert (tmp_path / "remote" / "table1.csv").read_text() == \
+        (tmp_path / "alone" / "table1.csv").read_text()
+    with sqlite3.connect(tmp_path / "remote" / "campaign.sqlite") as db:
+        assert db.execute("SELECT COUNT(*) FROM scenarios").fetchone()[0] == 20
