@@ -92,6 +92,7 @@ def flops_per_scenario_step(controller: str = "robust", dt_s: float = 60.0
     from turbineshell.core.closed_loop import OutputMap
     from turbineshell.core.controller import controller_preset, thermocouple_check
     from turbineshell.core.deflection import DeflectionModel
+    from turbineshell.core.observer import end_cell_ties
 
     p = ShellParameters()
     cp = controller_preset(controller)
@@ -105,7 +106,7 @@ def flops_per_scenario_step(controller: str = "robust", dt_s: float = 60.0
         n_states, n_zones = design.gain.shape
         n_dist = n_states - nt
         steps_per_sample = cp.sample_period_s / dt_s
-        ties = 4 if cp.ties_end_cells else 0
+        ties = len(end_cell_ties(p)) if cp.ties_end_cells else 0
         parts["observer prediction"] = (2.0 * nt * (nt + 1) + n_dist + 2 * ties) \
             / steps_per_sample
         parts["observer update"] = 2.0 * n_states * n_zones / steps_per_sample

@@ -616,11 +616,11 @@ def test_a_campaign_on_real_dask_scheduler_and_worker_processes_equals_one_proce
     toml = write_toml(tmp_path / "tiny.toml", HEAD, [ROW])
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
-    dask_cli = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
-    scheduler = subprocess.Popen([*dask_cli, "--host", "127.0.0.1", "--port", str(port),
-                                  "--no-dashboard"], stdout=subprocess.DEVNULL,
-                                 stderr=subprocess.DEVNULL, cwd=tmp_path)
+    scheduler = subprocess.Popen(
+        [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+         "--port", str(port), "--no-dashboard"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
     worker = None
     try:
         worker = subprocess.Popen(
