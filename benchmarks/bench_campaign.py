@@ -194,6 +194,9 @@ def main() -> None:
                              "(atomically); with --controller both, PATH is a folder and "
                              "the files are campaign_robust.json and campaign_paper.json")
     args = parser.parse_args()
+    if args.json is not None and args.controller == "both" and not args.json.is_dir():
+        parser.error(f"--json {args.json}: with --controller both it names a folder, "
+                     "and that folder does not exist")
     bench_run = Run()
     set_here = [k for k in BLAS_OVERRIDES if k in os.environ]
     matmul = {"reference": dense_matmul_rate(unset=BLAS_OVERRIDES),
